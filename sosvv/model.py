@@ -1,0 +1,405 @@
+"""Problem specifications: states, time, cells, sets, costs, horizon.
+
+The problem (user units)::
+
+    maximise  phi(x(T)) + int_0^T h(t, x(t)) dt
+    over      x(0) in X0, x(t) in X for t in [0, T],
+              dx/dt = f_j(t, x)  while (t, x) lies in cell j.
+
+Every state is scaled affinely to [-1, 1] and time to [0, 1] (the paper's
+normalisation)::
+
+    x_i = c_i + s_i z_i,   t = T tau,   dz_i/dtau = (T / s_i) f_i(T tau, c + s z),
+
+with c, s the midpoint and half-width of the bounding box that X's own
+constraints imply. The normalisation is done in exact rational arithmetic
+(float inputs are taken as the dyadic rationals they are), so the normalised
+problem written into a certificate is exactly the user's problem rescaled.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from fractions import Fraction
+
+import numpy as np
+import sympy as sp
+
+from .errors import (
+    CellPartitionError,
+    DimensionError,
+    ModelError,
+    UnboundedSetError,
+)
+from .poly import ExactPoly, Poly, exact_from_sympy
+
+
+# --------------------------------------------------------------------- sets
+@dataclass(frozen=True)
+class State:
+    """A state variable: its sympy symbol and unit (for reporting)."""
+
+    symbol: sp.Symbol
+    unit: str = ""
+
+    @property
+    def name(self) -> str:
+        return str(self.symbol)
+
+
+@dataclass(frozen=True)
+class Box:
+    """Axis-aligned box ``{x : lo_i <= x_i <= hi_i}``; ``bounds`` maps symbol -> (lo, hi)."""
+
+    bounds: dict
+
+    def constraints(self, symbols) -> list:
+        out = []
+        for s in symbols:
+            if s in self.bounds:
+                lo, hi = self.bounds[s]
+                out.append((sp.nsimplify(0) + s - lo) * (hi - s))
+        return out
+
+    def __and__(self, other: "Semialgebraic") -> "Semialgebraic":
+        return Semialgebraic(list(other.inequalities), box=self)
+
+
+@dataclass(frozen=True)
+class Semialgebraic:
+    """``{x : g_k(x) >= 0 for all k}`` (optionally intersected with a box)."""
+
+    inequalities: list
+    box: Box | None = None
+
+    def constraints(self, symbols) -> list:
+        base = self.box.constraints(symbols) if self.box is not None else []
+        return base + [sp.sympify(g) for g in self.inequalities]
+
+
+@dataclass(frozen=True)
+class Cell:
+    """A cell of a piecewise system: region ``{(t, x): g_k >= 0}`` and its vector field."""
+
+    dynamics: list
+    region: list = field(default_factory=list)
+    name: str = ""
+
+
+def _box_bounds(set_, symbols, what: str) -> dict:
+    """Bounds each state by X's own constraints; raise if one is unbounded.
+
+    Recognised forms (after expansion): ``(x - a)(b - x)`` (from a Box),
+    ``x - a`` / ``b - x`` linear bounds, and balls/ellipsoids
+    ``r - sum_i w_i (x_i - m_i)^2`` with ``w_i > 0``.
+    """
+    lows: dict = {}
+    highs: dict = {}
+    if isinstance(set_, Box):
+        for s in symbols:
+            if s in set_.bounds:
+                lo, hi = set_.bounds[s]
+                lows[s], highs[s] = float(lo), float(hi)
+        gs = []
+    else:
+        if set_.box is not None:
+            for s in symbols:
+                if s in set_.box.bounds:
+                    lo, hi = set_.box.bounds[s]
+                    lows[s], highs[s] = float(lo), float(hi)
+        gs = [sp.expand(sp.sympify(g)) for g in set_.inequalities]
+    for g in gs:
+        p = sp.Poly(g, *symbols)
+        if p.total_degree() == 1:
+            (s,) = [s for s in symbols if p.degree(s) > 0] or [None]
+            if s is None or len([t for t in symbols if p.degree(t) > 0]) != 1:
+                continue
+            a = float(p.coeff_monomial(s))
+            c0 = float(p.coeff_monomial(1))
+            if a > 0:
+                lows[s] = max(lows.get(s, -np.inf), -c0 / a)
+            else:
+                highs[s] = min(highs.get(s, np.inf), -c0 / a)
+        elif p.total_degree() == 2:
+            # ellipsoid / interval test: all quadratic terms are -w_i x_i^2 (w_i > 0)
+            quad = {m: c for m, c in p.terms() if sum(m) == 2}
+            diag = {}
+            ok = True
+            for m, c in quad.items():
+                if max(m) == 2 and float(c) < 0:
+                    diag[symbols[list(m).index(2)]] = -float(c)
+                else:
+                    ok = False
+            if not ok or not diag:
+                continue
+            # complete the square: g = r - sum w_i (x_i - m_i)^2
+            centre = {}
+            for s, w in diag.items():
+                lin = float(p.coeff_monomial(s))
+                centre[s] = lin / (2 * w)
+            linear_others = [
+                s for s in symbols if s not in diag and float(p.coeff_monomial(s)) != 0.0
+            ]
+            if linear_others:
+                continue
+            r = float(p.coeff_monomial(1)) + sum(w * centre[s] ** 2 for s, w in diag.items())
+            if r < 0:
+                raise ModelError(f"{what}: constraint {g} >= 0 describes an empty set")
+            for s, w in diag.items():
+                half = np.sqrt(r / w)
+                lows[s] = max(lows.get(s, -np.inf), centre[s] - half)
+                highs[s] = min(highs.get(s, np.inf), centre[s] + half)
+    for s in symbols:
+        if not (np.isfinite(lows.get(s, -np.inf)) and np.isfinite(highs.get(s, np.inf))):
+            raise UnboundedSetError(
+                f"{what}: state {s} is not bounded by the set's own constraints "
+                "(give a Box bound, linear bounds, or an interval/ball constraint)"
+            )
+        if lows[s] > highs[s]:
+            raise ModelError(f"{what}: state {s} has an empty range [{lows[s]}, {highs[s]}]")
+        if lows[s] == highs[s]:
+            raise ModelError(f"{what}: state {s} has a zero-width range; make it a parameter")
+    return {s: (lows[s], highs[s]) for s in symbols}
+
+
+# ------------------------------------------------------------ the problem
+@dataclass(frozen=True, eq=False)
+class NormalizedCell:
+    name: str
+    dynamics: list  # ExactPoly per state, in (tau, z)
+    region: list  # ExactPoly list in (tau, z)
+    running_cost: ExactPoly
+
+    @property
+    def dynamics_float(self) -> list[Poly]:
+        return [p.to_float() for p in self.dynamics]
+
+
+@dataclass(frozen=True, eq=False)
+class NormalizedProblem:
+    """The problem in normalised variables ``(tau, z_1..z_n)``, exactly.
+
+    Variable 0 is time ``tau in [0, 1]``; X contains ``1 - z_i^2 >= 0`` for each i.
+    """
+
+    name: str
+    variables: list[str]
+    state_names: list[str]
+    state_units: list[str]
+    offsets: list[Fraction]
+    scales: list[Fraction]
+    horizon: Fraction
+    time_unit: str
+    X: list  # ExactPoly
+    X0: list
+    XT: list | None
+    cells: list[NormalizedCell]
+    terminal_cost: ExactPoly
+
+    @property
+    def nvars(self) -> int:
+        return len(self.variables)
+
+    @property
+    def nstates(self) -> int:
+        return len(self.variables) - 1
+
+    @property
+    def max_dynamics_degree(self) -> int:
+        return max(p.to_float().degree for c in self.cells for p in c.dynamics)
+
+    def to_user(self, z) -> np.ndarray:
+        """Map normalised states to user units."""
+        z = np.asarray(z, dtype=float)
+        return np.array([float(c) for c in self.offsets]) + np.array(
+            [float(s) for s in self.scales]
+        ) * z
+
+
+class Problem:
+    """A (piecewise) polynomial terminal-cost bounding problem in user units.
+
+    Parameters
+    ----------
+    states : list of State (or sympy symbols)
+    time : sympy Symbol for time
+    horizon : float, T > 0
+    cells : list of Cell; a single vector field is one Cell with an empty region
+    X : Box or Semialgebraic; must bound every state by its own constraints
+    X0, XT : Box or Semialgebraic (XT optional)
+    terminal_cost : phi(x), polynomial, maximised at t = T
+    running_cost : h(t, x), polynomial (added as int_0^T h dt)
+    name : str
+    check_cells : bool, sample-check cell coverage/overlap (default True)
+    """
+
+    def __init__(
+        self,
+        *,
+        states,
+        time,
+        horizon,
+        cells,
+        X,
+        X0,
+        terminal_cost,
+        XT=None,
+        running_cost=0,
+        name="problem",
+        time_unit="s",
+        check_cells=True,
+        cell_samples=20000,
+    ):
+        self.name = str(name)
+        self.states = [s if isinstance(s, State) else State(sp.Symbol(str(s))) for s in states]
+        self.symbols = [s.symbol for s in self.states]
+        if len(set(self.symbols)) != len(self.symbols):
+            raise ModelError(f"{name}: repeated state symbols {self.symbols}")
+        if not isinstance(time, sp.Symbol):
+            raise ModelError(f"{name}: time must be a sympy Symbol, got {time!r}")
+        if time in self.symbols:
+            raise ModelError(f"{name}: time symbol {time} is also a state")
+        self.time = time
+        try:
+            self.horizon = float(horizon)
+        except (TypeError, ValueError):
+            raise ModelError(f"{name}: horizon must be a number, got {horizon!r}") from None
+        if not (np.isfinite(self.horizon) and self.horizon > 0):
+            raise ModelError(f"{name}: horizon must be finite and > 0, got {horizon!r}")
+        if not cells:
+            raise ModelError(f"{name}: at least one cell (vector field) is needed")
+        self.cells = [c if isinstance(c, Cell) else Cell(dynamics=list(c)) for c in cells]
+        for j, c in enumerate(self.cells):
+            if len(c.dynamics) != len(self.symbols):
+                raise DimensionError(
+                    f"{name}: cell {c.name or j} has {len(c.dynamics)} dynamics components "
+                    f"for {len(self.symbols)} states"
+                )
+        for label, s in (("X", X), ("X0", X0), ("XT", XT)):
+            if s is not None and not isinstance(s, (Box, Semialgebraic)):
+                raise ModelError(f"{name}: {label} must be a Box or Semialgebraic set, got {s!r}")
+        if X is None or X0 is None:
+            raise ModelError(f"{name}: X and X0 are required")
+        for label, s in (("X", X), ("X0", X0), ("XT", XT)):
+            if isinstance(s, Box):
+                for k, (lo, hi) in s.bounds.items():
+                    if k not in self.symbols:
+                        raise ModelError(f"{name}: {label} bounds unknown state {k}")
+                    if not float(lo) <= float(hi):
+                        raise ModelError(f"{name}: {label} has lower > upper bound for {k}")
+        self.X, self.X0, self.XT = X, X0, XT
+        self.bounds = _box_bounds(X, self.symbols, f"{name}: X")
+        self.terminal_cost = sp.sympify(terminal_cost)
+        self.running_cost = sp.sympify(running_cost)
+        self.time_unit = time_unit
+        self._normalized = self._normalize()
+        if check_cells and len(self.cells) > 1:
+            check_partition(self._normalized, samples=cell_samples)
+
+    # ------------------------------------------------------------------
+    @property
+    def normalized(self) -> NormalizedProblem:
+        return self._normalized
+
+    def _normalize(self) -> NormalizedProblem:
+        tau = sp.Symbol("t")
+        zs = [sp.Symbol(f"z{i + 1}") for i in range(len(self.symbols))]
+        T = sp.Rational(self.horizon)
+        offs, scls = [], []
+        for s in self.symbols:
+            lo, hi = self.bounds[s]
+            lo, hi = sp.Rational(lo), sp.Rational(hi)
+            offs.append((lo + hi) / 2)
+            scls.append((hi - lo) / 2)
+        sub = {s: o + k * z for s, o, k, z in zip(self.symbols, offs, scls, zs)}
+        sub[self.time] = T * tau
+        allv = [tau] + zs
+        user_syms = [self.time] + self.symbols
+        nm = self.name
+
+        def conv(expr, what, allow_time=True, already_normalized=False):
+            expr = sp.sympify(expr)
+            if already_normalized:
+                return exact_from_sympy(sp.expand(expr), allv, what=f"{nm}: {what}")
+            # validate in user symbols first so the message names the user's symbols
+            exact_from_sympy(expr, user_syms if allow_time else self.symbols, what=f"{nm}: {what}")
+            e2 = sp.expand(expr.xreplace({f: sp.Rational(f) for f in expr.atoms(sp.Float)}).xreplace(sub))
+            return exact_from_sympy(e2, allv, what=f"{nm}: {what}")
+
+        X = [conv(1 - z**2, "X box", already_normalized=True) for z in zs]
+        if isinstance(self.X, Semialgebraic):
+            X += [conv(g, f"X constraint {k}", False) for k, g in enumerate(self.X.inequalities)]
+        X0 = [conv(g, f"X0 constraint {k}", False) for k, g in enumerate(self.X0.constraints(self.symbols))]
+        XT = None
+        if self.XT is not None:
+            XT = [conv(g, f"XT constraint {k}", False) for k, g in enumerate(self.XT.constraints(self.symbols))]
+        cells = []
+        for j, c in enumerate(self.cells):
+            label = c.name or f"cell {j}"
+            dyn = [
+                conv(sp.sympify(f) * T / k, f"dynamics of {s} in {label}")
+                for f, k, s in zip(c.dynamics, scls, self.symbols)
+            ]
+            reg = [conv(g, f"region constraint {k} of {label}") for k, g in enumerate(c.region)]
+            h = conv(self.running_cost * T, "running cost")
+            cells.append(NormalizedCell(label, dyn, reg, h))
+        phi = conv(self.terminal_cost, "terminal cost", False)
+        return NormalizedProblem(
+            name=self.name,
+            variables=["t"] + [f"z{i + 1}" for i in range(len(zs))],
+            state_names=[str(s) for s in self.symbols],
+            state_units=[s.unit for s in self.states],
+            offsets=[Fraction(int(o.p), int(o.q)) for o in offs],
+            scales=[Fraction(int(k.p), int(k.q)) for k in scls],
+            horizon=Fraction(int(T.p), int(T.q)),
+            time_unit=self.time_unit,
+            X=X,
+            X0=X0,
+            XT=XT,
+            cells=cells,
+            terminal_cost=phi,
+        )
+
+
+def check_partition(prob: NormalizedProblem, samples: int = 20000, seed: int = 0, tol=1e-9):
+    """Sample-check that the cells cover X and do not overlap with positive volume.
+
+    Points (tau, z) are drawn uniformly from [0, 1] x [-1, 1]^n and kept when
+    they satisfy X's constraints. A kept point that satisfies no cell's
+    constraints (to -tol) shows a gap; a point strictly inside two cells
+    (every constraint > tol) shows an overlap of positive volume. Sampling
+    cannot prove a partition, only refute one; a gap or overlap thinner than
+    the sample spacing can pass.
+    """
+    rng = np.random.default_rng(seed)
+    n = prob.nstates
+    pts = np.column_stack([rng.uniform(0, 1, samples), rng.uniform(-1, 1, (samples, n))])
+    inX = np.all([g.to_float()(pts) >= -tol for g in prob.X], axis=0)
+    pts = pts[inX]
+    inside = []
+    strictly = []
+    for c in prob.cells:
+        if c.region:
+            vals = np.array([g.to_float()(pts) for g in c.region])
+            inside.append(np.all(vals >= -tol, axis=0))
+            strictly.append(np.all(vals > tol, axis=0))
+        else:
+            inside.append(np.ones(len(pts), bool))
+            strictly.append(np.ones(len(pts), bool))
+    inside = np.array(inside)
+    strictly = np.array(strictly)
+    gap = ~inside.any(axis=0)
+    if gap.any():
+        p = pts[np.argmax(gap)]
+        raise CellPartitionError(
+            f"{prob.name}: the cells leave part of X uncovered, e.g. at normalised (t, z) = "
+            f"{np.round(p, 6).tolist()} (user units x = {np.round(prob.to_user(p[1:]), 6).tolist()})"
+        )
+    over = strictly.sum(axis=0) >= 2
+    if over.any():
+        k = int(np.argmax(over))
+        which = [prob.cells[j].name for j in np.nonzero(strictly[:, k])[0]]
+        raise CellPartitionError(
+            f"{prob.name}: cells {which} overlap with positive volume, e.g. at normalised "
+            f"(t, z) = {np.round(pts[k], 6).tolist()}"
+        )

@@ -1,0 +1,51 @@
+"""Degree bookkeeping of the order-d relaxation, in GloptiPoly's convention.
+
+- every identity (and every moment) has degree <= 2d;
+- Gram bases have degree d; a Putinar multiplier of g has a Gram basis of
+  degree d - ceil(deg g / 2), i.e. the multiplier has degree 2d - deg g
+  rounded down to even;
+- v(t, x) has the highest degree keeping the Liouville identities within 2d:
+  deg v = min(2d, 2d + 1 - deg f), deg f = max over cells and components.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..errors import OrderError
+
+
+@dataclass(frozen=True)
+class Degrees:
+    order: int
+    identity: int
+    value_function: int
+    dynamics: int
+
+    @staticmethod
+    def for_problem(prob, order: int) -> "Degrees":
+        if not isinstance(order, int) or isinstance(order, bool) or order < 1:
+            raise OrderError(f"relaxation order must be an integer >= 1, got {order!r}")
+        df = max(prob.max_dynamics_degree, 0)
+        dv = min(2 * order, 2 * order + 1 - df)
+        if dv < 1:
+            raise OrderError(
+                f"{prob.name}: order {order} is too low for dynamics of degree {df}: "
+                f"v would have degree {dv} (need 2d + 1 - deg f >= 1, so d >= {max(1, (df + 1) // 2)})"
+            )
+        phi_deg = prob.terminal_cost.to_float().degree
+        if phi_deg > 2 * order:
+            raise OrderError(
+                f"{prob.name}: order {order} is too low for a terminal cost of degree {phi_deg}"
+            )
+        for c in prob.cells:
+            hd = c.running_cost.to_float().degree
+            if hd > 2 * order:
+                raise OrderError(
+                    f"{prob.name}: order {order} is too low for a running cost of degree {hd}"
+                )
+        return Degrees(order=order, identity=2 * order, value_function=dv, dynamics=df)
+
+    def gram_degree(self, gdeg: int) -> int:
+        """Gram basis degree of the multiplier of a constraint of degree ``gdeg``."""
+        return self.order - (gdeg + 1) // 2

@@ -1,0 +1,239 @@
+"""The dual SOS relaxation of order d: polynomial value functions.
+
+For the normalised problem (tau in [0, 1], z in X, see :mod:`sosvv.model`)
+find v(tau, z) and gamma minimising gamma subject to, in Putinar form,
+
+    gamma - v(0, z)                = s0 + sum_k s_k g_k          (g_k in X0)   "initial"
+    v(1, z) - phi(z)               = s0 + sum_k s_k g_k          (XT, else X)  "terminal"
+    -(dv/dtau + grad v . f_j) - h_j = s0 + s_t tau(1 - tau)
+                                     + sum_k s_k g_k             (X, cell j)   "cell j"
+
+with every s = b^T Q b, Q PSD. Then every trajectory from X0 that stays in X
+satisfies phi(z(1)) + int h <= v(0, z(0)) <= gamma (the dual of the
+piecewise occupation-measure LP, eq. ``pwise_measure`` of the seed paper).
+
+Each identity is matched coefficient by coefficient: one row per monomial of
+degree <= 2d, i.e. one row per moment of the measure dual to that obligation
+(mu_0, mu_T, mu_j), so the conic dual variables are the moments.
+
+Columns: ``[gamma, v coefficients, Gram blocks (svec) ...]``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sps
+
+from ..conic import SQRT2, ConicProgram, Cones, smat, svec_indices, svec_len
+from ..model import NormalizedProblem
+from ..poly import Poly, monomial_keys, monomials
+from .degrees import Degrees
+
+
+@dataclass(frozen=True, eq=False)
+class Multiplier:
+    """One SOS term ``s g`` of an obligation; ``constraint`` as in the file format."""
+
+    constraint: dict | None  # None for s0, {"set": "X0", "index": k}, {"set": "time"}, ...
+    g: Poly
+    basis: np.ndarray  # (n, nvars)
+    block: int  # index into the program's PSD blocks
+
+
+@dataclass(frozen=True, eq=False)
+class Obligation:
+    name: str
+    kind: str  # "initial" | "terminal" | "cell"
+    cell: int | None
+    rows: np.ndarray  # exponent rows (monomials) matched by this identity
+    row_offset: int
+    multipliers: tuple[Multiplier, ...]
+
+
+@dataclass(frozen=True, eq=False)
+class SOSSolution:
+    """What a solve of the SOS program means as polynomials and Gram matrices."""
+
+    gamma: float
+    value_function: Poly
+    grams: list  # per obligation: list of (Multiplier, Q full matrix)
+    obligations: tuple[Obligation, ...]
+    x: np.ndarray
+
+
+class SOSRelaxation:
+    """Build the order-``order`` SOS program for a :class:`NormalizedProblem`.
+
+    Attributes: ``program`` (:class:`ConicProgram`), ``degrees``, ``v_basis``,
+    ``obligations``; :meth:`recover` maps a primal vector to an
+    :class:`SOSSolution`, :meth:`moments` maps a dual vector to moments.
+    """
+
+    GAMMA = 0
+
+    def __init__(self, prob: NormalizedProblem, order: int):
+        self.problem = prob
+        self.degrees = deg = Degrees.for_problem(prob, order)
+        nv = prob.nvars
+        state_vars = list(range(1, nv))
+        self.v_basis = monomials(nv, deg.value_function)
+        d2 = deg.identity
+        self.radix = d2 + 2
+        x_rows = monomials(nv, d2, active=state_vars)
+        tx_rows = monomials(nv, d2)
+
+        f_free = 1 + len(self.v_basis)
+        blocks: list[int] = []
+        obligations: list[Obligation] = []
+        row_offset = 0
+
+        def make_mults(gs, labels, active):
+            out = []
+            for label, g in zip(labels, gs):
+                gd = 0 if g is None else g.degree
+                bd = deg.gram_degree(gd)
+                if bd < 0:
+                    continue
+                basis = monomials(nv, bd, active=active)
+                gp = Poly.constant(1.0, nv) if g is None else g
+                out.append(Multiplier(label, gp, basis, len(blocks)))
+                blocks.append(len(basis))
+            return tuple(out)
+
+        # initial
+        gs = [None] + [g.to_float() for g in prob.X0]
+        labels = [None] + [{"set": "X0", "index": k} for k in range(len(prob.X0))]
+        obligations.append(Obligation("initial", "initial", None, x_rows, row_offset,
+                                      make_mults(gs, labels, state_vars)))
+        row_offset += len(x_rows)
+        # terminal
+        tset, tname = (prob.XT, "XT") if prob.XT is not None else (prob.X, "X")
+        gs = [None] + [g.to_float() for g in tset]
+        labels = [None] + [{"set": tname, "index": k} for k in range(len(tset))]
+        obligations.append(Obligation("terminal", "terminal", None, x_rows, row_offset,
+                                      make_mults(gs, labels, state_vars)))
+        row_offset += len(x_rows)
+        # cells
+        time_g = Poly(np.array([[1] + [0] * (nv - 1), [2] + [0] * (nv - 1)]), np.array([1.0, -1.0]))
+        for j, cell in enumerate(prob.cells):
+            gs = [None, time_g] + [g.to_float() for g in prob.X] + [g.to_float() for g in cell.region]
+            labels = (
+                [None, {"set": "time"}]
+                + [{"set": "X", "index": k} for k in range(len(prob.X))]
+                + [{"set": "region", "index": k} for k in range(len(cell.region))]
+            )
+            obligations.append(Obligation(f"cell {j}", "cell", j, tx_rows, row_offset,
+                                          make_mults(gs, labels, None)))
+            row_offset += len(tx_rows)
+        self.obligations = tuple(obligations)
+        self.cones = Cones(free=f_free, nonneg=0, psd=tuple(blocks))
+        self.program = self._assemble(row_offset)
+
+    # ------------------------------------------------------------------
+    def _rows_of(self, ob: Obligation, exps: np.ndarray, what: str) -> np.ndarray:
+        keys = monomial_keys(ob.rows, self.radix)
+        order = np.argsort(keys)
+        sk = keys[order]
+        q = monomial_keys(exps, self.radix) if len(exps) else np.zeros(0, dtype=np.int64)
+        pos = np.searchsorted(sk, q)
+        pos = np.minimum(pos, len(sk) - 1)
+        if len(q) and not np.all(sk[pos] == q):
+            bad = exps[np.nonzero(sk[pos] != q)[0][0]]
+            raise AssertionError(f"{ob.name}: {what} produces monomial {bad.tolist()} beyond degree 2d")
+        return ob.row_offset + order[pos]
+
+    def _assemble(self, nrows: int) -> ConicProgram:
+        prob = self.problem
+        nv = prob.nvars
+        V = self.v_basis
+        nV = len(V)
+        ri, ci, vals = [], [], []
+        b = np.zeros(nrows)
+
+        def add(rows, cols, v):
+            ri.append(np.asarray(rows, dtype=np.int64))
+            ci.append(np.asarray(cols, dtype=np.int64))
+            vals.append(np.asarray(v, dtype=float))
+
+        vcols = 1 + np.arange(nV)
+        offsets = self.cones.psd_offsets()
+        for ob in self.obligations:
+            if ob.kind == "initial":
+                # gamma * 1 - v(0, z)
+                add(self._rows_of(ob, np.zeros((1, nv), dtype=np.int64), "gamma"), [self.GAMMA], [1.0])
+                sel = V[:, 0] == 0
+                add(self._rows_of(ob, V[sel], "v(0,z)"), vcols[sel], -np.ones(sel.sum()))
+            elif ob.kind == "terminal":
+                # v(1, z) - phi  (phi moves to b)
+                E = V.copy()
+                E[:, 0] = 0
+                add(self._rows_of(ob, E, "v(1,z)"), vcols, np.ones(nV))
+                phi = prob.terminal_cost.to_float()
+                np.add.at(b, self._rows_of(ob, phi.exps, "phi"), phi.coefs)
+            else:
+                cell = prob.cells[ob.cell]
+                # -(dv/dtau + sum_i dv/dz_i f_i) - h   (h moves to b)
+                kt = V[:, 0]
+                sel = kt > 0
+                E = V[sel].copy()
+                E[:, 0] -= 1
+                add(self._rows_of(ob, E, "dv/dt"), vcols[sel], -kt[sel].astype(float))
+                for i, fi in enumerate(cell.dynamics_float):
+                    var = i + 1
+                    k = V[:, var]
+                    sel = k > 0
+                    if not sel.any() or fi.is_zero():
+                        continue
+                    E = V[sel].copy()
+                    E[:, var] -= 1
+                    EE = (E[:, None, :] + fi.exps[None, :, :]).reshape(-1, nv)
+                    coef = -(k[sel][:, None] * fi.coefs[None, :]).ravel()
+                    cols = np.repeat(vcols[sel], len(fi.coefs))
+                    add(self._rows_of(ob, EE, f"Lie derivative (f_{i + 1})"), cols, coef)
+                h = cell.running_cost.to_float()
+                if not h.is_zero():
+                    np.add.at(b, self._rows_of(ob, h.exps, "running cost"), h.coefs)
+            for mu in ob.multipliers:
+                n = len(mu.basis)
+                i, j = svec_indices(n)
+                w = np.where(i == j, 1.0, SQRT2)
+                E = mu.basis[i] + mu.basis[j]
+                EE = (E[:, None, :] + mu.g.exps[None, :, :]).reshape(-1, nv)
+                coef = -(w[:, None] * mu.g.coefs[None, :]).ravel()
+                cols = offsets[mu.block] + np.repeat(np.arange(svec_len(n)), len(mu.g.coefs))
+                add(self._rows_of(ob, EE, "Gram block"), cols, coef)
+        A = sps.coo_matrix(
+            (np.concatenate(vals), (np.concatenate(ri), np.concatenate(ci))),
+            shape=(nrows, self.cones.dim),
+        ).tocsr()
+        A.sum_duplicates()
+        c = np.zeros(self.cones.dim)
+        c[self.GAMMA] = 1.0
+        meta = {"kind": "sos", "problem": prob.name, "order": self.degrees.order}
+        return ConicProgram(A, b, c, self.cones, meta)
+
+    # ------------------------------------------------------------------
+    def recover(self, x: np.ndarray) -> SOSSolution:
+        x = np.asarray(x, dtype=float)
+        gamma = float(x[self.GAMMA])
+        v = Poly(self.v_basis, x[1 : 1 + len(self.v_basis)])
+        mats = self.program.blocks(x)
+        grams = [[(mu, mats[mu.block]) for mu in ob.multipliers] for ob in self.obligations]
+        return SOSSolution(gamma, v, grams, self.obligations, x)
+
+    def moments(self, y: np.ndarray) -> dict:
+        """Dual vector -> moments of each measure, keyed by obligation name."""
+        return {ob.name: (ob.rows, np.asarray(y)[ob.row_offset : ob.row_offset + len(ob.rows)])
+                for ob in self.obligations}
+
+    def residuals(self, x: np.ndarray) -> np.ndarray:
+        return self.program.A @ x - self.program.b
+
+
+def gram_min_eigenvalues(sol: SOSSolution) -> list[float]:
+    return [float(np.linalg.eigvalsh(Q)[0]) if Q.size else 0.0 for ob in sol.grams for _, Q in ob]
+
+
+__all__ = ["SOSRelaxation", "SOSSolution", "Obligation", "Multiplier", "gram_min_eigenvalues", "smat"]

@@ -1,0 +1,141 @@
+"""Clarabel (Apache-2.0), direct sparse interface.
+
+Clarabel's form is ``min q'u s.t. G u + s = h, s in C``. Two routes:
+
+- ``form="sos"`` (default): u = x (the SOS variables): rows ``A x + s = b``
+  in the zero cone, then ``-x_K + s = 0`` in K (one row per cone entry).
+- ``form="moment"``: u = y (the moments): ``A' y + s = c`` with s in
+  ``{0}^f x K``, objective ``-b'y``. Clarabel's dual variable is then x.
+
+Both give x (Gram matrices, v, gamma) and y (moments). Clarabel stores a dense
+(N(N+1)/2)^2 block per N x N cone in its KKT system: memory grows as N^4
+(about 52 bytes x sum over cones of (N(N+1)/2)^2, measured), so it is the
+back-end for small orders; use SDPA beyond Gram size ~100.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import sys
+import tempfile
+
+import numpy as np
+import scipy.sparse as sps
+
+from ..conic import ConicProgram
+from ..errors import SolverError
+from .base import Backend, SolverResult, Status, register
+
+_STATUS = {
+    "Solved": Status.OPTIMAL,
+    "AlmostSolved": Status.ALMOST_OPTIMAL,
+    "PrimalInfeasible": Status.PRIMAL_INFEASIBLE,
+    "AlmostPrimalInfeasible": Status.PRIMAL_INFEASIBLE,
+    "DualInfeasible": Status.DUAL_INFEASIBLE,
+    "AlmostDualInfeasible": Status.DUAL_INFEASIBLE,
+    "MaxIterations": Status.ITERATION_LIMIT,
+    "MaxTime": Status.TIME_LIMIT,
+    "NumericalError": Status.NUMERICAL_ERROR,
+    "InsufficientProgress": Status.NUMERICAL_ERROR,
+}
+
+_OWN = {"form"}
+_CLARABEL_SETTINGS = {
+    "max_iter", "time_limit", "tol_gap_abs", "tol_gap_rel", "tol_feas", "tol_ktratio",
+    "equilibrate_enable", "direct_solve_method", "max_threads", "static_regularization_enable",
+    "presolve_enable", "reduced_tol_gap_abs", "reduced_tol_gap_rel", "reduced_tol_feas",
+    "chordal_decomposition_enable",
+}
+
+
+def _cones(clarabel, program: ConicProgram, zero_rows: int):
+    k = program.cones
+    out = []
+    if zero_rows:
+        out.append(clarabel.ZeroConeT(zero_rows))
+    if k.nonneg:
+        out.append(clarabel.NonnegativeConeT(k.nonneg))
+    out += [clarabel.PSDTriangleConeT(n) for n in k.psd]
+    return out
+
+
+@contextlib.contextmanager
+def _capture_fd1():
+    """Capture what the Rust solver prints on file descriptor 1."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    with tempfile.TemporaryFile(mode="w+b") as tmp:
+        os.dup2(tmp.fileno(), 1)
+        buf = io.StringIO()
+        try:
+            yield buf
+        finally:
+            sys.stdout.flush()
+            os.dup2(saved, 1)
+            os.close(saved)
+            tmp.seek(0)
+            buf.write(tmp.read().decode(errors="replace"))
+
+
+def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
+    import clarabel
+
+    form = settings.pop("form", "sos")
+    if form not in ("sos", "moment"):
+        raise SolverError(f"clarabel: form must be 'sos' or 'moment', got {form!r}")
+    s = clarabel.DefaultSettings()
+    s.verbose = True  # always collect the log; printed only when verbose
+    s.max_threads = 2
+    for k, v in settings.items():
+        setattr(s, k, v)
+    A, b, c = program.A, program.b, program.c
+    m, N = A.shape
+    f = program.cones.free
+    if form == "sos":
+        nK = N - f
+        G = sps.vstack([A, sps.hstack([sps.csr_matrix((nK, f)), -sps.identity(nK)])]).tocsc()
+        h = np.concatenate([b, np.zeros(nK)])
+        q = c
+        cones = _cones(clarabel, program, m)
+        P = sps.csc_matrix((N, N))
+    else:
+        G = A.T.tocsc()
+        h = c
+        q = -b
+        cones = _cones(clarabel, program, f)
+        P = sps.csc_matrix((m, m))
+    with _capture_fd1() as log:
+        solver = clarabel.DefaultSolver(P, q, G, h, cones, s)
+        sol = solver.solve()
+    text = log.getvalue()
+    if verbose:
+        print(text, end="")
+    status = _STATUS.get(str(sol.status), Status.FAILED)
+    if form == "sos":
+        x = np.array(sol.x)
+        y = -np.array(sol.z)[:m]
+    else:
+        y = np.array(sol.x)
+        x = np.array(sol.z)
+    if not status.has_iterate:
+        pobj = dobj = float("nan")
+    else:
+        pobj, dobj = float(c @ x), float(b @ y)
+    return SolverResult(
+        status=status, x=x, y=y, primal_objective=pobj, dual_objective=dobj,
+        solver="clarabel", solver_version=clarabel.__version__, solve_seconds=0.0,
+        cpu_seconds=0.0, peak_rss_mb=0.0, iterations=int(sol.iterations),
+        raw_status=str(sol.status), log=text, info={"form": form},
+    )
+
+
+register(Backend(
+    name="clarabel",
+    module="clarabel",
+    install_hint="pip install clarabel",
+    run=_run,
+    settings=frozenset(_OWN | _CLARABEL_SETTINGS),
+    description="Clarabel interior point (Apache-2.0); default for small orders",
+))

@@ -1,0 +1,223 @@
+"""The ``sosvv`` command line: thin wrappers over library functions.
+
+Exit codes: 0 success (for ``verify``: every file proved), 1 a result that is
+not a success (rejected certificate, failed solve), 2 bad input (malformed
+file, unknown option). Errors are one-line messages, never tracebacks
+(``SOSVV_DEBUG=1`` shows the traceback of an unexpected internal error).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import traceback
+from pathlib import Path
+
+from . import __version__
+from .errors import SosvvError
+
+
+def parse_orders(text: str) -> list[int]:
+    """``"3"`` -> [3]; ``"1..5"`` -> [1..5]; ``"2,4"`` -> [2, 4]."""
+    out: list[int] = []
+    try:
+        for part in str(text).split(","):
+            part = part.strip()
+            if ".." in part:
+                a, b = part.split("..")
+                out.extend(range(int(a), int(b) + 1))
+            else:
+                out.append(int(part))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"bad order list {text!r} (use 3, 1..5 or 2,4)") from None
+    if not out or min(out) < 1:
+        raise argparse.ArgumentTypeError(f"orders must be integers >= 1, got {text!r}")
+    return out
+
+
+def _setting(text: str):
+    if "=" not in text:
+        raise argparse.ArgumentTypeError(f"setting must be KEY=VALUE, got {text!r}")
+    k, v = text.split("=", 1)
+    for conv in (int, float):
+        try:
+            return k, conv(v)
+        except ValueError:
+            pass
+    if v.lower() in ("true", "false"):
+        return k, v.lower() == "true"
+    return k, v
+
+
+def _fmt(v) -> str:
+    try:
+        return f"{float(v):.6g}"
+    except (TypeError, ValueError):
+        return str(v)
+
+
+def cmd_bound(args) -> int:
+    from .bound import bound, write_order_certificate
+    from .problemfile import load_problem
+
+    problem, defaults = load_problem(args.problem)
+    orders = args.order or parse_orders(",".join(str(o) for o in defaults.get("orders", [2, 3])))
+    solver = args.solver or defaults.get("solver", "clarabel")
+    settings = dict(defaults.get("settings", {}))
+    settings.update(dict(args.setting or []))
+    if args.form:
+        settings["form"] = args.form
+    margin = None if args.no_margin else (args.margin if args.margin is not None
+                                          else defaults.get("margin", 1e-3))
+    prog = (lambda s: print(f"  .. {s}", file=sys.stderr)) if not args.quiet else None
+    rows = []
+    if not args.json:
+        print(f"{problem.name}: maximise phi(x(T)), T = {problem.horizon:g} {problem.time_unit}, "
+              f"{len(problem.states)} states, {len(problem.cells)} cell(s); solver {solver}")
+        print(f"{'order':>5} {'dual (SOS)':>14} {'primal (moment)':>16} {'status':>15} "
+              f"{'build s':>8} {'solve s':>8} {'cpu s':>8} {'peak MB':>8}  certificate")
+    worst = 0
+    for d in orders:
+        try:
+            r = bound(problem, d, solver=solver, settings=settings, margin=margin,
+                      primal=args.primal, verbose=args.log, progress=prog)
+        except SosvvError as exc:
+            if args.json:
+                rows.append({"order": d, "error": str(exc)})
+            else:
+                print(f"{d:>5}  error: {exc}")
+            worst = max(worst, 1)
+            continue
+        cert = ""
+        verdict = None
+        if args.certificate_dir and r.margin is not None:
+            path = Path(args.certificate_dir) / f"{problem.name}-d{d}.json"
+            write_order_certificate(r, path)
+            cert = str(path)
+            if args.verify:
+                verdict = _verify_file(path)
+                cert += f" [{verdict}]"
+        if not r.status.converged:
+            worst = max(worst, 1)
+        row = {"order": d, "dual_bound": r.dual_bound, "primal_bound": r.primal_bound,
+               "status": r.status.value, "build_seconds": r.build_seconds,
+               "solve_seconds": r.solve_seconds, "cpu_seconds": r.cpu_seconds,
+               "peak_rss_mb": r.peak_rss_mb, "sizes": r.sizes, "certificate": cert or None,
+               "verdict": verdict, "notes": r.notes}
+        rows.append(row)
+        if not args.json:
+            print(f"{d:>5} {_fmt(r.dual_bound):>14} {_fmt(r.primal_bound):>16} {r.status.value:>15} "
+                  f"{r.build_seconds:8.2f} {r.solve_seconds:8.2f} {r.cpu_seconds:8.2f} "
+                  f"{r.peak_rss_mb:8.0f}  {cert}", flush=True)
+    if args.json:
+        print(json.dumps({"problem": problem.name, "solver": solver, "orders": rows}, indent=1))
+    elif not args.certificate_dir:
+        print("(solver numbers; not proofs. --certificate-dir DIR --verify writes and checks certificates)")
+    return worst
+
+
+def _verify_file(path) -> str:
+    """Run the independent checker on one file; return its verdict word."""
+    from .checker.api import verify_file  # the builder may call the checker, never the reverse
+
+    rep = verify_file(str(path), levels="AB")
+    return rep.verdict
+
+
+def cmd_regenerate(args) -> int:
+    from .regenerate import regenerate
+
+    return regenerate(args.manifest, only=args.only, max_seconds=args.max_seconds,
+                      check_only=args.check, quiet=args.quiet)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="sosvv",
+        description="Validate control laws of (piecewise) polynomial systems with SOS proofs.",
+    )
+    p.add_argument("--version", action="version", version=f"sosvv {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+
+    b = sub.add_parser("bound", help="bound the worst terminal cost of a problem file, per order",
+                       description="Solve the dual SOS relaxation (value function v, bound gamma*) "
+                       "and report the moment bound beside it, per order. The numbers are "
+                       "the solver's; only `sosvv verify` proves a bound.")
+    b.add_argument("problem", help="TOML problem file (see examples/)")
+    b.add_argument("--order", type=parse_orders, help="orders: 3, 1..5 or 2,4 (default from file)")
+    b.add_argument("--solver", help="clarabel (default), sdpa, cvxpy")
+    b.add_argument("--form", choices=["sos", "moment"], help="Clarabel route (default sos)")
+    b.add_argument("--primal", choices=["same", "separate"], default="same",
+                   help="moment bound from the same solve, or from a separately built moment program")
+    b.add_argument("--margin", type=float, help="relative back-off of gamma for the certificate re-solve (default 1e-3)")
+    b.add_argument("--no-margin", action="store_true", help="skip the margin re-solve")
+    b.add_argument("--setting", type=_setting, action="append", metavar="KEY=VALUE",
+                   help="solver setting (repeatable); unknown settings are errors")
+    b.add_argument("--certificate-dir", help="write one certificate file per order here")
+    b.add_argument("--verify", action="store_true", help="run the independent checker on each written file")
+    b.add_argument("--log", action="store_true", help="print the solver's log")
+    b.add_argument("--json", action="store_true", help="machine-readable output")
+    b.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    b.set_defaults(func=cmd_bound)
+
+    try:
+        from .checker.cli import add_verify_parser
+
+        add_verify_parser(sub)
+    except ImportError:  # pragma: no cover - the checker ships with the package
+        pass
+
+    g = sub.add_parser("regenerate", help="rebuild the committed certificates from their sources",
+                       description="Re-solve every certificate listed in the manifest, write it, "
+                       "verify it, and update or check the problem-hash pins of the lock file.")
+    g.add_argument("--manifest", default="certificates/sources.toml")
+    g.add_argument("--only", action="append", help="regenerate only these names (repeatable)")
+    g.add_argument("--max-seconds", type=float, default=None,
+                   help="skip entries whose recorded solve time exceeds this")
+    g.add_argument("--check", action="store_true",
+                   help="do not write: rebuild each problem and compare its hash with the lock file")
+    g.add_argument("--quiet", action="store_true")
+    g.set_defaults(func=cmd_regenerate)
+
+    for name, modname, helptext in _EXTRA_COMMANDS:
+        try:
+            mod = __import__(f"sosvv.{modname}", fromlist=["add_parser"])
+            mod.add_parser(sub)
+        except ImportError:
+            pass
+    return p
+
+
+# (command, module providing add_parser(subparsers), help) for application layers
+_EXTRA_COMMANDS: list[tuple[str, str, str]] = []
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    if not getattr(args, "command", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except SosvvError as exc:
+        print(f"sosvv {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("sosvv: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # never a traceback for users; debug switch for developers
+        if os.environ.get("SOSVV_DEBUG"):
+            traceback.print_exc()
+        print(f"sosvv {args.command}: internal error: {type(exc).__name__}: {exc} "
+              "(set SOSVV_DEBUG=1 for the traceback; please report it)", file=sys.stderr)
+        return 3
+
+
+if __name__ == "__main__":
+    sys.exit(main())

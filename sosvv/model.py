@@ -28,7 +28,9 @@ import sympy as sp
 from .errors import (
     CellPartitionError,
     DimensionError,
+    ForeignSymbolError,
     ModelError,
+    NotPolynomialError,
     UnboundedSetError,
 )
 from .poly import ExactPoly, Poly, exact_from_sympy
@@ -109,7 +111,16 @@ def _box_bounds(set_, symbols, what: str) -> dict:
                     lows[s], highs[s] = float(lo), float(hi)
         gs = [sp.expand(sp.sympify(g)) for g in set_.inequalities]
     for g in gs:
-        p = sp.Poly(g, *symbols)
+        foreign = g.free_symbols - set(symbols)
+        if foreign:
+            raise ForeignSymbolError(
+                f"{what}: constraint {g} uses {', '.join(sorted(map(str, foreign)))}, "
+                "which are not states (X may not depend on time)"
+            )
+        try:
+            p = sp.Poly(g, *symbols)
+        except sp.PolynomialError:
+            raise NotPolynomialError(f"{what}: constraint {g} is not a polynomial") from None
         if p.total_degree() == 1:
             (s,) = [s for s in symbols if p.degree(s) > 0] or [None]
             if s is None or len([t for t in symbols if p.degree(t) > 0]) != 1:

@@ -1,0 +1,384 @@
+#!/usr/bin/env python3
+"""(Re)generate the hand-made valid certificate and the invalid corpus.
+
+    python certificates/make_invalid.py                  # corpus from valid/handmade-decay.json
+    python certificates/make_invalid.py --handmade       # also rewrite valid/handmade-decay.json
+    python certificates/make_invalid.py --source F.json  # corpus from another valid certificate
+
+The hand-made problem (exact, no solver): one state z on X = [-1, 1],
+X0 = [-1/2, 1/2], two cells split at z = 0 with dz/dtau = -z (left) and
+dz/dtau = -2z (right), no running cost, phi = z^2, tau in [0, 1].  The true
+worst cost is e^-2 / 4 = 0.033834 (left cell, z0 = -1/2).  The certificate is
+v(t, z) = z^2 (3/16 + 3/16 t + 21/32 t^2) with gamma = 25/512 = 0.048828 and
+hand-computed positive definite Gram blocks; the claim is phi(z(1)) <= 1/20.
+
+Each broken file is ``invalid/<category>--<what>.json``; ``invalid/EXPECTED.json``
+maps file name -> expected category ("malformed" = exit 2, "rejected" = exit 1).
+Mutations that should be *rejected* keep the hashes consistent (recomputed), so
+that the checker has to find the mathematical fault, not a stale hash.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import sys
+from fractions import Fraction as F
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))
+
+from sosvv.format import encode_number, sha256_of  # noqa: E402
+
+VARS = ["t", "z"]
+
+
+def num(x, hexfloat: bool = False) -> str:
+    x = F(x)
+    if hexfloat and F(float(x)) == x:
+        return encode_number(float(x))
+    return encode_number(x)
+
+
+def poly(terms: dict, hexfloat: bool = False) -> dict:
+    """terms: {(i, j): coefficient} over (t, z)."""
+    items = sorted((e, c) for e, c in terms.items())
+    return {"exponents": [list(e) for e, _ in items],
+            "coefficients": [num(c, hexfloat) for _, c in items]}
+
+
+def gram(Q: list[list], hexfloat: bool = False) -> list[str]:
+    n = len(Q)
+    return [num(Q[i][j], hexfloat) for j in range(n) for i in range(j + 1)]
+
+
+def finalize(doc: dict) -> dict:
+    doc["hashes"] = {"problem": sha256_of(doc["problem"]),
+                     "certificate": sha256_of(doc["certificate"])}
+    return doc
+
+
+def handmade_decay() -> dict:
+    p0, p1, p2 = F(3, 16), F(3, 16), F(21, 32)
+    gamma = F(25, 512)
+    # initial: gamma - p0 z^2 = s0(1, z, z^2) + s1(1, z) (1/4 - z^2)
+    w, q02, q11 = F(1, 256), F(1, 1024), F(1, 512)
+    l00 = p0 + w / 4 + q11 + 2 * q02
+    Q_init = [[gamma - l00 / 4, 0, q02], [0, q11, 0], [q02, 0, w]]
+    L_init = [[l00, 0], [0, w]]
+    # terminal: (p(1) - 1) z^2 = s0(z, z^2) + s1(z) (1 - z^2)
+    lam_t = F(1, 64)
+    pend = p0 + p1 + p2
+    Q_term = [[pend - 1 - lam_t, 0], [0, lam_t]]
+    # cells: z^2 q(t) = s0(z, zt, z^2) + d z^2 t(1-t) + lam z^2 (1 - z^2)
+    lam, d = F(1, 256), F(1, 256)
+
+    def cell_grams(q0, q1, q2):
+        A = [[q0 - lam, (q1 - d) / 2, 0], [(q1 - d) / 2, q2 + d, 0], [0, 0, lam]]
+        return A, [[d]], [[lam]]
+
+    left = cell_grams(2 * p0 - p1, 2 * p1 - 2 * p2, 2 * p2)
+    right = cell_grams(4 * p0 - p1, 4 * p1 - 2 * p2, 4 * p2)
+    one, z, z2, zt = [0, 0], [0, 1], [0, 2], [1, 1]
+
+    def cell_obligation(j, grams, extra=()):
+        A, D, L = grams
+        return {"name": f"cell {j}", "kind": "cell", "cell": j, "multipliers": [
+            {"constraint": None, "basis": [z, zt, z2], "gram": gram(A, True)},
+            {"constraint": {"set": "time"}, "basis": [z], "gram": gram(D, True)},
+            {"constraint": {"set": "X", "index": 0}, "basis": [z], "gram": gram(L, True)},
+            *extra]}
+
+    doc = {
+        "format": "sosvv-certificate",
+        "version": 1,
+        "problem": {
+            "kind": "terminal_cost_bound",
+            "name": "handmade-decay",
+            "variables": VARS,
+            "scaling": {"time": {"name": "t", "unit": "s", "offset": "0", "scale": "1"},
+                        "states": [{"name": "z", "unit": "1", "offset": "0", "scale": "1"}]},
+            "horizon": "1",
+            "sets": {"X": [poly({(0, 0): 1, (0, 2): -1})],
+                     "X0": [poly({(0, 0): F(1, 4), (0, 2): -1})],
+                     "XT": None},
+            "cells": [
+                {"name": "left", "region": [poly({(0, 1): -1})],
+                 "dynamics": [poly({(0, 1): -1})], "running_cost": poly({})},
+                {"name": "right", "region": [poly({(0, 1): 1})],
+                 "dynamics": [poly({(0, 1): -2})], "running_cost": poly({})},
+            ],
+            "terminal_cost": poly({(0, 2): 1}),
+            "claim": {"statement": "every trajectory from X0 that stays in X on [0, 1] has "
+                                   "phi(z(1)) <= 1/20",
+                      "bound": "1/20"},
+        },
+        "certificate": {
+            "gamma": num(gamma),
+            "value_function": poly({(0, 2): p0, (1, 2): p1, (2, 2): p2}, True),
+            "obligations": [
+                {"name": "initial", "kind": "initial", "cell": None, "multipliers": [
+                    {"constraint": None, "basis": [one, z, z2], "gram": gram(Q_init)},
+                    {"constraint": {"set": "X0", "index": 0}, "basis": [one, z],
+                     "gram": gram(L_init)}]},
+                {"name": "terminal", "kind": "terminal", "cell": None, "multipliers": [
+                    {"constraint": None, "basis": [z, z2], "gram": gram(Q_term)},
+                    {"constraint": {"set": "X", "index": 0}, "basis": [z],
+                     "gram": gram([[lam_t]])}]},
+                cell_obligation(0, left),
+                cell_obligation(1, right, extra=[
+                    {"constraint": {"set": "region", "index": 0}, "basis": [], "gram": []}]),
+            ],
+        },
+        "solver": {"name": "none (hand-made)", "status": "exact"},
+        "provenance": {"sosvv_version": "0.1.0", "solver": "hand-made", "solver_version": "n/a",
+                       "order": 2, "created": "2026-12-13T07:00:00+00:00",
+                       "command": "python certificates/make_invalid.py --handmade"},
+    }
+    return finalize(doc)
+
+
+def dump(doc) -> str:
+    return json.dumps(doc, indent=1, ensure_ascii=False) + "\n"
+
+
+# --- mutations ----------------------------------------------------------------
+# Each returns the file text.  ``expect`` is a substring of the checker's message
+# (the field path for malformed files) that the tests look for.
+
+
+def _obl(doc, kind, cell=None):
+    for o in doc["certificate"]["obligations"]:
+        if o["kind"] == kind and o["cell"] == cell:
+            return o
+    raise KeyError(kind)
+
+
+def _first_gram_hex(doc):
+    """(obligation index, multiplier index, gram index) of a hex-float entry."""
+    for i, o in enumerate(doc["certificate"]["obligations"]):
+        for k, m in enumerate(o["multipliers"]):
+            for g, s in enumerate(m["gram"]):
+                return i, k, g
+    raise ValueError("no Gram entries")
+
+
+def _text_replace_value(doc, setter, raw: str) -> str:
+    marker = "@@SOSVV-MARKER@@"
+    d = copy.deepcopy(doc)
+    setter(d, marker)
+    text = dump(d)
+    assert text.count(json.dumps(marker)) == 1
+    return text.replace(json.dumps(marker), raw)
+
+
+def _set_gram(i, k, g):
+    def setter(d, value):
+        d["certificate"]["obligations"][i]["multipliers"][k]["gram"][g] = value
+    return setter
+
+
+def _mut(f):
+    """Deep-copy, apply f, recompute hashes, dump."""
+    def run(doc):
+        d = copy.deepcopy(doc)
+        f(d)
+        return dump(finalize(d))
+    return run
+
+
+def _scale_gram_entry(d, kind, cell, k, g, new):
+    _obl(d, kind, cell)["multipliers"][k]["gram"][g] = new
+
+
+def non_psd_initial(doc) -> str:
+    """The initial s0 block moved inside the affine space of its identity until its
+    least eigenvalue is -1.7e-9: the identity still holds exactly (a solver would
+    report 'optimal'), the block is not PSD."""
+    import numpy as np
+
+    d = copy.deepcopy(doc)
+    m = _obl(d, "initial")["multipliers"][0]
+    vals = [F(s) if "x" not in s else F(float.fromhex(s)) for s in m["gram"]]
+    # packed order Q00, Q01, Q11, Q02, Q12, Q22; class z^2 = Q11 + 2 Q02
+    q00, q01, q11, q02, q12, q22 = vals
+
+    def mat(delta):
+        return np.array([[q00, q01, q02 + delta], [q01, q11 - 2 * delta, q12],
+                         [q02 + delta, q12, q22]], dtype=float)
+
+    lo, hi = 0.0, float(q11) / 2
+    for _ in range(200):
+        mid = (lo + hi) / 2
+        if np.linalg.eigvalsh(mat(mid))[0] > -1.7e-9:
+            lo = mid
+        else:
+            hi = mid
+    delta = F(hi)
+    new = [q00, q01, q11 - 2 * delta, q02 + delta, q12, q22]
+    m["gram"] = [num(x, True) for x in new]
+    d["solver"] = {"name": "clarabel", "status": "optimal",
+                   "note": f"min eigenvalue of this block {np.linalg.eigvalsh(mat(hi))[0]:.3g}"}
+    return dump(finalize(d))
+
+
+def mutations(doc: dict) -> list[tuple[str, str, str, object]]:
+    """(category, what, expect, make(doc) -> text)."""
+    i, k, g = _first_gram_hex(doc)
+    gpath = f"certificate.obligations[{i}].multipliers[{k}].gram[{g}]"
+    valid = dump(doc)
+    M = []
+
+    def add(cat, what, expect, make):
+        M.append((cat, what, expect, make))
+
+    # ---- malformed (exit 2) ----
+    add("malformed", "nan", gpath, lambda d: _text_replace_value(d, _set_gram(i, k, g), "NaN"))
+    add("malformed", "infinity", gpath,
+        lambda d: _text_replace_value(d, _set_gram(i, k, g), "-Infinity"))
+    add("malformed", "bare-float", gpath,
+        lambda d: _text_replace_value(d, _set_gram(i, k, g), "0.0029296875"))
+    add("malformed", "json-integer-number", "problem.horizon",
+        lambda d: _text_replace_value(d, lambda x, v: x["problem"].__setitem__("horizon", v), "1"))
+    add("malformed", "truncated", "invalid JSON", lambda d: valid[: len(valid) * 2 // 3])
+    add("malformed", "invalid-utf8", "invalid UTF-8",
+        lambda d: valid.replace('"handmade-decay"', '"handmade-\udcff-decay"', 1))
+    add("malformed", "duplicate-key", "duplicate key 'gamma'",
+        lambda d: valid.replace('"gamma": ', '"gamma": "1",\n  "gamma": ', 1))
+    add("malformed", "unknown-key", "certificate.comment",
+        _raw(lambda x: x["certificate"].__setitem__("comment", "trust me")))
+    add("malformed", "missing-key", "problem.claim.bound",
+        _raw(lambda x: x["problem"]["claim"].pop("bound")))
+    add("malformed", "bad-number", "certificate.gamma",
+        _raw(lambda x: x["certificate"].__setitem__("gamma", "0.048828125")))
+    add("malformed", "hex-not-roundtrip", "certificate.value_function.coefficients[0]",
+        _raw(lambda x: x["certificate"]["value_function"]["coefficients"].__setitem__(0, "0x1.8p-3")))
+    add("malformed", "zero-denominator", "problem.claim.bound",
+        _raw(lambda x: x["problem"]["claim"].__setitem__("bound", "1/0")))
+    add("malformed", "truncated-gram", f"certificate.obligations[{i}].multipliers[{k}].gram",
+        _raw(lambda x: x["certificate"]["obligations"][i]["multipliers"][k]["gram"].pop()))
+    add("malformed", "wrong-exponent-length", "problem.terminal_cost.exponents[0]",
+        _raw(lambda x: x["problem"]["terminal_cost"]["exponents"].__setitem__(0, [0, 2, 0])))
+    add("malformed", "repeated-basis", "certificate.obligations[1].multipliers[0].basis[1]",
+        _raw(lambda x: x["certificate"]["obligations"][1]["multipliers"][0]["basis"].__setitem__(1, [0, 1])))
+    add("malformed", "unsorted-exponents", "certificate.value_function.exponents[1]",
+        _raw(_swap_vf_terms))
+    add("malformed", "bad-index", "certificate.obligations[0].multipliers[1].constraint.index",
+        _raw(lambda x: x["certificate"]["obligations"][0]["multipliers"][1]["constraint"].__setitem__("index", 3)))
+    add("malformed", "unknown-set", "certificate.obligations[0].multipliers[1].constraint.set",
+        _raw(lambda x: x["certificate"]["obligations"][0]["multipliers"][1]["constraint"].__setitem__("set", "Y")))
+    add("malformed", "bad-variable-name", "problem.variables[1]",
+        _raw(lambda x: x["problem"].__setitem__("variables", ["t", "z-1"])))
+    add("malformed", "time-in-X", "problem.sets.X[0].exponents[0]",
+        _raw(lambda x: x["problem"]["sets"]["X"][0]["exponents"].__setitem__(0, [1, 0])))
+    add("malformed", "stale-hash", "hashes.problem", _stale_hash)
+    # ---- rejected (exit 1): well-formed, consistent hashes, but no proof ----
+    add("rejected", "dropped-obligation", "missing obligation: terminal",
+        _mut(lambda x: x["certificate"]["obligations"].pop(1)))
+    add("rejected", "extra-obligation", "duplicate obligation cell 0",
+        _mut(lambda x: x["certificate"]["obligations"].append(
+            copy.deepcopy(x["certificate"]["obligations"][2]))))
+    add("rejected", "gamma-lowered", "Gram block 0 is not PSD",
+        _mut(lambda x: x["certificate"].__setitem__("gamma", "1/32")))
+    add("rejected", "dynamics-edited", "Gram block 0 is not PSD",
+        _mut(lambda x: x["problem"]["cells"][0]["dynamics"].__setitem__(0, poly({(0, 1): F(-1, 2)}))))
+    add("rejected", "X0-enlarged", "Gram block 0 is not PSD",
+        _mut(lambda x: x["problem"]["sets"].__setitem__("X0", [poly({(0, 0): 1, (0, 2): -1})])))
+    add("rejected", "non-psd-gram", "Gram block 0 is not PSD", non_psd_initial)
+    add("rejected", "claim-bound-below-gamma", "exceeds the claimed bound",
+        _mut(lambda x: x["problem"]["claim"].__setitem__("bound", "1/25")))
+    add("rejected", "wrong-basis", "not PSD",
+        _mut(lambda x: x["certificate"]["obligations"][1]["multipliers"][0].__setitem__(
+            "basis", [[0, 1], [0, 3]])))
+    add("rejected", "wrong-set", "not allowed in the initial obligation",
+        _mut(lambda x: x["certificate"]["obligations"][0]["multipliers"][1].__setitem__(
+            "constraint", {"set": "X", "index": 0})))
+    add("rejected", "duplicate-multiplier", "second multiplier for the same constraint",
+        _mut(lambda x: x["certificate"]["obligations"][2]["multipliers"].append(
+            copy.deepcopy(x["certificate"]["obligations"][2]["multipliers"][1]))))
+    add("rejected", "time-in-initial-basis", "basis involves time",
+        _mut(lambda x: x["certificate"]["obligations"][0]["multipliers"][0]["basis"].__setitem__(
+            2, [1, 0])))
+    add("rejected", "X-unbounded", "do not bound",
+        _mut(_drop_X))
+    add("rejected", "value-function-edited", "not PSD",
+        _mut(lambda x: x["certificate"]["value_function"]["coefficients"].__setitem__(
+            0, num(F(1, 8)))))
+    return M
+
+
+def _raw(f):
+    """Structural damage: hashes left as they were (the structure fails first)."""
+    def run(doc):
+        d = copy.deepcopy(doc)
+        f(d)
+        return dump(d)
+    return run
+
+
+def _swap_vf_terms(d):
+    vf = d["certificate"]["value_function"]
+    vf["exponents"][0], vf["exponents"][1] = vf["exponents"][1], vf["exponents"][0]
+    vf["coefficients"][0], vf["coefficients"][1] = vf["coefficients"][1], vf["coefficients"][0]
+
+
+def _stale_hash(doc):
+    d = copy.deepcopy(doc)
+    d["problem"]["horizon"] = "2"  # edited after hashing: hashes left stale
+    return dump(d)
+
+
+def _drop_X(d):
+    """X and the regions emptied (their multipliers dropped) and v given a term z/1024:
+    the cell obligations then carry a residual linear in z, which no inequality of
+    the cell's set bounds - not provable, however small."""
+    d["problem"]["sets"]["X"] = []
+    vf = d["certificate"]["value_function"]  # + z/1024: a residual linear in z
+    vf["exponents"].insert(0, [0, 1])
+    vf["coefficients"].insert(0, "1/1024")
+    d["problem"]["cells"][0]["region"] = []
+    d["problem"]["cells"][1]["region"] = []
+    d["problem"]["sets"]["XT"] = [poly({(0, 0): 1, (0, 2): -1})]
+    for o in d["certificate"]["obligations"]:
+        o["multipliers"] = [m for m in o["multipliers"] if not (
+            m["constraint"] and m["constraint"].get("set") in ("X", "region"))]
+        if o["kind"] == "terminal":
+            o["multipliers"].append({"constraint": {"set": "XT", "index": 0}, "basis": [[0, 1]],
+                                     "gram": ["1/64"]})
+
+
+def write_corpus(source: Path, out_dir: Path) -> dict[str, str]:
+    doc = json.loads(source.read_text("utf-8"))
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for old in out_dir.glob("*--*.json"):
+        old.unlink()
+    expected = {}
+    for cat, what, _expect, make in mutations(doc):
+        name = f"{cat}--{what}.json"
+        text = make(doc)
+        data = text.encode("utf-8", "surrogateescape") if isinstance(text, str) else text
+        (out_dir / name).write_bytes(data)
+        expected[name] = cat
+    (out_dir / "EXPECTED.json").write_text(json.dumps(expected, indent=1, sort_keys=True) + "\n")
+    return expected
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--source", type=Path, default=HERE / "valid" / "handmade-decay.json")
+    ap.add_argument("--out-dir", type=Path, default=HERE / "invalid")
+    ap.add_argument("--handmade", action="store_true",
+                    help="(re)write valid/handmade-decay.json first")
+    args = ap.parse_args(argv)
+    if args.handmade:
+        (HERE / "valid").mkdir(exist_ok=True)
+        (HERE / "valid" / "handmade-decay.json").write_text(dump(handmade_decay()), "utf-8")
+    expected = write_corpus(args.source, args.out_dir)
+    print(f"wrote {len(expected)} invalid certificates to {args.out_dir}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,61 @@
+"""The independent certificate checker: ``sosvv verify``.
+
+Trust boundary: this package imports nothing from sosvv except
+:mod:`sosvv.format` (a test walks its imports).  It has its own strict loader,
+its own exact polynomial arithmetic, derives every obligation from the file's
+problem data, and decides the claim at three levels:
+
+* A - exact: exact residual, Peyrl-Parrilo absorption, box charge, exact or
+  ball-arithmetic LDL^T of every Gram block;
+* B - rigorous binary64: Rump/ValidSDP Cholesky criterion with the residual as
+  radius;
+* C - falsification: sampling of every obligation's set and simulation of
+  trajectories; it can only refute.
+
+Public API::
+
+    verify_file(path, levels=("A", "B"), samples=200, seed=0) -> Report
+    verify_bytes(data, levels=..., file="<bytes>") -> Report
+    load_file(path) -> Certificate            # raises MalformedCertificate
+    verify_certificate(cert, levels=...) -> Report
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Sequence
+
+from .errors import CheckerError, MalformedCertificate
+from .loader import Certificate, load_bytes, load_document, load_file
+from .report import LevelReport, ObligationResult, Report
+from .verify import LEVELS, verify_certificate
+
+
+def _malformed(file: str, e: MalformedCertificate) -> Report:
+    return Report(file=file, category="malformed", message=str(e), malformed_path=e.path)
+
+
+def verify_file(path: str | os.PathLike, levels: Sequence[str] = ("A", "B"), *,
+                samples: int = 200, seed: int = 0) -> Report:
+    """Load and verify one file; a malformed file gives a ``malformed`` report."""
+    try:
+        cert = load_file(path)
+    except MalformedCertificate as e:
+        return _malformed(str(path), e)
+    return verify_certificate(cert, levels, samples=samples, seed=seed, file=str(path))
+
+
+def verify_bytes(data: bytes, levels: Sequence[str] = ("A", "B"), *, samples: int = 200,
+                 seed: int = 0, file: str = "<bytes>") -> Report:
+    try:
+        cert = load_bytes(data)
+    except MalformedCertificate as e:
+        return _malformed(file, e)
+    return verify_certificate(cert, levels, samples=samples, seed=seed, file=file)
+
+
+__all__ = [
+    "CheckerError", "MalformedCertificate", "Certificate", "Report", "LevelReport",
+    "ObligationResult", "LEVELS", "load_file", "load_bytes", "load_document",
+    "verify_file", "verify_bytes", "verify_certificate",
+]

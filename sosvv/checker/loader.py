@@ -1,0 +1,480 @@
+"""Strict loader: bytes -> a validated, exact in-memory certificate.
+
+Everything a file can get wrong is turned into :class:`MalformedCertificate`
+naming the field path: invalid UTF-8 or JSON, truncation, bare JSON floats,
+NaN/Infinity, duplicate or unknown keys, numbers outside the grammar, over-long
+strings, wrong lengths, a Gram vector of the wrong size, repeated basis
+monomials, unsorted or repeated exponent vectors, exponent vectors of the wrong
+length, bad variable names, out-of-range indices, oversized inputs and stale
+hashes.  Whether the certificate *proves* anything is decided later
+(:mod:`sosvv.checker.verify`); the loader only guarantees a well-formed file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from datetime import datetime
+from dataclasses import dataclass, field
+from fractions import Fraction
+from typing import Any
+
+from sosvv import format as fmt
+
+from .errors import MalformedCertificate
+from .poly import Exponent, Poly
+
+_NAME_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+
+
+@dataclass(frozen=True)
+class Multiplier:
+    """One SOS multiplier s = b^T Q b attached to ``constraint`` (None = s0)."""
+
+    constraint: tuple[str, int | None] | None
+    basis: tuple[Exponent, ...]
+    gram: tuple[Fraction, ...]
+    gram_text: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Obligation:
+    name: str
+    kind: str
+    cell: int | None
+    multipliers: tuple[Multiplier, ...]
+
+
+@dataclass(frozen=True)
+class Cell:
+    name: str
+    region: tuple[Poly, ...]
+    dynamics: tuple[Poly, ...]
+    running_cost: Poly
+
+
+@dataclass(frozen=True)
+class Problem:
+    name: str
+    variables: tuple[str, ...]
+    horizon: Fraction
+    X: tuple[Poly, ...]
+    X0: tuple[Poly, ...]
+    XT: tuple[Poly, ...] | None
+    cells: tuple[Cell, ...]
+    terminal_cost: Poly
+    statement: str
+    bound: Fraction
+    scaling: dict = field(repr=False)
+
+    @property
+    def nvars(self) -> int:
+        return len(self.variables)
+
+
+@dataclass(frozen=True)
+class Certificate:
+    problem: Problem
+    gamma: Fraction
+    value_function: Poly
+    obligations: tuple[Obligation, ...]
+    problem_hash: str
+    certificate_hash: str
+    solver: dict = field(repr=False)
+    provenance: dict = field(repr=False)
+    raw: dict = field(repr=False)
+
+
+# --- JSON parsing with hooks that keep the evidence for the validator ------
+
+
+class _Bare:
+    """A JSON value that may not appear in a certificate (float, NaN, ...)."""
+
+    def __init__(self, text: str):
+        self.text = text
+
+
+class _Obj(dict):
+    duplicates: tuple[str, ...] = ()
+
+
+def _pairs(pairs: list[tuple[str, Any]]) -> _Obj:
+    out = _Obj()
+    dups = []
+    for k, v in pairs:
+        if k in out:
+            dups.append(k)
+        out[k] = v
+    if dups:
+        out.duplicates = tuple(dups)
+    return out
+
+
+def parse_json_bytes(data: bytes) -> Any:
+    """Decode strict UTF-8 and parse JSON; failures are MalformedCertificate."""
+    if len(data) > fmt.MAX_FILE_BYTES:
+        raise MalformedCertificate("", f"file larger than {fmt.MAX_FILE_BYTES} bytes")
+    try:
+        text = data.decode("utf-8", errors="strict")
+    except UnicodeDecodeError as e:
+        raise MalformedCertificate("", f"invalid UTF-8 at byte {e.start}") from None
+    if text.startswith("\ufeff"):
+        raise MalformedCertificate("", "byte order mark not allowed")
+    try:
+        return json.loads(
+            text,
+            object_pairs_hook=_pairs,
+            parse_float=_Bare,
+            parse_constant=_Bare,
+        )
+    except json.JSONDecodeError as e:
+        raise MalformedCertificate(
+            "", f"invalid JSON at line {e.lineno} column {e.colno}: {e.msg}"
+        ) from None
+    except (ValueError, RecursionError) as e:
+        # Python refuses integers of more than 4300 digits; deep nesting.
+        raise MalformedCertificate("", f"unparseable JSON: {type(e).__name__}") from None
+
+
+def load_file(path: str | os.PathLike) -> Certificate:
+    """Read, parse and validate a certificate file."""
+    try:
+        size = os.path.getsize(path)
+    except OSError as e:
+        raise MalformedCertificate("", f"cannot read file: {e.strerror}") from None
+    if size > fmt.MAX_FILE_BYTES:
+        raise MalformedCertificate("", f"file larger than {fmt.MAX_FILE_BYTES} bytes")
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read(fmt.MAX_FILE_BYTES + 1)
+    except OSError as e:
+        raise MalformedCertificate("", f"cannot read file: {e.strerror}") from None
+    return load_bytes(data)
+
+
+def load_bytes(data: bytes) -> Certificate:
+    return load_document(parse_json_bytes(data))
+
+
+# --- the validator ---------------------------------------------------------
+
+
+def _describe(v: Any) -> str:
+    if isinstance(v, _Bare):
+        return f"bare JSON number {v.text} (numbers are strings)"
+    if v is None:
+        return "null"
+    if isinstance(v, bool):
+        return "a boolean"
+    if isinstance(v, int):
+        return "a JSON integer"
+    if isinstance(v, str):
+        return "a string"
+    if isinstance(v, list):
+        return "an array"
+    if isinstance(v, dict):
+        return "an object"
+    return type(v).__name__
+
+
+def _obj(v: Any, path: str, keys: tuple[str, ...]) -> dict:
+    if not isinstance(v, dict):
+        raise MalformedCertificate(path or "<root>", f"expected an object, got {_describe(v)}")
+    if getattr(v, "duplicates", ()):
+        raise MalformedCertificate(path or "<root>", f"duplicate key {v.duplicates[0]!r}")
+    for k in v:
+        if k not in keys:
+            raise MalformedCertificate(_join(path, k), "unknown key")
+    for k in keys:
+        if k not in v:
+            raise MalformedCertificate(_join(path, k), "missing key")
+    return v
+
+
+def _join(path: str, key: str) -> str:
+    return f"{path}.{key}" if path else key
+
+
+def _list(v: Any, path: str) -> list:
+    if not isinstance(v, list):
+        raise MalformedCertificate(path, f"expected an array, got {_describe(v)}")
+    return v
+
+
+def _text(v: Any, path: str) -> str:
+    if not isinstance(v, str):
+        raise MalformedCertificate(path, f"expected a string, got {_describe(v)}")
+    if len(v) > fmt.MAX_TEXT_CHARS:
+        raise MalformedCertificate(path, f"string longer than {fmt.MAX_TEXT_CHARS} characters")
+    try:
+        v.encode("utf-8")
+    except UnicodeEncodeError:
+        raise MalformedCertificate(path, "string contains a lone surrogate") from None
+    return v
+
+
+def _int(v: Any, path: str, lo: int = 0, hi: int | None = None) -> int:
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise MalformedCertificate(path, f"expected a JSON integer, got {_describe(v)}")
+    if v < lo or (hi is not None and v > hi):
+        raise MalformedCertificate(path, f"integer {v} out of range")
+    return v
+
+
+def parse_number(v: Any, path: str) -> Fraction:
+    """An exact number string -> Fraction (grammar in :mod:`sosvv.format`)."""
+    if not isinstance(v, str):
+        raise MalformedCertificate(path, f"expected a number string, got {_describe(v)}")
+    if not fmt.is_number(v):
+        shown = v if len(v) <= 40 else v[:37] + "..."
+        raise MalformedCertificate(path, f"{shown!r} is not an integer, p/q or float.hex() string")
+    if "x" in v:
+        return Fraction(float.fromhex(v))
+    return Fraction(v)
+
+
+def _exponent(v: Any, path: str, nvars: int) -> Exponent:
+    lst = _list(v, path)
+    if len(lst) != nvars:
+        raise MalformedCertificate(path, f"exponent vector has {len(lst)} entries, expected {nvars}")
+    return tuple(_int(k, f"{path}[{i}]", 0, fmt.MAX_EXPONENT) for i, k in enumerate(lst))
+
+
+def _poly(v: Any, path: str, nvars: int, no_time: bool = False) -> Poly:
+    d = _obj(v, path, fmt.POLY_KEYS)
+    exps = _list(d["exponents"], path + ".exponents")
+    coefs = _list(d["coefficients"], path + ".coefficients")
+    if len(exps) != len(coefs):
+        raise MalformedCertificate(
+            path, f"{len(exps)} exponent vectors but {len(coefs)} coefficients"
+        )
+    out: Poly = {}
+    prev: Exponent | None = None
+    for i, (e, c) in enumerate(zip(exps, coefs)):
+        ep = f"{path}.exponents[{i}]"
+        ex = _exponent(e, ep, nvars)
+        if prev is not None and not prev < ex:
+            why = "repeated" if prev == ex else "not sorted ascending"
+            raise MalformedCertificate(ep, f"exponent vector {why}")
+        prev = ex
+        if no_time and ex[0] != 0:
+            raise MalformedCertificate(ep, "this polynomial must not involve time")
+        val = parse_number(c, f"{path}.coefficients[{i}]")
+        if val:
+            out[ex] = val
+    return out
+
+
+def _polys(v: Any, path: str, nvars: int, no_time: bool = False) -> tuple[Poly, ...]:
+    return tuple(
+        _poly(p, f"{path}[{i}]", nvars, no_time) for i, p in enumerate(_list(v, path))
+    )
+
+
+def _scale_entry(v: Any, path: str) -> dict:
+    d = _obj(v, path, fmt.SCALE_ENTRY_KEYS)
+    _text(d["name"], path + ".name")
+    _text(d["unit"], path + ".unit")
+    parse_number(d["offset"], path + ".offset")
+    if parse_number(d["scale"], path + ".scale") == 0:
+        raise MalformedCertificate(path + ".scale", "scale must be non-zero")
+    return d
+
+
+def _problem(v: Any) -> Problem:
+    P = "problem"
+    d = _obj(v, P, fmt.PROBLEM_KEYS)
+    if d["kind"] != fmt.PROBLEM_KIND:
+        raise MalformedCertificate(P + ".kind", f"expected {fmt.PROBLEM_KIND!r}")
+    name = _text(d["name"], P + ".name")
+    vs = _list(d["variables"], P + ".variables")
+    names = []
+    for i, s in enumerate(vs):
+        s = _text(s, f"{P}.variables[{i}]")
+        if not _NAME_RE.match(s):
+            raise MalformedCertificate(f"{P}.variables[{i}]", f"{s!r} is not a variable name")
+        if s in names:
+            raise MalformedCertificate(f"{P}.variables[{i}]", f"variable {s!r} repeated")
+        names.append(s)
+    if len(names) < 2:
+        raise MalformedCertificate(P + ".variables", "need time and at least one state")
+    nvars = len(names)
+    nstates = nvars - 1
+    sc = _obj(d["scaling"], P + ".scaling", fmt.SCALING_KEYS)
+    _scale_entry(sc["time"], P + ".scaling.time")
+    states = _list(sc["states"], P + ".scaling.states")
+    if len(states) != nstates:
+        raise MalformedCertificate(
+            P + ".scaling.states", f"{len(states)} entries for {nstates} states"
+        )
+    for i, s in enumerate(states):
+        _scale_entry(s, f"{P}.scaling.states[{i}]")
+    horizon = parse_number(d["horizon"], P + ".horizon")
+    if horizon <= 0:
+        raise MalformedCertificate(P + ".horizon", "horizon must be positive")
+    sets = _obj(d["sets"], P + ".sets", fmt.SETS_KEYS)
+    X = _polys(sets["X"], P + ".sets.X", nvars, True)
+    X0 = _polys(sets["X0"], P + ".sets.X0", nvars, True)
+    XT = None if sets["XT"] is None else _polys(sets["XT"], P + ".sets.XT", nvars, True)
+    cells_raw = _list(d["cells"], P + ".cells")
+    if not cells_raw:
+        raise MalformedCertificate(P + ".cells", "at least one cell is required")
+    cells = []
+    for j, c in enumerate(cells_raw):
+        cp = f"{P}.cells[{j}]"
+        cd = _obj(c, cp, fmt.CELL_KEYS)
+        dyn = _polys(cd["dynamics"], cp + ".dynamics", nvars)
+        if len(dyn) != nstates:
+            raise MalformedCertificate(
+                cp + ".dynamics", f"{len(dyn)} right-hand sides for {nstates} states"
+            )
+        cells.append(
+            Cell(
+                name=_text(cd["name"], cp + ".name"),
+                region=_polys(cd["region"], cp + ".region", nvars),
+                dynamics=dyn,
+                running_cost=_poly(cd["running_cost"], cp + ".running_cost", nvars),
+            )
+        )
+    phi = _poly(d["terminal_cost"], P + ".terminal_cost", nvars, True)
+    claim = _obj(d["claim"], P + ".claim", fmt.CLAIM_KEYS)
+    return Problem(
+        name=name,
+        variables=tuple(names),
+        horizon=horizon,
+        X=X,
+        X0=X0,
+        XT=XT,
+        cells=tuple(cells),
+        terminal_cost=phi,
+        statement=_text(claim["statement"], P + ".claim.statement"),
+        bound=parse_number(claim["bound"], P + ".claim.bound"),
+        scaling=sc,
+    )
+
+
+def _constraint(v: Any, path: str, prob: Problem, cell: int | None):
+    if v is None:
+        return None
+    if not isinstance(v, dict):
+        raise MalformedCertificate(path, f"expected null or an object, got {_describe(v)}")
+    s = v.get("set")
+    if s == fmt.TIME_SET:
+        _obj(v, path, ("set",))
+        return (fmt.TIME_SET, None)
+    d = _obj(v, path, ("set", "index"))
+    if s not in fmt.CONSTRAINT_SETS:
+        raise MalformedCertificate(path + ".set", f"unknown set {s!r}")
+    k = _int(d["index"], path + ".index")
+    if s == "region":
+        size = None if cell is None else len(prob.cells[cell].region)
+        if size is None:
+            raise MalformedCertificate(path + ".set", "a region constraint needs a cell obligation")
+    elif s == "XT" and prob.XT is None:
+        raise MalformedCertificate(path + ".set", "XT is null in the problem")
+    else:
+        size = len({"X": prob.X, "X0": prob.X0, "XT": prob.XT or ()}[s])
+    if k >= size:
+        raise MalformedCertificate(path + ".index", f"index {k} out of range for {s} ({size} polys)")
+    return (s, k)
+
+
+def _multiplier(v: Any, path: str, prob: Problem, cell: int | None) -> Multiplier:
+    d = _obj(v, path, fmt.MULTIPLIER_KEYS)
+    con = _constraint(d["constraint"], path + ".constraint", prob, cell)
+    braw = _list(d["basis"], path + ".basis")
+    basis = []
+    seen = set()
+    for i, e in enumerate(braw):
+        ex = _exponent(e, f"{path}.basis[{i}]", prob.nvars)
+        if ex in seen:
+            raise MalformedCertificate(f"{path}.basis[{i}]", "repeated basis monomial")
+        seen.add(ex)
+        basis.append(ex)
+    graw = _list(d["gram"], path + ".gram")
+    n = len(basis)
+    if len(graw) != n * (n + 1) // 2:
+        raise MalformedCertificate(
+            path + ".gram",
+            f"{len(graw)} entries; a {n}x{n} packed triangle has {n * (n + 1) // 2}",
+        )
+    gram = tuple(parse_number(g, f"{path}.gram[{i}]") for i, g in enumerate(graw))
+    return Multiplier(con, tuple(basis), gram, tuple(graw))
+
+
+def _certificate(v: Any, prob: Problem):
+    C = "certificate"
+    d = _obj(v, C, fmt.CERTIFICATE_KEYS)
+    gamma = parse_number(d["gamma"], C + ".gamma")
+    vf = _poly(d["value_function"], C + ".value_function", prob.nvars)
+    obls = []
+    for i, o in enumerate(_list(d["obligations"], C + ".obligations")):
+        op = f"{C}.obligations[{i}]"
+        od = _obj(o, op, fmt.OBLIGATION_KEYS)
+        name = _text(od["name"], op + ".name")
+        kind = od["kind"]
+        if kind not in fmt.OBLIGATION_KINDS:
+            raise MalformedCertificate(op + ".kind", f"unknown obligation kind {kind!r}")
+        cell = od["cell"]
+        if kind == "cell":
+            cell = _int(cell, op + ".cell", 0, len(prob.cells) - 1)
+        elif cell is not None:
+            raise MalformedCertificate(op + ".cell", f"must be null for a {kind} obligation")
+        mults = tuple(
+            _multiplier(m, f"{op}.multipliers[{k}]", prob, cell)
+            for k, m in enumerate(_list(od["multipliers"], op + ".multipliers"))
+        )
+        obls.append(Obligation(name, kind, cell, mults))
+    return gamma, vf, tuple(obls)
+
+
+def load_document(doc: Any) -> Certificate:
+    """Validate an already-parsed JSON document (see :func:`parse_json_bytes`)."""
+    top = _obj(doc, "", fmt.TOP_KEYS)
+    if top["format"] != fmt.FORMAT_NAME:
+        raise MalformedCertificate("format", f"expected {fmt.FORMAT_NAME!r}")
+    if isinstance(top["version"], bool) or top["version"] != fmt.FORMAT_VERSION:
+        raise MalformedCertificate("version", f"unsupported version {top['version']!r}")
+    prob = _problem(top["problem"])
+    gamma, vf, obls = _certificate(top["certificate"], prob)
+    solver = top["solver"]
+    if not isinstance(solver, dict):
+        raise MalformedCertificate("solver", f"expected an object, got {_describe(solver)}")
+    if getattr(solver, "duplicates", ()):
+        raise MalformedCertificate("solver", f"duplicate key {solver.duplicates[0]!r}")
+    for k, s in solver.items():
+        _text(s, f"solver.{k}")
+    prov = _obj(top["provenance"], "provenance", fmt.PROVENANCE_KEYS)
+    for k in fmt.PROVENANCE_KEYS:
+        if k == "order":
+            _int(prov[k], "provenance.order")
+        else:
+            _text(prov[k], f"provenance.{k}")
+    try:
+        datetime.fromisoformat(prov["created"])
+    except ValueError:
+        raise MalformedCertificate("provenance.created", "not an ISO-8601 date-time") from None
+    hashes = _obj(top["hashes"], "hashes", fmt.HASHES_KEYS)
+    computed = {}
+    for k in fmt.HASHES_KEYS:
+        h = _text(hashes[k], f"hashes.{k}")
+        if not fmt.HASH_RE.match(h):
+            raise MalformedCertificate(f"hashes.{k}", "expected 'sha256:' and 64 hex digits")
+        computed[k] = fmt.sha256_of(top[k])
+        if computed[k] != h:
+            raise MalformedCertificate(
+                f"hashes.{k}", f"stale hash: the file says {h}, its {k} hashes to {computed[k]}"
+            )
+    return Certificate(
+        problem=prob,
+        gamma=gamma,
+        value_function=vf,
+        obligations=obls,
+        problem_hash=computed["problem"],
+        certificate_hash=computed["certificate"],
+        solver=dict(solver),
+        provenance=dict(prov),
+        raw=top,
+    )

@@ -1,0 +1,276 @@
+"""Levels A and B, and :func:`verify_certificate` which runs the requested levels.
+
+Residual accounting (shared by A and B).  For an obligation p = s0 + sum s_k g_k
+let r = p - b0^T Q0 b0 - sum_k (b_k^T Q_k b_k) g_k, computed exactly.  A
+monomial x^alpha of r that is a product b0_i b0_j of the s0 basis is absorbed
+into s0 (Peyrl-Parrilo): ``Q0[i, j] += r_alpha / n_alpha`` for each of the
+n_alpha ordered pairs of that class.  The rest r' is charged on the box B the
+set's own inequalities imply: on the set, ``p >= -e`` with
+``e = sum |r'_alpha| prod R_i^alpha_i >= sup_B |r'|``.  Then
+
+    gamma_proved = gamma + e_initial + e_terminal + max_j e_cell_j
+
+(normalized time has length 1), and the claim is proved iff every Gram block
+(with the absorption) is PSD and gamma_proved <= claim.bound.
+
+Level A decides PSD exactly or with ball arithmetic after the absorption;
+level B applies Rump's floating-point criterion to the blocks as stored, with the
+absorbed residual and the rounding of the entries to binary64 as entrywise radius.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from fractions import Fraction
+from typing import Sequence
+
+from sosvv import format as fmt
+
+from . import poly as P
+from .box import derive_box, radii
+from .loader import Certificate, Multiplier, Obligation
+from .obligations import DerivedObligation, derive, match, structural_problems
+from .psd import psd_exact_or_ball, rump_posdef, unpack
+from .report import INCONCLUSIVE, PROVED, REFUTED, LevelReport, ObligationResult, Report
+
+LEVELS = ("A", "B", "C")
+
+
+@dataclass
+class Residual:
+    """The exact residual of one obligation and how it is accounted for."""
+
+    s0: int | None  # index of the s0 multiplier
+    absorbed: dict  # alpha -> (r_alpha, [(i, j), ...]) absorbed into s0
+    rest: P.Poly  # charged on the box
+    charge: Fraction | None  # sup bound of ``rest`` on the box, None if no box
+    unbounded: tuple[int, ...]  # variables of ``rest`` without a derived bound
+
+
+def residual(d: DerivedObligation, o: Obligation) -> Residual:
+    r = dict(d.target)
+    s0 = None
+    for k, m in enumerate(o.multipliers):
+        if m.constraint is None and s0 is None:
+            s0 = k
+        s = P.gram_form(m.basis, m.gram)
+        if m.constraint is None:
+            P.add_into(r, s, -1)
+        elif m.constraint in d.constraints:
+            P.add_into(r, P.mul(s, d.constraints[m.constraint]), -1)
+    absorbed = {}
+    if s0 is not None:
+        classes = P.product_classes(o.multipliers[s0].basis)
+        for alpha in list(r):
+            pairs = classes.get(alpha)
+            if pairs:
+                absorbed[alpha] = (r.pop(alpha), pairs)
+    if not r:
+        return Residual(s0, absorbed, r, Fraction(0), ())
+    R = radii(derive_box(d.set_polys, d.nvars))
+    charge = P.box_norm(r, R)
+    unbounded = tuple(sorted(i for i in P.variables_used(r) if R[i] is None))
+    return Residual(s0, absorbed, r, charge, unbounded)
+
+
+def absorbed_gram(m: Multiplier, absorbed: dict) -> list[list[Fraction]]:
+    n = len(m.basis)
+    Q = unpack(m.gram, n)
+    Q = [list(row) for row in Q]
+    for _alpha, (ra, pairs) in absorbed.items():
+        delta = ra / len(pairs)
+        for i, j in pairs:
+            if i <= j:  # (i, j) and (j, i) are the same stored entry
+                Q[i][j] += delta
+                if i != j:
+                    Q[j][i] = Q[i][j]
+    return Q
+
+
+def _min_eig(Q: Sequence[Sequence]) -> float | None:
+    try:
+        import numpy as np
+
+        return float(np.linalg.eigvalsh(np.array([[float(x) for x in row] for row in Q]))[0])
+    except Exception:  # informative only
+        return None
+
+
+def _result(d: DerivedObligation, o: Obligation | None, **kw) -> ObligationResult:
+    return ObligationResult(name=o.name if o is not None else d.label, kind=d.kind, cell=d.cell, **kw)
+
+
+def _charge_fields(res: Residual) -> dict:
+    if res.charge is None:
+        return {}
+    return {"residual_bound": fmt.encode_number(res.charge), "residual_bound_float": float(res.charge)}
+
+
+def _unbounded_reason(res: Residual, variables) -> str:
+    names = ", ".join(variables[i] for i in res.unbounded)
+    return f"residual involves {names}, which the set's inequalities do not bound"
+
+
+def _psd_done(d, o, res: Residual, variables) -> ObligationResult:
+    """Every block passed: proved, unless the residual cannot be charged."""
+    if res.charge is None:
+        return _result(d, o, status=INCONCLUSIVE, reason=_unbounded_reason(res, variables))
+    return _result(d, o, status=PROVED, **_charge_fields(res))
+
+
+def level_a_obligation(d, o, res: Residual, variables) -> ObligationResult:
+    for k, m in enumerate(o.multipliers):
+        Q = absorbed_gram(m, res.absorbed) if k == res.s0 else unpack(m.gram, len(m.basis))
+        v = psd_exact_or_ball(Q)
+        if v.status == "not_psd":
+            return _result(d, o, status=REFUTED, failing_block=k, min_eigenvalue=_min_eig(Q),
+                           reason=f"Gram block {k} is not PSD ({v.method}: {v.detail} at step {v.pivot})",
+                           **_charge_fields(res))
+        if v.status != "psd":
+            return _result(d, o, status=INCONCLUSIVE, failing_block=k, min_eigenvalue=_min_eig(Q),
+                           reason=f"Gram block {k}: {v.method} inconclusive ({v.detail})",
+                           **_charge_fields(res))
+    return _psd_done(d, o, res, variables)
+
+
+def _to_float_block(m: Multiplier) -> tuple[list[list[float]], Fraction]:
+    """Round to binary64; return the matrix and the largest rounding error."""
+    err = Fraction(0)
+    flat = []
+    for q in m.gram:
+        f = float(q)
+        e = abs(q - Fraction(f))
+        if e > err:
+            err = e
+        flat.append(f)
+    return unpack(flat, len(m.basis)), err
+
+
+def level_b_obligation(d, o, res: Residual, variables) -> ObligationResult:
+    for k, m in enumerate(o.multipliers):
+        A, rho = _to_float_block(m)
+        if k == res.s0:
+            for ra, pairs in res.absorbed.values():
+                rho = max(rho, abs(ra) / len(pairs))
+        v = rump_posdef(A, rho)
+        if v.status != "psd":
+            return _result(d, o, status=INCONCLUSIVE, failing_block=k, min_eigenvalue=_min_eig(A),
+                           reason=f"Gram block {k}: {v.method} not conclusive ({v.detail})",
+                           **_charge_fields(res))
+    return _psd_done(d, o, res, variables)
+
+
+@dataclass
+class Analysis:
+    """Everything the levels share: derived obligations, pairing, residuals."""
+
+    cert: Certificate
+    pairs: list
+    problems: list[str]
+    residuals: dict  # index into pairs -> Residual
+    structural: dict  # index into pairs -> list[str]
+    seconds: float
+
+
+def analyse(cert: Certificate) -> Analysis:
+    t0 = time.perf_counter()
+    pairs, problems = match(cert, derive(cert))
+    residuals, structural = {}, {}
+    for i, (d, o) in enumerate(pairs):
+        if o is None:
+            continue
+        structural[i] = structural_problems(d, o)
+        residuals[i] = residual(d, o)
+    return Analysis(cert, pairs, problems, residuals, structural, time.perf_counter() - t0)
+
+
+def gamma_proved(cert: Certificate, charges: dict) -> Fraction | None:
+    """gamma + e_initial + e_terminal + max_j e_cell_j; None if a charge is missing."""
+    if any(c is None for c in charges.values()):
+        return None
+    e_cells = [c for (kind, _), c in charges.items() if kind == "cell"]
+    return (cert.gamma + charges.get(("initial", None), Fraction(0))
+            + charges.get(("terminal", None), Fraction(0)) + max(e_cells, default=Fraction(0)))
+
+
+def run_rigorous_level(an: Analysis, level: str) -> LevelReport:
+    t0 = time.perf_counter()
+    engine = level_a_obligation if level == "A" else level_b_obligation
+    variables = an.cert.problem.variables
+    results, charges = [], {}
+    for i, (d, o) in enumerate(an.pairs):
+        t1 = time.perf_counter()
+        if o is None:
+            r = _result(d, None, status=REFUTED, reason="obligation missing from the certificate")
+            charges[(d.kind, d.cell)] = None
+        elif an.structural[i]:
+            r = _result(d, o, status=REFUTED, reason="; ".join(an.structural[i]))
+            charges[(d.kind, d.cell)] = an.residuals[i].charge
+        else:
+            r = engine(d, o, an.residuals[i], variables)
+            charges[(d.kind, d.cell)] = an.residuals[i].charge
+        r.seconds = time.perf_counter() - t1
+        results.append(r)
+    gp = gamma_proved(an.cert, charges)
+    all_proved = all(r.status == PROVED for r in results) and not an.problems
+    bound = an.cert.problem.bound
+    if all_proved and gp is not None and gp <= bound:
+        status = PROVED
+    elif any(r.status == REFUTED for r in results) or an.problems:
+        status = "rejected"
+    elif all_proved and gp is not None:
+        status = "rejected"
+    else:
+        status = INCONCLUSIVE
+    details = {}
+    if all_proved and gp is not None and gp > bound:
+        details["claim"] = f"gamma_proved {float(gp):.10g} exceeds the claimed bound {float(bound):.10g}"
+    return LevelReport(
+        level=level, status=status,
+        gamma_proved=None if gp is None else fmt.encode_number(gp),
+        gamma_proved_float=None if gp is None else float(gp),
+        obligations=results, seconds=time.perf_counter() - t0 + an.seconds, details=details,
+    )
+
+
+def verify_certificate(cert: Certificate, levels: Sequence[str] = ("A", "B"), *,
+                       samples: int = 200, seed: int = 0, file: str = "<memory>") -> Report:
+    """Run the requested levels on a loaded certificate and summarise.
+
+    The file is ``proved`` iff every requested rigorous level (A, B) proves the
+    claim and level C (if requested) refutes nothing; otherwise ``rejected``.
+    """
+    t0 = time.perf_counter()
+    for lv in levels:
+        if lv not in LEVELS:
+            raise ValueError(f"unknown level {lv!r}; choose from {', '.join(LEVELS)}")
+    prob = cert.problem
+    report = Report(
+        file=file, category="rejected", problem_name=prob.name, problem_hash=cert.problem_hash,
+        claim_bound=fmt.encode_number(prob.bound), claim_bound_float=float(prob.bound),
+        gamma=fmt.encode_number(cert.gamma), gamma_float=float(cert.gamma),
+    )
+    an = analyse(cert)
+    report.problems = list(an.problems)
+    for lv in ("A", "B"):
+        if lv in levels:
+            report.levels.append(run_rigorous_level(an, lv))
+            an.seconds = 0.0  # charge the shared analysis once
+    if "C" in levels:
+        from .falsify import run_level_c
+
+        report.levels.append(run_level_c(an, samples=samples, seed=seed))
+    rigorous = [r for r in report.levels if r.level in ("A", "B")]
+    refuted = any(r.status == REFUTED for r in report.levels if r.level == "C")
+    if rigorous and all(r.status == PROVED for r in rigorous) and not refuted:
+        report.category = "proved"
+        report.message = f"claim proved: worst terminal cost <= {float(prob.bound):.10g}"
+    else:
+        bad = [f"level {r.level} {r.status}" for r in report.levels if r.status != PROVED
+               and not (r.level == "C" and r.status != REFUTED)]
+        report.message = "; ".join(bad) if bad else "no rigorous level requested"
+        if an.problems:
+            report.message = "; ".join(an.problems[:3]) + ("; " + report.message if bad else "")
+    report.seconds = time.perf_counter() - t0
+    return report

@@ -1,0 +1,190 @@
+"""The sosvv certificate file format, version 1: names, number grammar, hashing.
+
+This package is the *leaf* that both the certificate writer (``sosvv.certificate``)
+and the independent checker (``sosvv.checker``) stand on.  It holds no
+mathematics: field names, the exact-number grammar, the JSON Schema shipped as
+``certificate.schema.json``, RFC 8785 canonical JSON and the sha256 hashes over
+it.  It imports nothing from the rest of sosvv.
+
+Numbers (``<num>``) are JSON *strings* in one of three forms, so that every value
+in a file is an exact rational:
+
+* integer ``-?[0-9]+``
+* rational ``-?[0-9]+/[0-9]+`` with a positive denominator
+* binary64 hex float exactly as ``float.hex`` prints it, and only if
+  ``float.hex(float.fromhex(s)) == s`` (finite values only).
+
+The full description is ``docs/certificate-format.md``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+from fractions import Fraction
+from importlib import resources
+from typing import Any
+
+FORMAT_NAME = "sosvv-certificate"
+FORMAT_VERSION = 1
+PROBLEM_KIND = "terminal_cost_bound"
+HASH_PREFIX = "sha256:"
+
+# Top level and nested objects: the exact key sets (the loader rejects others).
+TOP_KEYS = ("format", "version", "problem", "certificate", "solver", "provenance", "hashes")
+PROBLEM_KEYS = (
+    "kind", "name", "variables", "scaling", "horizon", "sets", "cells",
+    "terminal_cost", "claim",
+)
+SCALING_KEYS = ("time", "states")
+SCALE_ENTRY_KEYS = ("name", "unit", "offset", "scale")
+SETS_KEYS = ("X", "X0", "XT")
+CELL_KEYS = ("name", "region", "dynamics", "running_cost")
+CLAIM_KEYS = ("statement", "bound")
+POLY_KEYS = ("exponents", "coefficients")
+CERTIFICATE_KEYS = ("gamma", "value_function", "obligations")
+OBLIGATION_KEYS = ("name", "kind", "cell", "multipliers")
+MULTIPLIER_KEYS = ("constraint", "basis", "gram")
+PROVENANCE_KEYS = (
+    "sosvv_version", "solver", "solver_version", "order", "created", "command",
+)
+HASHES_KEYS = ("problem", "certificate")
+
+OBLIGATION_KINDS = ("initial", "terminal", "cell")
+# Constraint references inside a multiplier: {"set": S, "index": k}, or
+# {"set": "time"} (no index) meaning tau * (1 - tau) >= 0.
+CONSTRAINT_SETS = ("X", "X0", "XT", "region", "time")
+TIME_SET = "time"
+
+# Sets a multiplier may refer to, per obligation kind.  "terminal" uses XT, or
+# X when XT is null (the loader/checker resolves which).
+ALLOWED_SETS = {
+    "initial": ("X0",),
+    "terminal": ("XT",),  # or ("X",) when problem.sets.XT is null
+    "cell": ("time", "X", "region"),
+}
+
+INTEGER_RE = re.compile(r"-?[0-9]+\Z")
+RATIONAL_RE = re.compile(r"-?[0-9]+/[0-9]+\Z")
+HEXFLOAT_RE = re.compile(r"-?0x[01]\.[0-9a-f]+p[+-][0-9]+\Z")
+HASH_RE = re.compile(r"sha256:[0-9a-f]{64}\Z")
+
+MAX_NUMBER_CHARS = 10_000
+MAX_TEXT_CHARS = 100_000
+MAX_FILE_BYTES = 200 * 1024 * 1024
+MAX_EXPONENT = 10_000
+
+
+def is_number(s: object) -> bool:
+    """True iff ``s`` is a string in the exact-number grammar."""
+    if not isinstance(s, str) or len(s) > MAX_NUMBER_CHARS:
+        return False
+    if INTEGER_RE.match(s):
+        return True
+    if RATIONAL_RE.match(s):
+        return int(s.split("/")[1]) > 0
+    if HEXFLOAT_RE.match(s):
+        try:
+            return float.hex(float.fromhex(s)) == s
+        except (ValueError, OverflowError):
+            return False
+    return False
+
+
+def encode_number(x: int | Fraction | float) -> str:
+    """The grammar string for an exact value.
+
+    ``int`` -> ``"12"``; ``Fraction`` -> ``"p/q"`` (or an integer when q = 1);
+    ``float`` -> ``float.hex(x)`` (finite only; the dyadic value is kept exactly).
+    """
+    if isinstance(x, bool):
+        raise TypeError("bool is not a number here")
+    if isinstance(x, int):
+        return str(x)
+    if isinstance(x, Fraction):
+        return str(x.numerator) if x.denominator == 1 else f"{x.numerator}/{x.denominator}"
+    if isinstance(x, float):
+        if x != x or x in (float("inf"), float("-inf")):
+            raise ValueError(f"non-finite float {x!r} has no exact encoding")
+        return float.hex(x)
+    raise TypeError(f"cannot encode {type(x).__name__} as an exact number")
+
+
+def _utf16_key(s: str) -> bytes:
+    return s.encode("utf-16-be", "surrogatepass")
+
+
+def _canon(obj: Any, out: list[str]) -> None:
+    if obj is None:
+        out.append("null")
+    elif obj is True:
+        out.append("true")
+    elif obj is False:
+        out.append("false")
+    elif isinstance(obj, int):
+        if abs(obj) >= 2**53:
+            raise ValueError("integer outside the exactly representable JSON range")
+        out.append(str(obj))
+    elif isinstance(obj, str):
+        # Python's escaping with ensure_ascii=False is the ECMAScript one that
+        # RFC 8785 prescribes: \" \\ \b \f \n \r \t, other C0 controls as
+        # \u00xx (lower-case hex), everything else literally.
+        out.append(json.dumps(obj, ensure_ascii=False))
+    elif isinstance(obj, (list, tuple)):
+        out.append("[")
+        for i, item in enumerate(obj):
+            if i:
+                out.append(",")
+            _canon(item, out)
+        out.append("]")
+    elif isinstance(obj, dict):
+        for k in obj:
+            if not isinstance(k, str):
+                raise TypeError("object keys must be strings")
+        out.append("{")
+        for i, k in enumerate(sorted(obj, key=_utf16_key)):
+            if i:
+                out.append(",")
+            out.append(json.dumps(k, ensure_ascii=False))
+            out.append(":")
+            _canon(obj[k], out)
+        out.append("}")
+    else:
+        # Floats never occur in a certificate (values are strings); refusing
+        # them keeps the hash independent of float formatting.
+        raise TypeError(f"{type(obj).__name__} is not allowed in canonical JSON here")
+
+
+def canonical_json(obj: Any) -> bytes:
+    """RFC 8785 (JCS) canonical form of ``obj`` as UTF-8 bytes.
+
+    Restricted to the JSON values a certificate holds: null, booleans, integers
+    below 2**53 in magnitude, strings, arrays and objects.  Keys are sorted by
+    their UTF-16 code units, no whitespace is emitted.
+    """
+    out: list[str] = []
+    _canon(obj, out)
+    return "".join(out).encode("utf-8")
+
+
+def sha256_of(obj: Any) -> str:
+    """``"sha256:<hex>"`` of the canonical JSON of ``obj``."""
+    return HASH_PREFIX + hashlib.sha256(canonical_json(obj)).hexdigest()
+
+
+def schema() -> dict:
+    """The JSON Schema (draft 2020-12) of format version 1, as shipped."""
+    text = resources.files(__name__).joinpath("certificate.schema.json").read_text("utf-8")
+    return json.loads(text)
+
+
+__all__ = [
+    "FORMAT_NAME", "FORMAT_VERSION", "PROBLEM_KIND", "HASH_PREFIX", "TOP_KEYS",
+    "PROBLEM_KEYS", "SCALING_KEYS", "SCALE_ENTRY_KEYS", "SETS_KEYS", "CELL_KEYS",
+    "CLAIM_KEYS", "POLY_KEYS", "CERTIFICATE_KEYS", "OBLIGATION_KEYS", "MULTIPLIER_KEYS",
+    "PROVENANCE_KEYS", "HASHES_KEYS", "OBLIGATION_KINDS", "CONSTRAINT_SETS", "TIME_SET",
+    "ALLOWED_SETS", "INTEGER_RE", "RATIONAL_RE", "HEXFLOAT_RE", "HASH_RE",
+    "MAX_NUMBER_CHARS", "MAX_TEXT_CHARS", "MAX_FILE_BYTES", "MAX_EXPONENT",
+    "is_number", "encode_number", "canonical_json", "sha256_of", "schema",
+]

@@ -120,10 +120,13 @@ def cmd_bound(args) -> int:
 
 def _verify_file(path) -> str:
     """Run the independent checker on one file; return its verdict word."""
-    from .checker.api import verify_file  # the builder may call the checker, never the reverse
+    from .checker import verify_file  # the builder may call the checker, never the reverse
 
-    rep = verify_file(str(path), levels="AB")
-    return rep.verdict
+    rep = verify_file(str(path), levels=("A", "B"))
+    lv = rep.level("A")
+    if rep.category == "proved" and lv is not None and lv.gamma_proved_float is not None:
+        return f"proved <= {lv.gamma_proved_float:.6g}"
+    return rep.category
 
 
 def cmd_regenerate(args) -> int:

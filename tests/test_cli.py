@@ -1,0 +1,106 @@
+"""CLI and problem files: bounds per order, written+verified certificates, clear errors."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from sosvv.cli import main, parse_orders
+from sosvv.errors import ProblemFileError
+from sosvv.problemfile import load_problem
+
+ROOT = Path(__file__).resolve().parents[1]
+EX = ROOT / "examples"
+
+GOOD = """
+name = "p"
+[time]
+horizon = 1.0
+[[states]]
+name = "x"
+[X]
+box = { x = [-1.5, 1.5] }
+[X0]
+box = { x = [-1, 1] }
+[cost]
+terminal = "x**2"
+[[cells]]
+dynamics = ["-x**3"]
+"""
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "sosvv.cli", *args], capture_output=True,
+                          text=True, cwd=ROOT, timeout=300)
+
+
+def test_bound_prints_bounds_per_order_and_proves_certificates(tmp_path):
+    r = run("bound", str(EX / "cubic1d.toml"), "--order", "2..3", "--certificate-dir",
+            str(tmp_path), "--verify", "--quiet")
+    assert r.returncode == 0, r.stderr
+    lines = [ln for ln in r.stdout.splitlines() if ln.strip()[:1].isdigit()]
+    assert [int(ln.split()[0]) for ln in lines] == [2, 3]
+    assert "0.333333" in lines[1] and "proved" in lines[1]
+    assert (tmp_path / "cubic1d-d3.json").exists()
+
+
+def test_bound_json_output():
+    r = run("bound", str(EX / "piecewise2.toml"), "--order", "2", "--json", "--quiet", "--no-margin")
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(r.stdout)
+    (row,) = doc["orders"]
+    assert row["order"] == 2 and abs(row["dual_bound"] - row["primal_bound"]) < 1e-6
+
+
+def test_every_command_has_help():
+    for cmd in ([], ["bound"], ["verify"], ["regenerate"]):
+        r = run(*cmd, "--help")
+        assert r.returncode == 0 and "usage" in r.stdout.lower()
+
+
+@pytest.mark.parametrize("mutation,field", [
+    (lambda s: s.replace('terminal = "x**2"', 'terminal = "sin(x)"'), "cost.terminal"),
+    (lambda s: s.replace('terminal = "x**2"', 'terminal = "__import__(1)"'), "cost.terminal"),
+    (lambda s: s.replace('dynamics = ["-x**3"]', 'dynamics = ["-x**3", "x"]'), "cells[0].dynamics"),
+    (lambda s: s.replace('box = { x = [-1.5, 1.5] }', 'box = { y = [-1.5, 1.5] }'), "X.box.y"),
+    (lambda s: s.replace('horizon = 1.0', 'horizon = "soon"'), "time.horizon"),
+    (lambda s: s.replace('[cost]', '[cost]\nbogus = 1'), "cost"),
+    (lambda s: s.replace('box = { x = [-1, 1] }', 'box = { x = [1, -1] }'), "X0.box.x"),
+    (lambda s: s + "\n[[[", "not valid TOML"),
+])
+def test_malformed_problem_file_names_the_field(tmp_path, mutation, field):
+    f = tmp_path / "bad.toml"
+    f.write_text(mutation(GOOD))
+    with pytest.raises(ProblemFileError) as exc:
+        load_problem(f)
+    assert field in str(exc.value) and str(f) in str(exc.value)
+    r = run("bound", str(f), "--order", "2")
+    assert r.returncode == 2
+    assert "Traceback" not in r.stderr and field in r.stderr
+
+
+def test_model_errors_in_files_are_reported_not_raised(tmp_path):
+    f = tmp_path / "unbounded.toml"
+    f.write_text(GOOD.replace('box = { x = [-1.5, 1.5] }', 'constraints = ["x + 1"]'))
+    r = run("bound", str(f))
+    assert r.returncode == 2 and "not bounded" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_missing_file_and_bad_orders():
+    assert main(["bound", "no/such/file.toml"]) == 2
+    with pytest.raises(Exception):
+        parse_orders("0..2")
+    assert parse_orders("1..3,5") == [1, 2, 3, 5]
+
+
+def test_order_too_low_is_an_error_row_not_a_crash():
+    r = run("bound", str(EX / "cubic1d.toml"), "--order", "1", "--quiet", "--no-margin")
+    assert r.returncode == 1 and "too low" in r.stdout
+
+
+def test_bundled_examples_load():
+    for f in EX.glob("*.toml"):
+        p, relax = load_problem(f)
+        assert p.normalized.nstates >= 1

@@ -31,9 +31,14 @@ def _root_up(x: Fraction, k: int) -> Fraction:
     """A rational r >= x^(1/k) (x >= 0), within about 2^-64 relative."""
     if x <= 0:
         return Fraction(0)
-    guess = Fraction(float(x) ** (1.0 / k)) if float(x) < 1e300 else Fraction(2) ** (
-        math.ceil(math.log2(x.numerator) - math.log2(x.denominator)) // k + 1
-    )
+    if k == 2:
+        return _sqrt_up(x)
+    try:
+        guess = Fraction(float(x) ** (1.0 / k))
+    except OverflowError:
+        guess = Fraction(2) ** ((x.numerator.bit_length() - x.denominator.bit_length() + 1) // k + 1)
+    if guess <= 0:  # underflow of a tiny positive x
+        guess = Fraction(1, 2**1074)
     guess *= Fraction(2**_SQRT_BITS + 1, 2**_SQRT_BITS)
     while guess**k < x:
         guess *= 2
@@ -43,8 +48,11 @@ def _root_up(x: Fraction, k: int) -> Fraction:
 def _sqrt_up(x: Fraction) -> Fraction:
     if x <= 0:
         return Fraction(0)
+    a, b = math.isqrt(x.numerator), math.isqrt(x.denominator)
+    if a * a == x.numerator and b * b == x.denominator:
+        return Fraction(a, b)  # exact square: keep 1 - z^2 >= 0 giving exactly [-1, 1]
     scale = 4**_SQRT_BITS
-    n = x.numerator * scale // x.denominator + 1
+    n = -((-x.numerator * scale) // x.denominator)  # ceil(x 4^k)
     r = math.isqrt(n)
     if r * r < n:
         r += 1

@@ -8,6 +8,7 @@ file, the first being normalized time tau) to non-zero ``Fraction`` coefficients
 
 from __future__ import annotations
 
+import math
 from fractions import Fraction
 from typing import Iterable, Sequence
 
@@ -140,7 +141,7 @@ def evaluate_float(p: Poly, point: Sequence[float]) -> float:
     """p(point) in binary64 (used only by the falsification level)."""
     s = 0.0
     for e, c in p.items():
-        term = float(c)
+        term = to_float(c)
         for x, k in zip(point, e):
             if k:
                 term *= x**k
@@ -172,3 +173,19 @@ def from_terms(terms: Iterable[tuple[Exponent, Fraction]]) -> Poly:
     for e, c in terms:
         out[e] = out.get(e, 0) + c
     return {e: c for e, c in out.items() if c}
+
+
+def to_float(x: Fraction | int) -> float:
+    """Nearest binary64, or +-inf when |x| exceeds the float range."""
+    try:
+        return float(x)
+    except OverflowError:
+        return math.inf if x > 0 else -math.inf
+
+
+def report_float(x: Fraction | int | None) -> float | None:
+    """A finite float for reports (JSON has no infinities), else None."""
+    if x is None:
+        return None
+    f = to_float(x)
+    return f if math.isfinite(f) else None

@@ -153,13 +153,12 @@ EPS = Fraction(1, 2**53)
 ETA = Fraction(1, 2**1075)
 
 
-def _up(x: Fraction) -> float:
-    f = float(x)
-    return f if Fraction(f) >= x else math.nextafter(f, math.inf)
-
-
 def _down(x: Fraction) -> float:
-    f = float(x)
+    """The largest binary64 <= x (-inf below the float range)."""
+    try:
+        f = float(x)
+    except OverflowError:
+        return -math.inf if x < 0 else math.nextafter(math.inf, 0)
     return f if Fraction(f) <= x else math.nextafter(f, -math.inf)
 
 
@@ -193,7 +192,7 @@ def rump_posdef(A: list[list[float]], rho: Fraction = Fraction(0)) -> PsdVerdict
         for i in range(s):
             B[i][i] = _down(Fraction(A[i][i]) - s * rho)
     for i in range(s):
-        if B[i][i] < 0:
+        if not B[i][i] >= 0:
             return PsdVerdict("unknown", method, i, "negative diagonal after the radius shift")
     c = rump_shift(B)
     if c is None:

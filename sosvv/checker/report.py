@@ -12,6 +12,7 @@ could not be loaded).  :meth:`Report.exit_code` maps these to 0 / 1 / 1 / 2.
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
@@ -83,7 +84,7 @@ class Report:
         return None
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        return _finite(asdict(self))
 
     def to_json(self, indent: int | None = 2) -> str:
         return json.dumps(self.to_dict(), indent=indent, sort_keys=False, allow_nan=False)
@@ -138,6 +139,17 @@ class Report:
             for k, v in lv.details.items():
                 lines.append(f"    {k}: {v}")
         return "\n".join(lines)
+
+
+def _finite(x: Any) -> Any:
+    """JSON has no NaN/Infinity: such floats (only ever estimates) become None."""
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_finite(v) for v in x]
+    return x
 
 
 def _num(text: str | None, value: float | None) -> str:

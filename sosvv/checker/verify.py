@@ -20,6 +20,7 @@ absorbed residual and the rounding of the entries to binary64 as entrywise radiu
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from fractions import Fraction
@@ -92,7 +93,8 @@ def _min_eig(Q: Sequence[Sequence]) -> float | None:
     try:
         import numpy as np
 
-        return float(np.linalg.eigvalsh(np.array([[float(x) for x in row] for row in Q]))[0])
+        lam = float(np.linalg.eigvalsh(np.array([[P.to_float(x) for x in row] for row in Q]))[0])
+        return lam if math.isfinite(lam) else None
     except Exception:  # informative only
         return None
 
@@ -104,7 +106,7 @@ def _result(d: DerivedObligation, o: Obligation | None, **kw) -> ObligationResul
 def _charge_fields(res: Residual) -> dict:
     if res.charge is None:
         return {}
-    return {"residual_bound": fmt.encode_number(res.charge), "residual_bound_float": float(res.charge)}
+    return {"residual_bound": fmt.encode_number(res.charge), "residual_bound_float": P.report_float(res.charge)}
 
 
 def _unbounded_reason(res: Residual, variables) -> str:
@@ -139,7 +141,9 @@ def _to_float_block(m: Multiplier) -> tuple[list[list[float]], Fraction]:
     err = Fraction(0)
     flat = []
     for q in m.gram:
-        f = float(q)
+        f = P.to_float(q)
+        if not math.isfinite(f):
+            return unpack([math.inf] * len(m.gram), len(m.basis)), Fraction(0)
         e = abs(q - Fraction(f))
         if e > err:
             err = e
@@ -150,9 +154,9 @@ def _to_float_block(m: Multiplier) -> tuple[list[list[float]], Fraction]:
 def level_b_obligation(d, o, res: Residual, variables) -> ObligationResult:
     for k, m in enumerate(o.multipliers):
         A, rho = _to_float_block(m)
-        if k == res.s0:
-            for ra, pairs in res.absorbed.values():
-                rho = max(rho, abs(ra) / len(pairs))
+        if k == res.s0:  # entrywise radius: rounding error + largest absorbed share
+            rho += max((abs(ra) / len(pairs) for ra, pairs in res.absorbed.values()),
+                       default=Fraction(0))
         v = rump_posdef(A, rho)
         if v.status != "psd":
             return _result(d, o, status=INCONCLUSIVE, failing_block=k, min_eigenvalue=_min_eig(A),
@@ -225,11 +229,12 @@ def run_rigorous_level(an: Analysis, level: str) -> LevelReport:
         status = INCONCLUSIVE
     details = {}
     if all_proved and gp is not None and gp > bound:
-        details["claim"] = f"gamma_proved {float(gp):.10g} exceeds the claimed bound {float(bound):.10g}"
+        details["claim"] = (f"gamma_proved {P.to_float(gp):.10g} exceeds the claimed bound "
+                            f"{P.to_float(bound):.10g}")
     return LevelReport(
         level=level, status=status,
         gamma_proved=None if gp is None else fmt.encode_number(gp),
-        gamma_proved_float=None if gp is None else float(gp),
+        gamma_proved_float=P.report_float(gp),
         obligations=results, seconds=time.perf_counter() - t0 + an.seconds, details=details,
     )
 
@@ -248,8 +253,8 @@ def verify_certificate(cert: Certificate, levels: Sequence[str] = ("A", "B"), *,
     prob = cert.problem
     report = Report(
         file=file, category="rejected", problem_name=prob.name, problem_hash=cert.problem_hash,
-        claim_bound=fmt.encode_number(prob.bound), claim_bound_float=float(prob.bound),
-        gamma=fmt.encode_number(cert.gamma), gamma_float=float(cert.gamma),
+        claim_bound=fmt.encode_number(prob.bound), claim_bound_float=P.report_float(prob.bound),
+        gamma=fmt.encode_number(cert.gamma), gamma_float=P.report_float(cert.gamma),
     )
     an = analyse(cert)
     report.problems = list(an.problems)
@@ -265,7 +270,7 @@ def verify_certificate(cert: Certificate, levels: Sequence[str] = ("A", "B"), *,
     refuted = any(r.status == REFUTED for r in report.levels if r.level == "C")
     if rigorous and all(r.status == PROVED for r in rigorous) and not refuted:
         report.category = "proved"
-        report.message = f"claim proved: worst terminal cost <= {float(prob.bound):.10g}"
+        report.message = f"claim proved: worst terminal cost <= {P.to_float(prob.bound):.10g}"
     else:
         bad = [f"level {r.level} {r.status}" for r in report.levels if r.status != PROVED
                and not (r.level == "C" and r.status != REFUTED)]

@@ -1,0 +1,97 @@
+"""Golden files: valid certificates are proved (levels A and B), every file of the
+invalid corpus is rejected with its intended category, exit code and reason."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+from sosvv.checker import verify_file
+from sosvv.checker.cli import main as verify_main
+
+CERTS = Path(__file__).resolve().parent.parent / "certificates"
+INVALID = CERTS / "invalid"
+EXPECTED = json.loads((INVALID / "EXPECTED.json").read_text("utf-8"))
+VALID_FILES = sorted((CERTS / "valid").glob("*.json"))
+EXIT = {"malformed": 2, "rejected": 1, "stale-pin": 1}
+
+
+def _make_invalid():
+    spec = importlib.util.spec_from_file_location("make_invalid", CERTS / "make_invalid.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault("make_invalid", mod)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+MAKE = _make_invalid()
+
+
+def test_corpus_is_large_enough_and_listed():
+    files = {p.name for p in INVALID.glob("*--*.json")}
+    assert files == set(EXPECTED)
+    assert len(files) >= 15
+    assert {"malformed", "rejected"} == set(EXPECTED.values())
+    for name, cat in EXPECTED.items():
+        assert name.startswith(cat + "--")
+
+
+def test_corpus_is_up_to_date_with_the_generator(tmp_path):
+    MAKE.write_corpus(CERTS / "valid" / "handmade-decay.json", tmp_path)
+    for name in EXPECTED:
+        assert (tmp_path / name).read_bytes() == (INVALID / name).read_bytes(), name
+
+
+def test_handmade_certificate_is_regenerated_identically():
+    assert MAKE.dump(MAKE.handmade_decay()) == (CERTS / "valid" / "handmade-decay.json").read_text("utf-8")
+
+
+@pytest.mark.parametrize("path", VALID_FILES, ids=lambda p: p.name)
+def test_valid_certificates_are_proved_at_a_and_b(path):
+    r = verify_file(path, ("A", "B"))
+    assert r.category == "proved", r.to_text()
+    for lv in r.levels:
+        assert lv.status == "proved"
+        assert all(o.status == "proved" for o in lv.obligations)
+        assert lv.gamma_proved_float <= r.claim_bound_float
+    assert verify_main([str(path)]) == 0
+
+
+REASONS = {f"{cat}--{what}.json": expect for cat, what, expect, _ in MAKE.mutations(
+    json.loads((CERTS / "valid" / "handmade-decay.json").read_text("utf-8")))}
+
+
+@pytest.mark.parametrize("name", sorted(EXPECTED))
+def test_invalid_file_rejected_with_its_category(name, capsys):
+    r = verify_file(INVALID / name, ("A", "B"))
+    assert r.category == EXPECTED[name], r.to_text()
+    assert r.exit_code == EXIT[EXPECTED[name]]
+    assert REASONS[name] in r.to_text(), r.to_text()
+    if r.category == "malformed":
+        assert r.malformed_path is not None
+    else:
+        assert r.level("A").status != "proved"
+    assert verify_main([str(INVALID / name)]) == EXIT[EXPECTED[name]]
+    out = capsys.readouterr()
+    assert "Traceback" not in out.out + out.err
+
+
+def test_solver_optimal_non_psd_block_is_the_measured_kind():
+    doc = json.loads((INVALID / "rejected--non-psd-gram.json").read_text("utf-8"))
+    assert doc["solver"]["status"] == "optimal"
+    r = verify_file(INVALID / "rejected--non-psd-gram.json", ("A",))
+    ob = r.level("A").obligations[0]
+    assert ob.status == "refuted" and ob.failing_block == 0
+    assert -1e-8 < ob.min_eigenvalue < 0
+
+
+def test_directory_run_exit_codes(capsys):
+    assert verify_main([str(CERTS / "valid")]) == 0
+    assert verify_main([str(INVALID)]) == 2  # malformed files present: 2 wins over 1
+    rejected = [str(INVALID / n) for n, c in EXPECTED.items() if c == "rejected"]
+    assert verify_main(rejected) == 1
+    capsys.readouterr()

@@ -165,3 +165,87 @@ def write_certificate(doc: dict, path) -> Path:
 
 __all__ = ["build_certificate", "write_certificate", "problem_block", "certificate_block",
            "claim_bound", "residual_allowance", "Fraction"]
+
+
+# ---------------------------------------------------------------- other kinds
+def _scaling_block(prob: NormalizedProblem) -> dict:
+    return problem_block(prob, 0.0)["scaling"]
+
+
+def _generic_obligations(cs, x) -> list:
+    obligations = []
+    for ident, grams in zip(cs.identities, cs.grams(x)):
+        mults = [{"constraint": gt.constraint, "basis": [list(map(int, e)) for e in gt.basis],
+                  "gram": _packed_upper(0.5 * (Q + Q.T))} for gt, Q in grams]
+        face = None
+        if ident.kind == "face":
+            face = {"state": int(ident.meta["state"]), "side": int(ident.meta["side"])}
+        obligations.append({"name": ident.name, "kind": ident.kind,
+                            "cell": ident.meta.get("cell") if ident.kind == "cell" else None,
+                            "face": face, "multipliers": mults})
+    return obligations
+
+
+def _envelope(kind_problem: dict, cert: dict, solver: str, solver_version: str, order: int,
+              info: dict | None, command: str | None) -> dict:
+    return {
+        "format": FORMAT_NAME,
+        "version": FORMAT_VERSION,
+        "problem": kind_problem,
+        "certificate": cert,
+        "solver": {k: str(v) for k, v in (info or {}).items()},
+        "provenance": {
+            "sosvv_version": __version__, "solver": solver, "solver_version": solver_version,
+            "order": int(order),
+            "created": _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat(),
+            "command": command if command is not None else " ".join([os.path.basename(sys.argv[0])] + sys.argv[1:]),
+        },
+        "hashes": {"problem": sha256_of(kind_problem), "certificate": sha256_of(cert)},
+    }
+
+
+def build_barrier_certificate(prob: NormalizedProblem, cs, *, command: str | None = None) -> dict:
+    """File for a :func:`sosvv.safety.barrier` solve (kind ``barrier_safety``)."""
+    if cs.x is None:
+        raise ValueError("no barrier solution to write")
+    XU = cs.info.get("unsafe")
+    form = "stay_in_X" if XU is None else "avoid_XU"
+    horizon = cs.info.get("horizon", "finite")
+    base = problem_block(prob, 0.0)
+    what = ("stays in X on [0, T]" if form == "stay_in_X"
+            else "that stays in X never enters XU")
+    when = "for all t >= 0" if horizon == "infinite" else f"on [0, T], T = {float(prob.horizon):g}"
+    problem = {
+        "kind": "barrier_safety", "name": prob.name, "variables": base["variables"],
+        "scaling": base["scaling"], "horizon": base["horizon"],
+        "sets": {"X": base["sets"]["X"], "X0": base["sets"]["X0"],
+                 "XU": None if XU is None else [_float_poly(g) for g in XU]},
+        "cells": [{k: c[k] for k in ("name", "region", "dynamics")} for c in base["cells"]],
+        "claim": {"statement": f"Every trajectory of '{prob.name}' from X0 {what} ({when}).",
+                  "form": form, "horizon": horizon},
+    }
+    cert = {"epsilon": encode_number(1.0), "decay": encode_number(float(cs.info.get("decay", 1.0))),
+            "barrier": _float_poly(cs.polynomial),
+            "obligations": _generic_obligations(cs.builder, cs.x)}
+    info = {"status": cs.status.value, "margin_lambda": repr(cs.margin)}
+    return _envelope(problem, cert, cs.solver, cs.solver_version, cs.order, info, command)
+
+
+def build_lyapunov_certificate(prob: NormalizedProblem, cs, *, command: str | None = None) -> dict:
+    """File for a :func:`sosvv.safety.lyapunov` solve (kind ``lyapunov``), faces included."""
+    if cs.x is None or cs.level is None or cs.level_x is None:
+        raise ValueError("no Lyapunov solution with a sublevel set to write")
+    base = problem_block(prob, 0.0)
+    problem = {
+        "kind": "lyapunov", "name": prob.name, "variables": base["variables"],
+        "scaling": base["scaling"], "horizon": base["horizon"], "sets": {"X": base["sets"]["X"]},
+        "cells": [{k: c[k] for k in ("name", "region", "dynamics")} for c in base["cells"]],
+        "claim": {"statement": f"V is a Lyapunov function of '{prob.name}' on X: the component of "
+                               "{V < level} containing 0 is invariant and attracted to 0."},
+    }
+    obligations = (_generic_obligations(cs.builder, cs.x)
+                   + _generic_obligations(cs.level_builder, cs.level_x))
+    cert = {"epsilon": encode_number(1.0), "level": encode_number(float(cs.level)),
+            "lyapunov": _float_poly(cs.polynomial), "obligations": obligations}
+    info = {"status": cs.status.value, "margin_lambda": repr(cs.margin)}
+    return _envelope(problem, cert, cs.solver, cs.solver_version, cs.order, info, command)

@@ -139,7 +139,7 @@ def test_every_problem_change_is_caught_by_the_pin(tmp_path):
         args = argparse.Namespace(paths=[str(pinned)], level="A", json=True, lock=lock,
                                   samples=10, seed=0)
         assert vcli.run_verify(args, out=out) == 1, p
-        assert json.loads(out.getvalue())["category"] == "stale-pin"
+        assert json.loads(out.getvalue())["reports"][0]["category"] == "stale-pin"
 
 
 def test_lock_file_missing_pin_and_directory_search(tmp_path, capsys):
@@ -156,7 +156,9 @@ def test_lock_file_missing_pin_and_directory_search(tmp_path, capsys):
 
 def test_cli_options_and_json(capsys):
     assert vcli.main([str(VALID), "--json", "--level", "a,b,c", "--samples", "40"]) == 0
-    rep = Report.from_json(capsys.readouterr().out)
+    payload = json.loads(capsys.readouterr().out)
+    assert payload["exit_code"] == 0 and len(payload["reports"]) == 1
+    rep = Report.from_dict(payload["reports"][0])
     assert [lv.level for lv in rep.levels] == ["A", "B", "C"]
     assert vcli.main([str(VALID), "--level", "D"]) == 2
     assert vcli.main(["--bogus"]) == 2

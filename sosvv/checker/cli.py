@@ -1,5 +1,7 @@
 """``sosvv verify FILE_OR_DIR... [--level A,B,C] [--json] [--lock LOCKFILE] [--samples N] [--seed S]``
 
+``--json`` prints one object ``{"exit_code": int, "reports": [Report.to_dict(), ...]}``.
+
 Exit status: 0 if every file is proved, 1 if any is rejected / refuted / not
 proved / off its lock-file pin, 2 if any is malformed or unreadable (2 wins
 over 1).  Never a traceback: anything unexpected is reported as an internal
@@ -153,9 +155,10 @@ def run_verify(args: argparse.Namespace, out=None) -> int:
     if not reports:
         print("sosvv verify: no certificate files found", file=sys.stderr)
         return 2
+    code = max(r.exit_code for r in reports)
     if args.json:
-        payload = [r.to_dict() for r in reports]
-        out.write(json.dumps(payload if len(payload) > 1 else payload[0], indent=2) + "\n")
+        payload = {"exit_code": code, "reports": [r.to_dict() for r in reports]}
+        out.write(json.dumps(payload, indent=2, allow_nan=False) + "\n")
     else:
         for r in reports:
             out.write(r.to_text() + "\n")
@@ -164,7 +167,7 @@ def run_verify(args: argparse.Namespace, out=None) -> int:
             for r in reports:
                 counts[r.category] = counts.get(r.category, 0) + 1
             out.write("summary: " + ", ".join(f"{v} {k}" for k, v in sorted(counts.items())) + "\n")
-    return max(r.exit_code for r in reports)
+    return code
 
 
 def _under(path: Path, d: Path) -> bool:

@@ -155,4 +155,5 @@ def _finite(x: Any) -> Any:
 def _num(text: str | None, value: float | None) -> str:
     if value is None:
         return str(text)
-    return f"{value:.10g}" if text is None or len(text) > 24 else f"{value:.10g} [{text}]"
+    # repr: the shortest decimal that round-trips, so close numbers stay distinguishable
+    return repr(value) if text is None or len(text) > 24 else f"{value!r} [{text}]"

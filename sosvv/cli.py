@@ -129,6 +129,82 @@ def _verify_file(path) -> str:
     return rep.category
 
 
+def cmd_barrier(args) -> int:
+    from .certificate import build_barrier_certificate, write_certificate
+    from .problemfile import load_problem
+    from .safety import barrier
+
+    problem, defaults = load_problem(args.problem)
+    XU = defaults.get("XU") if args.unsafe else None
+    if args.unsafe and XU is None:
+        raise SosvvError(f"{args.problem}: --unsafe needs an [XU] table in the problem file")
+    orders = args.order or [1, 2, 3]
+    solver = args.solver or defaults.get("solver", "clarabel")
+    form = "avoid XU" if XU is not None else "stay in X"
+    print(f"{problem.name}: barrier search ({form}, {args.horizon} horizon, decay {args.decay:g}); solver {solver}")
+    print(f"{'order':>5} {'margin':>12} {'status':>15} {'seconds':>8}  certificate")
+    found_any = False
+    for d in orders:
+        try:
+            b = barrier(problem, d, unsafe=XU, horizon=args.horizon, decay=args.decay, solver=solver)
+        except SosvvError as exc:
+            print(f"{d:>5}  error: {exc}")
+            continue
+        cert = "" if b.found else "(none found at this order)"
+        if b.found and args.certificate_dir:
+            path = Path(args.certificate_dir) / f"{problem.name}-barrier-d{d}.json"
+            write_certificate(build_barrier_certificate(problem.normalized, b), path)
+            cert = str(path) + (f" [{_verify_file(path)}]" if args.verify else "")
+        print(f"{d:>5} {b.margin:12.4g} {b.status.value:>15} {b.seconds:8.2f}  {cert}", flush=True)
+        if b.found:
+            found_any = True
+            if not args.all_orders:
+                break
+    return 0 if found_any else 1
+
+
+def cmd_lyapunov(args) -> int:
+    from .certificate import build_lyapunov_certificate, write_certificate
+    from .problemfile import load_problem
+    from .safety import lyapunov
+
+    problem, defaults = load_problem(args.problem)
+    orders = args.order or [1, 2, 3]
+    solver = args.solver or defaults.get("solver", "clarabel")
+    print(f"{problem.name}: Lyapunov search on X; solver {solver}")
+    print(f"{'order':>5} {'margin':>12} {'level c':>12} {'status':>15} {'seconds':>8}  certificate")
+    for d in orders:
+        try:
+            L = lyapunov(problem, d, solver=solver)
+        except SosvvError as exc:
+            print(f"{d:>5}  error: {exc}")
+            continue
+        cert = "" if L.found else "(none found at this order)"
+        if L.found and L.level is not None and args.certificate_dir:
+            path = Path(args.certificate_dir) / f"{problem.name}-lyapunov-d{d}.json"
+            write_certificate(build_lyapunov_certificate(problem.normalized, L), path)
+            cert = str(path) + (f" [{_verify_file(path)}]" if args.verify else "")
+        print(f"{d:>5} {L.margin:12.4g} {_fmt(L.level):>12} {L.status.value:>15} {L.seconds:8.2f}  {cert}",
+              flush=True)
+        if L.found:
+            return 0
+    return 1
+
+
+def cmd_validate(args) -> int:
+    from .problemfile import load_problem
+    from .verdict import validate, verdict_json
+
+    problem, defaults = load_problem(args.problem)
+    orders = args.order or [1, 2, 3]
+    solver = args.solver or defaults.get("solver", "clarabel")
+    prog = (lambda s: print(f"  .. {s}", file=sys.stderr)) if not args.quiet else None
+    v = validate(problem, orders, threshold=args.threshold, solver=solver,
+                 samples=args.samples, certificate_dir=args.certificate_dir, progress=prog)
+    print(verdict_json(v) if args.json else v.to_text())
+    return {"validated": 0, "bound only": 1, "inconclusive": 1, "refuted": 1}[v.verdict]
+
+
 def cmd_regenerate(args) -> int:
     from .regenerate import regenerate
 
@@ -164,6 +240,46 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--json", action="store_true", help="machine-readable output")
     b.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     b.set_defaults(func=cmd_bound)
+
+    r = sub.add_parser("barrier", help="search a barrier certificate (trajectories stay in X / avoid XU)",
+                       description="Search B(t, x) with B(0, .) <= 0 on X0, dB/dt + grad B . f_j <= -decay B "
+                       "on every cell, and B > 0 on the boundary of X (or on XU with --unsafe). "
+                       "Stops at the first order where one is found (unless --all-orders).")
+    r.add_argument("problem")
+    r.add_argument("--order", type=parse_orders, help="orders to try (default 1..3)")
+    r.add_argument("--solver")
+    r.add_argument("--unsafe", action="store_true", help="unsafe-set form, X_u from the file's [XU] table")
+    r.add_argument("--horizon", choices=["finite", "infinite"], default="finite")
+    r.add_argument("--decay", type=float, default=1.0, help="kappa in dB/dt <= -kappa B (normalised time)")
+    r.add_argument("--all-orders", action="store_true")
+    r.add_argument("--certificate-dir")
+    r.add_argument("--verify", action="store_true")
+    r.set_defaults(func=cmd_barrier)
+
+    ly = sub.add_parser("lyapunov", help="search a Lyapunov function on X and its largest certified sublevel set",
+                        description="Search V(x) with V >= eps |x|^2 and -grad V . f_j >= eps |x|^2 on X "
+                        "(per cell), then maximise c with {V < c} inside X.")
+    ly.add_argument("problem")
+    ly.add_argument("--order", type=parse_orders)
+    ly.add_argument("--solver")
+    ly.add_argument("--certificate-dir")
+    ly.add_argument("--verify", action="store_true")
+    ly.set_defaults(func=cmd_lyapunov)
+
+    va = sub.add_parser("validate", help="one verdict: barrier + bound + simulation",
+                        description="validated (stays in X and bound proved), bound only (no barrier "
+                        "proved: the bound is conditional on staying in X), refuted (a simulated "
+                        "trajectory leaves X or exceeds the threshold), or inconclusive. "
+                        "Exit 0 only when validated.")
+    va.add_argument("problem")
+    va.add_argument("--order", type=parse_orders)
+    va.add_argument("--solver")
+    va.add_argument("--threshold", type=float, help="the cost must be proved <= this")
+    va.add_argument("--samples", type=int, default=200, help="simulated trajectories from X0")
+    va.add_argument("--certificate-dir")
+    va.add_argument("--json", action="store_true")
+    va.add_argument("--quiet", action="store_true")
+    va.set_defaults(func=cmd_validate)
 
     try:
         from .checker.cli import add_verify_parser

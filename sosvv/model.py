@@ -260,9 +260,16 @@ class Problem:
         time_unit="s",
         check_cells=True,
         cell_samples=20000,
+        parameters=None,
     ):
         self.name = str(name)
         self.states = [s if isinstance(s, State) else State(sp.Symbol(str(s))) for s in states]
+        # Uncertain constant parameters become states with zero dynamics over their interval
+        # (in X and in X0), so one certificate covers every value in the interval.
+        self.parameters = dict(parameters or {})
+        if self.parameters:
+            X, X0, cells = _with_parameters(self.name, self.states, self.parameters, X, X0, cells)
+            self.states = self.states + [State(p, "") for p in self.parameters]
         self.symbols = [s.symbol for s in self.states]
         if len(set(self.symbols)) != len(self.symbols):
             raise ModelError(f"{name}: repeated state symbols {self.symbols}")
@@ -370,6 +377,37 @@ class Problem:
             cells=cells,
             terminal_cost=phi,
         )
+
+
+def _with_parameters(name, states, parameters, X, X0, cells):
+    syms = {s.symbol for s in states}
+    for p, rng in parameters.items():
+        if not isinstance(p, sp.Symbol):
+            raise ModelError(f"{name}: parameter {p!r} must be a sympy Symbol")
+        if p in syms:
+            raise ModelError(f"{name}: parameter {p} is also a state")
+        try:
+            lo, hi = (float(v) for v in rng)
+        except (TypeError, ValueError):
+            raise ModelError(f"{name}: parameter {p} needs an interval (lo, hi), got {rng!r}") from None
+        if not lo < hi:
+            raise ModelError(f"{name}: parameter {p} has an empty or zero-width interval [{lo}, {hi}]")
+    pbox = {p: tuple(float(v) for v in rng) for p, rng in parameters.items()}
+
+    def widen(set_, label):
+        if isinstance(set_, Box):
+            return Box({**set_.bounds, **pbox})
+        if isinstance(set_, Semialgebraic):
+            base = set_.box.bounds if set_.box is not None else {}
+            return Semialgebraic(list(set_.inequalities), box=Box({**base, **pbox}))
+        raise ModelError(f"{name}: {label} must be a Box or Semialgebraic set")
+
+    new_cells = []
+    for c in cells:
+        c = c if isinstance(c, Cell) else Cell(dynamics=list(c))
+        new_cells.append(Cell(dynamics=list(c.dynamics) + [0] * len(parameters), region=c.region,
+                              name=c.name))
+    return widen(X, "X"), widen(X0, "X0"), new_cells
 
 
 def check_partition(prob: NormalizedProblem, samples: int = 20000, seed: int = 0, tol=1e-9):

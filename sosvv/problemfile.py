@@ -42,7 +42,8 @@ import sympy as sp
 from .errors import ModelError, ProblemFileError
 from .model import Box, Cell, Problem, Semialgebraic, State
 
-_TOP = {"name", "time", "states", "X", "X0", "XT", "cost", "cells", "relaxation", "description"}
+_TOP = {"name", "time", "states", "X", "X0", "XT", "XU", "cost", "cells", "relaxation",
+        "description", "parameters"}
 _TIME = {"symbol", "horizon", "unit"}
 _STATE = {"name", "unit"}
 _SET = {"box", "constraints"}
@@ -159,6 +160,21 @@ def load_problem(path) -> tuple[Problem, dict]:
     X = _set(ctx, "X", data["X"], names, symbols)
     X0 = _set(ctx, "X0", data["X0"], names, symbols)
     XT = _set(ctx, "XT", data["XT"], names, symbols) if "XT" in data else None
+    params = {}
+    ptab = data.get("parameters", {})
+    if not isinstance(ptab, dict):
+        ctx.fail("parameters", "expected a table name = [lower, upper]")
+    for k, v in ptab.items():
+        if k in names:
+            ctx.fail(f"parameters.{k}", "name already used by a state or time")
+        if not (isinstance(v, list) and len(v) == 2):
+            ctx.fail(f"parameters.{k}", f"expected [lower, upper], got {v!r}")
+        lo, hi = _number(ctx, f"parameters.{k}[0]", v[0]), _number(ctx, f"parameters.{k}[1]", v[1])
+        if not lo < hi:
+            ctx.fail(f"parameters.{k}", f"empty interval [{lo}, {hi}]")
+        names[k] = sp.Symbol(k)
+        params[names[k]] = (lo, hi)
+    XU = None
     cost = data["cost"]
     _check_keys(ctx, "cost", cost, _COST)
     if "terminal" not in cost:
@@ -181,13 +197,16 @@ def load_problem(path) -> tuple[Problem, dict]:
             ctx.fail(f"cells[{j}].region", "expected a list of expression strings")
         g = [_expr(ctx, f"cells[{j}].region[{i}]", e, names) for i, e in enumerate(reg)]
         cells.append(Cell(dynamics=f, region=g, name=str(c.get("name", f"cell {j}"))))
-    relax = data.get("relaxation", {})
+    relax = dict(data.get("relaxation", {}))
     _check_keys(ctx, "relaxation", relax, _RELAX)
+    if "XU" in data:
+        XU = _set(ctx, "XU", data["XU"], names, symbols + list(params))
+    relax["XU"] = XU
     try:
         problem = Problem(
             states=states, time=tsym, horizon=horizon, cells=cells, X=X, X0=X0, XT=XT,
             terminal_cost=phi, running_cost=h, name=str(data.get("name", Path(path).stem)),
-            time_unit=str(tm.get("unit", "s")),
+            time_unit=str(tm.get("unit", "s")), parameters=params,
         )
     except ModelError as exc:
         raise ProblemFileError(f"{path}: {exc}") from None

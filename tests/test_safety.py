@@ -88,3 +88,37 @@ def test_infinite_horizon_needs_time_invariant_dynamics():
                 X=Box({x: (-1, 1)}), X0=Box({x: (-0.5, 0.5)}), terminal_cost=0)
     with pytest.raises(ModelError, match="time-invariant"):
         barrier(p, 2, unsafe=Semialgebraic([0.01 - (x - 0.9) ** 2]), horizon="infinite")
+
+
+def test_parameter_interval_covers_every_value():
+    # x' = -L x with L in [0.4, 1] from x0 in [-1, 1]: max x(1)^2 = exp(-0.8), attained at L = 0.4
+    from sosvv.bound import bound
+
+    L = sp.Symbol("Lambda")
+    p = Problem(states=[State(x)], time=t, horizon=1.0, cells=[Cell([-L * x])],
+                X=Box({x: (-1.5, 1.5)}), X0=Box({x: (-1, 1)}), terminal_cost=x**2,
+                parameters={L: (0.4, 1.0)})
+    assert p.normalized.nstates == 2
+    r = bound(p, 4, margin=None)
+    assert r.dual_bound >= np.exp(-0.8) * (1 - 1e-6)
+    assert abs(r.dual_bound - np.exp(-0.8)) < 1e-5
+
+
+def test_validate_refutes_a_system_that_leaves_X():
+    from sosvv.verdict import validate
+
+    v = validate(one_d(1.0), (1, 2), samples=20)
+    assert v.verdict == "refuted" and v.left_X > 0 and v.counterexample["kind"] == "leaves X"
+    assert v.barrier_order is None
+    # the bound alone would have looked fine: it is proved, but only for trajectories that stay in X
+    assert v.certified_bound is not None
+
+
+def test_validate_never_validates_without_a_proved_barrier():
+    from sosvv.verdict import validate
+
+    v = validate(one_d(-1.0), (2,), samples=20)
+    assert v.verdict in ("validated", "bound only")
+    if v.verdict == "validated":
+        assert v.barrier_order is not None and any(
+            c["kind"] == "barrier_safety" and c["category"] == "proved" for c in v.certificates)

@@ -1,0 +1,203 @@
+"""One validation verdict that does not silently drop trajectories.
+
+The occupation-measure bound speaks only about trajectories that stay in X
+on [0, T]. :func:`validate` combines it with a barrier certificate:
+
+- **validated**: the checker proved a barrier ("every trajectory from X0
+  stays in X on [0, T]") *and* a bound ``phi(x(T)) <= gamma`` (below the
+  threshold, when one is given);
+- **bound only**: a bound was proved, but no barrier was proved at the orders
+  tried: the bound is conditional on trajectories staying in X;
+- **refuted**: a simulated trajectory from X0 leaves X before T, or ends
+  with a cost above the threshold (a counterexample, reported);
+- **inconclusive**: nothing was proved and nothing refuted.
+
+Every "proved" comes from :mod:`sosvv.checker` reading the written file.
+Simulation here is falsification only (scipy on the normalised polynomial
+model that the certificates are about).
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from .model import NormalizedProblem, Problem
+
+
+@dataclass
+class Verdict:
+    problem: str
+    verdict: str  # validated | bound only | refuted | inconclusive
+    barrier_order: int | None  # order at which a barrier was proved
+    barrier_orders_tried: list
+    bound_order: int | None
+    certified_bound: float | None  # from the checker
+    threshold: float | None
+    simulated: int
+    left_X: int
+    worst_simulated_cost: float | None
+    counterexample: dict | None
+    certificates: list = field(default_factory=list)
+    notes: list = field(default_factory=list)
+
+    def to_text(self) -> str:
+        lines = [f"{self.problem}: {self.verdict.upper()}"]
+        if self.barrier_order is not None:
+            lines.append(f"  stays in X on [0, T]: proved (barrier of order {self.barrier_order})")
+        else:
+            lines.append(f"  stays in X on [0, T]: not proved (barrier orders tried: "
+                         f"{self.barrier_orders_tried or 'none'})")
+        if self.certified_bound is not None:
+            lines.append(f"  phi(x(T)) <= {self.certified_bound:.6g}: proved (order {self.bound_order})"
+                         + (" — conditional on staying in X" if self.barrier_order is None else ""))
+        if self.threshold is not None:
+            lines.append(f"  threshold {self.threshold:.6g}")
+        lines.append(f"  simulation: {self.simulated} trajectories, {self.left_X} left X, "
+                     f"worst cost {self.worst_simulated_cost}")
+        if self.counterexample:
+            lines.append(f"  counterexample: {self.counterexample}")
+        lines += [f"  note: {n}" for n in self.notes]
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def simulate(prob: NormalizedProblem, n: int = 200, seed: int = 0, grid: int | None = None,
+             rtol: float = 1e-8):
+    """Simulate the normalised model from samples of X0; return (final z, left-X flags, exit info).
+
+    Cells are chosen by their region at each evaluation; a trajectory that
+    leaves X is stopped by an event at the first exit (in X's inequalities).
+    """
+    rng = np.random.default_rng(seed)
+    nv = prob.nvars
+    X0 = [g.to_float() for g in prob.X0]
+    X = [g.to_float() for g in prob.X]
+    pts = []
+    tries = 0
+    while len(pts) < n and tries < 200 * n:
+        z = rng.uniform(-1, 1, (max(64, n), nv - 1))
+        full = np.column_stack([np.zeros(len(z)), z])
+        ok = np.all([g(full) >= 0 for g in X0], axis=0) if X0 else np.ones(len(z), bool)
+        pts.extend(z[ok].tolist())
+        tries += len(z)
+    pts = np.array(pts[:n]) if pts else np.zeros((0, nv - 1))
+    cells = [([g.to_float() for g in c.region], c.dynamics_float) for c in prob.cells]
+
+    def rhs(tau, z):
+        p = np.concatenate([[tau], z])[None, :]
+        for reg, dyn in cells:
+            if all(g(p)[0] >= -1e-12 for g in reg):
+                return np.array([f(p)[0] for f in dyn])
+        return np.array([f(p)[0] for f in cells[-1][1]])
+
+    def leave(tau, z):
+        p = np.concatenate([[tau], z])[None, :]
+        return min(g(p)[0] for g in X) + 1e-9
+
+    leave.terminal = True
+    leave.direction = -1
+    finals, left, info = [], [], []
+    for z0 in pts:
+        sol = solve_ivp(rhs, (0.0, 1.0), z0, events=leave, rtol=rtol, atol=1e-10)
+        exited = sol.status == 1
+        finals.append(sol.y[:, -1])
+        left.append(exited)
+        info.append(float(sol.t[-1]))
+    return pts, np.array(finals), np.array(left, bool), np.array(info)
+
+
+def validate(problem: Problem, orders=(1, 2, 3), *, threshold: float | None = None,
+             solver: str = "clarabel", settings=None, samples: int = 200, seed: int = 0,
+             certificate_dir=None, progress=None) -> Verdict:
+    """Barrier + bound + simulation -> :class:`Verdict` (see the module docstring)."""
+    from .bound import bound, write_order_certificate
+    from .certificate import build_barrier_certificate, write_certificate
+    from .checker import verify_file
+    from .errors import SosvvError
+    from .safety import barrier
+
+    say = progress or (lambda s: None)
+    prob = problem.normalized
+    outdir = Path(certificate_dir) if certificate_dir else Path(tempfile.mkdtemp(prefix="sosvv-"))
+    v = Verdict(prob.name, "inconclusive", None, [], None, None, threshold, 0, 0, None, None)
+    # 1. falsification first: cheap, and a counterexample ends the matter
+    pts, finals, left, texit = simulate(prob, n=samples, seed=seed)
+    phi = prob.terminal_cost.to_float()
+    v.simulated = len(pts)
+    v.left_X = int(left.sum())
+    stay = ~left
+    if stay.any():
+        costs = phi(np.column_stack([np.ones(stay.sum()), finals[stay]]))
+        v.worst_simulated_cost = float(costs.max())
+    if left.any():
+        k = int(np.argmax(left))
+        v.verdict = "refuted"
+        v.counterexample = {"kind": "leaves X", "x0_user": prob.to_user(pts[k]).tolist(),
+                            "exit_time_user": float(texit[k] * float(prob.horizon))}
+        say(f"refuted: a trajectory from X0 leaves X at t = {v.counterexample['exit_time_user']:.4g}")
+    elif threshold is not None and v.worst_simulated_cost is not None and v.worst_simulated_cost > threshold:
+        k = int(np.argmax(phi(np.column_stack([np.ones(len(finals)), finals]))))
+        v.verdict = "refuted"
+        v.counterexample = {"kind": "cost above threshold", "x0_user": prob.to_user(pts[k]).tolist(),
+                            "cost": v.worst_simulated_cost}
+    # 2. barrier: stays in X
+    for d in orders:
+        v.barrier_orders_tried.append(d)
+        try:
+            b = barrier(problem, d, solver=solver, settings=settings)
+        except SosvvError as exc:
+            v.notes.append(f"barrier order {d}: {exc}")
+            continue
+        say(f"barrier order {d}: margin {b.margin:.3g}")
+        if not b.found:
+            continue
+        path = outdir / f"{prob.name}-barrier-d{d}.json"
+        write_certificate(build_barrier_certificate(prob, b), path)
+        rep = verify_file(path, levels=("A", "B"))
+        v.certificates.append({"file": str(path), "kind": "barrier_safety", "category": rep.category})
+        if rep.category == "proved":
+            v.barrier_order = d
+            break
+        v.notes.append(f"barrier order {d}: solver found one, checker says {rep.category}: {rep.message}")
+    # 3. the bound
+    for d in orders:
+        try:
+            r = bound(problem, d, solver=solver, settings=settings)
+        except SosvvError as exc:
+            v.notes.append(f"bound order {d}: {exc}")
+            continue
+        if r.margin is None:
+            continue
+        path = outdir / f"{prob.name}-d{d}.json"
+        write_order_certificate(r, path)
+        rep = verify_file(path, levels=("A", "B"))
+        v.certificates.append({"file": str(path), "kind": "terminal_cost_bound", "category": rep.category})
+        lv = rep.level("A")
+        if rep.category == "proved" and lv is not None and lv.gamma_proved_float is not None:
+            g = lv.gamma_proved_float
+            if v.certified_bound is None or g < v.certified_bound:
+                v.certified_bound, v.bound_order = g, d
+        say(f"bound order {d}: {rep.category}")
+    if v.verdict != "refuted":
+        if v.certified_bound is not None:
+            below = threshold is None or v.certified_bound <= threshold
+            if v.barrier_order is not None and below:
+                v.verdict = "validated"
+            elif v.barrier_order is None:
+                v.verdict = "bound only"
+            else:
+                v.verdict = "inconclusive"
+                v.notes.append("the certified bound is above the threshold")
+    return v
+
+
+def verdict_json(v: Verdict) -> str:
+    return json.dumps(v.to_dict(), indent=1, default=float)

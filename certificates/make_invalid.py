@@ -30,7 +30,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
-from sosvv.format import encode_number, sha256_of  # noqa: E402
+from sosvv.format import encode_number, sha256_of
 
 VARS = ["t", "z"]
 
@@ -45,8 +45,10 @@ def num(x, hexfloat: bool = False) -> str:
 def poly(terms: dict, hexfloat: bool = False) -> dict:
     """terms: {(i, j): coefficient} over (t, z)."""
     items = sorted((e, c) for e, c in terms.items())
-    return {"exponents": [list(e) for e, _ in items],
-            "coefficients": [num(c, hexfloat) for _, c in items]}
+    return {
+        "exponents": [list(e) for e, _ in items],
+        "coefficients": [num(c, hexfloat) for _, c in items],
+    }
 
 
 def gram(Q: list[list], hexfloat: bool = False) -> list[str]:
@@ -55,8 +57,10 @@ def gram(Q: list[list], hexfloat: bool = False) -> list[str]:
 
 
 def finalize(doc: dict) -> dict:
-    doc["hashes"] = {"problem": sha256_of(doc["problem"]),
-                     "certificate": sha256_of(doc["certificate"])}
+    doc["hashes"] = {
+        "problem": sha256_of(doc["problem"]),
+        "certificate": sha256_of(doc["certificate"]),
+    }
     return doc
 
 
@@ -85,11 +89,17 @@ def handmade_decay() -> dict:
 
     def cell_obligation(j, grams, extra=()):
         A, D, L = grams
-        return {"name": f"cell {j}", "kind": "cell", "cell": j, "multipliers": [
-            {"constraint": None, "basis": [z, zt, z2], "gram": gram(A, True)},
-            {"constraint": {"set": "time"}, "basis": [z], "gram": gram(D, True)},
-            {"constraint": {"set": "X", "index": 0}, "basis": [z], "gram": gram(L, True)},
-            *extra]}
+        return {
+            "name": f"cell {j}",
+            "kind": "cell",
+            "cell": j,
+            "multipliers": [
+                {"constraint": None, "basis": [z, zt, z2], "gram": gram(A, True)},
+                {"constraint": {"set": "time"}, "basis": [z], "gram": gram(D, True)},
+                {"constraint": {"set": "X", "index": 0}, "basis": [z], "gram": gram(L, True)},
+                *extra,
+            ],
+        }
 
     doc = {
         "format": "sosvv-certificate",
@@ -98,44 +108,84 @@ def handmade_decay() -> dict:
             "kind": "terminal_cost_bound",
             "name": "handmade-decay",
             "variables": VARS,
-            "scaling": {"time": {"name": "t", "unit": "s", "offset": "0", "scale": "1"},
-                        "states": [{"name": "z", "unit": "1", "offset": "0", "scale": "1"}]},
+            "scaling": {
+                "time": {"name": "t", "unit": "s", "offset": "0", "scale": "1"},
+                "states": [{"name": "z", "unit": "1", "offset": "0", "scale": "1"}],
+            },
             "horizon": "1",
-            "sets": {"X": [poly({(0, 0): 1, (0, 2): -1})],
-                     "X0": [poly({(0, 0): F(1, 4), (0, 2): -1})],
-                     "XT": None},
+            "sets": {
+                "X": [poly({(0, 0): 1, (0, 2): -1})],
+                "X0": [poly({(0, 0): F(1, 4), (0, 2): -1})],
+                "XT": None,
+            },
             "cells": [
-                {"name": "left", "region": [poly({(0, 1): -1})],
-                 "dynamics": [poly({(0, 1): -1})], "running_cost": poly({})},
-                {"name": "right", "region": [poly({(0, 1): 1})],
-                 "dynamics": [poly({(0, 1): -2})], "running_cost": poly({})},
+                {
+                    "name": "left",
+                    "region": [poly({(0, 1): -1})],
+                    "dynamics": [poly({(0, 1): -1})],
+                    "running_cost": poly({}),
+                },
+                {
+                    "name": "right",
+                    "region": [poly({(0, 1): 1})],
+                    "dynamics": [poly({(0, 1): -2})],
+                    "running_cost": poly({}),
+                },
             ],
             "terminal_cost": poly({(0, 2): 1}),
-            "claim": {"statement": "every trajectory from X0 that stays in X on [0, 1] has "
-                                   "phi(z(1)) <= 1/20",
-                      "bound": "1/20"},
+            "claim": {
+                "statement": "every trajectory from X0 that stays in X on [0, 1] has "
+                "phi(z(1)) <= 1/20",
+                "bound": "1/20",
+            },
         },
         "certificate": {
             "gamma": num(gamma),
             "value_function": poly({(0, 2): p0, (1, 2): p1, (2, 2): p2}, True),
             "obligations": [
-                {"name": "initial", "kind": "initial", "cell": None, "multipliers": [
-                    {"constraint": None, "basis": [one, z, z2], "gram": gram(Q_init)},
-                    {"constraint": {"set": "X0", "index": 0}, "basis": [one, z],
-                     "gram": gram(L_init)}]},
-                {"name": "terminal", "kind": "terminal", "cell": None, "multipliers": [
-                    {"constraint": None, "basis": [z, z2], "gram": gram(Q_term)},
-                    {"constraint": {"set": "X", "index": 0}, "basis": [z],
-                     "gram": gram([[lam_t]])}]},
+                {
+                    "name": "initial",
+                    "kind": "initial",
+                    "cell": None,
+                    "multipliers": [
+                        {"constraint": None, "basis": [one, z, z2], "gram": gram(Q_init)},
+                        {
+                            "constraint": {"set": "X0", "index": 0},
+                            "basis": [one, z],
+                            "gram": gram(L_init),
+                        },
+                    ],
+                },
+                {
+                    "name": "terminal",
+                    "kind": "terminal",
+                    "cell": None,
+                    "multipliers": [
+                        {"constraint": None, "basis": [z, z2], "gram": gram(Q_term)},
+                        {
+                            "constraint": {"set": "X", "index": 0},
+                            "basis": [z],
+                            "gram": gram([[lam_t]]),
+                        },
+                    ],
+                },
                 cell_obligation(0, left),
-                cell_obligation(1, right, extra=[
-                    {"constraint": {"set": "region", "index": 0}, "basis": [], "gram": []}]),
+                cell_obligation(
+                    1,
+                    right,
+                    extra=[{"constraint": {"set": "region", "index": 0}, "basis": [], "gram": []}],
+                ),
             ],
         },
         "solver": {"name": "none (hand-made)", "status": "exact"},
-        "provenance": {"sosvv_version": "0.1.0", "solver": "hand-made", "solver_version": "n/a",
-                       "order": 2, "created": "2026-12-13T07:00:00+00:00",
-                       "command": "python certificates/make_invalid.py --handmade"},
+        "provenance": {
+            "sosvv_version": "0.1.0",
+            "solver": "hand-made",
+            "solver_version": "n/a",
+            "order": 2,
+            "created": "2026-12-13T07:00:00+00:00",
+            "command": "python certificates/make_invalid.py --handmade",
+        },
     }
     return finalize(doc)
 
@@ -177,15 +227,18 @@ def _text_replace_value(doc, setter, raw: str) -> str:
 def _set_gram(i, k, g):
     def setter(d, value):
         d["certificate"]["obligations"][i]["multipliers"][k]["gram"][g] = value
+
     return setter
 
 
 def _mut(f):
     """Deep-copy, apply f, recompute hashes, dump."""
+
     def run(doc):
         d = copy.deepcopy(doc)
         f(d)
         return dump(finalize(d))
+
     return run
 
 
@@ -206,8 +259,10 @@ def non_psd_initial(doc) -> str:
     q00, q01, q11, q02, q12, q22 = vals
 
     def mat(delta):
-        return np.array([[q00, q01, q02 + delta], [q01, q11 - 2 * delta, q12],
-                         [q02 + delta, q12, q22]], dtype=float)
+        return np.array(
+            [[q00, q01, q02 + delta], [q01, q11 - 2 * delta, q12], [q02 + delta, q12, q22]],
+            dtype=float,
+        )
 
     lo, hi = 0.0, float(q11) / 2
     for _ in range(200):
@@ -219,8 +274,11 @@ def non_psd_initial(doc) -> str:
     delta = F(hi)
     new = [q00, q01, q11 - 2 * delta, q02 + delta, q12, q22]
     m["gram"] = [num(x, True) for x in new]
-    d["solver"] = {"name": "clarabel", "status": "optimal",
-                   "note": f"min eigenvalue of this block {np.linalg.eigvalsh(mat(hi))[0]:.3g}"}
+    d["solver"] = {
+        "name": "clarabel",
+        "status": "optimal",
+        "note": f"min eigenvalue of this block {np.linalg.eigvalsh(mat(hi))[0]:.3g}",
+    }
     return dump(finalize(d))
 
 
@@ -236,85 +294,236 @@ def mutations(doc: dict) -> list[tuple[str, str, str, object]]:
 
     # ---- malformed (exit 2) ----
     add("malformed", "nan", gpath, lambda d: _text_replace_value(d, _set_gram(i, k, g), "NaN"))
-    add("malformed", "infinity", gpath,
-        lambda d: _text_replace_value(d, _set_gram(i, k, g), "-Infinity"))
-    add("malformed", "bare-float", gpath,
-        lambda d: _text_replace_value(d, _set_gram(i, k, g), "0.0029296875"))
-    add("malformed", "json-integer-number", "problem.horizon",
-        lambda d: _text_replace_value(d, lambda x, v: x["problem"].__setitem__("horizon", v), "1"))
+    add(
+        "malformed",
+        "infinity",
+        gpath,
+        lambda d: _text_replace_value(d, _set_gram(i, k, g), "-Infinity"),
+    )
+    add(
+        "malformed",
+        "bare-float",
+        gpath,
+        lambda d: _text_replace_value(d, _set_gram(i, k, g), "0.0029296875"),
+    )
+    add(
+        "malformed",
+        "json-integer-number",
+        "problem.horizon",
+        lambda d: _text_replace_value(d, lambda x, v: x["problem"].__setitem__("horizon", v), "1"),
+    )
     add("malformed", "truncated", "invalid JSON", lambda d: valid[: len(valid) * 2 // 3])
-    add("malformed", "invalid-utf8", "invalid UTF-8",
-        lambda d: valid.replace('"handmade-decay"', '"handmade-\udcff-decay"', 1))
-    add("malformed", "duplicate-key", "duplicate key 'gamma'",
-        lambda d: valid.replace('"gamma": ', '"gamma": "1",\n  "gamma": ', 1))
-    add("malformed", "unknown-key", "certificate.comment",
-        _raw(lambda x: x["certificate"].__setitem__("comment", "trust me")))
-    add("malformed", "missing-key", "problem.claim.bound",
-        _raw(lambda x: x["problem"]["claim"].pop("bound")))
-    add("malformed", "bad-number", "certificate.gamma",
-        _raw(lambda x: x["certificate"].__setitem__("gamma", "0.048828125")))
-    add("malformed", "hex-not-roundtrip", "certificate.value_function.coefficients[0]",
-        _raw(lambda x: x["certificate"]["value_function"]["coefficients"].__setitem__(0, "0x1.8p-3")))
-    add("malformed", "zero-denominator", "problem.claim.bound",
-        _raw(lambda x: x["problem"]["claim"].__setitem__("bound", "1/0")))
-    add("malformed", "truncated-gram", f"certificate.obligations[{i}].multipliers[{k}].gram",
-        _raw(lambda x: x["certificate"]["obligations"][i]["multipliers"][k]["gram"].pop()))
-    add("malformed", "wrong-exponent-length", "problem.terminal_cost.exponents[0]",
-        _raw(lambda x: x["problem"]["terminal_cost"]["exponents"].__setitem__(0, [0, 2, 0])))
-    add("malformed", "repeated-basis", "certificate.obligations[1].multipliers[0].basis[1]",
-        _raw(lambda x: x["certificate"]["obligations"][1]["multipliers"][0]["basis"].__setitem__(1, [0, 1])))
-    add("malformed", "unsorted-exponents", "certificate.value_function.exponents[1]",
-        _raw(_swap_vf_terms))
-    add("malformed", "bad-index", "certificate.obligations[0].multipliers[1].constraint.index",
-        _raw(lambda x: x["certificate"]["obligations"][0]["multipliers"][1]["constraint"].__setitem__("index", 3)))
-    add("malformed", "unknown-set", "certificate.obligations[0].multipliers[1].constraint.set",
-        _raw(lambda x: x["certificate"]["obligations"][0]["multipliers"][1]["constraint"].__setitem__("set", "Y")))
-    add("malformed", "bad-variable-name", "problem.variables[1]",
-        _raw(lambda x: x["problem"].__setitem__("variables", ["t", "z-1"])))
-    add("malformed", "time-in-X", "problem.sets.X[0].exponents[0]",
-        _raw(lambda x: x["problem"]["sets"]["X"][0]["exponents"].__setitem__(0, [1, 0])))
+    add(
+        "malformed",
+        "invalid-utf8",
+        "invalid UTF-8",
+        lambda d: valid.replace('"handmade-decay"', '"handmade-\udcff-decay"', 1),
+    )
+    add(
+        "malformed",
+        "duplicate-key",
+        "duplicate key 'gamma'",
+        lambda d: valid.replace('"gamma": ', '"gamma": "1",\n  "gamma": ', 1),
+    )
+    add(
+        "malformed",
+        "unknown-key",
+        "certificate.comment",
+        _raw(lambda x: x["certificate"].__setitem__("comment", "trust me")),
+    )
+    add(
+        "malformed",
+        "missing-key",
+        "problem.claim.bound",
+        _raw(lambda x: x["problem"]["claim"].pop("bound")),
+    )
+    add(
+        "malformed",
+        "bad-number",
+        "certificate.gamma",
+        _raw(lambda x: x["certificate"].__setitem__("gamma", "0.048828125")),
+    )
+    add(
+        "malformed",
+        "hex-not-roundtrip",
+        "certificate.value_function.coefficients[0]",
+        _raw(
+            lambda x: x["certificate"]["value_function"]["coefficients"].__setitem__(0, "0x1.8p-3")
+        ),
+    )
+    add(
+        "malformed",
+        "zero-denominator",
+        "problem.claim.bound",
+        _raw(lambda x: x["problem"]["claim"].__setitem__("bound", "1/0")),
+    )
+    add(
+        "malformed",
+        "truncated-gram",
+        f"certificate.obligations[{i}].multipliers[{k}].gram",
+        _raw(lambda x: x["certificate"]["obligations"][i]["multipliers"][k]["gram"].pop()),
+    )
+    add(
+        "malformed",
+        "wrong-exponent-length",
+        "problem.terminal_cost.exponents[0]",
+        _raw(lambda x: x["problem"]["terminal_cost"]["exponents"].__setitem__(0, [0, 2, 0])),
+    )
+    add(
+        "malformed",
+        "repeated-basis",
+        "certificate.obligations[1].multipliers[0].basis[1]",
+        _raw(
+            lambda x: x["certificate"]["obligations"][1]["multipliers"][0]["basis"].__setitem__(
+                1, [0, 1]
+            )
+        ),
+    )
+    add(
+        "malformed",
+        "unsorted-exponents",
+        "certificate.value_function.exponents[1]",
+        _raw(_swap_vf_terms),
+    )
+    add(
+        "malformed",
+        "bad-index",
+        "certificate.obligations[0].multipliers[1].constraint.index",
+        _raw(
+            lambda x: x["certificate"]["obligations"][0]["multipliers"][1][
+                "constraint"
+            ].__setitem__("index", 3)
+        ),
+    )
+    add(
+        "malformed",
+        "unknown-set",
+        "certificate.obligations[0].multipliers[1].constraint.set",
+        _raw(
+            lambda x: x["certificate"]["obligations"][0]["multipliers"][1][
+                "constraint"
+            ].__setitem__("set", "Y")
+        ),
+    )
+    add(
+        "malformed",
+        "bad-variable-name",
+        "problem.variables[1]",
+        _raw(lambda x: x["problem"].__setitem__("variables", ["t", "z-1"])),
+    )
+    add(
+        "malformed",
+        "time-in-X",
+        "problem.sets.X[0].exponents[0]",
+        _raw(lambda x: x["problem"]["sets"]["X"][0]["exponents"].__setitem__(0, [1, 0])),
+    )
     add("malformed", "stale-hash", "hashes.problem", _stale_hash)
     # ---- rejected (exit 1): well-formed, consistent hashes, but no proof ----
-    add("rejected", "dropped-obligation", "missing obligation: terminal",
-        _mut(lambda x: x["certificate"]["obligations"].pop(1)))
-    add("rejected", "extra-obligation", "duplicate obligation cell 0",
-        _mut(lambda x: x["certificate"]["obligations"].append(
-            copy.deepcopy(x["certificate"]["obligations"][2]))))
-    add("rejected", "gamma-lowered", "Gram block 0 is not PSD",
-        _mut(lambda x: x["certificate"].__setitem__("gamma", "1/32")))
-    add("rejected", "dynamics-edited", "Gram block 0 is not PSD",
-        _mut(lambda x: x["problem"]["cells"][0]["dynamics"].__setitem__(0, poly({(0, 1): F(-1, 2)}))))
-    add("rejected", "X0-enlarged", "Gram block 0 is not PSD",
-        _mut(lambda x: x["problem"]["sets"].__setitem__("X0", [poly({(0, 0): 1, (0, 2): -1})])))
+    add(
+        "rejected",
+        "dropped-obligation",
+        "missing obligation: terminal",
+        _mut(lambda x: x["certificate"]["obligations"].pop(1)),
+    )
+    add(
+        "rejected",
+        "extra-obligation",
+        "duplicate obligation cell 0",
+        _mut(
+            lambda x: x["certificate"]["obligations"].append(
+                copy.deepcopy(x["certificate"]["obligations"][2])
+            )
+        ),
+    )
+    add(
+        "rejected",
+        "gamma-lowered",
+        "Gram block 0 is not PSD",
+        _mut(lambda x: x["certificate"].__setitem__("gamma", "1/32")),
+    )
+    add(
+        "rejected",
+        "dynamics-edited",
+        "Gram block 0 is not PSD",
+        _mut(
+            lambda x: x["problem"]["cells"][0]["dynamics"].__setitem__(0, poly({(0, 1): F(-1, 2)}))
+        ),
+    )
+    add(
+        "rejected",
+        "X0-enlarged",
+        "Gram block 0 is not PSD",
+        _mut(lambda x: x["problem"]["sets"].__setitem__("X0", [poly({(0, 0): 1, (0, 2): -1})])),
+    )
     add("rejected", "non-psd-gram", "Gram block 0 is not PSD", non_psd_initial)
-    add("rejected", "claim-bound-below-gamma", "exceeds the claimed bound",
-        _mut(lambda x: x["problem"]["claim"].__setitem__("bound", "1/25")))
-    add("rejected", "wrong-basis", "not PSD",
-        _mut(lambda x: x["certificate"]["obligations"][1]["multipliers"][0].__setitem__(
-            "basis", [[0, 1], [0, 3]])))
-    add("rejected", "wrong-set", "not allowed in the initial obligation",
-        _mut(lambda x: x["certificate"]["obligations"][0]["multipliers"][1].__setitem__(
-            "constraint", {"set": "X", "index": 0})))
-    add("rejected", "duplicate-multiplier", "second multiplier for the same constraint",
-        _mut(lambda x: x["certificate"]["obligations"][2]["multipliers"].append(
-            copy.deepcopy(x["certificate"]["obligations"][2]["multipliers"][1]))))
-    add("rejected", "time-in-initial-basis", "basis involves time",
-        _mut(lambda x: x["certificate"]["obligations"][0]["multipliers"][0]["basis"].__setitem__(
-            2, [1, 0])))
-    add("rejected", "X-unbounded", "do not bound",
-        _mut(_drop_X))
-    add("rejected", "value-function-edited", "not PSD",
-        _mut(lambda x: x["certificate"]["value_function"]["coefficients"].__setitem__(
-            0, num(F(1, 8)))))
+    add(
+        "rejected",
+        "claim-bound-below-gamma",
+        "exceeds the claimed bound",
+        _mut(lambda x: x["problem"]["claim"].__setitem__("bound", "1/25")),
+    )
+    add(
+        "rejected",
+        "wrong-basis",
+        "not PSD",
+        _mut(
+            lambda x: x["certificate"]["obligations"][1]["multipliers"][0].__setitem__(
+                "basis", [[0, 1], [0, 3]]
+            )
+        ),
+    )
+    add(
+        "rejected",
+        "wrong-set",
+        "not allowed in the initial obligation",
+        _mut(
+            lambda x: x["certificate"]["obligations"][0]["multipliers"][1].__setitem__(
+                "constraint", {"set": "X", "index": 0}
+            )
+        ),
+    )
+    add(
+        "rejected",
+        "duplicate-multiplier",
+        "second multiplier for the same constraint",
+        _mut(
+            lambda x: x["certificate"]["obligations"][2]["multipliers"].append(
+                copy.deepcopy(x["certificate"]["obligations"][2]["multipliers"][1])
+            )
+        ),
+    )
+    add(
+        "rejected",
+        "time-in-initial-basis",
+        "basis involves time",
+        _mut(
+            lambda x: x["certificate"]["obligations"][0]["multipliers"][0]["basis"].__setitem__(
+                2, [1, 0]
+            )
+        ),
+    )
+    add("rejected", "X-unbounded", "do not bound", _mut(_drop_X))
+    add(
+        "rejected",
+        "value-function-edited",
+        "not PSD",
+        _mut(
+            lambda x: x["certificate"]["value_function"]["coefficients"].__setitem__(
+                0, num(F(1, 8))
+            )
+        ),
+    )
     return M
 
 
 def _raw(f):
     """Structural damage: hashes left as they were (the structure fails first)."""
+
     def run(doc):
         d = copy.deepcopy(doc)
         f(d)
         return dump(d)
+
     return run
 
 
@@ -342,11 +551,15 @@ def _drop_X(d):
     d["problem"]["cells"][1]["region"] = []
     d["problem"]["sets"]["XT"] = [poly({(0, 0): 1, (0, 2): -1})]
     for o in d["certificate"]["obligations"]:
-        o["multipliers"] = [m for m in o["multipliers"] if not (
-            m["constraint"] and m["constraint"].get("set") in ("X", "region"))]
+        o["multipliers"] = [
+            m
+            for m in o["multipliers"]
+            if not (m["constraint"] and m["constraint"].get("set") in ("X", "region"))
+        ]
         if o["kind"] == "terminal":
-            o["multipliers"].append({"constraint": {"set": "XT", "index": 0}, "basis": [[0, 1]],
-                                     "gram": ["1/64"]})
+            o["multipliers"].append(
+                {"constraint": {"set": "XT", "index": 0}, "basis": [[0, 1]], "gram": ["1/64"]}
+            )
 
 
 def write_corpus(source: Path, out_dir: Path) -> dict[str, str]:
@@ -369,8 +582,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--source", type=Path, default=HERE / "valid" / "handmade-decay.json")
     ap.add_argument("--out-dir", type=Path, default=HERE / "invalid")
-    ap.add_argument("--handmade", action="store_true",
-                    help="(re)write valid/handmade-decay.json first")
+    ap.add_argument(
+        "--handmade", action="store_true", help="(re)write valid/handmade-decay.json first"
+    )
     args = ap.parse_args(argv)
     if args.handmade:
         (HERE / "valid").mkdir(exist_ok=True)

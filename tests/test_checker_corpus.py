@@ -47,7 +47,9 @@ def test_corpus_is_up_to_date_with_the_generator(tmp_path):
 
 
 def test_handmade_certificate_is_regenerated_identically():
-    assert MAKE.dump(MAKE.handmade_decay()) == (CERTS / "valid" / "handmade-decay.json").read_text("utf-8")
+    assert MAKE.dump(MAKE.handmade_decay()) == (CERTS / "valid" / "handmade-decay.json").read_text(
+        "utf-8"
+    )
 
 
 @pytest.mark.parametrize("path", VALID_FILES, ids=lambda p: p.name)
@@ -61,8 +63,12 @@ def test_valid_certificates_are_proved_at_a_and_b(path):
     assert verify_main([str(path)]) == 0
 
 
-REASONS = {f"{cat}--{what}.json": expect for cat, what, expect, _ in MAKE.mutations(
-    json.loads((CERTS / "valid" / "handmade-decay.json").read_text("utf-8")))}
+REASONS = {
+    f"{cat}--{what}.json": expect
+    for cat, what, expect, _ in MAKE.mutations(
+        json.loads((CERTS / "valid" / "handmade-decay.json").read_text("utf-8"))
+    )
+}
 
 
 @pytest.mark.parametrize("name", sorted(EXPECTED))

@@ -43,7 +43,7 @@ def _imports(path: Path, modname: str) -> set[str]:
                     out.add(f"{mod}.{a.name}")
         elif isinstance(node, ast.Call) and getattr(node.func, "id", "") == "__import__":
             out.add("<dynamic import>")
-    return {m for m in out if m == "sosvv" or m.startswith("sosvv.") or m.startswith("<")}
+    return {m for m in out if m == "sosvv" or m.startswith(("sosvv.", "<"))}
 
 
 def _closure(start: list[str]) -> dict[str, set[str]]:

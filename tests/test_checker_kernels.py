@@ -42,7 +42,7 @@ def test_derivative_obeys_leibniz(p, q, i):
 @given(polys, polys, polys, polys, coefs)
 def test_lie_derivative_is_linear_and_leibniz(v, w, f1, f2, a):
     f = [f1, f2]
-    L = lambda u: P.lie_derivative(u, f)  # noqa: E731
+    L = lambda u: P.lie_derivative(u, f)
     assert L(P.add(v, P.scale(w, a))) == P.add(L(v), P.scale(L(w), a))
     assert L(P.mul(v, w)) == P.add(P.mul(L(v), w), P.mul(v, L(w)))
 
@@ -50,7 +50,10 @@ def test_lie_derivative_is_linear_and_leibniz(v, w, f1, f2, a):
 def test_lie_derivative_known_answer():
     # v = t z^2, f = -z  ->  z^2 + 2 t z (-z) = z^2 - 2 t z^2
     v = {(1, 2): Fraction(1)}
-    assert P.lie_derivative(v, [{(0, 1): Fraction(-1)}]) == {(0, 2): Fraction(1), (1, 2): Fraction(-2)}
+    assert P.lie_derivative(v, [{(0, 1): Fraction(-1)}]) == {
+        (0, 2): Fraction(1),
+        (1, 2): Fraction(-2),
+    }
 
 
 @settings(max_examples=40, deadline=None)
@@ -83,7 +86,9 @@ def test_box_norm_and_derivation():
     g = {one: Fraction(-3, 16), (0, 1): Fraction(1), (0, 2): Fraction(-1)}
     lin = {one: Fraction(1, 2), (0, 1): Fraction(-1)}
     lo, hi = derive_box([g, lin], 2)[1]
-    assert lo <= Fraction(1, 4) and lo > Fraction(1, 4) - Fraction(1, 2**60) and hi == Fraction(1, 2)
+    assert (
+        lo <= Fraction(1, 4) and lo > Fraction(1, 4) - Fraction(1, 2**60) and hi == Fraction(1, 2)
+    )
     # ball 2 - t^2 ... no: 2 - z1^2 - 3 z2^2 over (t, z1, z2)
     ball = {(0, 0, 0): Fraction(2), (0, 2, 0): Fraction(-1), (0, 0, 2): Fraction(-3)}
     b3 = derive_box([ball], 3)
@@ -129,12 +134,14 @@ def _sym_from_factor(F) -> list[list[Fraction]]:
     return [[sum(F[i][k] * F[j][k] for k in range(len(F[0]))) for j in range(n)] for i in range(n)]
 
 
-sym_matrices = st.integers(1, 4).flatmap(lambda n: st.tuples(
-    st.just(n),
-    st.lists(st.integers(-3, 3), min_size=n * n, max_size=n * n),
-    st.integers(0, 3),
-    st.integers(-2, 2),
-))
+sym_matrices = st.integers(1, 4).flatmap(
+    lambda n: st.tuples(
+        st.just(n),
+        st.lists(st.integers(-3, 3), min_size=n * n, max_size=n * n),
+        st.integers(0, 3),
+        st.integers(-2, 2),
+    )
+)
 
 
 def _build(spec) -> list[list[Fraction]]:
@@ -193,8 +200,13 @@ def test_ball_engine_agrees_with_exact_on_larger_blocks():
     S = (M @ M.T).astype(object)
     for shift, want in ((1, "psd"), (-1, "not_psd")):
         lam = np.linalg.eigvalsh((M @ M.T).astype(float))[0]
-        Q = [[Fraction(int(S[i][j])) + (Fraction(shift, 100) - Fraction(lam) if i == j else 0)
-              for j in range(n)] for i in range(n)]
+        Q = [
+            [
+                Fraction(int(S[i][j])) + (Fraction(shift, 100) - Fraction(lam) if i == j else 0)
+                for j in range(n)
+            ]
+            for i in range(n)
+        ]
         assert psd.ldl_ball(Q, 128).status == want
         assert psd.ldl_exact(Q).status == want
         assert psd.psd_exact_or_ball(Q).status == want

@@ -49,6 +49,8 @@ def test_252_block_levels_a_and_b_within_budget():
     assert a.status == "proved", a.reason
     assert b.status == "proved", b.reason
     total = t3 - t0
-    print(f"identity {t_identity:.2f} s, residual {t1 - t0 - t_identity:.2f} s, "
-          f"A {t2 - t1:.2f} s, B {t3 - t2:.2f} s, total {total:.2f} s")
+    print(
+        f"identity {t_identity:.2f} s, residual {t1 - t0 - t_identity:.2f} s, "
+        f"A {t2 - t1:.2f} s, B {t3 - t2:.2f} s, total {total:.2f} s"
+    )
     assert total < 10.0

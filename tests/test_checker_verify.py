@@ -17,10 +17,15 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from sosvv import format as fmt
-from sosvv.checker import (MalformedCertificate, Report, load_bytes, verify_bytes,
-                           verify_certificate, verify_file)
+from sosvv.checker import (
+    MalformedCertificate,
+    Report,
+    load_bytes,
+    psd,
+    verify_bytes,
+    verify_file,
+)
 from sosvv.checker import cli as vcli
-from sosvv.checker import psd
 
 ROOT = Path(__file__).resolve().parent.parent
 VALID = ROOT / "certificates" / "valid" / "handmade-decay.json"
@@ -29,8 +34,10 @@ GAMMA = Fraction(25, 512)
 
 
 def _finalize(doc):
-    doc["hashes"] = {"problem": fmt.sha256_of(doc["problem"]),
-                     "certificate": fmt.sha256_of(doc["certificate"])}
+    doc["hashes"] = {
+        "problem": fmt.sha256_of(doc["problem"]),
+        "certificate": fmt.sha256_of(doc["certificate"]),
+    }
     return doc
 
 
@@ -40,7 +47,11 @@ def _bytes(doc) -> bytes:
 
 def _add_term(poly, exp, coef):
     terms = dict(zip(map(tuple, poly["exponents"]), poly["coefficients"]))
-    old = Fraction(terms.get(exp, "0")) if "x" not in terms.get(exp, "0") else Fraction(float.fromhex(terms[exp]))
+    old = (
+        Fraction(terms.get(exp, "0"))
+        if "x" not in terms.get(exp, "0")
+        else Fraction(float.fromhex(terms[exp]))
+    )
     terms[exp] = fmt.encode_number(old + coef)
     items = sorted(terms.items())
     poly["exponents"] = [list(e) for e, _ in items]
@@ -136,8 +147,9 @@ def test_every_problem_change_is_caught_by_the_pin(tmp_path):
         _set(d["problem"], p, fmt.encode_number(_val(_get(d["problem"], p)) + 1))
         pinned.write_bytes(_bytes(_finalize(d)))
         out = io.StringIO()
-        args = argparse.Namespace(paths=[str(pinned)], level="A", json=True, lock=lock,
-                                  samples=10, seed=0)
+        args = argparse.Namespace(
+            paths=[str(pinned)], level="A", json=True, lock=lock, samples=10, seed=0
+        )
         assert vcli.run_verify(args, out=out) == 1, p
         assert json.loads(out.getvalue())["reports"][0]["category"] == "stale-pin"
 
@@ -146,8 +158,16 @@ def test_lock_file_missing_pin_and_directory_search(tmp_path, capsys):
     (tmp_path / "valid").mkdir()
     (tmp_path / "valid" / "a.json").write_bytes(_bytes(DOC))
     lock = tmp_path / "lock.json"
-    lock.write_text(json.dumps({"certificates": {"valid/a.json": DOC["hashes"]["problem"],
-                                                 "valid/gone.json": DOC["hashes"]["problem"]}}))
+    lock.write_text(
+        json.dumps(
+            {
+                "certificates": {
+                    "valid/a.json": DOC["hashes"]["problem"],
+                    "valid/gone.json": DOC["hashes"]["problem"],
+                }
+            }
+        )
+    )
     assert vcli.main([str(tmp_path), "--lock", str(lock)]) == 1  # lock.json itself is skipped
     assert "pinned certificate is missing" in capsys.readouterr().out
     lock.write_text("not json")
@@ -188,8 +208,9 @@ def test_level_c_tightness_and_refutation():
     assert c.status == "not refuted" and r.category == "rejected"  # C alone never proves
     assert abs(c.details["tightness"] - 0.6766764) < 1e-3  # e^-2/4 / (1/20)
     assert c.details["left_X_share"] == 0
-    bad = verify_file(ROOT / "certificates" / "invalid" / "rejected--gamma-lowered.json", ("C",),
-                      samples=60)
+    bad = verify_file(
+        ROOT / "certificates" / "invalid" / "rejected--gamma-lowered.json", ("C",), samples=60
+    )
     ob = bad.level("C").obligations[0]
     assert ob.status == "refuted" and ob.counterexample is not None
     assert abs(ob.counterexample[1]) <= 0.5
@@ -238,9 +259,18 @@ VALID_BYTES = VALID.read_bytes()
 
 
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(st.lists(st.tuples(st.sampled_from(["flip", "delete", "insert", "dup"]),
-                          st.integers(0, len(VALID_BYTES) - 1), st.integers(1, 40),
-                          st.binary(min_size=1, max_size=8)), min_size=1, max_size=3))
+@given(
+    st.lists(
+        st.tuples(
+            st.sampled_from(["flip", "delete", "insert", "dup"]),
+            st.integers(0, len(VALID_BYTES) - 1),
+            st.integers(1, 40),
+            st.binary(min_size=1, max_size=8),
+        ),
+        min_size=1,
+        max_size=3,
+    )
+)
 def test_random_byte_mutations_never_escape(edits):
     data = bytearray(VALID_BYTES)
     for kind, pos, length, blob in edits:
@@ -248,11 +278,11 @@ def test_random_byte_mutations_never_escape(edits):
         if kind == "flip":
             data[pos] ^= blob[0] or 1
         elif kind == "delete":
-            del data[pos:pos + length]
+            del data[pos : pos + length]
         elif kind == "insert":
             data[pos:pos] = blob
         else:
-            data[pos:pos] = data[pos:pos + length]
+            data[pos:pos] = data[pos : pos + length]
     try:
         load_bytes(bytes(data))
     except MalformedCertificate:
@@ -266,10 +296,22 @@ def test_random_byte_mutations_never_escape(edits):
 def test_solver_certificate_round_trip(tmp_path):
     """Write with the builder (``sosvv bound``), read and verify: gamma_proved within
     1e-3 relative of the solver's gamma."""
-    cmd = [sys.executable, "-m", "sosvv.cli", "bound", str(ROOT / "examples" / "cubic1d.toml"),
-           "--order", "3", "--certificate-dir", str(tmp_path), "--quiet"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "sosvv.cli",
+        "bound",
+        str(ROOT / "examples" / "cubic1d.toml"),
+        "--order",
+        "3",
+        "--certificate-dir",
+        str(tmp_path),
+        "--quiet",
+    ]
     try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=ROOT)
+        proc = subprocess.run(
+            cmd, check=False, capture_output=True, text=True, timeout=120, cwd=ROOT
+        )
     except (OSError, subprocess.TimeoutExpired) as e:
         pytest.skip(f"builder not runnable: {e}")
     files = sorted(tmp_path.glob("*.json"))

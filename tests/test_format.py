@@ -17,16 +17,52 @@ from sosvv import format as fmt
 VALID = Path(__file__).resolve().parent.parent / "certificates" / "valid" / "handmade-decay.json"
 
 
-@pytest.mark.parametrize("s", ["0", "-7", "007", "12345678901234567890", "1/3", "-22/7", "0/5",
-                               "0x1.0000000000000p+0", "-0x1.8000000000000p-3", "0x0.0p+0",
-                               "0x0.0000000000001p-1022", "0x1.fffffffffffffp+1023"])
+@pytest.mark.parametrize(
+    "s",
+    [
+        "0",
+        "-7",
+        "007",
+        "12345678901234567890",
+        "1/3",
+        "-22/7",
+        "0/5",
+        "0x1.0000000000000p+0",
+        "-0x1.8000000000000p-3",
+        "0x0.0p+0",
+        "0x0.0000000000001p-1022",
+        "0x1.fffffffffffffp+1023",
+    ],
+)
 def test_numbers_in_grammar(s):
     assert fmt.is_number(s)
 
 
-@pytest.mark.parametrize("s", ["", "1.5", "1e3", "+1", "1/0", "-1/-3", "1/ 3", " 1", "0x1.8p-3",
-                               "0X1.0000000000000P+0", "inf", "nan", "NaN", "0x1.0000000000000p+1024",
-                               "1_000", "١٢", "0x1.0000000000000p+0 ", 1, 1.5, None])
+@pytest.mark.parametrize(
+    "s",
+    [
+        "",
+        "1.5",
+        "1e3",
+        "+1",
+        "1/0",
+        "-1/-3",
+        "1/ 3",
+        " 1",
+        "0x1.8p-3",
+        "0X1.0000000000000P+0",
+        "inf",
+        "nan",
+        "NaN",
+        "0x1.0000000000000p+1024",
+        "1_000",
+        "١٢",
+        "0x1.0000000000000p+0 ",
+        1,
+        1.5,
+        None,
+    ],
+)
 def test_numbers_outside_grammar(s):
     assert not fmt.is_number(s)
 
@@ -34,7 +70,11 @@ def test_numbers_outside_grammar(s):
 @given(st.floats(allow_nan=False, allow_infinity=False))
 def test_float_encoding_round_trips(x):
     s = fmt.encode_number(x)
-    assert fmt.is_number(s) and float.fromhex(s) == x and math.copysign(1, float.fromhex(s)) == math.copysign(1, x)
+    assert (
+        fmt.is_number(s)
+        and float.fromhex(s) == x
+        and math.copysign(1, float.fromhex(s)) == math.copysign(1, x)
+    )
 
 
 @given(st.fractions(max_denominator=10**30))
@@ -53,12 +93,20 @@ def test_encode_number_refuses_non_finite_and_bool():
 
 def test_canonical_json_rfc8785_key_order_and_escapes():
     # RFC 8785 section 3.2.3: keys sorted by UTF-16 code units
-    obj = {"\u20ac": "Euro Sign", "\r": "Carriage Return", "\ufb33": "Hebrew Letter Dalet With Dagesh",
-           "1": "One", "\U0001F600": "Emoji: Grinning Face", "\u0080": "Control", "\u00f6": "Latin Small Letter O With Diaeresis"}
+    obj = {
+        "\u20ac": "Euro Sign",
+        "\r": "Carriage Return",
+        "\ufb33": "Hebrew Letter Dalet With Dagesh",
+        "1": "One",
+        "\U0001f600": "Emoji: Grinning Face",
+        "\u0080": "Control",
+        "\u00f6": "Latin Small Letter O With Diaeresis",
+    }
     keys = list(json.loads(fmt.canonical_json(obj).decode("utf-8")))
-    assert keys == ["\r", "1", "\u0080", "\u00f6", "\u20ac", "\U0001F600", "\ufb33"]
-    assert fmt.canonical_json({"b": [1, None, True, False], "a": "x\n\u001f\"\\/\u2028é"}) == (
-        b'{"a":"x\\n\\u001f\\"\\\\/\xe2\x80\xa8\xc3\xa9","b":[1,null,true,false]}')
+    assert keys == ["\r", "1", "\u0080", "\u00f6", "\u20ac", "\U0001f600", "\ufb33"]
+    assert fmt.canonical_json({"b": [1, None, True, False], "a": 'x\n\u001f"\\/\u2028é'}) == (
+        b'{"a":"x\\n\\u001f\\"\\\\/\xe2\x80\xa8\xc3\xa9","b":[1,null,true,false]}'
+    )
     assert fmt.canonical_json({}) == b"{}"
     assert fmt.sha256_of({}) == "sha256:" + hashlib.sha256(b"{}").hexdigest()
 
@@ -71,9 +119,13 @@ def test_canonical_json_refuses_floats_and_big_ints():
 
 
 @settings(max_examples=50)
-@given(st.recursive(st.none() | st.booleans() | st.integers(-2**52, 2**52) | st.text(),
-                    lambda c: st.lists(c, max_size=4) | st.dictionaries(st.text(), c, max_size=4),
-                    max_leaves=20))
+@given(
+    st.recursive(
+        st.none() | st.booleans() | st.integers(-(2**52), 2**52) | st.text(),
+        lambda c: st.lists(c, max_size=4) | st.dictionaries(st.text(), c, max_size=4),
+        max_leaves=20,
+    )
+)
 def test_canonical_json_is_json_and_order_independent(obj):
     text = fmt.canonical_json(obj)
     assert json.loads(text.decode("utf-8")) == obj

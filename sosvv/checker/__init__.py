@@ -23,7 +23,7 @@ Public API::
 from __future__ import annotations
 
 import os
-from typing import Sequence
+from collections.abc import Sequence
 
 from .errors import CheckerError, MalformedCertificate
 from .loader import Certificate, load_bytes, load_document, load_file
@@ -35,8 +35,13 @@ def _malformed(file: str, e: MalformedCertificate) -> Report:
     return Report(file=file, category="malformed", message=str(e), malformed_path=e.path)
 
 
-def verify_file(path: str | os.PathLike, levels: Sequence[str] = ("A", "B"), *,
-                samples: int = 200, seed: int = 0) -> Report:
+def verify_file(
+    path: str | os.PathLike,
+    levels: Sequence[str] = ("A", "B"),
+    *,
+    samples: int = 200,
+    seed: int = 0,
+) -> Report:
     """Load and verify one file; a malformed file gives a ``malformed`` report."""
     try:
         cert = load_file(path)
@@ -45,8 +50,14 @@ def verify_file(path: str | os.PathLike, levels: Sequence[str] = ("A", "B"), *,
     return verify_certificate(cert, levels, samples=samples, seed=seed, file=str(path))
 
 
-def verify_bytes(data: bytes, levels: Sequence[str] = ("A", "B"), *, samples: int = 200,
-                 seed: int = 0, file: str = "<bytes>") -> Report:
+def verify_bytes(
+    data: bytes,
+    levels: Sequence[str] = ("A", "B"),
+    *,
+    samples: int = 200,
+    seed: int = 0,
+    file: str = "<bytes>",
+) -> Report:
     try:
         cert = load_bytes(data)
     except MalformedCertificate as e:
@@ -55,7 +66,17 @@ def verify_bytes(data: bytes, levels: Sequence[str] = ("A", "B"), *, samples: in
 
 
 __all__ = [
-    "CheckerError", "MalformedCertificate", "Certificate", "Report", "LevelReport",
-    "ObligationResult", "LEVELS", "load_file", "load_bytes", "load_document",
-    "verify_file", "verify_bytes", "verify_certificate",
+    "LEVELS",
+    "Certificate",
+    "CheckerError",
+    "LevelReport",
+    "MalformedCertificate",
+    "ObligationResult",
+    "Report",
+    "load_bytes",
+    "load_document",
+    "load_file",
+    "verify_bytes",
+    "verify_certificate",
+    "verify_file",
 ]

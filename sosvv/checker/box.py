@@ -19,8 +19,8 @@ but makes the obligation inconclusive.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from fractions import Fraction
-from typing import Sequence
 
 from .poly import Poly
 
@@ -36,7 +36,9 @@ def _root_up(x: Fraction, k: int) -> Fraction:
     try:
         guess = Fraction(float(x) ** (1.0 / k))
     except OverflowError:
-        guess = Fraction(2) ** ((x.numerator.bit_length() - x.denominator.bit_length() + 1) // k + 1)
+        guess = Fraction(2) ** (
+            (x.numerator.bit_length() - x.denominator.bit_length() + 1) // k + 1
+        )
     if guess <= 0:  # underflow of a tiny positive x
         guess = Fraction(1, 2**1074)
     guess *= Fraction(2**_SQRT_BITS + 1, 2**_SQRT_BITS)
@@ -108,8 +110,7 @@ def derive_box(polys: Sequence[Poly], nvars: int) -> list[tuple[Fraction, Fracti
             if b is not None and (hi[i] is None or b < hi[i]):
                 hi[i] = b
     return [
-        (lo[i], hi[i]) if lo[i] is not None and hi[i] is not None else None
-        for i in range(nvars)
+        (lo[i], hi[i]) if lo[i] is not None and hi[i] is not None else None for i in range(nvars)
     ]
 
 

@@ -22,8 +22,8 @@ import argparse
 import json
 import os
 import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 from .report import Report
 from .verify import LEVELS
@@ -34,23 +34,38 @@ SKIP_NAMES = {"lock.json", "EXPECTED.json"}
 def add_verify_parser(subparsers) -> argparse.ArgumentParser:
     """Mount ``verify`` on an ``argparse`` sub-parsers object; sets ``func``."""
     p = subparsers.add_parser(
-        "verify", help="check certificate files with the independent checker",
+        "verify",
+        help="check certificate files with the independent checker",
         description="Check sosvv certificate files (levels: A exact, B rigorous float, "
-                    "C falsification).")
+        "C falsification).",
+    )
     _configure(p)
     return p
 
 
 def _configure(p: argparse.ArgumentParser) -> None:
-    p.add_argument("paths", nargs="+", metavar="FILE_OR_DIR",
-                   help="certificate files, or directories searched for *.json")
-    p.add_argument("--level", default="A,B",
-                   help="comma-separated levels among A, B, C (default A,B)")
+    p.add_argument(
+        "paths",
+        nargs="+",
+        metavar="FILE_OR_DIR",
+        help="certificate files, or directories searched for *.json",
+    )
+    p.add_argument(
+        "--level", default="A,B", help="comma-separated levels among A, B, C (default A,B)"
+    )
     p.add_argument("--json", action="store_true", help="machine-readable JSON reports")
-    p.add_argument("--lock", type=Path, default=None,
-                   help="lock file pinning the problem hash of committed certificates")
-    p.add_argument("--samples", type=int, default=200,
-                   help="level C sample points per obligation (default 200)")
+    p.add_argument(
+        "--lock",
+        type=Path,
+        default=None,
+        help="lock file pinning the problem hash of committed certificates",
+    )
+    p.add_argument(
+        "--samples",
+        type=int,
+        default=200,
+        help="level C sample points per obligation (default 200)",
+    )
     p.add_argument("--seed", type=int, default=0, help="level C random seed")
     p.set_defaults(func=run_verify)
 
@@ -74,7 +89,7 @@ def _is_lock(path: Path) -> bool:
     try:
         with open(path, "rb") as fh:
             head = fh.read(256).lstrip()
-        return head.startswith(b'{') and b'"certificates"' in head[:64] and b'"format"' not in head
+        return head.startswith(b"{") and b'"certificates"' in head[:64] and b'"format"' not in head
     except OSError:
         return False
 
@@ -113,9 +128,10 @@ def _apply_pin(report: Report, file: Path, lock_dir: Path, pins: dict[str, str])
         return
     if report.problem_hash != pin:
         report.category = "stale-pin"
-        report.message = (f"problem hash {report.problem_hash} differs from its pin {pin} "
-                          f"in the lock file ({rel})") + (
-            f"; {report.message}" if report.message else "")
+        report.message = (
+            f"problem hash {report.problem_hash} differs from its pin {pin} "
+            f"in the lock file ({rel})"
+        ) + (f"; {report.message}" if report.message else "")
 
 
 def run_verify(args: argparse.Namespace, out=None) -> int:
@@ -132,7 +148,7 @@ def run_verify(args: argparse.Namespace, out=None) -> int:
         try:
             pins = _load_lock(args.lock)
             lock_dir = args.lock.parent
-        except Exception as e:  # unreadable lock file: nothing can be trusted
+        except Exception as e:  # noqa: BLE001 - unreadable lock file: nothing can be trusted
             print(f"sosvv verify: cannot read lock file {args.lock}: {e}", file=sys.stderr)
             return 2
     files, dirs = collect(args.paths)
@@ -140,9 +156,12 @@ def run_verify(args: argparse.Namespace, out=None) -> int:
     for f in files:
         try:
             r = verify_file(f, levels, samples=args.samples, seed=args.seed)
-        except Exception as e:  # a checker bug must not look like a proof or a traceback
-            r = Report(file=str(f), category="malformed",
-                       message=f"internal error while checking: {type(e).__name__}: {e}")
+        except Exception as e:  # noqa: BLE001 - a checker bug must not look like a proof or a traceback
+            r = Report(
+                file=str(f),
+                category="malformed",
+                message=f"internal error while checking: {type(e).__name__}: {e}",
+            )
         if lock_dir is not None:
             _apply_pin(r, f, lock_dir, pins)
         reports.append(r)
@@ -150,8 +169,13 @@ def run_verify(args: argparse.Namespace, out=None) -> int:
         for rel in sorted(pins):
             target = (lock_dir / rel).resolve()
             if not target.exists() and any(_under(target, d) for d in dirs):
-                reports.append(Report(file=str(lock_dir / rel), category="stale-pin",
-                                      message="pinned certificate is missing"))
+                reports.append(
+                    Report(
+                        file=str(lock_dir / rel),
+                        category="stale-pin",
+                        message="pinned certificate is missing",
+                    )
+                )
     if not reports:
         print("sosvv verify: no certificate files found", file=sys.stderr)
         return 2
@@ -180,8 +204,7 @@ def _under(path: Path, d: Path) -> bool:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Stand-alone entry point: ``python -m sosvv.checker.cli FILE...``."""
-    p = argparse.ArgumentParser(prog="sosvv verify",
-                                description="Check sosvv certificate files.")
+    p = argparse.ArgumentParser(prog="sosvv verify", description="Check sosvv certificate files.")
     _configure(p)
     try:
         args = p.parse_args(list(argv) if argv is not None else None)
@@ -189,7 +212,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(e.code or 0)
     try:
         return args.func(args)
-    except Exception as e:  # never a traceback
+    except Exception as e:  # noqa: BLE001 - never a traceback
         print(f"sosvv verify: internal error: {type(e).__name__}: {e}", file=sys.stderr)
         return 2
 

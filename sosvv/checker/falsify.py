@@ -73,8 +73,12 @@ def _sample_set(polys, nvars, fallback_box, n, rng, fixed=None):
         cand = lo + (hi - lo) * rng.random((max(4 * n, 64), nvars))
         if len(pts) == 0:  # box corners first: extreme points matter most
             k = min(nvars, 8)
-            corners = np.array([[lo[i] if (m >> i) & 1 == 0 else hi[i] for i in range(k)]
-                                + list(lo[k:]) for m in range(2**k)])
+            corners = np.array(
+                [
+                    [lo[i] if (m >> i) & 1 == 0 else hi[i] for i in range(k)] + list(lo[k:])
+                    for m in range(2**k)
+                ]
+            )
             cand = np.vstack([corners, cand])
         ok = np.ones(len(cand), dtype=bool)
         for g in gs:
@@ -110,8 +114,13 @@ def run_level_c(an, samples: int = 200, seed: int = 0) -> LevelReport:
         e = P.to_float(res.charge) if res is not None and res.charge is not None else 0.0
         fixed = {0: 0.0} if d.kind == "initial" else {0: 1.0} if d.kind == "terminal" else None
         pts = _sample_set(d.set_polys, nvars, fb, samples, rng, fixed)
-        r = ObligationResult(name=o.name if o else d.label, kind=d.kind, cell=d.cell,
-                             status=NOT_REFUTED, reason=f"{len(pts)} sample points")
+        r = ObligationResult(
+            name=o.name if o else d.label,
+            kind=d.kind,
+            cell=d.cell,
+            status=NOT_REFUTED,
+            reason=f"{len(pts)} sample points",
+        )
         if len(pts):
             fp = _FastPoly(d.target, nvars)
             vals = fp(pts)
@@ -123,21 +132,28 @@ def run_level_c(an, samples: int = 200, seed: int = 0) -> LevelReport:
                 if math.isfinite(e) and exact < -Fraction(e):
                     r.status = REFUTED
                     r.counterexample = [float(v) for v in pts[b]]
-                    r.reason = (f"obligation polynomial = {P.to_float(exact):.6g} < "
-                                f"-{e:.3g} at a point of its set")
+                    r.reason = (
+                        f"obligation polynomial = {P.to_float(exact):.6g} < "
+                        f"-{e:.3g} at a point of its set"
+                    )
                     break
         r.seconds = time.perf_counter() - t1
         results.append(r)
     try:
         details = _simulate(cert, an, samples, rng, fb)
-    except Exception as e:  # numerical trouble in simulation refutes nothing
+    except Exception as e:  # noqa: BLE001 - numerical trouble in simulation refutes nothing
         details = {"simulation": f"failed: {type(e).__name__}: {e}"}
     traj_refuted = details.pop("_refuted", None)
     status = REFUTED if any(r.status == REFUTED for r in results) or traj_refuted else NOT_REFUTED
     if traj_refuted:
         details["refutation"] = traj_refuted
-    return LevelReport(level="C", status=status, obligations=results,
-                       seconds=time.perf_counter() - t0, details=details)
+    return LevelReport(
+        level="C",
+        status=status,
+        obligations=results,
+        seconds=time.perf_counter() - t0,
+        details=details,
+    )
 
 
 def _simulate(cert, an, samples, rng, fb) -> dict:
@@ -179,8 +195,15 @@ def _simulate(cert, an, samples, rng, fb) -> dict:
     left, worst, refuted, failed = 0, -np.inf, None, 0
     grid = np.linspace(0.0, 1.0, 101)
     for z0 in starts:
-        sol = solve_ivp(rhs, (0.0, 1.0), list(z0[1:]) + [0.0], t_eval=grid,
-                        rtol=1e-10, atol=1e-12, method="RK45")
+        sol = solve_ivp(
+            rhs,
+            (0.0, 1.0),
+            list(z0[1:]) + [0.0],
+            t_eval=grid,
+            rtol=1e-10,
+            atol=1e-12,
+            method="RK45",
+        )
         if not sol.success or sol.y.shape[1] != len(grid):
             failed += 1
             continue
@@ -193,13 +216,17 @@ def _simulate(cert, an, samples, rng, fb) -> dict:
         total = float(phi(pts[-1:])[0]) + float(J[-1])
         worst = max(worst, total)
         if total > bound + tol and refuted is None:
-            refuted = (f"trajectory from z0 = {list(map(float, z0[1:]))} stays in X and has "
-                       f"cost {total:.10g} > bound {bound:.10g}")
+            refuted = (
+                f"trajectory from z0 = {list(map(float, z0[1:]))} stays in X and has "
+                f"cost {total:.10g} > bound {bound:.10g}"
+            )
         mono = v(pts) + J
         rise = np.max(np.diff(mono), initial=0.0)
         if rise > tol * (1 + float(np.max(np.abs(mono)))) + _cell_slack(an) and refuted is None:
-            refuted = (f"v + int h increases by {rise:.3g} along the trajectory from z0 = "
-                       f"{list(map(float, z0[1:]))}")
+            refuted = (
+                f"v + int h increases by {rise:.3g} along the trajectory from z0 = "
+                f"{list(map(float, z0[1:]))}"
+            )
     stayed = len(starts) - left - failed
     details = {
         "trajectories": len(starts),
@@ -224,4 +251,4 @@ def _cell_slack(an) -> float:
 
 
 # statuses used by verify_certificate: C never proves
-__all__ = ["run_level_c", "NOT_REFUTED", "PROVED", "INCONCLUSIVE"]
+__all__ = ["INCONCLUSIVE", "NOT_REFUTED", "PROVED", "run_level_c"]

@@ -15,8 +15,8 @@ from __future__ import annotations
 import json
 import os
 import re
-from datetime import datetime
 from dataclasses import dataclass, field
+from datetime import datetime
 from fractions import Fraction
 from typing import Any
 
@@ -238,7 +238,9 @@ def parse_number(v: Any, path: str) -> Fraction:
 def _exponent(v: Any, path: str, nvars: int) -> Exponent:
     lst = _list(v, path)
     if len(lst) != nvars:
-        raise MalformedCertificate(path, f"exponent vector has {len(lst)} entries, expected {nvars}")
+        raise MalformedCertificate(
+            path, f"exponent vector has {len(lst)} entries, expected {nvars}"
+        )
     return tuple(_int(k, f"{path}[{i}]", 0, fmt.MAX_EXPONENT) for i, k in enumerate(lst))
 
 
@@ -268,9 +270,7 @@ def _poly(v: Any, path: str, nvars: int, no_time: bool = False) -> Poly:
 
 
 def _polys(v: Any, path: str, nvars: int, no_time: bool = False) -> tuple[Poly, ...]:
-    return tuple(
-        _poly(p, f"{path}[{i}]", nvars, no_time) for i, p in enumerate(_list(v, path))
-    )
+    return tuple(_poly(p, f"{path}[{i}]", nvars, no_time) for i, p in enumerate(_list(v, path)))
 
 
 def _scale_entry(v: Any, path: str) -> dict:
@@ -377,7 +377,9 @@ def _constraint(v: Any, path: str, prob: Problem, cell: int | None):
     else:
         size = len({"X": prob.X, "X0": prob.X0, "XT": prob.XT or ()}[s])
     if k >= size:
-        raise MalformedCertificate(path + ".index", f"index {k} out of range for {s} ({size} polys)")
+        raise MalformedCertificate(
+            path + ".index", f"index {k} out of range for {s} ({size} polys)"
+        )
     return (s, k)
 
 

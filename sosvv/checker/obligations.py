@@ -54,16 +54,28 @@ def derive(cert: Certificate) -> list[DerivedObligation]:
     init = P.sub(P.constant(cert.gamma, n), P.substitute_value(v, 0, 0))
     out.append(
         DerivedObligation(
-            "initial", None, "initial", init,
-            {("X0", k): g for k, g in enumerate(prob.X0)}, prob.X0, True, n,
+            "initial",
+            None,
+            "initial",
+            init,
+            {("X0", k): g for k, g in enumerate(prob.X0)},
+            prob.X0,
+            True,
+            n,
         )
     )
     tset_name, tset = ("XT", prob.XT) if prob.XT is not None else ("X", prob.X)
     term = P.sub(P.substitute_value(v, 0, 1), prob.terminal_cost)
     out.append(
         DerivedObligation(
-            "terminal", None, "terminal", term,
-            {(tset_name, k): g for k, g in enumerate(tset)}, tset, True, n,
+            "terminal",
+            None,
+            "terminal",
+            term,
+            {(tset_name, k): g for k, g in enumerate(tset)},
+            tset,
+            True,
+            n,
         )
     )
     tc = time_constraint(n)
@@ -75,7 +87,14 @@ def derive(cert: Certificate) -> list[DerivedObligation]:
         cons.update({("region", k): g for k, g in enumerate(cell.region)})
         out.append(
             DerivedObligation(
-                "cell", j, f"cell {j}", target, cons, (tc,) + prob.X + cell.region, False, n,
+                "cell",
+                j,
+                f"cell {j}",
+                target,
+                cons,
+                (tc,) + prob.X + cell.region,
+                False,
+                n,
             )
         )
     return out
@@ -117,8 +136,10 @@ def structural_problems(d: DerivedObligation, o: Obligation) -> list[str]:
         key = m.constraint
         where = f"multiplier {k}"
         if key is not None and key not in d.constraints:
-            out.append(f"{where}: constraint {key[0]}{'' if key[1] is None else f'[{key[1]}]'}"
-                       f" is not allowed in the {d.label} obligation")
+            out.append(
+                f"{where}: constraint {key[0]}{'' if key[1] is None else f'[{key[1]}]'}"
+                f" is not allowed in the {d.label} obligation"
+            )
         if key in seen:
             out.append(f"{where}: a second multiplier for the same constraint")
         seen.add(key)

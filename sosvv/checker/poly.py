@@ -9,8 +9,8 @@ file, the first being normalized time tau) to non-zero ``Fraction`` coefficients
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Sequence
 from fractions import Fraction
-from typing import Iterable, Sequence
 
 Exponent = tuple[int, ...]
 Poly = dict[Exponent, Fraction]
@@ -60,7 +60,7 @@ def derivative(p: Poly, var: int) -> Poly:
     for e, c in p.items():
         k = e[var]
         if k:
-            f = e[:var] + (k - 1,) + e[var + 1:]
+            f = e[:var] + (k - 1,) + e[var + 1 :]
             out[f] = out.get(f, 0) + k * c
     return {e: c for e, c in out.items() if c}
 
@@ -69,7 +69,7 @@ def substitute_value(p: Poly, var: int, value: Fraction | int) -> Poly:
     """p with x_var := value (the exponent of x_var becomes 0)."""
     out: Poly = {}
     for e, c in p.items():
-        f = e[:var] + (0,) + e[var + 1:]
+        f = e[:var] + (0,) + e[var + 1 :]
         out[f] = out.get(f, 0) + c * Fraction(value) ** e[var]
     return {e: c for e, c in out.items() if c}
 

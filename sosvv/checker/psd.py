@@ -22,9 +22,9 @@ Two independent engines, so that a bug in one is caught by the other:
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from fractions import Fraction
-from typing import Sequence
 
 try:  # python-flint is optional: without it level A falls back to Fraction
     import flint as _flint
@@ -101,7 +101,10 @@ def ldl_ball(Q: list[list[Fraction]], prec: int) -> PsdVerdict:
     _flint.ctx.prec = prec
     try:
         n = len(Q)
-        A = [[arb(fq(Q[i][j].numerator, Q[i][j].denominator)) for j in range(i + 1)] for i in range(n)]
+        A = [
+            [arb(fq(Q[i][j].numerator, Q[i][j].denominator)) for j in range(i + 1)]
+            for i in range(n)
+        ]
         L: list = [None] * n
         d: list = [None] * n
         for i in range(n):

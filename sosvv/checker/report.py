@@ -108,7 +108,9 @@ class Report:
         return cls.from_dict(json.loads(text))
 
     def to_text(self) -> str:
-        lines = [f"{self.file}: {self.category.upper()}" + (f" - {self.message}" if self.message else "")]
+        lines = [
+            f"{self.file}: {self.category.upper()}" + (f" - {self.message}" if self.message else "")
+        ]
         if self.problem_name is not None:
             lines.append(f"  problem {self.problem_name!r}  {self.problem_hash}")
         if self.claim_bound is not None:

@@ -22,9 +22,9 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from fractions import Fraction
-from typing import Sequence
 
 from sosvv import format as fmt
 
@@ -79,7 +79,7 @@ def absorbed_gram(m: Multiplier, absorbed: dict) -> list[list[Fraction]]:
     n = len(m.basis)
     Q = unpack(m.gram, n)
     Q = [list(row) for row in Q]
-    for _alpha, (ra, pairs) in absorbed.items():
+    for ra, pairs in absorbed.values():
         delta = ra / len(pairs)
         for i, j in pairs:
             if i <= j:  # (i, j) and (j, i) are the same stored entry
@@ -95,18 +95,23 @@ def _min_eig(Q: Sequence[Sequence]) -> float | None:
 
         lam = float(np.linalg.eigvalsh(np.array([[P.to_float(x) for x in row] for row in Q]))[0])
         return lam if math.isfinite(lam) else None
-    except Exception:  # informative only
+    except Exception:  # noqa: BLE001 - informative only
         return None
 
 
 def _result(d: DerivedObligation, o: Obligation | None, **kw) -> ObligationResult:
-    return ObligationResult(name=o.name if o is not None else d.label, kind=d.kind, cell=d.cell, **kw)
+    return ObligationResult(
+        name=o.name if o is not None else d.label, kind=d.kind, cell=d.cell, **kw
+    )
 
 
 def _charge_fields(res: Residual) -> dict:
     if res.charge is None:
         return {}
-    return {"residual_bound": fmt.encode_number(res.charge), "residual_bound_float": P.report_float(res.charge)}
+    return {
+        "residual_bound": fmt.encode_number(res.charge),
+        "residual_bound_float": P.report_float(res.charge),
+    }
 
 
 def _unbounded_reason(res: Residual, variables) -> str:
@@ -126,13 +131,25 @@ def level_a_obligation(d, o, res: Residual, variables) -> ObligationResult:
         Q = absorbed_gram(m, res.absorbed) if k == res.s0 else unpack(m.gram, len(m.basis))
         v = psd_exact_or_ball(Q)
         if v.status == "not_psd":
-            return _result(d, o, status=REFUTED, failing_block=k, min_eigenvalue=_min_eig(Q),
-                           reason=f"Gram block {k} is not PSD ({v.method}: {v.detail} at step {v.pivot})",
-                           **_charge_fields(res))
+            return _result(
+                d,
+                o,
+                status=REFUTED,
+                failing_block=k,
+                min_eigenvalue=_min_eig(Q),
+                reason=f"Gram block {k} is not PSD ({v.method}: {v.detail} at step {v.pivot})",
+                **_charge_fields(res),
+            )
         if v.status != "psd":
-            return _result(d, o, status=INCONCLUSIVE, failing_block=k, min_eigenvalue=_min_eig(Q),
-                           reason=f"Gram block {k}: {v.method} inconclusive ({v.detail})",
-                           **_charge_fields(res))
+            return _result(
+                d,
+                o,
+                status=INCONCLUSIVE,
+                failing_block=k,
+                min_eigenvalue=_min_eig(Q),
+                reason=f"Gram block {k}: {v.method} inconclusive ({v.detail})",
+                **_charge_fields(res),
+            )
     return _psd_done(d, o, res, variables)
 
 
@@ -145,8 +162,7 @@ def _to_float_block(m: Multiplier) -> tuple[list[list[float]], Fraction]:
         if not math.isfinite(f):
             return unpack([math.inf] * len(m.gram), len(m.basis)), Fraction(0)
         e = abs(q - Fraction(f))
-        if e > err:
-            err = e
+        err = max(err, e)
         flat.append(f)
     return unpack(flat, len(m.basis)), err
 
@@ -155,13 +171,20 @@ def level_b_obligation(d, o, res: Residual, variables) -> ObligationResult:
     for k, m in enumerate(o.multipliers):
         A, rho = _to_float_block(m)
         if k == res.s0:  # entrywise radius: rounding error + largest absorbed share
-            rho += max((abs(ra) / len(pairs) for ra, pairs in res.absorbed.values()),
-                       default=Fraction(0))
+            rho += max(
+                (abs(ra) / len(pairs) for ra, pairs in res.absorbed.values()), default=Fraction(0)
+            )
         v = rump_posdef(A, rho)
         if v.status != "psd":
-            return _result(d, o, status=INCONCLUSIVE, failing_block=k, min_eigenvalue=_min_eig(A),
-                           reason=f"Gram block {k}: {v.method} not conclusive ({v.detail})",
-                           **_charge_fields(res))
+            return _result(
+                d,
+                o,
+                status=INCONCLUSIVE,
+                failing_block=k,
+                min_eigenvalue=_min_eig(A),
+                reason=f"Gram block {k}: {v.method} not conclusive ({v.detail})",
+                **_charge_fields(res),
+            )
     return _psd_done(d, o, res, variables)
 
 
@@ -194,8 +217,12 @@ def gamma_proved(cert: Certificate, charges: dict) -> Fraction | None:
     if any(c is None for c in charges.values()):
         return None
     e_cells = [c for (kind, _), c in charges.items() if kind == "cell"]
-    return (cert.gamma + charges.get(("initial", None), Fraction(0))
-            + charges.get(("terminal", None), Fraction(0)) + max(e_cells, default=Fraction(0)))
+    return (
+        cert.gamma
+        + charges.get(("initial", None), Fraction(0))
+        + charges.get(("terminal", None), Fraction(0))
+        + max(e_cells, default=Fraction(0))
+    )
 
 
 def run_rigorous_level(an: Analysis, level: str) -> LevelReport:
@@ -221,26 +248,34 @@ def run_rigorous_level(an: Analysis, level: str) -> LevelReport:
     bound = an.cert.problem.bound
     if all_proved and gp is not None and gp <= bound:
         status = PROVED
-    elif any(r.status == REFUTED for r in results) or an.problems:
-        status = "rejected"
-    elif all_proved and gp is not None:
+    elif any(r.status == REFUTED for r in results) or an.problems or all_proved and gp is not None:
         status = "rejected"
     else:
         status = INCONCLUSIVE
     details = {}
     if all_proved and gp is not None and gp > bound:
-        details["claim"] = (f"gamma_proved {P.to_float(gp):.10g} exceeds the claimed bound "
-                            f"{P.to_float(bound):.10g}")
+        details["claim"] = (
+            f"gamma_proved {P.to_float(gp):.10g} exceeds the claimed bound {P.to_float(bound):.10g}"
+        )
     return LevelReport(
-        level=level, status=status,
+        level=level,
+        status=status,
         gamma_proved=None if gp is None else fmt.encode_number(gp),
         gamma_proved_float=P.report_float(gp),
-        obligations=results, seconds=time.perf_counter() - t0 + an.seconds, details=details,
+        obligations=results,
+        seconds=time.perf_counter() - t0 + an.seconds,
+        details=details,
     )
 
 
-def verify_certificate(cert: Certificate, levels: Sequence[str] = ("A", "B"), *,
-                       samples: int = 200, seed: int = 0, file: str = "<memory>") -> Report:
+def verify_certificate(
+    cert: Certificate,
+    levels: Sequence[str] = ("A", "B"),
+    *,
+    samples: int = 200,
+    seed: int = 0,
+    file: str = "<memory>",
+) -> Report:
     """Run the requested levels on a loaded certificate and summarise.
 
     The file is ``proved`` iff every requested rigorous level (A, B) proves the
@@ -252,9 +287,14 @@ def verify_certificate(cert: Certificate, levels: Sequence[str] = ("A", "B"), *,
             raise ValueError(f"unknown level {lv!r}; choose from {', '.join(LEVELS)}")
     prob = cert.problem
     report = Report(
-        file=file, category="rejected", problem_name=prob.name, problem_hash=cert.problem_hash,
-        claim_bound=fmt.encode_number(prob.bound), claim_bound_float=P.report_float(prob.bound),
-        gamma=fmt.encode_number(cert.gamma), gamma_float=P.report_float(cert.gamma),
+        file=file,
+        category="rejected",
+        problem_name=prob.name,
+        problem_hash=cert.problem_hash,
+        claim_bound=fmt.encode_number(prob.bound),
+        claim_bound_float=P.report_float(prob.bound),
+        gamma=fmt.encode_number(cert.gamma),
+        gamma_float=P.report_float(cert.gamma),
     )
     an = analyse(cert)
     report.problems = list(an.problems)
@@ -272,8 +312,11 @@ def verify_certificate(cert: Certificate, levels: Sequence[str] = ("A", "B"), *,
         report.category = "proved"
         report.message = f"claim proved: worst terminal cost <= {P.to_float(prob.bound):.10g}"
     else:
-        bad = [f"level {r.level} {r.status}" for r in report.levels if r.status != PROVED
-               and not (r.level == "C" and r.status != REFUTED)]
+        bad = [
+            f"level {r.level} {r.status}"
+            for r in report.levels
+            if r.status != PROVED and not (r.level == "C" and r.status != REFUTED)
+        ]
         report.message = "; ".join(bad) if bad else "no rigorous level requested"
         if an.problems:
             report.message = "; ".join(an.problems[:3]) + ("; " + report.message if bad else "")

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import re
 from fractions import Fraction
 from importlib import resources
@@ -34,8 +35,15 @@ HASH_PREFIX = "sha256:"
 # Top level and nested objects: the exact key sets (the loader rejects others).
 TOP_KEYS = ("format", "version", "problem", "certificate", "solver", "provenance", "hashes")
 PROBLEM_KEYS = (
-    "kind", "name", "variables", "scaling", "horizon", "sets", "cells",
-    "terminal_cost", "claim",
+    "kind",
+    "name",
+    "variables",
+    "scaling",
+    "horizon",
+    "sets",
+    "cells",
+    "terminal_cost",
+    "claim",
 )
 SCALING_KEYS = ("time", "states")
 SCALE_ENTRY_KEYS = ("name", "unit", "offset", "scale")
@@ -47,7 +55,12 @@ CERTIFICATE_KEYS = ("gamma", "value_function", "obligations")
 OBLIGATION_KEYS = ("name", "kind", "cell", "multipliers")
 MULTIPLIER_KEYS = ("constraint", "basis", "gram")
 PROVENANCE_KEYS = (
-    "sosvv_version", "solver", "solver_version", "order", "created", "command",
+    "sosvv_version",
+    "solver",
+    "solver_version",
+    "order",
+    "created",
+    "command",
 )
 HASHES_KEYS = ("problem", "certificate")
 
@@ -92,7 +105,7 @@ def is_number(s: object) -> bool:
     return False
 
 
-def encode_number(x: int | Fraction | float) -> str:
+def encode_number(x: Fraction | float) -> str:
     """The grammar string for an exact value.
 
     ``int`` -> ``"12"``; ``Fraction`` -> ``"p/q"`` (or an integer when q = 1);
@@ -105,7 +118,7 @@ def encode_number(x: int | Fraction | float) -> str:
     if isinstance(x, Fraction):
         return str(x.numerator) if x.denominator == 1 else f"{x.numerator}/{x.denominator}"
     if isinstance(x, float):
-        if x != x or x in (float("inf"), float("-inf")):
+        if not math.isfinite(x):
             raise ValueError(f"non-finite float {x!r} has no exact encoding")
         return float.hex(x)
     raise TypeError(f"cannot encode {type(x).__name__} as an exact number")
@@ -180,11 +193,38 @@ def schema() -> dict:
 
 
 __all__ = [
-    "FORMAT_NAME", "FORMAT_VERSION", "PROBLEM_KIND", "HASH_PREFIX", "TOP_KEYS",
-    "PROBLEM_KEYS", "SCALING_KEYS", "SCALE_ENTRY_KEYS", "SETS_KEYS", "CELL_KEYS",
-    "CLAIM_KEYS", "POLY_KEYS", "CERTIFICATE_KEYS", "OBLIGATION_KEYS", "MULTIPLIER_KEYS",
-    "PROVENANCE_KEYS", "HASHES_KEYS", "OBLIGATION_KINDS", "CONSTRAINT_SETS", "TIME_SET",
-    "ALLOWED_SETS", "INTEGER_RE", "RATIONAL_RE", "HEXFLOAT_RE", "HASH_RE",
-    "MAX_NUMBER_CHARS", "MAX_TEXT_CHARS", "MAX_FILE_BYTES", "MAX_EXPONENT",
-    "is_number", "encode_number", "canonical_json", "sha256_of", "schema",
+    "ALLOWED_SETS",
+    "CELL_KEYS",
+    "CERTIFICATE_KEYS",
+    "CLAIM_KEYS",
+    "CONSTRAINT_SETS",
+    "FORMAT_NAME",
+    "FORMAT_VERSION",
+    "HASHES_KEYS",
+    "HASH_PREFIX",
+    "HASH_RE",
+    "HEXFLOAT_RE",
+    "INTEGER_RE",
+    "MAX_EXPONENT",
+    "MAX_FILE_BYTES",
+    "MAX_NUMBER_CHARS",
+    "MAX_TEXT_CHARS",
+    "MULTIPLIER_KEYS",
+    "OBLIGATION_KEYS",
+    "OBLIGATION_KINDS",
+    "POLY_KEYS",
+    "PROBLEM_KEYS",
+    "PROBLEM_KIND",
+    "PROVENANCE_KEYS",
+    "RATIONAL_RE",
+    "SCALE_ENTRY_KEYS",
+    "SCALING_KEYS",
+    "SETS_KEYS",
+    "TIME_SET",
+    "TOP_KEYS",
+    "canonical_json",
+    "encode_number",
+    "is_number",
+    "schema",
+    "sha256_of",
 ]

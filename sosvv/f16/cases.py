@@ -1,0 +1,319 @@
+"""The seed paper's three cases x {LQR, LQR + MRAC} as sosvv problems.
+
+Each :class:`CaseSpec` carries
+
+* ``problem``: a :class:`sosvv.model.Problem` on the *polynomial model*
+  (least-squares fits of the alpha' and q' rows over each cell, the e_int'
+  and W' rows exact), user units rad, rad/s, s; maximise
+  ``phi = (r - alpha(T))^2`` (the paper writes inf of -phi);
+* ``full_model`` and ``poly_model``: the two vector fields as
+  :class:`~sosvv.f16.montecarlo.SimModel` for simulation;
+* the fit errors, the stiffness of every normalised row, and the paper's
+  Tables I-III and Monte-Carlo maxima as data.
+
+Boxes (paper, Sec. IV; angles in rad)::
+
+    X  = [-10, 10] deg s x [-30, 30] deg x [-50, 50] deg/s x [-w_bound, w_bound]
+    X0 = [-eps, eps] x [-10, 10] deg x [-10, 10] deg/s x [-eps, eps]
+
+The paper's normalisation D = diag(1/10, 1/30, 1/50, 1/30) is consistent with
+these boxes when the angles are in degrees: D maps X onto [-1, 1]^4 exactly.
+sosvv normalises from the box, so in rad it applies the same map (up to the
+deg/rad factor folded into the scales). The order-1 bounds of Tables I and
+III, 0.27416 = (30 pi/180)^2 and 0.37316 = (35 pi/180)^2, show that the
+paper's J is in rad^2 with r = 5 deg: we use the same.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Mapping
+
+import numpy as np
+import sympy as sp
+
+from sosvv.errors import ModelError
+from sosvv.f16.controllers import (
+    ALPHA_SYM,
+    E_SYM,
+    Q_SYM,
+    T_SYM,
+    W_SYM,
+    ClosedLoop,
+    Scenario,
+    closed_loop,
+    elevator_clip,
+    reference_state,
+)
+from sosvv.f16.fit import PolynomialFit, fit_rows
+from sosvv.f16.montecarlo import SimModel
+from sosvv.f16.plant import DEG, F16Options, NumpyBackend
+from sosvv.model import Box, Cell, Problem, State
+
+CASES = (1, 2, 3)
+CONTROLLERS = ("lqr", "mrac")
+TIME_PARTITION = (0.0, 3.0, 9.0, 30.0)
+"""Case 3: the paper's time cells [0, 3], [3, 9], [9, 30] for the reference x_r(t)."""
+
+
+@dataclass(frozen=True)
+class PaperValues:
+    """The paper's numbers for one case and controller (GloptiPoly 3 + MOSEK, Tables I-III)."""
+
+    bounds: Mapping[int, float]  # relaxation order -> upper bound on J
+    cpu_seconds: Mapping[int, float]
+    monte_carlo_max: float  # max J over the paper's grid (inf: unstable trajectories)
+
+
+def _pv(bounds, cpu, mc) -> PaperValues:
+    return PaperValues(MappingProxyType(dict(enumerate(bounds, 1))),
+                       MappingProxyType(dict(enumerate(cpu, 1))), mc)
+
+
+PAPER: Mapping[tuple[int, str], PaperValues] = MappingProxyType({
+    (1, "lqr"): _pv((0.27416, 0.15888, 6.6673e-05, 3.7182e-06, 1.2466e-06),
+                    (2.5436, 2.1279, 6.7073, 23.418, 100.84), 2.3651e-06),
+    (1, "mrac"): _pv((0.27416, 0.076135, 3.2539e-05, 4.9603e-06, 1.4676e-06),
+                     (2.2856, 7.0605, 53.066, 353.27, 2581.9), 3.9236e-16),
+    (2, "lqr"): _pv((0.062577, 0.0074407, 0.0040452, 0.003744, 0.0036062),
+                    (2.7994, 3.5075, 19.619, 26.364, 641.14), 0.0015),
+    (2, "mrac"): _pv((0.27416, 0.0045167, 0.00080163, 0.00072375, 0.00070448),
+                     (2.5335, 19.141, 205.04, 1308.2, 9740.2), 1.6399e-16),
+    (3, "lqr"): _pv((0.37316, 0.19736, 0.19043, 0.19039, 0.19039),
+                    (1.6486, 1.5352, 5.3897, 24.773, 98.103), math.inf),
+    (3, "mrac"): _pv((0.37316, 0.21402, 0.19056, 0.025865, 0.0029771),
+                     (7.5725, 106.68, 923.69, 10454.0, 53943.0), 5.1801e-15),
+})
+PAPER_THRESHOLD = 3e-3
+"""X_T = {J <= 3e-3}: the paper's validation threshold (rad^2)."""
+
+
+def scenario(case: int) -> Scenario:
+    """Flight condition of a case: (r, Lambda, disturbance, sideslip)."""
+    if case == 1:
+        return Scenario(command=0.0, effectiveness=1.0)
+    if case == 2:
+        return Scenario(command=0.0, effectiveness=0.4, disturbance=True)
+    if case == 3:
+        return Scenario(command=5.0 * DEG, effectiveness=0.4, sideslip=True)
+    raise ModelError(f"case={case!r}; expected one of {CASES}")
+
+
+@dataclass(frozen=True)
+class ReferenceFit:
+    """Polynomial fit of x_r(t) on one time cell: rows (e_int_r, alpha_r, q_r)."""
+
+    interval: tuple[float, float]
+    polynomials: tuple[sp.Expr, ...]
+    max_error: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class CellModel:
+    """One cell of the polynomial model: its region and fits."""
+
+    name: str
+    region: tuple[sp.Expr, ...]
+    dynamics: tuple[sp.Expr, ...]
+    plant_fit: PolynomialFit
+    reference: ReferenceFit | None
+
+
+@dataclass(frozen=True)
+class CaseSpec:
+    """A case x controller: the problem, both models, fit errors, stiffness, paper data."""
+
+    case: int
+    controller: str
+    problem: Problem
+    closed_loop: ClosedLoop
+    full_model: SimModel
+    poly_model: SimModel
+    cells: tuple[CellModel, ...]
+    X: np.ndarray
+    X0: np.ndarray
+    horizon: float
+    command: float
+    paper: PaperValues
+    stiffness: Mapping[str, float]
+    options: F16Options
+
+    @property
+    def fit_error(self) -> Mapping[str, float]:
+        """Max sampled |full - poly| of alpha' and q' over the cells (rad/s, rad/s^2)."""
+        return MappingProxyType({
+            "alpha": max(c.plant_fit.rows[0].max_error for c in self.cells),
+            "q": max(c.plant_fit.rows[1].max_error for c in self.cells),
+        })
+
+    @property
+    def symbols(self) -> tuple[sp.Symbol, ...]:
+        return self.closed_loop.symbols
+
+
+def _boxes(controller: str, eps: float, w_bound: float) -> tuple[np.ndarray, np.ndarray]:
+    X = [(-10 * DEG, 10 * DEG), (-30 * DEG, 30 * DEG), (-50 * DEG, 50 * DEG)]
+    X0 = [(-eps, eps), (-10 * DEG, 10 * DEG), (-10 * DEG, 10 * DEG)]
+    if controller == "mrac":
+        X.append((-w_bound, w_bound))
+        X0.append((-eps, eps))
+    return np.array(X), np.array(X0)
+
+
+def fit_reference(cl: ClosedLoop, interval: tuple[float, float], degree: int,
+                  n: int = 400) -> ReferenceFit:
+    """Least-squares polynomial of degree ``degree`` in t for each component of
+    the exact x_r(t) on ``interval`` (Chebyshev nodes); max error on a 4n grid."""
+    x_r = reference_state(cl.base, cl.scenario.command)
+    a, b = interval
+    nodes = (a + b) / 2 - (b - a) / 2 * np.cos(np.pi * (np.arange(n) + 0.5) / n)
+    Y = np.array([x_r(s) for s in nodes]).T
+    check = np.linspace(a, b, 4 * n)
+    Yc = np.array([x_r(s) for s in check]).T
+    u = (T_SYM - (a + b) / 2) / ((b - a) / 2)
+    polys, errs = [], []
+    for i in range(3):
+        c = np.polynomial.chebyshev.chebfit((nodes - (a + b) / 2) / ((b - a) / 2), Y[i], degree)
+        val = np.polynomial.chebyshev.chebval((check - (a + b) / 2) / ((b - a) / 2), c)
+        errs.append(float(np.max(np.abs(val - Yc[i]))))
+        expr = sum(sp.Float(ck) * sp.chebyshevt(k, u) for k, ck in enumerate(c))
+        polys.append(sp.expand(expr))
+    return ReferenceFit(interval=(a, b), polynomials=tuple(polys), max_error=tuple(errs))
+
+
+def _stiffness(problem: Problem) -> dict[str, float]:
+    """Max |coefficient| of each normalised row ``(T / s_i) f_i(T tau, c + s z)`` over cells."""
+    names = problem.normalized.state_names
+    out = {n: 0.0 for n in names}
+    for cell in problem.normalized.cells:
+        for n, p in zip(names, cell.dynamics_float):
+            out[n] = max(out[n], float(np.max(np.abs(p.coefs))) if len(p.coefs) else 0.0)
+    return out
+
+
+def build_case(case: int, controller: str, *, options: F16Options = F16Options(),
+               fit_degree: int = 3, reference_degree: int = 2, eps: float = 1e-3,
+               w_bound: float = 30.0, check_points: int = 50_000,
+               **law_kwargs) -> CaseSpec:
+    """Build case ``case`` (1, 2, 3) for ``controller`` ("lqr" or "mrac").
+
+    Parameters
+    ----------
+    fit_degree : total degree of the LS fits of the alpha' and q' rows (default 3).
+    reference_degree : degree in t of the case-3 fits of x_r(t) per time cell.
+    eps : half-width of X0 in e_int and W (the paper's epsilon << 1).
+    w_bound : half-width of the W box (paper: 30).
+    law_kwargs : MRAC parameters passed to :func:`~sosvv.f16.controllers.mrac_law`
+        (gamma, k_e, k_w, recovery_sign).
+    """
+    if controller not in CONTROLLERS:
+        raise ModelError(f"controller={controller!r}; expected one of {CONTROLLERS}")
+    sc = scenario(case)
+    cl = closed_loop(controller, sc, options, **law_kwargs)
+    syms = cl.symbols
+    n = len(syms)
+    X, X0 = _boxes(controller, eps, w_bound)
+    T = 30.0 if case == 3 else 10.0
+    full_f = cl.numpy_field()
+    amp, hw = options.disturbance_amplitude, options.disturbance_halfwidth
+
+    def plant_rows(d: float):
+        # alpha', q' of the full model (saturated, exact trig) with a fixed disturbance.
+        def f(Xs: np.ndarray) -> np.ndarray:
+            x = Xs[:3]
+            W = Xs[3] if n == 4 else 0.0
+            rows = cl.field(0.0, x, W, d, (0.0, 0.0, 0.0), backend=NumpyBackend,
+                            clip=elevator_clip(options, "numpy"))
+            return np.array([np.broadcast_to(rows[1], Xs.shape[1:]),
+                             np.broadcast_to(rows[2], Xs.shape[1:])])
+        return f
+
+    # Cells: (name, region, alpha sub-interval, disturbance, time interval).
+    a_lo, a_hi = X[1]
+    if case == 2:
+        layout = [("alpha<-hw", [-hw - ALPHA_SYM], (a_lo, -hw), 0.0, None),
+                  ("|alpha|<=hw", [hw**2 - ALPHA_SYM**2], (-hw, hw), amp, None),
+                  ("alpha>hw", [ALPHA_SYM - hw], (hw, a_hi), 0.0, None)]
+    elif case == 3 and controller == "mrac":
+        tp = TIME_PARTITION
+        layout = [(f"t in [{tp[j]:g}, {tp[j + 1]:g}]", [(T_SYM - tp[j]) * (tp[j + 1] - T_SYM)],
+                   (a_lo, a_hi), 0.0, (tp[j], tp[j + 1])) for j in range(3)]
+    else:
+        # Case 3 LQR: x_r does not enter the LQR loop, so the time cells coincide: one cell.
+        layout = [("all", [], (a_lo, a_hi), 0.0, None)]
+
+    source = f"full model ({options.trig} trig, elevator {options.elevator}, limit " \
+             f"{'none' if options.elevator_limit is None else f'{options.elevator_limit / DEG:g} deg'})"
+    cells, fit_cache = [], {}
+    for name, region, (lo, hi), d, tint in layout:
+        box = X.copy()
+        box[1] = (lo, hi)
+        key = (lo, hi, d)
+        if key not in fit_cache:
+            fit_cache[key] = fit_rows(plant_rows(d), box, fit_degree, syms, source=source,
+                                      check_points=check_points)
+        pf = fit_cache[key]
+        ref = fit_reference(cl, tint, reference_degree) if tint is not None else None
+        x_ref = ref.polynomials if ref is not None else (0, 0, 0)
+        exact = cl.sympy_field(disturbance_on=d != 0.0, x_ref=x_ref, saturate=False)
+        dyn = (sp.expand(exact[0]), pf.rows[0].polynomial, pf.rows[1].polynomial)
+        if n == 4:
+            dyn = dyn + (sp.expand(exact[3]),)
+        cells.append(CellModel(name=name, region=tuple(region), dynamics=dyn, plant_fit=pf,
+                               reference=ref))
+
+    units = ("rad s", "rad", "rad/s", "1")
+    r = sc.command
+    problem = Problem(
+        name=f"f16-case{case}-{controller}",
+        states=[State(s, u) for s, u in zip(syms, units)],
+        time=T_SYM, horizon=T,
+        cells=[Cell(dynamics=list(c.dynamics), region=list(c.region), name=c.name)
+               for c in cells],
+        X=Box({s: (float(lo), float(hi)) for s, (lo, hi) in zip(syms, X)}),
+        X0=Box({s: (float(lo), float(hi)) for s, (lo, hi) in zip(syms, X0)}),
+        terminal_cost=(r - ALPHA_SYM) ** 2,
+    )
+
+    def cost(XT: np.ndarray) -> np.ndarray:
+        return (r - XT[1]) ** 2
+
+    poly_f = _poly_field(cells, syms, case, controller)
+    stiff_row = 3 if n == 4 else None
+    full_model = SimModel(name=source, field=full_f, horizon=T, box=X, cost=cost,
+                          stiff_row=stiff_row)
+    poly_model = SimModel(name=f"poly deg {fit_degree} LS fit of {source}", field=poly_f,
+                          horizon=T, box=X, cost=cost, stiff_row=stiff_row)
+    return CaseSpec(case=case, controller=controller, problem=problem, closed_loop=cl,
+                    full_model=full_model, poly_model=poly_model, cells=tuple(cells), X=X,
+                    X0=X0, horizon=T, command=r, paper=PAPER[(case, controller)],
+                    stiffness=MappingProxyType(_stiffness(problem)), options=options)
+
+
+def _poly_field(cells, syms, case, controller):
+    """Vectorised evaluation of the piecewise polynomial model (the Problem's dynamics)."""
+    args = (T_SYM,) + tuple(syms)
+    funs = [[sp.lambdify(args, f, "numpy") for f in c.dynamics] for c in cells]
+    regions = [[sp.lambdify(args, g, "numpy") for g in c.region] for c in cells]
+
+    def f(t: float, X: np.ndarray) -> np.ndarray:
+        out = np.empty_like(X)
+        taken = np.zeros(X.shape[1], dtype=bool)
+        for fs, gs in zip(funs, regions):
+            mask = ~taken
+            for g in gs:
+                mask &= np.broadcast_to(g(t, *X) >= 0, mask.shape)
+            if not mask.any():
+                continue
+            for i, fi in enumerate(fs):
+                out[i, mask] = np.broadcast_to(fi(t, *X), X.shape[1:])[mask]
+            taken |= mask
+        return out
+
+    return f
+
+
+__all__ = ["CASES", "CONTROLLERS", "TIME_PARTITION", "PaperValues", "PAPER", "PAPER_THRESHOLD",
+           "scenario", "ReferenceFit", "CellModel", "CaseSpec", "fit_reference", "build_case"]

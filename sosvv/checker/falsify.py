@@ -22,9 +22,12 @@ from fractions import Fraction
 
 import numpy as np
 
+from sosvv import format as fmt
+
 from . import poly as P
 from .box import derive_box
-from .report import INCONCLUSIVE, PROVED, REFUTED, LevelReport, ObligationResult
+from .obligations import QUADRATIC_CHARGE
+from .report import REFUTED, LevelReport, ObligationResult
 
 NOT_REFUTED = "not refuted"
 REL_TOL = 1e-7
@@ -100,6 +103,16 @@ def _fallback_box(prob):
     return out
 
 
+def _tolerance(d, res, pts) -> np.ndarray:
+    """The residual allowance at each point: e (box charge) or R |z|^2 (quadratic)."""
+    if res is None or res.charge is None:
+        return np.zeros(len(pts))
+    e = P.to_float(res.charge)
+    if d.charge == QUADRATIC_CHARGE:
+        return e * np.sum(pts[:, 1:] ** 2, axis=1)
+    return np.full(len(pts), e)
+
+
 def run_level_c(an, samples: int = 200, seed: int = 0) -> LevelReport:
     t0 = time.perf_counter()
     cert = an.cert
@@ -111,9 +124,7 @@ def run_level_c(an, samples: int = 200, seed: int = 0) -> LevelReport:
     for i, (d, o) in enumerate(an.pairs):
         t1 = time.perf_counter()
         res = an.residuals.get(i)
-        e = P.to_float(res.charge) if res is not None and res.charge is not None else 0.0
-        fixed = {0: 0.0} if d.kind == "initial" else {0: 1.0} if d.kind == "terminal" else None
-        pts = _sample_set(d.set_polys, nvars, fb, samples, rng, fixed)
+        pts = _sample_set(d.set_polys, nvars, fb, samples, rng, dict(d.fixed) or None)
         r = ObligationResult(
             name=o.name if o else d.label,
             kind=d.kind,
@@ -124,17 +135,17 @@ def run_level_c(an, samples: int = 200, seed: int = 0) -> LevelReport:
         if len(pts):
             fp = _FastPoly(d.target, nvars)
             vals = fp(pts)
-            tol = e + REL_TOL * (1.0 + fp.scale(pts))
-            bad = np.nonzero(vals < -tol)[0]
+            allow = _tolerance(d, res, pts)
+            bad = np.nonzero(vals < -(allow + REL_TOL * (1.0 + fp.scale(pts))))[0]
             for b in bad[:5]:
                 x = [Fraction(float(v)) for v in pts[b]]
                 exact = P.evaluate_exact(d.target, x)
-                if math.isfinite(e) and exact < -Fraction(e):
+                if math.isfinite(allow[b]) and exact < -Fraction(float(allow[b])):
                     r.status = REFUTED
                     r.counterexample = [float(v) for v in pts[b]]
                     r.reason = (
                         f"obligation polynomial = {P.to_float(exact):.6g} < "
-                        f"-{e:.3g} at a point of its set"
+                        f"-{allow[b]:.3g} at a point of its set"
                     )
                     break
         r.seconds = time.perf_counter() - t1
@@ -156,26 +167,20 @@ def run_level_c(an, samples: int = 200, seed: int = 0) -> LevelReport:
     )
 
 
-def _simulate(cert, an, samples, rng, fb) -> dict:
-    from scipy.integrate import solve_ivp
+class _Flow:
+    """The piecewise vector field: the first cell whose region holds the point
+    (the closest one when none does), with its running cost as an extra state."""
 
-    prob = cert.problem
-    nvars = prob.nvars
-    ns = nvars - 1
-    n_traj = max(5, samples // 10)
-    starts = _sample_set(prob.X0, nvars, fb, n_traj, rng, {0: 0.0})
-    if not len(starts):
-        return {"trajectories": 0, "note": "no sample point found in X0"}
-    regions = [[_FastPoly(g, nvars) for g in c.region] for c in prob.cells]
-    dyn = [[_FastPoly(f, nvars) for f in c.dynamics] for c in prob.cells]
-    cost = [_FastPoly(c.running_cost, nvars) for c in prob.cells]
-    Xg = [_FastPoly(g, nvars) for g in prob.X]
-    phi = _FastPoly(prob.terminal_cost, nvars)
-    v = _FastPoly(cert.value_function, nvars)
+    def __init__(self, prob):
+        n = prob.nvars
+        self.ns = n - 1
+        self.regions = [[_FastPoly(g, n) for g in c.region] for c in prob.cells]
+        self.dyn = [[_FastPoly(f, n) for f in c.dynamics] for c in prob.cells]
+        self.cost = [_FastPoly(c.running_cost, n) for c in prob.cells]
 
-    def cell_at(x):
+    def cell_at(self, x) -> int:
         best, best_val = 0, -np.inf
-        for j, gs in enumerate(regions):
+        for j, gs in enumerate(self.regions):
             m = min((float(g(x)[0]) for g in gs), default=0.0)
             if m >= 0:
                 return j
@@ -183,36 +188,74 @@ def _simulate(cert, an, samples, rng, fb) -> dict:
                 best, best_val = j, m
         return best
 
-    def rhs(tau, y):
-        x = np.concatenate([[tau], y[:ns]])[None, :]
-        j = cell_at(x)
-        out = [float(f(x)[0]) for f in dyn[j]]
-        out.append(float(cost[j](x)[0]))
+    def __call__(self, tau, y):
+        x = np.concatenate([[tau], y[: self.ns]])[None, :]
+        j = self.cell_at(x)
+        out = [float(f(x)[0]) for f in self.dyn[j]]
+        out.append(float(self.cost[j](x)[0]))
         return out
 
+    def run(self, z0, t_end: float, npts: int = 101):
+        """Integrate from z0 over [0, t_end]; stop early (terminal event) when the
+        state runs far outside the normalized box.  Returns the sampled path
+        (rows (tau, z)) and the running-cost integral, or None on failure."""
+        from scipy.integrate import solve_ivp
+
+        ns = self.ns
+
+        def escape(tau, y):
+            return ESCAPE_RADIUS - float(np.max(np.abs(y[:ns])))
+
+        escape.terminal = True
+        sol = solve_ivp(self, (0.0, t_end), list(z0) + [0.0], dense_output=True,
+                        events=escape, rtol=1e-10, atol=1e-12, method="RK45")  # fmt: skip
+        if sol.status == -1 or sol.sol is None:
+            return None
+        grid = np.linspace(0.0, float(sol.t[-1]), npts)
+        y = sol.sol(grid)
+        return np.column_stack([grid, y[:ns].T]), y[ns]
+
+
+ESCAPE_RADIUS = 10.0  # normalized units: far outside X = [-1, 1]^n
+
+
+def _inside(polys, pts, tol=1e-9) -> np.ndarray:
+    ok = np.ones(len(pts), dtype=bool)
+    for g in polys:
+        ok &= g(pts) >= -tol
+    return ok
+
+
+INFINITE_HORIZON = 10.0  # normalized time units simulated for "for all t >= 0" claims
+
+
+def _simulate(cert, an, samples, rng, fb) -> dict:
+    prob = cert.problem
+    nvars = prob.nvars
+    n_traj = max(5, samples // 10)
+    flow = _Flow(prob)
+    Xg = [_FastPoly(g, nvars) for g in prob.X]
+    f = _FastPoly(cert.value_function, nvars)
+    if prob.kind == fmt.LYAPUNOV_KIND:
+        return _simulate_lyapunov(cert, an, n_traj, rng, fb, flow, Xg, f)
+    starts = _sample_set(prob.X0, nvars, fb, n_traj, rng, {0: 0.0})
+    if not len(starts):
+        return {"trajectories": 0, "note": "no sample point found in X0"}
+    if prob.kind == fmt.BARRIER_KIND:
+        return _simulate_barrier(cert, an, starts, flow, Xg, f)
+    phi = _FastPoly(prob.terminal_cost, nvars)
     bound = P.to_float(prob.bound)
     tol = REL_TOL * (1.0 + abs(bound)) + 1e-9
     left, worst, refuted, failed = 0, -np.inf, None, 0
-    grid = np.linspace(0.0, 1.0, 101)
     for z0 in starts:
-        sol = solve_ivp(
-            rhs,
-            (0.0, 1.0),
-            list(z0[1:]) + [0.0],
-            t_eval=grid,
-            rtol=1e-10,
-            atol=1e-12,
-            method="RK45",
-        )
-        if not sol.success or sol.y.shape[1] != len(grid):
+        run = flow.run(z0[1:], 1.0)
+        if run is None:
             failed += 1
             continue
-        pts = np.column_stack([grid, sol.y[:ns].T])
-        inside = all(np.all(g(pts) >= -1e-9) for g in Xg)
-        if not inside:
+        pts, J = run
+        if not _inside(Xg, pts).all():
             left += 1
             continue
-        J = sol.y[ns]
         total = float(phi(pts[-1:])[0]) + float(J[-1])
         worst = max(worst, total)
         if total > bound + tol and refuted is None:
@@ -220,9 +263,12 @@ def _simulate(cert, an, samples, rng, fb) -> dict:
                 f"trajectory from z0 = {list(map(float, z0[1:]))} stays in X and has "
                 f"cost {total:.10g} > bound {bound:.10g}"
             )
-        mono = v(pts) + J
+        mono = f(pts) + J
         rise = np.max(np.diff(mono), initial=0.0)
-        if rise > tol * (1 + float(np.max(np.abs(mono)))) + _cell_slack(an) and refuted is None:
+        if (
+            rise > tol * (1 + float(np.max(np.abs(mono)))) + _worst_charge(an, "cell")
+            and refuted is None
+        ):
             refuted = (
                 f"v + int h increases by {rise:.3g} along the trajectory from z0 = "
                 f"{list(map(float, z0[1:]))}"
@@ -240,15 +286,107 @@ def _simulate(cert, an, samples, rng, fb) -> dict:
     return details
 
 
-def _cell_slack(an) -> float:
-    """Largest cell residual charge: v may rise by at most this over [0, 1]."""
+def _simulate_barrier(cert, an, starts, flow, Xg, B) -> dict:
+    """Trajectories from X0: stay_in_X - they must not leave X; avoid_XU - while in X
+    they must not enter XU; in both forms B must stay below its certified ceiling."""
+    prob = cert.problem
+    nvars = prob.nvars
+    t_end = 1.0 if prob.horizon_kind == "finite" else INFINITE_HORIZON
+    XU = [_FastPoly(g, nvars) for g in (prob.XU or ())]
+    kappa = P.to_float(cert.params["decay"])
+    drift = _worst_charge(an, "cell")
+    if prob.horizon_kind == "infinite" and kappa > 0:
+        drift /= kappa
+    ceiling = _worst_charge(an, "initial") + drift
+    left, entered, failed, refuted, worst_B = 0, 0, 0, None, -np.inf
+    for z0 in starts:
+        run = flow.run(z0[1:], t_end)
+        if run is None:
+            failed += 1
+            continue
+        pts, _ = run
+        tau = pts[:, :1].copy()
+        if prob.horizon_kind == "infinite":
+            pts = pts.copy()
+            pts[:, 0] = 0.0  # time-invariant certificate
+        inside = _inside(Xg, pts)
+        first_out = len(pts) if inside.all() else int(np.argmin(inside))
+        if first_out < len(pts):
+            left += 1
+            if prob.form == "stay_in_X" and refuted is None:
+                refuted = (f"trajectory from z0 = {list(map(float, z0[1:]))} leaves X at "
+                           f"tau = {float(tau[first_out, 0]):.4g}")  # fmt: skip
+        seg = pts[:first_out]
+        if XU and len(seg):
+            hit = _inside(XU, seg, tol=-1e-9)
+            if hit.any():
+                entered += 1
+                if refuted is None:
+                    refuted = (f"trajectory from z0 = {list(map(float, z0[1:]))} enters XU "
+                               "while in X")  # fmt: skip
+        if len(seg):
+            bmax = float(np.max(B(seg)))
+            worst_B = max(worst_B, bmax)
+            if bmax > ceiling + 1e-7 * (1 + abs(bmax)) and refuted is None:
+                refuted = (f"B reaches {bmax:.6g} > {ceiling:.3g} along the trajectory from "
+                           f"z0 = {list(map(float, z0[1:]))}")  # fmt: skip
+    details = {
+        "trajectories": len(starts),
+        "left_X_share": round(left / len(starts), 6),
+        "entered_XU_share": round(entered / len(starts), 6),
+        "integration_failures": failed,
+        "worst_B_along_trajectories": None if worst_B == -np.inf else worst_B,
+    }
+    if refuted:
+        details["_refuted"] = refuted
+    return details
+
+
+def _simulate_lyapunov(cert, an, n_traj, rng, fb, flow, Xg, V) -> dict:
+    """Trajectories from the certified sublevel set {V < level_proved} within X:
+    V must not increase and z must stay in X."""
+    prob = cert.problem
+    nvars = prob.nvars
+    level = P.to_float(cert.params["level"]) - _worst_charge(an, "face")
+    cand = _sample_set(prob.X, nvars, fb, 20 * n_traj, rng, {0: 0.0})
+    starts = cand[V(cand) < level][:n_traj] if len(cand) else cand
+    if not len(starts):
+        return {"trajectories": 0, "note": "no sample point found in the sublevel set"}
+    left, failed, refuted, final = 0, 0, None, 0.0
+    for z0 in starts:
+        run = flow.run(z0[1:], INFINITE_HORIZON)
+        if run is None:
+            failed += 1
+            continue
+        pts, _ = run
+        pts = pts.copy()
+        pts[:, 0] = 0.0
+        if not _inside(Xg, pts).all():
+            left += 1
+            if refuted is None:
+                refuted = f"trajectory from z0 = {list(map(float, z0[1:]))} leaves X"
+        vals = V(pts)
+        rise = float(np.max(np.diff(vals), initial=0.0))
+        if rise > REL_TOL * (1 + float(np.max(np.abs(vals)))) and refuted is None:
+            refuted = (f"V increases by {rise:.3g} along the trajectory from "
+                       f"z0 = {list(map(float, z0[1:]))}")  # fmt: skip
+        final = max(final, float(np.linalg.norm(pts[-1, 1:])))
+    details = {
+        "trajectories": len(starts),
+        "left_X_share": round(left / len(starts), 6),
+        "integration_failures": failed,
+        "largest_final_norm": final,
+    }
+    if refuted:
+        details["_refuted"] = refuted
+    return details
+
+
+def _worst_charge(an, kind: str) -> float:
+    """Largest residual charge over the obligations of one kind (0 if none)."""
     worst = 0.0
     for i, (d, _o) in enumerate(an.pairs):
         res = an.residuals.get(i)
-        if d.kind == "cell" and res is not None and res.charge is not None:
+        if d.kind == kind and res is not None and res.charge is not None:
             worst = max(worst, P.to_float(res.charge))
     return worst
-
-
-# statuses used by verify_certificate: C never proves
-__all__ = ["INCONCLUSIVE", "NOT_REFUTED", "PROVED", "run_level_c"]

@@ -44,6 +44,7 @@ class Obligation:
     kind: str
     cell: int | None
     multipliers: tuple[Multiplier, ...]
+    face: tuple[int, int] | None = None  # (state index i, side +-1) of a face obligation
 
 
 @dataclass(frozen=True)
@@ -51,11 +52,15 @@ class Cell:
     name: str
     region: tuple[Poly, ...]
     dynamics: tuple[Poly, ...]
-    running_cost: Poly
+    running_cost: Poly  # {} for kinds without running cost
 
 
 @dataclass(frozen=True)
 class Problem:
+    """The problem block.  ``kind`` selects which optional fields are used:
+    ``terminal_cost``/``bound``/``XT`` (terminal_cost_bound), ``XU``/``form``/
+    ``horizon_kind`` (barrier_safety); lyapunov uses X and the cells only."""
+
     name: str
     variables: tuple[str, ...]
     horizon: Fraction
@@ -65,8 +70,12 @@ class Problem:
     cells: tuple[Cell, ...]
     terminal_cost: Poly
     statement: str
-    bound: Fraction
+    bound: Fraction | None
     scaling: dict = field(repr=False)
+    kind: str = fmt.PROBLEM_KIND
+    XU: tuple[Poly, ...] | None = None
+    form: str | None = None
+    horizon_kind: str | None = None
 
     @property
     def nvars(self) -> int:
@@ -75,8 +84,12 @@ class Problem:
 
 @dataclass(frozen=True)
 class Certificate:
+    """``value_function`` is v (terminal_cost_bound), B (barrier_safety) or V
+    (lyapunov); ``gamma`` is the terminal-cost bound's gamma (None otherwise);
+    ``params`` holds epsilon / decay / level of the other kinds."""
+
     problem: Problem
-    gamma: Fraction
+    gamma: Fraction | None
     value_function: Poly
     obligations: tuple[Obligation, ...]
     problem_hash: str
@@ -84,6 +97,7 @@ class Certificate:
     solver: dict = field(repr=False)
     provenance: dict = field(repr=False)
     raw: dict = field(repr=False)
+    params: dict = field(default_factory=dict)
 
 
 # --- JSON parsing with hooks that keep the evidence for the validator ------
@@ -285,9 +299,12 @@ def _scale_entry(v: Any, path: str) -> dict:
 
 def _problem(v: Any) -> Problem:
     P = "problem"
-    d = _obj(v, P, fmt.PROBLEM_KEYS)
-    if d["kind"] != fmt.PROBLEM_KIND:
-        raise MalformedCertificate(P + ".kind", f"expected {fmt.PROBLEM_KIND!r}")
+    if not isinstance(v, dict):
+        raise MalformedCertificate(P, f"expected an object, got {_describe(v)}")
+    kind = v.get("kind")
+    if kind not in fmt.PROBLEM_KINDS:
+        raise MalformedCertificate(P + ".kind", f"unknown problem kind {kind!r}")
+    d = _obj(v, P, fmt.KIND_PROBLEM_KEYS[kind])
     name = _text(d["name"], P + ".name")
     vs = _list(d["variables"], P + ".variables")
     names = []
@@ -314,32 +331,53 @@ def _problem(v: Any) -> Problem:
     horizon = parse_number(d["horizon"], P + ".horizon")
     if horizon <= 0:
         raise MalformedCertificate(P + ".horizon", "horizon must be positive")
-    sets = _obj(d["sets"], P + ".sets", fmt.SETS_KEYS)
+    sets = _obj(d["sets"], P + ".sets", fmt.KIND_SETS_KEYS[kind])
+
+    def optional_set(key):
+        if key not in sets or sets[key] is None:
+            return None
+        return _polys(sets[key], f"{P}.sets.{key}", nvars, True)
+
     X = _polys(sets["X"], P + ".sets.X", nvars, True)
-    X0 = _polys(sets["X0"], P + ".sets.X0", nvars, True)
-    XT = None if sets["XT"] is None else _polys(sets["XT"], P + ".sets.XT", nvars, True)
+    X0 = _polys(sets["X0"], P + ".sets.X0", nvars, True) if "X0" in sets else ()
+    XT = optional_set("XT")
+    XU = optional_set("XU")
     cells_raw = _list(d["cells"], P + ".cells")
     if not cells_raw:
         raise MalformedCertificate(P + ".cells", "at least one cell is required")
     cells = []
     for j, c in enumerate(cells_raw):
         cp = f"{P}.cells[{j}]"
-        cd = _obj(c, cp, fmt.CELL_KEYS)
+        cd = _obj(c, cp, fmt.KIND_CELL_KEYS[kind])
         dyn = _polys(cd["dynamics"], cp + ".dynamics", nvars)
         if len(dyn) != nstates:
             raise MalformedCertificate(
                 cp + ".dynamics", f"{len(dyn)} right-hand sides for {nstates} states"
             )
+        cost = (
+            _poly(cd["running_cost"], cp + ".running_cost", nvars) if "running_cost" in cd else {}
+        )
         cells.append(
             Cell(
                 name=_text(cd["name"], cp + ".name"),
                 region=_polys(cd["region"], cp + ".region", nvars),
                 dynamics=dyn,
-                running_cost=_poly(cd["running_cost"], cp + ".running_cost", nvars),
+                running_cost=cost,
             )
         )
-    phi = _poly(d["terminal_cost"], P + ".terminal_cost", nvars, True)
-    claim = _obj(d["claim"], P + ".claim", fmt.CLAIM_KEYS)
+    claim = _obj(d["claim"], P + ".claim", fmt.KIND_CLAIM_KEYS[kind])
+    phi, bound, form, hkind = {}, None, None, None
+    if kind == fmt.PROBLEM_KIND:
+        phi = _poly(d["terminal_cost"], P + ".terminal_cost", nvars, True)
+        bound = parse_number(claim["bound"], P + ".claim.bound")
+    elif kind == fmt.BARRIER_KIND:
+        form, hkind = claim["form"], claim["horizon"]
+        if form not in fmt.BARRIER_FORMS:
+            raise MalformedCertificate(P + ".claim.form", f"unknown form {form!r}")
+        if hkind not in fmt.BARRIER_HORIZONS:
+            raise MalformedCertificate(P + ".claim.horizon", f"unknown horizon {hkind!r}")
+        if form == "avoid_XU" and XU is None:
+            raise MalformedCertificate(P + ".sets.XU", "the avoid_XU form needs XU")
     return Problem(
         name=name,
         variables=tuple(names),
@@ -350,8 +388,12 @@ def _problem(v: Any) -> Problem:
         cells=tuple(cells),
         terminal_cost=phi,
         statement=_text(claim["statement"], P + ".claim.statement"),
-        bound=parse_number(claim["bound"], P + ".claim.bound"),
+        bound=bound,
         scaling=sc,
+        kind=kind,
+        XU=XU,
+        form=form,
+        horizon_kind=hkind,
     )
 
 
@@ -372,10 +414,10 @@ def _constraint(v: Any, path: str, prob: Problem, cell: int | None):
         size = None if cell is None else len(prob.cells[cell].region)
         if size is None:
             raise MalformedCertificate(path + ".set", "a region constraint needs a cell obligation")
-    elif s == "XT" and prob.XT is None:
-        raise MalformedCertificate(path + ".set", "XT is null in the problem")
+    elif s in ("XT", "XU") and getattr(prob, s) is None:
+        raise MalformedCertificate(path + ".set", f"{s} is null or absent in the problem")
     else:
-        size = len({"X": prob.X, "X0": prob.X0, "XT": prob.XT or ()}[s])
+        size = len({"X": prob.X, "X0": prob.X0, "XT": prob.XT or (), "XU": prob.XU or ()}[s])
     if k >= size:
         raise MalformedCertificate(
             path + ".index", f"index {k} out of range for {s} ({size} polys)"
@@ -406,30 +448,48 @@ def _multiplier(v: Any, path: str, prob: Problem, cell: int | None) -> Multiplie
     return Multiplier(con, tuple(basis), gram, tuple(graw))
 
 
+def _face(v: Any, path: str, prob: Problem, kind: str) -> tuple[int, int] | None:
+    if kind != "face":
+        if v is not None:
+            raise MalformedCertificate(path, f"must be null for a {kind} obligation")
+        return None
+    d = _obj(v, path, fmt.FACE_KEYS)
+    state = _int(d["state"], path + ".state", 0, prob.nvars - 2)
+    side = d["side"]
+    if isinstance(side, bool) or side not in (1, -1):
+        raise MalformedCertificate(path + ".side", "side must be 1 or -1")
+    return (state, side)
+
+
 def _certificate(v: Any, prob: Problem):
     C = "certificate"
-    d = _obj(v, C, fmt.CERTIFICATE_KEYS)
-    gamma = parse_number(d["gamma"], C + ".gamma")
-    vf = _poly(d["value_function"], C + ".value_function", prob.nvars)
+    kind = prob.kind
+    d = _obj(v, C, fmt.KIND_CERTIFICATE_KEYS[kind])
+    fkey = fmt.KIND_FUNCTION_KEY[kind]
+    vf = _poly(d[fkey], f"{C}.{fkey}", prob.nvars)
+    gamma = parse_number(d["gamma"], C + ".gamma") if "gamma" in d else None
+    params = {k: parse_number(d[k], f"{C}.{k}") for k in ("epsilon", "decay", "level") if k in d}
+    kinds = fmt.KIND_OBLIGATION_KINDS[kind]
     obls = []
     for i, o in enumerate(_list(d["obligations"], C + ".obligations")):
         op = f"{C}.obligations[{i}]"
-        od = _obj(o, op, fmt.OBLIGATION_KEYS)
+        od = _obj(o, op, fmt.KIND_OBLIGATION_KEYS[kind])
         name = _text(od["name"], op + ".name")
-        kind = od["kind"]
-        if kind not in fmt.OBLIGATION_KINDS:
-            raise MalformedCertificate(op + ".kind", f"unknown obligation kind {kind!r}")
+        okind = od["kind"]
+        if okind not in kinds:
+            raise MalformedCertificate(op + ".kind", f"unknown obligation kind {okind!r}")
         cell = od["cell"]
-        if kind == "cell":
+        if okind == "cell":
             cell = _int(cell, op + ".cell", 0, len(prob.cells) - 1)
         elif cell is not None:
-            raise MalformedCertificate(op + ".cell", f"must be null for a {kind} obligation")
+            raise MalformedCertificate(op + ".cell", f"must be null for a {okind} obligation")
+        face = _face(od["face"], op + ".face", prob, okind) if "face" in od else None
         mults = tuple(
             _multiplier(m, f"{op}.multipliers[{k}]", prob, cell)
             for k, m in enumerate(_list(od["multipliers"], op + ".multipliers"))
         )
-        obls.append(Obligation(name, kind, cell, mults))
-    return gamma, vf, tuple(obls)
+        obls.append(Obligation(name, okind, cell, mults, face))
+    return gamma, vf, tuple(obls), params
 
 
 def load_document(doc: Any) -> Certificate:
@@ -440,7 +500,7 @@ def load_document(doc: Any) -> Certificate:
     if isinstance(top["version"], bool) or top["version"] != fmt.FORMAT_VERSION:
         raise MalformedCertificate("version", f"unsupported version {top['version']!r}")
     prob = _problem(top["problem"])
-    gamma, vf, obls = _certificate(top["certificate"], prob)
+    gamma, vf, obls, params = _certificate(top["certificate"], prob)
     solver = top["solver"]
     if not isinstance(solver, dict):
         raise MalformedCertificate("solver", f"expected an object, got {_describe(solver)}")
@@ -479,4 +539,5 @@ def load_document(doc: Any) -> Certificate:
         solver=dict(solver),
         provenance=dict(prov),
         raw=top,
+        params=params,
     )

@@ -2,8 +2,10 @@
 
 The checker never reads a constraint polynomial from the certificate part of
 the file: it recomputes every identity from the problem (sets, dynamics, costs)
-and the value function v.  With z the states, tau in [0, 1] normalized time,
+and the certified function.  With z the states, tau in [0, 1] normalized time,
 f_j the dynamics and h_j the running cost of cell j and phi the terminal cost:
+
+terminal_cost_bound (v, gamma):
 
 * initial:  ``gamma - v(0, z) = s0 + sum_k s_k g_k``, g_k in X0;
 * terminal: ``v(1, z) - phi(z) = s0 + sum_k s_k g_k``, g_k in XT (X when XT is null);
@@ -12,6 +14,15 @@ f_j the dynamics and h_j the running cost of cell j and phi the terminal cost:
 
 Integrating the cell inequality along a trajectory that stays in X gives
 ``phi(z(1)) + int_0^1 h dtau <= v(0, z(0)) <= gamma`` - the claim.
+
+barrier_safety (B, epsilon, decay kappa; docs/certificate-kinds.md): initial
+``-B(0, z)`` on X0; cell j ``-(dB/dtau + grad B . f_j) - kappa B`` on X and the
+region (times tau(1 - tau) when finite); face (i, side) ``B|_{z_i+1 = side} - eps``
+on the face of the box X; unsafe ``B - eps`` on XU.
+
+lyapunov (V, epsilon, level): positive ``V - eps |z|^2`` on X; cell j
+``-grad V . f_j - eps |z|^2`` on X and the region; face (i, side)
+``V|_{z_i+1 = side} - level`` on the face of the box X.
 """
 
 from __future__ import annotations
@@ -22,10 +33,14 @@ from fractions import Fraction
 from sosvv import format as fmt
 
 from . import poly as P
+from .box import derive_box
 from .loader import Certificate, Obligation
 from .poly import Poly
 
 Key = tuple[str, int | None] | None  # None = the free SOS term s0
+
+BOX_CHARGE = "box"  # sup of the unabsorbed residual on the set's box
+QUADRATIC_CHARGE = "quadratic"  # 1-norm against eps |z|^2; degree <= 1 must vanish
 
 
 @dataclass(frozen=True)
@@ -36,8 +51,17 @@ class DerivedObligation:
     target: Poly
     constraints: dict  # Key -> Poly, the constraints a multiplier may use
     set_polys: tuple[Poly, ...]  # the set's own inequalities (for the box)
-    time_free_basis: bool
+    time_free_basis: bool  # bases may not involve tau
     nvars: int
+    face: tuple[int, int] | None = None
+    forbidden_vars: tuple[int, ...] = ()  # further variables the bases may not involve
+    no_constant_basis: bool = False
+    charge: str = BOX_CHARGE
+    fixed: tuple[tuple[int, float], ...] = ()  # coordinates fixed on this set (sampling)
+
+    @property
+    def key(self):
+        return (self.kind, self.cell, self.face)
 
 
 def time_constraint(nvars: int) -> Poly:
@@ -46,7 +70,30 @@ def time_constraint(nvars: int) -> Poly:
     return {(1,) + z: Fraction(1), (2,) + z: Fraction(-1)}
 
 
+def _unit(nvars: int, var: int, power: int) -> tuple[int, ...]:
+    return tuple(power if i == var else 0 for i in range(nvars))
+
+
+def box_poly(nvars: int, var: int) -> Poly:
+    """1 - x_var^2."""
+    return {(0,) * nvars: Fraction(1), _unit(nvars, var, 2): Fraction(-1)}
+
+
+def squared_norm(nvars: int) -> Poly:
+    """sum_i z_i^2 over the states."""
+    return {_unit(nvars, i, 2): Fraction(1) for i in range(1, nvars)}
+
+
 def derive(cert: Certificate) -> list[DerivedObligation]:
+    kind = cert.problem.kind
+    if kind == fmt.BARRIER_KIND:
+        return _derive_barrier(cert)
+    if kind == fmt.LYAPUNOV_KIND:
+        return _derive_lyapunov(cert)
+    return _derive_terminal(cert)
+
+
+def _derive_terminal(cert: Certificate) -> list[DerivedObligation]:
     prob = cert.problem
     n = prob.nvars
     v = cert.value_function
@@ -54,49 +101,135 @@ def derive(cert: Certificate) -> list[DerivedObligation]:
     init = P.sub(P.constant(cert.gamma, n), P.substitute_value(v, 0, 0))
     out.append(
         DerivedObligation(
-            "initial",
-            None,
-            "initial",
-            init,
-            {("X0", k): g for k, g in enumerate(prob.X0)},
-            prob.X0,
-            True,
-            n,
+            "initial", None, "initial", init,
+            {("X0", k): g for k, g in enumerate(prob.X0)}, prob.X0, True, n,
+            fixed=((0, 0.0),),
         )
-    )
+    )  # fmt: skip
     tset_name, tset = ("XT", prob.XT) if prob.XT is not None else ("X", prob.X)
     term = P.sub(P.substitute_value(v, 0, 1), prob.terminal_cost)
     out.append(
         DerivedObligation(
-            "terminal",
-            None,
-            "terminal",
-            term,
-            {(tset_name, k): g for k, g in enumerate(tset)},
-            tset,
-            True,
-            n,
+            "terminal", None, "terminal", term,
+            {(tset_name, k): g for k, g in enumerate(tset)}, tset, True, n,
+            fixed=((0, 1.0),),
         )
-    )
+    )  # fmt: skip
     tc = time_constraint(n)
     for j, cell in enumerate(prob.cells):
         lie = P.lie_derivative(v, cell.dynamics)
         target = P.sub(P.scale(lie, -1), cell.running_cost)
-        cons = {(fmt.TIME_SET, None): tc}
-        cons.update({("X", k): g for k, g in enumerate(prob.X)})
-        cons.update({("region", k): g for k, g in enumerate(cell.region)})
         out.append(
             DerivedObligation(
-                "cell",
-                j,
-                f"cell {j}",
-                target,
-                cons,
-                (tc,) + prob.X + cell.region,
-                False,
-                n,
+                "cell", j, f"cell {j}", target, _cell_constraints(prob, j, tc),
+                ((tc,) if tc else ()) + prob.X + cell.region, False, n,
             )
+        )  # fmt: skip
+    return out
+
+
+def _cell_constraints(prob, j: int, tc: Poly | None) -> dict:
+    cons = {(fmt.TIME_SET, None): tc} if tc else {}
+    cons.update({("X", k): g for k, g in enumerate(prob.X)})
+    cons.update({("region", k): g for k, g in enumerate(prob.cells[j].region)})
+    return cons
+
+
+def _faces(prob, target_of, tc: Poly | None, extra_forbidden: tuple[int, ...]):
+    """Face obligations (i, side) of the box X: X's polynomials with z_{i+1} := side,
+    X[i] itself (zero there) excluded."""
+    n = prob.nvars
+    out = []
+    for i in range(n - 1):
+        for side in (-1, 1):
+            var = i + 1
+            cons = {(fmt.TIME_SET, None): tc} if tc else {}
+            subs = {}
+            for k, g in enumerate(prob.X):
+                if k != i:
+                    subs[("X", k)] = P.substitute_value(g, var, side)
+            cons.update(subs)
+            label = f"face {i + 1}{'+' if side > 0 else '-'}"
+            out.append(
+                DerivedObligation(
+                    "face", None, label, target_of(var, side), cons,
+                    ((tc,) if tc else ()) + tuple(subs.values()), False, n,
+                    face=(i, side), forbidden_vars=(var,) + extra_forbidden,
+                    fixed=((var, float(side)),),
+                )
+            )  # fmt: skip
+    return out
+
+
+def _derive_barrier(cert: Certificate) -> list[DerivedObligation]:
+    prob = cert.problem
+    n = prob.nvars
+    B = cert.value_function
+    eps = cert.params["epsilon"]
+    kappa = cert.params["decay"]
+    finite = prob.horizon_kind == "finite"
+    tc = time_constraint(n) if finite else None
+    no_tau = () if finite else (0,)
+    out = [
+        DerivedObligation(
+            "initial", None, "initial", P.scale(P.substitute_value(B, 0, 0), -1),
+            {("X0", k): g for k, g in enumerate(prob.X0)}, prob.X0, not finite, n,
+            fixed=((0, 0.0),),
         )
+    ]  # fmt: skip
+    for j, cell in enumerate(prob.cells):
+        lie = P.lie_derivative(B, cell.dynamics)
+        target = P.scale(P.add(lie, P.scale(B, kappa)), -1)
+        out.append(
+            DerivedObligation(
+                "cell", j, f"cell {j}", target, _cell_constraints(prob, j, tc),
+                ((tc,) if tc else ()) + prob.X + cell.region, not finite, n,
+            )
+        )  # fmt: skip
+    minus_eps = P.constant(-eps, n)
+    if prob.form == "stay_in_X":
+        out += _faces(
+            prob, lambda var, side: P.add(P.substitute_value(B, var, side), minus_eps), tc, no_tau
+        )
+    else:
+        out.append(
+            DerivedObligation(
+                "unsafe", None, "unsafe", P.add(B, minus_eps),
+                ({(fmt.TIME_SET, None): tc} if tc else {})
+                | {("XU", k): g for k, g in enumerate(prob.XU or ())},
+                ((tc,) if tc else ()) + (prob.XU or ()), not finite, n,
+            )
+        )  # fmt: skip
+    return out
+
+
+def _derive_lyapunov(cert: Certificate) -> list[DerivedObligation]:
+    prob = cert.problem
+    n = prob.nvars
+    V = cert.value_function
+    eps = cert.params["epsilon"]
+    level = cert.params["level"]
+    eps_norm = P.scale(squared_norm(n), eps)
+    out = [
+        DerivedObligation(
+            "positive", None, "positive", P.sub(V, eps_norm),
+            {("X", k): g for k, g in enumerate(prob.X)}, prob.X, True, n,
+            no_constant_basis=True, charge=QUADRATIC_CHARGE,
+        )
+    ]  # fmt: skip
+    for j, cell in enumerate(prob.cells):
+        grad = P.lie_derivative(V, cell.dynamics)  # V has no tau: dV/dtau = 0
+        out.append(
+            DerivedObligation(
+                "cell", j, f"cell {j}", P.sub(P.scale(grad, -1), eps_norm),
+                _cell_constraints(prob, j, None), prob.X + cell.region, True, n,
+                no_constant_basis=True, charge=QUADRATIC_CHARGE,
+            )
+        )  # fmt: skip
+    minus_level = P.constant(-level, n)
+    out += _faces(
+        prob, lambda var, side: P.add(P.substitute_value(V, var, side), minus_level), None, (0,)
+    )
     return out
 
 
@@ -106,13 +239,13 @@ def match(cert: Certificate, derived: list[DerivedObligation]):
     Returns ``(pairs, problems)`` with ``pairs`` a list of
     ``(DerivedObligation, Obligation | None)``.
     """
-    by_key: dict[tuple[str, int | None], list[tuple[int, Obligation]]] = {}
+    by_key: dict[tuple, list[tuple[int, Obligation]]] = {}
     for i, o in enumerate(cert.obligations):
-        by_key.setdefault((o.kind, o.cell), []).append((i, o))
+        by_key.setdefault((o.kind, o.cell, o.face), []).append((i, o))
     problems = []
     pairs = []
     for d in derived:
-        found = by_key.pop((d.kind, d.cell), [])
+        found = by_key.pop(d.key, [])
         if not found:
             problems.append(f"missing obligation: {d.label}")
             pairs.append((d, None))
@@ -121,17 +254,20 @@ def match(cert: Certificate, derived: list[DerivedObligation]):
             idx = ", ".join(str(i) for i, _ in found)
             problems.append(f"duplicate obligation {d.label} at certificate.obligations[{idx}]")
         pairs.append((d, found[0][1]))
-    for (kind, cell), lst in by_key.items():
+    for (kind, cell, face), lst in by_key.items():
         for i, _ in lst:
-            problems.append(f"extra obligation certificate.obligations[{i}] ({kind} {cell})")
+            what = kind + (f" {cell}" if cell is not None else "") + (f" {face}" if face else "")
+            problems.append(f"extra obligation certificate.obligations[{i}] ({what})")
     return pairs, problems
 
 
-def structural_problems(d: DerivedObligation, o: Obligation) -> list[str]:
+def structural_problems(d: DerivedObligation, o: Obligation, variables=None) -> list[str]:
     """Multipliers that refer to constraints this obligation may not use, repeat, or
-    (initial/terminal) have a basis involving time."""
+    have a basis involving a variable the obligation excludes (time for
+    initial/terminal, the fixed coordinate of a face) or the constant monomial."""
     out = []
     seen = set()
+    forbidden = set(d.forbidden_vars) | ({0} if d.time_free_basis else set())
     for k, m in enumerate(o.multipliers):
         key = m.constraint
         where = f"multiplier {k}"
@@ -143,6 +279,57 @@ def structural_problems(d: DerivedObligation, o: Obligation) -> list[str]:
         if key in seen:
             out.append(f"{where}: a second multiplier for the same constraint")
         seen.add(key)
-        if d.time_free_basis and any(e[0] for e in m.basis):
-            out.append(f"{where}: basis involves time in the {d.label} obligation")
+        bad = sorted({i for e in m.basis for i in forbidden if e[i]})
+        if bad:
+            names = ", ".join(
+                "time" if i == 0 else (variables[i] if variables else f"x{i}") for i in bad
+            )
+            out.append(f"{where}: basis involves {names} in the {d.label} obligation")
+        if d.no_constant_basis and any(not any(e) for e in m.basis):
+            out.append(f"{where}: basis contains the constant monomial in the {d.label} obligation")
+    return out
+
+
+def _is_box(X, nvars: int) -> bool:
+    return len(X) == nvars - 1 and all(X[i] == box_poly(nvars, i + 1) for i in range(nvars - 1))
+
+
+def _involves_time(p: Poly) -> bool:
+    return any(e[0] for e in p)
+
+
+def problem_level_problems(cert: Certificate) -> list[str]:
+    """Conditions of the claim that concern the whole problem (other kinds)."""
+    prob = cert.problem
+    n = prob.nvars
+    out = []
+    if prob.kind == fmt.PROBLEM_KIND:
+        return out
+    eps = cert.params["epsilon"]
+    if eps <= 0:
+        out.append("epsilon must be positive")
+    timeless = prob.kind == fmt.LYAPUNOV_KIND or prob.horizon_kind == "infinite"
+    if timeless:
+        what = "the Lyapunov kind" if prob.kind == fmt.LYAPUNOV_KIND else "an infinite horizon"
+        if _involves_time(cert.value_function):
+            out.append(f"the certified function involves time ({what})")
+        for j, c in enumerate(prob.cells):
+            if any(_involves_time(p) for p in c.dynamics + c.region):
+                out.append(f"cell {j}: dynamics or region involve time ({what})")
+    if prob.kind == fmt.BARRIER_KIND:
+        kappa = cert.params["decay"]
+        if kappa < 0 or (prob.horizon_kind == "infinite" and kappa <= 0):
+            out.append("decay must be >= 0 (> 0 for an infinite horizon)")
+        if prob.form == "stay_in_X":
+            if not _is_box(prob.X, n):
+                out.append("the stay_in_X form needs X to be exactly the box 1 - z_i^2 >= 0")
+            box = derive_box(prob.X0, n)
+            if not all(b is not None and -1 <= b[0] and b[1] <= 1 for b in box[1:]):
+                out.append("X0 is not shown to lie inside X (its inequalities imply no such box)")
+    if prob.kind == fmt.LYAPUNOV_KIND:
+        if not _is_box(prob.X, n):
+            out.append("the Lyapunov kind needs X to be exactly the box 1 - z_i^2 >= 0 "
+                       "(the faces bound only the box's boundary)")  # fmt: skip
+        if any(sum(e) < 2 for e in cert.value_function):
+            out.append("V has a monomial of degree < 2 (V(0) = 0 and V >= eps |z|^2 need >= 2)")
     return out

@@ -55,6 +55,7 @@ class LevelReport:
     obligations: list[ObligationResult] = field(default_factory=list)
     seconds: float = 0.0
     details: dict[str, Any] = field(default_factory=dict)
+    figures: dict[str, str] = field(default_factory=dict)  # certified numbers, exact
 
 
 @dataclass
@@ -72,6 +73,7 @@ class Report:
     levels: list[LevelReport] = field(default_factory=list)
     seconds: float = 0.0
     malformed_path: str | None = None
+    kind: str | None = None
 
     @property
     def exit_code(self) -> int:
@@ -125,6 +127,9 @@ class Report:
             if lv.gamma_proved is not None:
                 label = "gamma_proved" if lv.status == PROVED else "bound (not certified)"
                 head += f", {label} = {_num(lv.gamma_proved, lv.gamma_proved_float)}"
+            for k, v in lv.figures.items():
+                if k != "gamma_proved":
+                    head += f", {k} = {_num(v, _exact_float(v))}"
             head += f"  ({lv.seconds:.2f} s)"
             lines.append(head)
             for o in lv.obligations:
@@ -152,6 +157,16 @@ def _finite(x: Any) -> Any:
     if isinstance(x, list):
         return [_finite(v) for v in x]
     return x
+
+
+def _exact_float(text: str) -> float | None:
+    from fractions import Fraction
+
+    try:
+        v = float(Fraction(float.fromhex(text)) if "x" in text else Fraction(text))
+    except (ValueError, OverflowError):
+        return None
+    return v if math.isfinite(v) else None
 
 
 def _num(text: str | None, value: float | None) -> str:

@@ -31,7 +31,14 @@ from sosvv import format as fmt
 from . import poly as P
 from .box import derive_box, radii
 from .loader import Certificate, Multiplier, Obligation
-from .obligations import DerivedObligation, derive, match, structural_problems
+from .obligations import (
+    QUADRATIC_CHARGE,
+    DerivedObligation,
+    derive,
+    match,
+    problem_level_problems,
+    structural_problems,
+)
 from .psd import psd_exact_or_ball, rump_posdef, unpack
 from .report import INCONCLUSIVE, PROVED, REFUTED, LevelReport, ObligationResult, Report
 
@@ -47,6 +54,7 @@ class Residual:
     rest: P.Poly  # charged on the box
     charge: Fraction | None  # sup bound of ``rest`` on the box, None if no box
     unbounded: tuple[int, ...]  # variables of ``rest`` without a derived bound
+    blocker: str | None = None  # why ``rest`` cannot be charged at all
 
 
 def residual(d: DerivedObligation, o: Obligation) -> Residual:
@@ -69,6 +77,13 @@ def residual(d: DerivedObligation, o: Obligation) -> Residual:
                 absorbed[alpha] = (r.pop(alpha), pairs)
     if not r:
         return Residual(s0, absorbed, r, Fraction(0), ())
+    if d.charge == QUADRATIC_CHARGE:
+        # charged against eps |z|^2: |z^alpha| <= |z|^2 on [-1, 1]^n needs |alpha| >= 2
+        low = sorted(e for e in r if sum(e) <= 1)
+        if low:
+            why = f"residual has terms of degree <= 1 ({len(low)}), which eps |z|^2 cannot absorb"
+            return Residual(s0, absorbed, r, None, (), why)
+        return Residual(s0, absorbed, r, sum((abs(c) for c in r.values()), Fraction(0)), ())
     R = radii(derive_box(d.set_polys, d.nvars))
     charge = P.box_norm(r, R)
     unbounded = tuple(sorted(i for i in P.variables_used(r) if R[i] is None))
@@ -122,7 +137,8 @@ def _unbounded_reason(res: Residual, variables) -> str:
 def _psd_done(d, o, res: Residual, variables) -> ObligationResult:
     """Every block passed: proved, unless the residual cannot be charged."""
     if res.charge is None:
-        return _result(d, o, status=INCONCLUSIVE, reason=_unbounded_reason(res, variables))
+        why = res.blocker or _unbounded_reason(res, variables)
+        return _result(d, o, status=INCONCLUSIVE, reason=why)
     return _result(d, o, status=PROVED, **_charge_fields(res))
 
 
@@ -203,11 +219,12 @@ class Analysis:
 def analyse(cert: Certificate) -> Analysis:
     t0 = time.perf_counter()
     pairs, problems = match(cert, derive(cert))
+    problems = problem_level_problems(cert) + problems
     residuals, structural = {}, {}
     for i, (d, o) in enumerate(pairs):
         if o is None:
             continue
-        structural[i] = structural_problems(d, o)
+        structural[i] = structural_problems(d, o, cert.problem.variables)
         residuals[i] = residual(d, o)
     return Analysis(cert, pairs, problems, residuals, structural, time.perf_counter() - t0)
 
@@ -216,13 +233,66 @@ def gamma_proved(cert: Certificate, charges: dict) -> Fraction | None:
     """gamma + e_initial + e_terminal + max_j e_cell_j; None if a charge is missing."""
     if any(c is None for c in charges.values()):
         return None
-    e_cells = [c for (kind, _), c in charges.items() if kind == "cell"]
+    e_cells = [c for (kind, _, _), c in charges.items() if kind == "cell"]
     return (
         cert.gamma
-        + charges.get(("initial", None), Fraction(0))
-        + charges.get(("terminal", None), Fraction(0))
+        + charges.get(("initial", None, None), Fraction(0))
+        + charges.get(("terminal", None, None), Fraction(0))
         + max(e_cells, default=Fraction(0))
     )
+
+
+def conclude(cert: Certificate, charges: dict) -> tuple[bool | None, dict, str]:
+    """Whether the residual charges still prove the claim, the certified figures,
+    and a sentence when they do not.  ``None``: a charge is missing.
+
+    * terminal_cost_bound: ``gamma_proved <= claim.bound``;
+    * barrier_safety: ``margin_proved = (eps - r_guard) - (r_initial + R) > 0`` with
+      r_guard the largest face (stay_in_X) or the unsafe charge, and R the largest
+      cell charge (finite horizon) or that divided by the decay (infinite);
+    * lyapunov: ``eps_positive = eps - R_positive > 0``, ``eps_cell = eps - max_j
+      R_cell_j > 0`` and ``level_proved = level - max_faces r_face > 0``.
+    """
+    if any(c is None for c in charges.values()):
+        return None, {}, ""
+    prob = cert.problem
+    by_kind: dict[str, list[Fraction]] = {}
+    for (kind, _, _), c in charges.items():
+        by_kind.setdefault(kind, []).append(c)
+
+    def worst(kind):
+        return max(by_kind.get(kind, []), default=Fraction(0))
+
+    if prob.kind == fmt.PROBLEM_KIND:
+        gp = gamma_proved(cert, charges)
+        ok = gp <= prob.bound
+        why = "" if ok else (
+            f"gamma_proved {P.to_float(gp):.10g} exceeds the claimed bound "
+            f"{P.to_float(prob.bound):.10g}"
+        )  # fmt: skip
+        return ok, {"gamma_proved": gp}, why
+    eps = cert.params["epsilon"]
+    if prob.kind == fmt.BARRIER_KIND:
+        guard = worst("face") if prob.form == "stay_in_X" else worst("unsafe")
+        drift = worst("cell")
+        if prob.horizon_kind == "infinite":
+            drift = drift / cert.params["decay"] if cert.params["decay"] > 0 else None
+        if drift is None:
+            return False, {}, "an infinite horizon needs a positive decay"
+        margin = (eps - guard) - (worst("initial") + drift)
+        why = "" if margin > 0 else (
+            f"eps - r_guard = {P.to_float(eps - guard):.6g} does not exceed "
+            f"r_initial + r_cell = {P.to_float(worst('initial') + drift):.6g}"
+        )  # fmt: skip
+        return margin > 0, {"margin_proved": margin}, why
+    figures = {
+        "eps_positive": eps - worst("positive"),
+        "eps_cell": eps - worst("cell"),
+        "level_proved": cert.params["level"] - worst("face"),
+    }
+    bad = [k for k, v in figures.items() if v <= 0]
+    why = "" if not bad else ", ".join(f"{k} = {P.to_float(figures[k]):.6g} <= 0" for k in bad)
+    return not bad, figures, why
 
 
 def run_rigorous_level(an: Analysis, level: str) -> LevelReport:
@@ -234,29 +304,25 @@ def run_rigorous_level(an: Analysis, level: str) -> LevelReport:
         t1 = time.perf_counter()
         if o is None:
             r = _result(d, None, status=REFUTED, reason="obligation missing from the certificate")
-            charges[(d.kind, d.cell)] = None
+            charges[d.key] = None
         elif an.structural[i]:
             r = _result(d, o, status=REFUTED, reason="; ".join(an.structural[i]))
-            charges[(d.kind, d.cell)] = an.residuals[i].charge
+            charges[d.key] = an.residuals[i].charge
         else:
             r = engine(d, o, an.residuals[i], variables)
-            charges[(d.kind, d.cell)] = an.residuals[i].charge
+            charges[d.key] = an.residuals[i].charge
         r.seconds = time.perf_counter() - t1
         results.append(r)
-    gp = gamma_proved(an.cert, charges)
+    ok, figures, why = conclude(an.cert, charges)
     all_proved = all(r.status == PROVED for r in results) and not an.problems
-    bound = an.cert.problem.bound
-    if all_proved and gp is not None and gp <= bound:
+    if all_proved and ok:
         status = PROVED
-    elif any(r.status == REFUTED for r in results) or an.problems or all_proved and gp is not None:
+    elif any(r.status == REFUTED for r in results) or an.problems or (all_proved and ok is False):
         status = "rejected"
     else:
         status = INCONCLUSIVE
-    details = {}
-    if all_proved and gp is not None and gp > bound:
-        details["claim"] = (
-            f"gamma_proved {P.to_float(gp):.10g} exceeds the claimed bound {P.to_float(bound):.10g}"
-        )
+    details = {"claim": why} if all_proved and why else {}
+    gp = figures.get("gamma_proved")
     return LevelReport(
         level=level,
         status=status,
@@ -265,6 +331,24 @@ def run_rigorous_level(an: Analysis, level: str) -> LevelReport:
         obligations=results,
         seconds=time.perf_counter() - t0 + an.seconds,
         details=details,
+        figures={k: fmt.encode_number(v) for k, v in figures.items()},
+    )
+
+
+def claim_sentence(cert: Certificate, figures: dict | None = None) -> str:
+    """What a proof of this file establishes, in the checker's own words."""
+    prob = cert.problem
+    if prob.kind == fmt.PROBLEM_KIND:
+        return f"worst terminal cost <= {P.to_float(prob.bound):.10g}"
+    if prob.kind == fmt.BARRIER_KIND:
+        when = "for all t >= 0" if prob.horizon_kind == "infinite" else "on [0, T]"
+        if prob.form == "stay_in_X":
+            return f"every trajectory from X0 stays in X {when}"
+        return f"no trajectory from X0 that stays in X enters XU {when}"
+    level = (figures or {}).get("level_proved")
+    lv = f" {P.to_float(Fraction(level) if isinstance(level, str) else level):.6g}" if level else ""
+    return (
+        f"V is a Lyapunov function on X; {{V < level_proved{lv}}} is invariant and attracted to 0"
     )
 
 
@@ -291,10 +375,11 @@ def verify_certificate(
         category="rejected",
         problem_name=prob.name,
         problem_hash=cert.problem_hash,
-        claim_bound=fmt.encode_number(prob.bound),
+        claim_bound=None if prob.bound is None else fmt.encode_number(prob.bound),
         claim_bound_float=P.report_float(prob.bound),
-        gamma=fmt.encode_number(cert.gamma),
+        gamma=None if cert.gamma is None else fmt.encode_number(cert.gamma),
         gamma_float=P.report_float(cert.gamma),
+        kind=prob.kind,
     )
     an = analyse(cert)
     report.problems = list(an.problems)
@@ -310,7 +395,7 @@ def verify_certificate(
     refuted = any(r.status == REFUTED for r in report.levels if r.level == "C")
     if rigorous and all(r.status == PROVED for r in rigorous) and not refuted:
         report.category = "proved"
-        report.message = f"claim proved: worst terminal cost <= {P.to_float(prob.bound):.10g}"
+        report.message = "claim proved: " + claim_sentence(cert, rigorous[0].figures)
     else:
         bad = [
             f"level {r.level} {r.status}"

@@ -67,16 +67,67 @@ HASHES_KEYS = ("problem", "certificate")
 OBLIGATION_KINDS = ("initial", "terminal", "cell")
 # Constraint references inside a multiplier: {"set": S, "index": k}, or
 # {"set": "time"} (no index) meaning tau * (1 - tau) >= 0.
-CONSTRAINT_SETS = ("X", "X0", "XT", "region", "time")
+CONSTRAINT_SETS = ("X", "X0", "XT", "XU", "region", "time")
 TIME_SET = "time"
 
-# Sets a multiplier may refer to, per obligation kind.  "terminal" uses XT, or
-# X when XT is null (the loader/checker resolves which).
+# Sets a multiplier may refer to, per obligation kind of the terminal-cost bound.
+# "terminal" uses XT, or X when XT is null (the checker resolves which).
 ALLOWED_SETS = {
     "initial": ("X0",),
     "terminal": ("XT",),  # or ("X",) when problem.sets.XT is null
     "cell": ("time", "X", "region"),
 }
+
+# Further values of problem.kind (docs/certificate-kinds.md).  Per kind: the key
+# sets of problem, problem.sets, cells, claim, certificate and obligations, and
+# the obligation kinds.
+BARRIER_KIND = "barrier_safety"
+LYAPUNOV_KIND = "lyapunov"
+PROBLEM_KINDS = (PROBLEM_KIND, BARRIER_KIND, LYAPUNOV_KIND)
+_COMMON = ("kind", "name", "variables", "scaling", "horizon", "sets", "cells")
+KIND_PROBLEM_KEYS = {
+    PROBLEM_KIND: PROBLEM_KEYS,
+    BARRIER_KIND: _COMMON + ("claim",),
+    LYAPUNOV_KIND: _COMMON + ("claim",),
+}
+KIND_SETS_KEYS = {
+    PROBLEM_KIND: SETS_KEYS,
+    BARRIER_KIND: ("X", "X0", "XU"),
+    LYAPUNOV_KIND: ("X",),
+}
+KIND_CELL_KEYS = {
+    PROBLEM_KIND: CELL_KEYS,
+    BARRIER_KIND: ("name", "region", "dynamics"),
+    LYAPUNOV_KIND: ("name", "region", "dynamics"),
+}
+KIND_CLAIM_KEYS = {
+    PROBLEM_KIND: CLAIM_KEYS,
+    BARRIER_KIND: ("statement", "form", "horizon"),
+    LYAPUNOV_KIND: ("statement",),
+}
+KIND_CERTIFICATE_KEYS = {
+    PROBLEM_KIND: CERTIFICATE_KEYS,
+    BARRIER_KIND: ("epsilon", "decay", "barrier", "obligations"),
+    LYAPUNOV_KIND: ("epsilon", "level", "lyapunov", "obligations"),
+}
+KIND_FUNCTION_KEY = {
+    PROBLEM_KIND: "value_function",
+    BARRIER_KIND: "barrier",
+    LYAPUNOV_KIND: "lyapunov",
+}
+KIND_OBLIGATION_KEYS = {
+    PROBLEM_KIND: OBLIGATION_KEYS,
+    BARRIER_KIND: ("name", "kind", "cell", "face", "multipliers"),
+    LYAPUNOV_KIND: ("name", "kind", "cell", "face", "multipliers"),
+}
+KIND_OBLIGATION_KINDS = {
+    PROBLEM_KIND: OBLIGATION_KINDS,
+    BARRIER_KIND: ("initial", "cell", "face", "unsafe"),
+    LYAPUNOV_KIND: ("positive", "cell", "face"),
+}
+FACE_KEYS = ("state", "side")
+BARRIER_FORMS = ("stay_in_X", "avoid_XU")
+BARRIER_HORIZONS = ("finite", "infinite")
 
 INTEGER_RE = re.compile(r"-?[0-9]+\Z")
 RATIONAL_RE = re.compile(r"-?[0-9]+/[0-9]+\Z")
@@ -193,6 +244,20 @@ def schema() -> dict:
 
 
 __all__ = [
+    "BARRIER_KIND",
+    "LYAPUNOV_KIND",
+    "PROBLEM_KINDS",
+    "KIND_PROBLEM_KEYS",
+    "KIND_SETS_KEYS",
+    "KIND_CELL_KEYS",
+    "KIND_CLAIM_KEYS",
+    "KIND_CERTIFICATE_KEYS",
+    "KIND_FUNCTION_KEY",
+    "KIND_OBLIGATION_KEYS",
+    "KIND_OBLIGATION_KINDS",
+    "FACE_KEYS",
+    "BARRIER_FORMS",
+    "BARRIER_HORIZONS",
     "ALLOWED_SETS",
     "CELL_KEYS",
     "CERTIFICATE_KEYS",

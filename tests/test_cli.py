@@ -95,8 +95,10 @@ def test_missing_file_and_bad_orders():
     assert parse_orders("1..3,5") == [1, 2, 3, 5]
 
 
-def test_order_too_low_is_an_error_row_not_a_crash():
-    r = run("bound", str(EX / "cubic1d.toml"), "--order", "1", "--quiet", "--no-margin")
+def test_order_too_low_is_an_error_row_not_a_crash(tmp_path):
+    f = tmp_path / "quintic.toml"
+    f.write_text(GOOD.replace('"-x**3"', '"-x**5"'))
+    r = run("bound", str(f), "--order", "1", "--quiet", "--no-margin")
     assert r.returncode == 1 and "too low" in r.stdout
 
 

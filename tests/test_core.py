@@ -121,8 +121,12 @@ def test_degrees_follow_gloptipoly_convention():
     assert rel.degrees.value_function == 6  # 2d + 1 - deg f with deg f = 1
     rel = SOSRelaxation(cubic().normalized, 3)
     assert rel.degrees.value_function == 4  # 2*3 + 1 - 3
+    rel = SOSRelaxation(cubic().normalized, 1)
+    assert rel.degrees.value_function == 0  # constant v: the bound is max phi on X
+    quintic = Problem(states=[State(x)], time=t, horizon=1.0, cells=[Cell([-x**5])],
+                      X=Box({x: (-1.5, 1.5)}), X0=Box({x: (-1, 1)}), terminal_cost=x**2)
     with pytest.raises(OrderError):
-        SOSRelaxation(cubic().normalized, 1)
+        SOSRelaxation(quintic.normalized, 1)
 
 
 # ------------------------------------------------------------------ kernel laws

@@ -6,6 +6,8 @@
   rounded down to even;
 - v(t, x) has the highest degree keeping the Liouville identities within 2d:
   deg v = min(2d, 2d + 1 - deg f), deg f = max over cells and components.
+  deg v = 0 is allowed (GloptiPoly does the same): v is a constant and the
+  bound is max phi over X (XT) — the paper's order-1 entries are exactly that.
 """
 
 from __future__ import annotations
@@ -28,10 +30,10 @@ class Degrees:
             raise OrderError(f"relaxation order must be an integer >= 1, got {order!r}")
         df = max(prob.max_dynamics_degree, 0)
         dv = min(2 * order, 2 * order + 1 - df)
-        if dv < 1:
+        if dv < 0:
             raise OrderError(
                 f"{prob.name}: order {order} is too low for dynamics of degree {df}: "
-                f"v would have degree {dv} (need 2d + 1 - deg f >= 1, so d >= {max(1, (df + 1) // 2)})"
+                f"v would have degree {dv} (need 2d + 1 - deg f >= 0, so d >= {max(1, df // 2)})"
             )
         phi_deg = prob.terminal_cost.to_float().degree
         if phi_deg > 2 * order:

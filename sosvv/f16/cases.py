@@ -293,23 +293,31 @@ def build_case(case: int, controller: str, *, options: F16Options = F16Options()
 
 
 def _poly_field(cells, syms, case, controller):
-    """Vectorised evaluation of the piecewise polynomial model (the Problem's dynamics)."""
+    """Vectorised evaluation of the piecewise polynomial model (the Problem's dynamics).
+
+    A state belongs to the first cell whose region constraints all hold (g >= 0);
+    on a shared boundary the earlier cell's field is used.
+    """
     args = (T_SYM,) + tuple(syms)
-    funs = [[sp.lambdify(args, f, "numpy") for f in c.dynamics] for c in cells]
+    funs = [sp.lambdify(args, list(c.dynamics), "numpy") for c in cells]
     regions = [[sp.lambdify(args, g, "numpy") for g in c.region] for c in cells]
 
+    def rows(fun, t, X):
+        return np.array([np.broadcast_to(v, X.shape[1:]) for v in fun(t, *X)], dtype=float)
+
+    if len(cells) == 1 and not cells[0].region:
+        return lambda t, X: rows(funs[0], t, X)
+
     def f(t: float, X: np.ndarray) -> np.ndarray:
-        out = np.empty_like(X)
-        taken = np.zeros(X.shape[1], dtype=bool)
-        for fs, gs in zip(funs, regions):
-            mask = ~taken
+        out = np.full_like(X, np.nan)
+        free = np.ones(X.shape[1], dtype=bool)
+        for fun, gs in zip(funs, regions):
+            mask = free.copy()
             for g in gs:
                 mask &= np.broadcast_to(g(t, *X) >= 0, mask.shape)
-            if not mask.any():
-                continue
-            for i, fi in enumerate(fs):
-                out[i, mask] = np.broadcast_to(fi(t, *X), X.shape[1:])[mask]
-            taken |= mask
+            if mask.any():
+                out[:, mask] = rows(fun, t, X[:, mask])
+                free &= ~mask
         return out
 
     return f

@@ -6,7 +6,10 @@ Integrator: classical RK4 with fixed step ``h`` on all initial states at once
 is integrated by Strang splitting: a half step of the exact solution of the
 W row with x frozen, ``W <- W e^{-b h/2} + a (h/2) phi(b h/2)``,
 ``phi(z) = (1 - e^{-z}) / z``, then an RK4 step of the other rows with W frozen,
-then another half step (second order, stable for any b >= 0). The stiff row
+then another half step. It is stable for any b >= 0; in the stiff regime
+(b h >> 1, here b h ~ 24 at h = 1e-3 s) Strang splitting is known to drop to
+first order: measured against Radau (rtol 1e-10) on case 1 MRAC over 0.5 s the
+state error is 2.1e-5 rad at h = 1e-3 and halves with h. The stiff row
 must be affine in its own state (true of eq. dWmrel); ``a``, ``b`` are read off
 the model by evaluating it at W = 0 and W = 1.
 
@@ -182,6 +185,7 @@ class SpeedComparison:
     measured_trajectories: int
     measured_steps: int
     speedup: float
+    vectorisation_factor: float  # the speedup at equal step length (vectorisation alone)
     vectorised: MonteCarloResult
 
 
@@ -209,7 +213,9 @@ def compare_with_paper_method(model: SimModel, X0: np.ndarray, *, step: float = 
         n_trajectories=X0.shape[1], vectorised_seconds=mc.seconds, vectorised_step=step,
         baseline_seconds=baseline_seconds, baseline_step=baseline_step,
         measured_trajectories=k, measured_steps=steps,
-        speedup=baseline_seconds / mc.seconds, vectorised=mc)
+        speedup=baseline_seconds / mc.seconds,
+        vectorisation_factor=per_step * X0.shape[1] / (mc.seconds * step / model.horizon),
+        vectorised=mc)
 
 
 __all__ = ["SimModel", "MonteCarloResult", "integrate", "grid_samples", "random_samples",

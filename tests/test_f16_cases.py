@@ -1,0 +1,105 @@
+"""The three cases x two controllers: the specifications build, validate and
+agree with their own simulation models."""
+
+import math
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from sosvv.errors import ModelError
+from sosvv.f16.cases import CASES, CONTROLLERS, PAPER, build_case
+from sosvv.f16.controllers import ALPHA_SYM, T_SYM
+from sosvv.f16.plant import DEG
+from sosvv.model import Problem
+
+SPECS = {}
+
+
+def spec(case, controller):
+    if (case, controller) not in SPECS:
+        SPECS[case, controller] = build_case(case, controller, check_points=2000)
+    return SPECS[case, controller]
+
+
+@pytest.mark.parametrize("case", CASES)
+@pytest.mark.parametrize("controller", CONTROLLERS)
+def test_case_builds_and_validates(case, controller):
+    cs = spec(case, controller)
+    p = cs.problem
+    assert isinstance(p, Problem)
+    n = 4 if controller == "mrac" else 3
+    assert len(p.symbols) == n and cs.X.shape == (n, 2) and cs.X0.shape == (n, 2)
+    assert np.all(cs.X0[:, 0] >= cs.X[:, 0]) and np.all(cs.X0[:, 1] <= cs.X[:, 1])
+    assert p.horizon == (30.0 if case == 3 else 10.0)
+    expected_cells = {1: 1, 2: 3, 3: 3 if controller == "mrac" else 1}[case]
+    assert len(p.cells) == expected_cells
+    r = 5 * DEG if case == 3 else 0.0
+    assert sp.simplify(p.terminal_cost - (r - ALPHA_SYM) ** 2) == 0
+    norm = p.normalized
+    assert norm.nstates == n
+    assert norm.max_dynamics_degree <= (5 if case == 3 and controller == "mrac" else 3)
+    assert cs.paper is PAPER[case, controller] and set(cs.paper.bounds) == {1, 2, 3, 4, 5}
+    for c in cs.cells:
+        assert c.plant_fit.degree == 3 and "full model" in c.plant_fit.source
+    assert set(cs.fit_error) == {"alpha", "q"} and all(v > 0 for v in cs.fit_error.values())
+    assert "poly deg 3" in cs.poly_model.name and "full model" in cs.full_model.name
+
+
+@pytest.mark.parametrize("case", [1, 3])
+def test_order_one_paper_bound_is_the_trivial_box_bound(case):
+    # The paper's order-1 bound is max over X of (r - alpha)^2: rad^2, r = 5 deg.
+    cs = spec(case, "lqr")
+    r = cs.command
+    trivial = max((r - cs.X[1, 0]) ** 2, (r - cs.X[1, 1]) ** 2)
+    assert trivial == pytest.approx(cs.paper.bounds[1], rel=2e-5)
+
+
+@pytest.mark.parametrize("case, controller", [(1, "mrac"), (2, "lqr"), (3, "mrac")])
+def test_poly_model_is_the_problems_dynamics(case, controller):
+    cs = spec(case, controller)
+    rng = np.random.default_rng(3)
+    X = cs.X[:, :1] + (cs.X[:, 1:] - cs.X[:, :1]) * rng.random((len(cs.symbols), 8))
+    for t in (0.5, 5.0, 20.0):
+        if t > cs.horizon:
+            continue
+        got = cs.poly_model.field(t, X)
+        for k in range(X.shape[1]):
+            pt = {T_SYM: t, **dict(zip(cs.symbols, X[:, k]))}
+            cell = next(c for c in cs.cells if all(float(g.subs(pt)) >= 0 for g in c.region))
+            want = [float(f.subs(pt)) for f in cell.dynamics]
+            np.testing.assert_allclose(got[:, k], want, rtol=1e-9, atol=1e-9)
+
+
+def test_case2_cells_and_disturbance():
+    cs = spec(2, "lqr")
+    hw = cs.options.disturbance_halfwidth
+    assert [c.name for c in cs.cells] == ["alpha<-hw", "|alpha|<=hw", "alpha>hw"]
+    # The middle cell's fit sees the disturbance: alpha' differs from the outer fit's at alpha = 0.
+    mid, out = cs.cells[1].plant_fit, cs.cells[2].plant_fit
+    assert mid.box[1].tolist() == [-hw, hw] and out.box[1].tolist() == [hw, cs.X[1, 1]]
+
+
+def test_case3_reference_fit():
+    cs = spec(3, "mrac")
+    assert [c.reference.interval for c in cs.cells] == [(0.0, 3.0), (3.0, 9.0), (9.0, 30.0)]
+    for c in cs.cells:
+        assert max(c.reference.max_error) < 1e-2  # rad (e_int_r, alpha_r, q_r)
+    # The last cell's fitted alpha_r is close to r = 5 deg at t = 30.
+    a_r = float(cs.cells[2].reference.polynomials[1].subs(T_SYM, 30.0))
+    assert a_r == pytest.approx(5 * DEG, abs=1e-3)
+
+
+def test_stiffness_of_the_weight_row_is_measured():
+    cs = spec(1, "mrac")
+    # Normalised W row: (T / w_bound) * gamma * ... ; the self-term alone is T gamma k_w.
+    assert cs.stiffness["W"] >= 10.0 * 2000 * 12
+    assert cs.stiffness["W"] > 1e3 * max(cs.stiffness[k] for k in ("e_int", "alpha", "q"))
+
+
+def test_bad_case_and_controller():
+    with pytest.raises(ModelError):
+        build_case(4, "lqr")
+    with pytest.raises(ModelError):
+        build_case(1, "pid")
+    assert math.isinf(PAPER[3, "lqr"].monte_carlo_max)

@@ -1,0 +1,80 @@
+"""Vectorised Monte-Carlo: agreement with solve_ivp, divergence bookkeeping."""
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from sosvv.f16.cases import build_case
+from sosvv.f16.montecarlo import (
+    SimModel,
+    compare_with_paper_method,
+    grid_samples,
+    integrate,
+    monte_carlo,
+    random_samples,
+)
+
+
+def _ivp(model, x0, T, method):
+    sol = solve_ivp(lambda t, x: model.field(t, x[:, None])[:, 0], (0.0, T), x0,
+                    method=method, rtol=1e-10, atol=1e-12)
+    assert sol.success
+    return sol.y[:, -1]
+
+
+def test_lqr_full_model_matches_solve_ivp():
+    cs = build_case(1, "lqr", check_points=1000)
+    X0 = random_samples(cs.X0, 1, seed=1)
+    XT, diverged, left, _ = integrate(cs.full_model, X0, step=1e-3)
+    assert not diverged.any() and not left.any()
+    for j in range(X0.shape[1]):
+        np.testing.assert_allclose(XT[:, j], _ivp(cs.full_model, X0[:, j], 10.0, "DOP853"),
+                                   atol=1e-9)
+
+
+@pytest.mark.parametrize("which", ["full_model", "poly_model"])
+def test_mrac_stiff_weight_matches_radau(which):
+    # The W row (rate up to ~3e4 1/s) is split off and solved exactly with x frozen
+    # (Strang). With b h >> 1 the splitting shows the known order reduction to
+    # first order: halving the step halves the error.
+    cs = build_case(1, "mrac", check_points=1000)
+    model = getattr(cs, which)
+    x0 = np.array([0.0, 8.0, -6.0, 0.0]) * np.array([1, np.pi / 180, np.pi / 180, 1])
+    ref = _ivp(model, x0, 0.5, "Radau")
+    errs = []
+    for h in (1e-3, 5e-4):
+        XT, *_ = integrate(model, x0[:, None], step=h, horizon=0.5)
+        errs.append(np.abs(XT[:, 0] - ref))
+    assert np.all(errs[0][:3] < 5e-5) and errs[0][3] < 5e-3  # rad, rad/s; |W| ~ 10
+    assert errs[1][:3].max() < 0.7 * errs[0][:3].max()
+
+
+def _toy(rate):
+    return SimModel(name=f"x' = {rate} x", field=lambda t, X: rate * X, horizon=10.0,
+                    box=np.array([[-1.0, 1.0]]), cost=lambda X: X[0] ** 2)
+
+
+def test_divergence_and_leaving_the_box():
+    X0 = np.array([[0.5, 1e-3, 0.0]])  # e^10 = 22026: diverges, leaves X, stays
+    r = monte_carlo(_toy(1.0), X0, step=1e-2)
+    assert r.n_diverged == 1 and r.n_left_box == 2 and np.isinf(r.max_cost)
+    assert r.max_cost_finite == pytest.approx((1e-3 * np.exp(10.0)) ** 2, rel=1e-6)
+    r = monte_carlo(_toy(-1.0), X0, step=1e-2)
+    assert r.n_diverged == 0 and r.n_left_box == 0
+    assert r.max_cost == pytest.approx(0.25 * np.exp(-20), rel=1e-8)
+
+
+def test_samples():
+    box = np.array([[0.0, 0.0], [-1.0, 1.0], [2.0, 4.0]])
+    g = grid_samples(box, [1, 3, 2])
+    assert g.shape == (3, 6) and set(g[1]) == {-1.0, 0.0, 1.0} and set(g[2]) == {2.0, 4.0}
+    r = random_samples(box, 100, seed=5)
+    assert np.all((r >= box[:, :1]) & (r <= box[:, 1:]))
+    np.testing.assert_array_equal(r, random_samples(box, 100, seed=5))
+
+
+def test_speed_comparison_runs():
+    model = _toy(-1.0)
+    X0 = np.linspace(-0.5, 0.5, 50)[None, :]
+    c = compare_with_paper_method(model, X0, step=1e-2, baseline_seconds_of_flight=0.05)
+    assert c.baseline_seconds > 0 and c.speedup > 1 and c.n_trajectories == 50

@@ -1,0 +1,7 @@
+format: jb-book
+root: intro
+chapters:
+  - file: occupation-measures
+  - file: piecewise
+  - file: certificates
+  - file: reproducing

@@ -90,7 +90,7 @@ def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-_ADAPTERS = ("clarabel_backend",)
+_ADAPTERS = ("clarabel_backend", "sdpa_backend", "cvxpy_backend")
 
 
 def _register_all() -> None:

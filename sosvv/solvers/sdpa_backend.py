@@ -1,0 +1,341 @@
+"""SDPA (GPL-2.0) through ``sdpa-python`` (module ``sdpap``), SeDuMi format.
+
+sdpap solves ``min c'x s.t. A x = b, x in K`` with ``K = (K.f free, K.l,
+K.s)`` and each PSD block stored as its FULL n x n matrix, vectorised column
+by column (n^2 entries). sosvv stores PSD blocks as ``svec`` (upper triangle
+column by column, off-diagonals times sqrt 2, see :mod:`sosvv.conic`). The
+adapter maps a column of A (and an entry of c) with svec coefficient ``a`` at
+an off-diagonal position (i, j) to ``a / sqrt 2`` at both (i, j) and (j, i),
+and a diagonal coefficient unchanged, so that ``a * svec(X)_ij = (a/sqrt 2)
+(X_ij + X_ji)`` and the two programs are the same. The full solution matrix
+is symmetrised and packed back with ``svec``.
+
+Row scaling. Row i of ``A x = b`` (one coefficient-matching identity = one
+moment) is divided by its Euclidean norm ``r_i`` (over the svec columns):
+SDPA solves ``(D A) x = D b`` with ``D = diag(1 / r_i)`` and returns a dual
+``y'``; the moments of the unscaled program are ``y = D y'`` (since
+``(D A)' y' = A' (D y')`` and ``(D b)' y' = b' (D y')``), so ``b'y`` is
+unchanged. Scaling was required for SDPA on the badly conditioned F-16-like
+problems (``shared/reference/solvers.md``). Setting ``row_scaling=False``
+turns it off.
+
+Free variables (gamma and the coefficients of v). SDPA itself has none;
+sdpap removes them before calling it, by ``frvMethod``:
+
+- ``'split'`` (sdpap's default): x_f = x_+ - x_-, both >= 0. Keeps the Schur
+  complement size m but makes the primal optimal face unbounded (x_+ and x_-
+  can grow together), which SDPA tolerates in practice.
+- ``'elimination'``: an LU factorisation of the free columns removes rank(A_f)
+  rows (m shrinks by the number of free variables), at the price of fill-in.
+  sdpa-python 0.2.3's implementation crashes under Python 3 (``ordering =
+  range(...)`` followed by item assignment); the adapter makes that name a
+  list inside sdpap's module so the method runs unchanged.
+
+Which one is the default was measured (``benchmarks/README.md``): see
+``DEFAULT_FRV``.
+
+Statuses. SDPA's own ``sdpainfo['phasevalue']`` names the SeDuMi-form
+program as given: ``p`` = the SOS program ``min c'x``, ``d`` = the moment
+program ``max b'y``. (sdpa-python 0.2.3 also returns ``sdpapinfo['phasevalue']``
+with p and d swapped, a flip meant for its LMI conversion that it applies even
+when no conversion ran, as here (J = equalities only): on a planted infeasible
+SOS program it says ``pUNBD``. The adapter reads SDPA's own value; the tests
+plant an infeasible and an unbounded program to pin this down.) The mapping:
+
+=============  ==========================================================
+``pdOPT``      OPTIMAL: both feasible, gap within epsilonStar/epsilonDash
+``pdFEAS``     both iterates feasible, gap not within tolerance: ALMOST_OPTIMAL
+               if the relative gap ``|c'x - b'y| / max(1, |c'x|, |b'y|)`` is
+               at most ``almost_gap`` (default 1e-5), ITERATION_LIMIT at
+               maxIteration, else NUMERICAL_ERROR
+``pFEAS``      only x (SOS side) feasible: ITERATION_LIMIT at maxIteration,
+``dFEAS``      only y (moment side): else NUMERICAL_ERROR (last iterate)
+``dUNBD``      moment objective unbounded above: PRIMAL_INFEASIBLE (no SOS
+               certificate exists)
+``pINF_dFEAS`` PRIMAL_INFEASIBLE
+``pUNBD``      SOS objective unbounded below: DUAL_INFEASIBLE
+``pFEAS_dINF`` DUAL_INFEASIBLE
+``pdINF``      FAILED (both infeasible; no usable data)
+``noINFO``     ITERATION_LIMIT at maxIteration, else FAILED
+=============  ==========================================================
+
+None of these is a proof; the returned x still has to pass the checker.
+"""
+
+from __future__ import annotations
+
+import builtins
+import contextlib
+import ctypes
+import io
+import os
+import select
+import sys
+import threading
+import warnings
+
+import numpy as np
+import scipy.sparse as sps
+
+from ..conic import SQRT2, ConicProgram, svec, svec_indices, svec_len
+from ..errors import SolverError
+from .base import Backend, SolverResult, Status, register
+
+DEFAULT_FRV = "split"
+
+# SDPA's own parameters (passed to sdpap as they are) and their types.
+_FLOAT = {
+    "epsilonStar", "epsilonDash", "lambdaStar", "omegaStar", "lowerBound", "upperBound",
+    "betaStar", "betaBar", "gammaStar", "rho", "zeroPoint",
+}
+_INT = {"maxIteration", "numThreads"}
+_STR = {"frvMethod"}
+_OWN = {"row_scaling", "almost_gap"}
+SETTINGS = frozenset(_FLOAT | _INT | _STR | _OWN)
+
+_DEFAULTS = {"maxIteration": 100}  # sdpap's default, needed to tell ITERATION_LIMIT
+
+_INFEASIBLE = {
+    "dUNBD": Status.PRIMAL_INFEASIBLE,
+    "pINF_dFEAS": Status.PRIMAL_INFEASIBLE,
+    "pUNBD": Status.DUAL_INFEASIBLE,
+    "pFEAS_dINF": Status.DUAL_INFEASIBLE,
+    "pdINF": Status.FAILED,
+}
+
+
+def map_status(phase: str, iterations: int, max_iter: int, rel_gap: float,
+               almost_gap: float = 1e-5) -> Status:
+    """SDPA phasevalue (of the SeDuMi-form program) -> :class:`Status` (table above)."""
+    at_limit = iterations >= max_iter
+    if phase == "pdOPT":
+        return Status.OPTIMAL
+    if phase in _INFEASIBLE:
+        return _INFEASIBLE[phase]
+    if phase == "pdFEAS":
+        if np.isfinite(rel_gap) and rel_gap <= almost_gap:
+            return Status.ALMOST_OPTIMAL
+        return Status.ITERATION_LIMIT if at_limit else Status.NUMERICAL_ERROR
+    if phase in ("pFEAS", "dFEAS"):
+        return Status.ITERATION_LIMIT if at_limit else Status.NUMERICAL_ERROR
+    if phase == "noINFO" and at_limit:
+        return Status.ITERATION_LIMIT
+    return Status.FAILED
+
+
+def svec_to_full_map(program: ConicProgram) -> sps.csc_matrix:
+    """Sparse M (N_svec x N_full) such that ``A_full = A @ M`` and ``c_full = M' c``.
+
+    Column q of A with svec coefficient a at off-diagonal (i, j) becomes a/sqrt 2 at
+    the full positions (i, j) and (j, i) (column-major: i + j n); the free and
+    nonnegative columns are copied."""
+    k = program.cones
+    nf = k.free + k.nonneg
+    src, dst, w = [np.arange(nf)], [np.arange(nf)], [np.ones(nf)]
+    fpos = nf
+    for o, n in zip(k.psd_offsets(), k.psd):
+        i, j = svec_indices(n)
+        L = svec_len(n)
+        diag = i == j
+        idx = o + np.arange(L)
+        src.append(idx)
+        dst.append(fpos + i + j * n)
+        w.append(np.where(diag, 1.0, 1.0 / SQRT2))
+        off = ~diag
+        src.append(idx[off])
+        dst.append(fpos + j[off] + i[off] * n)
+        w.append(np.full(int(off.sum()), 1.0 / SQRT2))
+        fpos += n * n
+    return sps.csc_matrix(
+        (np.concatenate(w), (np.concatenate(src), np.concatenate(dst))),
+        shape=(k.dim, fpos),
+    )
+
+
+def full_to_svec(program: ConicProgram, xf: np.ndarray) -> np.ndarray:
+    """Full column-major PSD blocks -> svec (each block symmetrised first)."""
+    k = program.cones
+    nf = k.free + k.nonneg
+    out = [xf[:nf]]
+    pos = nf
+    for n in k.psd:
+        X = xf[pos : pos + n * n].reshape((n, n), order="F")
+        out.append(svec(0.5 * (X + X.T)))
+        pos += n * n
+    return np.concatenate(out)
+
+
+def _patch_elimination() -> None:
+    """sdpap 0.2.3: ``fvelim.eliminate`` assigns into ``range(...)`` (a Python 2
+    idiom). A module-level ``range`` returning a list fixes it without touching
+    sdpap's code."""
+    import sdpap.fvelim.fvelim as fv
+
+    if getattr(fv, "range", builtins.range) is builtins.range:
+        fv.range = lambda *a: list(builtins.range(*a))
+
+
+# ------------------------------------------------------------ log capture
+class _Fd1Writer(io.TextIOBase):
+    """``sys.stdout`` stand-in that writes straight to file descriptor 1."""
+
+    def write(self, s: str) -> int:
+        os.write(1, s.encode())
+        return len(s)
+
+    def writable(self) -> bool:
+        return True
+
+
+@contextlib.contextmanager
+def _tee_fd1(echo: bool):
+    """Capture file descriptor 1 (where SDPA's C++ code prints) and Python's
+    ``sys.stdout`` into one buffer, echoing it live to the caller's
+    ``sys.stdout`` when ``echo`` (so it also reaches a notebook or pytest's
+    capture). A reader thread drains a pipe and calls ``fflush(NULL)`` twice a
+    second so that SDPA's iterations appear while it runs (C stdio fully
+    buffers a pipe)."""
+    sys.stdout.flush()
+    caller_stdout = sys.stdout
+    try:
+        libc = ctypes.CDLL(None)
+        cflush = lambda: libc.fflush(None)  # noqa: E731
+    except OSError:  # pragma: no cover - non-glibc platforms
+        cflush = lambda: None  # noqa: E731
+    saved = os.dup(1)
+    r, w = os.pipe()
+    os.dup2(w, 1)
+    os.close(w)
+    buf = io.BytesIO()
+    done = threading.Event()
+
+    def reader():
+        while True:
+            ready, _, _ = select.select([r], [], [], 0.5)
+            if ready:
+                chunk = os.read(r, 65536)
+                if not chunk:
+                    break
+                buf.write(chunk)
+                if echo:
+                    caller_stdout.write(chunk.decode(errors="replace"))
+                    caller_stdout.flush()
+            elif done.is_set():
+                break
+            else:
+                cflush()
+
+    th = threading.Thread(target=reader, daemon=True)
+    th.start()
+    out = io.StringIO()
+    try:
+        with contextlib.redirect_stdout(_Fd1Writer()):
+            yield out
+    finally:
+        cflush()
+        os.dup2(saved, 1)  # closes the pipe's last write end: the reader sees EOF
+        done.set()
+        th.join(timeout=10)
+        os.close(r)
+        os.close(saved)
+        out.write(buf.getvalue().decode(errors="replace"))
+
+
+# ------------------------------------------------------------------- run
+def _options(settings: dict) -> dict:
+    opt = {}
+    for key, val in settings.items():
+        if key in _FLOAT:
+            if isinstance(val, bool) or not isinstance(val, (int, float)):
+                raise SolverError(f"sdpa: setting {key} must be a number, got {val!r}")
+            opt[key] = float(val)
+        elif key in _INT:
+            if isinstance(val, bool) or not isinstance(val, int) or val < 1:
+                raise SolverError(f"sdpa: setting {key} must be a positive integer, got {val!r}")
+            opt[key] = val
+        elif key == "frvMethod":
+            if val not in ("split", "elimination"):
+                raise SolverError(f"sdpa: frvMethod must be 'split' or 'elimination', got {val!r}")
+            opt[key] = val
+    opt.setdefault("frvMethod", DEFAULT_FRV)
+    for k, v in _DEFAULTS.items():
+        opt.setdefault(k, v)
+    return opt
+
+
+def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
+    import sdpap
+
+    opt = _options(settings)
+    row_scaling = bool(settings.get("row_scaling", True))
+    almost_gap = float(settings.get("almost_gap", 1e-5))
+    if opt["frvMethod"] == "elimination":
+        _patch_elimination()
+    opt["print"] = "display"  # always collect the log; echoed only when verbose
+
+    A = program.A.tocsr()
+    m, _ = A.shape
+    if row_scaling:
+        r = np.sqrt(np.asarray(A.multiply(A).sum(axis=1)).ravel())
+        D = np.where(r > 0, 1.0 / np.where(r > 0, r, 1.0), 1.0)
+    else:
+        D = np.ones(m)
+    M = svec_to_full_map(program)
+    Af = (sps.diags(D) @ A @ M).tocsc()
+    bf = D * program.b
+    cf = M.T @ program.c
+    k = program.cones
+    K = sdpap.SymCone(f=k.free, l=k.nonneg, s=tuple(int(n) for n in k.psd))
+    J = sdpap.SymCone(f=m)
+
+    with _tee_fd1(verbose) as log, warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            xs, ys, pinfo, tinfo, sinfo = sdpap.solve(Af, bf, cf, K, J, dict(opt))
+        except (ValueError, TypeError, RuntimeError, np.linalg.LinAlgError) as e:
+            raise SolverError(f"sdpa: sdpap.solve failed on a program of shape {program.shape}: {e}") from e
+    text = log.getvalue()
+
+    xfull = np.asarray(xs.todense()).ravel()
+    x = full_to_svec(program, xfull)
+    y = D * np.asarray(ys.todense()).ravel()
+    pobj, dobj = float(program.c @ x), float(program.b @ y)
+    rel_gap = abs(pobj - dobj) / max(1.0, abs(pobj), abs(dobj))
+    phase = str(sinfo["phasevalue"])  # not pinfo's: see the module docstring
+    iters = int(sinfo.get("iteration", 0))
+    status = map_status(phase, iters, opt["maxIteration"], rel_gap, almost_gap)
+    if not status.has_iterate:
+        pobj = dobj = float("nan")
+    return SolverResult(
+        status=status, x=x, y=y, primal_objective=pobj, dual_objective=dobj,
+        solver="sdpa", solver_version=_version(sdpap), solve_seconds=0.0, cpu_seconds=0.0,
+        peak_rss_mb=0.0, iterations=iters, raw_status=phase, log=text,
+        info={
+            "frvMethod": opt["frvMethod"],
+            "row_scaling": row_scaling,
+            "row_norm_range": [float(1 / D.max()), float(1 / D.min())] if row_scaling else None,
+            "relative_gap": rel_gap,
+            "sdpap_phase": str(pinfo.get("phasevalue")),
+            "sdpa_seconds": float(tinfo.get("sdpa", float("nan"))),
+            "convert_seconds": float(tinfo.get("convert", float("nan"))),
+        },
+    )
+
+
+def _version(mod) -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("sdpa-python")
+    except Exception:  # pragma: no cover
+        return getattr(mod, "__version__", "unknown")
+
+
+register(Backend(
+    name="sdpa",
+    module="sdpap",
+    install_hint="pip install sdpa-python (GPL-2.0, optional extra: pip install 'sosvv[sdpa]')",
+    run=_run,
+    settings=SETTINGS,
+    description="SDPA primal-dual interior point (GPL-2.0, optional); for orders >= 4",
+))

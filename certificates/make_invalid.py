@@ -2,7 +2,7 @@
 """(Re)generate the hand-made valid certificate and the invalid corpus.
 
     python certificates/make_invalid.py                  # corpus from valid/handmade-decay.json
-    python certificates/make_invalid.py --handmade       # also rewrite valid/handmade-decay.json
+    python certificates/make_invalid.py --handmade       # also rewrite valid/handmade-*.json
     python certificates/make_invalid.py --source F.json  # corpus from another valid certificate
 
 The hand-made problem (exact, no solver): one state z on X = [-1, 1],
@@ -282,8 +282,8 @@ def non_psd_initial(doc) -> str:
     return dump(finalize(d))
 
 
-def mutations(doc: dict) -> list[tuple[str, str, str, object]]:
-    """(category, what, expect, make(doc) -> text)."""
+def _terminal_mutations(doc: dict) -> list[tuple[str, str, str, object]]:
+    """(category, what, expect, make(doc) -> text) for the terminal-cost bound."""
     i, k, g = _first_gram_hex(doc)
     gpath = f"certificate.obligations[{i}].multipliers[{k}].gram[{g}]"
     valid = dump(doc)
@@ -562,34 +562,219 @@ def _drop_X(d):
             )
 
 
-def write_corpus(source: Path, out_dir: Path) -> dict[str, str]:
-    doc = json.loads(source.read_text("utf-8"))
+# --- the other kinds (docs/certificate-kinds.md) ------------------------------
+
+_CELLS_NO_COST = [
+    {"name": "left", "region": [poly({(0, 1): -1})], "dynamics": [poly({(0, 1): -1})]},
+    {"name": "right", "region": [poly({(0, 1): 1})], "dynamics": [poly({(0, 1): -2})]},
+]
+_SCALING = {
+    "time": {"name": "t", "unit": "s", "offset": "0", "scale": "1"},
+    "states": [{"name": "z", "unit": "1", "offset": "0", "scale": "1"}],
+}
+_X_BOX = [poly({(0, 0): 1, (0, 2): -1})]
+
+
+def _envelope(problem: dict, certificate: dict, what: str) -> dict:
+    return finalize({
+        "format": "sosvv-certificate", "version": 1, "problem": problem,
+        "certificate": certificate,
+        "solver": {"name": "none (hand-made)", "status": "exact"},
+        "provenance": {"sosvv_version": "0.1.0", "solver": "hand-made", "solver_version": "n/a",
+                       "order": 1, "created": "2026-12-13T07:00:00+00:00",
+                       "command": f"python certificates/make_invalid.py --handmade  # {what}"},
+    })  # fmt: skip
+
+
+def _face(state, side, mults):
+    return {"name": f"face {state + 1}{'+' if side > 0 else '-'}", "kind": "face", "cell": None,
+            "face": {"state": state, "side": side}, "multipliers": mults}  # fmt: skip
+
+
+def handmade_barrier() -> dict:
+    """stay_in_X on [0, T] for the same two-cell decay: B = z^2 - 1/2, eps = 1/4, decay 1.
+
+    initial  -B(0, z) = 1/2 - z^2 = 1/4 + 1 * (1/4 - z^2)
+    cell 0   2 z^2 - (z^2 - 1/2) = z^2 + 1/2 = s0(1, z, tau) + (1/4) tau (1 - tau)
+    cell 1   4 z^2 - (z^2 - 1/2) = 3 z^2 + 1/2
+    faces    B(+-1) - eps = 1/4;   margin = eps - 0 - (0 + 0) = 1/4.
+    """
+    one, z, tau = [0, 0], [0, 1], [1, 0]
+    d = F(1, 4)
+    problem = {
+        "kind": "barrier_safety", "name": "handmade-barrier", "variables": VARS,
+        "scaling": _SCALING, "horizon": "1",
+        "sets": {"X": _X_BOX, "X0": [poly({(0, 0): F(1, 4), (0, 2): -1})], "XU": None},
+        "cells": _CELLS_NO_COST,
+        "claim": {"statement": "every trajectory from X0 stays in X on [0, 1]",
+                  "form": "stay_in_X", "horizon": "finite"},
+    }  # fmt: skip
+    s0_left = [[F(1, 2), 0, -d / 2], [0, 1, 0], [-d / 2, 0, d]]
+    obligations = [
+        {"name": "initial", "kind": "initial", "cell": None, "face": None, "multipliers": [
+            {"constraint": None, "basis": [one], "gram": gram([[F(1, 4)]])},
+            {"constraint": {"set": "X0", "index": 0}, "basis": [one], "gram": gram([[1]])}]},
+        {"name": "cell 0", "kind": "cell", "cell": 0, "face": None, "multipliers": [
+            {"constraint": None, "basis": [one, z, tau], "gram": gram(s0_left, True)},
+            {"constraint": {"set": "time"}, "basis": [one], "gram": gram([[d]], True)}]},
+        {"name": "cell 1", "kind": "cell", "cell": 1, "face": None, "multipliers": [
+            {"constraint": None, "basis": [one, z], "gram": gram([[F(1, 2), 0], [0, 3]])}]},
+        _face(0, -1, [{"constraint": None, "basis": [one], "gram": gram([[F(1, 4)]])}]),
+        _face(0, 1, [{"constraint": None, "basis": [one], "gram": gram([[F(1, 4)]])}]),
+    ]  # fmt: skip
+    certificate = {"epsilon": "1/4", "decay": "1", "barrier": poly({(0, 0): F(-1, 2), (0, 2): 1}),
+                   "obligations": obligations}  # fmt: skip
+    return _envelope(problem, certificate, "barrier")
+
+
+def handmade_lyapunov() -> dict:
+    """V = z^2 for the two-cell decay, eps = 1/2, level = 1/2.
+
+    positive  V - eps z^2 = z^2 / 2 = s0(z, z^2) + (1/8) z^2 (1 - z^2)
+    cell 0    2 z^2 - z^2 / 2 = 3/2 z^2;   cell 1   4 z^2 - z^2 / 2 = 7/2 z^2
+    faces     V(+-1) - level = 1/2.
+    """
+    one, z, z2 = [0, 0], [0, 1], [0, 2]
+    lam = F(1, 8)
+    problem = {
+        "kind": "lyapunov", "name": "handmade-lyapunov", "variables": VARS,
+        "scaling": _SCALING, "horizon": "1", "sets": {"X": _X_BOX}, "cells": _CELLS_NO_COST,
+        "claim": {"statement": "V is a Lyapunov function on X; {V < 1/2} is invariant"},
+    }  # fmt: skip
+    obligations = [
+        {"name": "positive", "kind": "positive", "cell": None, "face": None, "multipliers": [
+            {"constraint": None, "basis": [z, z2], "gram": gram([[F(1, 2) - lam, 0], [0, lam]])},
+            {"constraint": {"set": "X", "index": 0}, "basis": [z], "gram": gram([[lam]])}]},
+        {"name": "cell 0", "kind": "cell", "cell": 0, "face": None, "multipliers": [
+            {"constraint": None, "basis": [z], "gram": gram([[F(3, 2)]], True)}]},
+        {"name": "cell 1", "kind": "cell", "cell": 1, "face": None, "multipliers": [
+            {"constraint": None, "basis": [z], "gram": gram([[F(7, 2)]], True)}]},
+        _face(0, -1, [{"constraint": None, "basis": [one], "gram": gram([[F(1, 2)]])}]),
+        _face(0, 1, [{"constraint": None, "basis": [one], "gram": gram([[F(1, 2)]])}]),
+    ]  # fmt: skip
+    certificate = {"epsilon": "1/2", "level": "1/2", "lyapunov": poly({(0, 2): 1}),
+                   "obligations": obligations}  # fmt: skip
+    return _envelope(problem, certificate, "lyapunov")
+
+
+def _table(prefix: str, rows) -> list:
+    """Rows (category, what, expect, edit, raw) -> mutations; ``raw`` keeps the hashes."""
+    return [(cat, f"{prefix}-{what}", expect, _raw(f) if raw else _mut(f))
+            for cat, what, expect, f, raw in rows]
+
+
+def _reverse_cell(j, coef):
+    return lambda x: x["problem"]["cells"][j]["dynamics"].__setitem__(0, poly({(0, 1): coef}))
+
+
+def _set_in(*path_and_value):
+    *path, key, value = path_and_value
+
+    def edit(x):
+        for k in path:
+            x = x[k]
+        x[key] = value
+    return edit
+
+
+# fmt: off
+def _barrier_mutations(doc):
+    obl = ("certificate", "obligations")
+    return _table("barrier", [
+        ("rejected", "X0-outside-X", "X0 is not shown to lie inside X",
+         _set_in("problem", "sets", "X0", [poly({(0, 0): 4, (0, 2): -1})]), False),
+        ("rejected", "claimed-infinite", "not allowed in the cell 0 obligation",
+         _set_in("problem", "claim", "horizon", "infinite"), False),
+        ("rejected", "face-dropped", "missing obligation: face 1+",
+         lambda x: x["certificate"]["obligations"].pop(4), False),
+        ("rejected", "epsilon-raised", "Gram block 0 is not PSD",
+         _set_in("certificate", "epsilon", "1"), False),
+        ("rejected", "dynamics-reversed", "not PSD", _reverse_cell(1, 2), False),
+        ("rejected", "face-basis-fixed-state", "basis involves z",
+         _set_in(*obl, 3, "multipliers", 0, "basis", [[0, 1]]), False),
+        ("malformed", "face-side", "certificate.obligations[3].face.side",
+         _set_in(*obl, 3, "face", "side", 2), True),
+        ("malformed", "XU-reference", "certificate.obligations[3].multipliers[0].constraint.set",
+         _set_in(*obl, 3, "multipliers", 0, "constraint", {"set": "XU", "index": 0}), True),
+    ])
+
+
+def _lyapunov_mutations(doc):
+    obl = ("certificate", "obligations")
+    return _table("lyapunov", [
+        ("rejected", "level-raised", "Gram block 0 is not PSD",
+         _set_in("certificate", "level", "2"), False),
+        ("rejected", "linear-term", "degree < 2",
+         _set_in("certificate", "lyapunov", poly({(0, 1): F(1, 16), (0, 2): 1})), False),
+        ("rejected", "X-not-box", "exactly the box",
+         lambda x: x["problem"]["sets"]["X"].append(poly({(0, 0): 1, (0, 1): 1})), False),
+        ("rejected", "dynamics-reversed", "not PSD", _reverse_cell(0, 1), False),
+        ("rejected", "constant-in-basis", "constant monomial",
+         _set_in(*obl, 1, "multipliers", 0, "basis", [[0, 0]]), False),
+        ("malformed", "unknown-obligation-kind", "certificate.obligations[0].kind",
+         _set_in(*obl, 0, "kind", "terminal"), True),
+    ])
+# fmt: on
+
+
+def mutations(doc: dict) -> list[tuple[str, str, str, object]]:
+    """(category, what, expect, make(doc) -> text) for a valid certificate of any kind."""
+    kind = doc["problem"]["kind"]
+    if kind == "barrier_safety":
+        return _barrier_mutations(doc)
+    if kind == "lyapunov":
+        return _lyapunov_mutations(doc)
+    return _terminal_mutations(doc)
+
+
+HANDMADE = {
+    "handmade-decay.json": handmade_decay,
+    "handmade-barrier.json": handmade_barrier,
+    "handmade-lyapunov.json": handmade_lyapunov,
+}
+DEFAULT_SOURCES = [HERE / "valid" / name for name in HANDMADE]
+
+
+def write_corpus(sources, out_dir: Path) -> dict[str, str]:
+    """Write every mutation of every source; returns file name -> category."""
+    if isinstance(sources, (str, Path)):
+        sources = [sources]
     out_dir.mkdir(parents=True, exist_ok=True)
     for old in out_dir.glob("*--*.json"):
         old.unlink()
     expected = {}
-    for cat, what, _expect, make in mutations(doc):
-        name = f"{cat}--{what}.json"
-        text = make(doc)
-        data = text.encode("utf-8", "surrogateescape") if isinstance(text, str) else text
-        (out_dir / name).write_bytes(data)
-        expected[name] = cat
+    for source in sources:
+        doc = json.loads(Path(source).read_text("utf-8"))
+        for cat, what, _expect, make in mutations(doc):
+            name = f"{cat}--{what}.json"
+            if name in expected:
+                raise ValueError(f"two mutations named {name}")
+            text = make(doc)
+            data = text.encode("utf-8", "surrogateescape") if isinstance(text, str) else text
+            (out_dir / name).write_bytes(data)
+            expected[name] = cat
     (out_dir / "EXPECTED.json").write_text(json.dumps(expected, indent=1, sort_keys=True) + "\n")
     return expected
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--source", type=Path, default=HERE / "valid" / "handmade-decay.json")
+    ap.add_argument(
+        "--source",
+        type=Path,
+        action="append",
+        help="valid certificate(s) to break (default: the hand-made ones)",
+    )
     ap.add_argument("--out-dir", type=Path, default=HERE / "invalid")
     ap.add_argument(
-        "--handmade", action="store_true", help="(re)write valid/handmade-decay.json first"
+        "--handmade", action="store_true", help="(re)write the hand-made valid certificates first"
     )
     args = ap.parse_args(argv)
     if args.handmade:
         (HERE / "valid").mkdir(exist_ok=True)
-        (HERE / "valid" / "handmade-decay.json").write_text(dump(handmade_decay()), "utf-8")
-    expected = write_corpus(args.source, args.out_dir)
+        for name, make in HANDMADE.items():
+            (HERE / "valid" / name).write_text(dump(make()), "utf-8")
+    expected = write_corpus(args.source or DEFAULT_SOURCES, args.out_dir)
     print(f"wrote {len(expected)} invalid certificates to {args.out_dir}")
     return 0
 

@@ -41,15 +41,15 @@ def test_corpus_is_large_enough_and_listed():
 
 
 def test_corpus_is_up_to_date_with_the_generator(tmp_path):
-    MAKE.write_corpus(CERTS / "valid" / "handmade-decay.json", tmp_path)
+    MAKE.write_corpus(MAKE.DEFAULT_SOURCES, tmp_path)
     for name in EXPECTED:
         assert (tmp_path / name).read_bytes() == (INVALID / name).read_bytes(), name
 
 
-def test_handmade_certificate_is_regenerated_identically():
-    assert MAKE.dump(MAKE.handmade_decay()) == (CERTS / "valid" / "handmade-decay.json").read_text(
-        "utf-8"
-    )
+@pytest.mark.parametrize("name", sorted(MAKE.HANDMADE))
+def test_handmade_certificates_are_regenerated_identically(name):
+    text = (CERTS / "valid" / name).read_text("utf-8")
+    assert MAKE.dump(MAKE.HANDMADE[name]()) == text
 
 
 @pytest.mark.parametrize("path", VALID_FILES, ids=lambda p: p.name)
@@ -59,16 +59,24 @@ def test_valid_certificates_are_proved_at_a_and_b(path):
     for lv in r.levels:
         assert lv.status == "proved"
         assert all(o.status == "proved" for o in lv.obligations)
-        assert lv.gamma_proved_float <= r.claim_bound_float
+        if r.kind == "terminal_cost_bound":
+            assert lv.gamma_proved_float <= r.claim_bound_float
+        else:
+            assert lv.figures and lv.gamma_proved is None
     assert verify_main([str(path)]) == 0
 
 
 REASONS = {
     f"{cat}--{what}.json": expect
-    for cat, what, expect, _ in MAKE.mutations(
-        json.loads((CERTS / "valid" / "handmade-decay.json").read_text("utf-8"))
-    )
+    for src in MAKE.DEFAULT_SOURCES
+    for cat, what, expect, _ in MAKE.mutations(json.loads(src.read_text("utf-8")))
 }
+
+
+def test_every_kind_has_valid_and_invalid_files():
+    kinds = {json.loads(p.read_text("utf-8"))["problem"]["kind"] for p in VALID_FILES}
+    assert {"terminal_cost_bound", "barrier_safety", "lyapunov"} <= kinds
+    assert any("barrier" in n for n in EXPECTED) and any("lyapunov" in n for n in EXPECTED)
 
 
 @pytest.mark.parametrize("name", sorted(EXPECTED))

@@ -148,9 +148,20 @@ def test_schema_is_valid_and_accepts_the_handmade_certificate():
 def test_schema_key_sets_match_the_constants():
     s = fmt.schema()
     assert tuple(s["required"]) == fmt.TOP_KEYS
-    assert set(s["properties"]["problem"]["properties"]) == set(fmt.PROBLEM_KEYS)
-    assert set(s["properties"]["certificate"]["properties"]) == set(fmt.CERTIFICATE_KEYS)
+    d = s["$defs"]
+    for kind in fmt.PROBLEM_KINDS:
+        assert set(d[f"problem_{kind}"]["properties"]) == set(fmt.KIND_PROBLEM_KEYS[kind])
+        assert set(d[f"certificate_{kind}"]["properties"]) == set(fmt.KIND_CERTIFICATE_KEYS[kind])
+        sets = d[f"problem_{kind}"]["properties"]["sets"]["properties"]
+        assert set(sets) == set(fmt.KIND_SETS_KEYS[kind])
+        claim = d[f"problem_{kind}"]["properties"]["claim"]["properties"]
+        assert set(claim) == set(fmt.KIND_CLAIM_KEYS[kind])
+        obl = d[f"certificate_{kind}"]["properties"]["obligations"]["items"]
+        obl = d["obligation"] if "$ref" in obl else obl
+        assert set(obl["properties"]) == set(fmt.KIND_OBLIGATION_KEYS[kind])
+        assert set(obl["properties"]["kind"]["enum"]) == set(fmt.KIND_OBLIGATION_KINDS[kind])
     assert set(s["properties"]["provenance"]["properties"]) == set(fmt.PROVENANCE_KEYS)
-    assert set(s["$defs"]["multiplier"]["properties"]) == set(fmt.MULTIPLIER_KEYS)
-    assert set(s["$defs"]["obligation"]["properties"]) == set(fmt.OBLIGATION_KEYS)
-    assert set(s["$defs"]["cell"]["properties"]) == set(fmt.CELL_KEYS)
+    assert set(d["multiplier"]["properties"]) == set(fmt.MULTIPLIER_KEYS)
+    assert set(d["cell"]["properties"]) == set(fmt.CELL_KEYS)
+    sets = d["constraint"]["oneOf"][2]["properties"]["set"]["enum"] + ["time"]
+    assert set(sets) == set(fmt.CONSTRAINT_SETS)

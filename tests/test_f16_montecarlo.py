@@ -59,6 +59,7 @@ def test_divergence_and_leaving_the_box():
     r = monte_carlo(_toy(1.0), X0, step=1e-2)
     assert r.n_diverged == 1 and r.n_left_box == 2 and np.isinf(r.max_cost)
     assert r.max_cost_finite == pytest.approx((1e-3 * np.exp(10.0)) ** 2, rel=1e-6)
+    assert r.max_cost_in_box == 0.0  # only x0 = 0 stays in X
     r = monte_carlo(_toy(-1.0), X0, step=1e-2)
     assert r.n_diverged == 0 and r.n_left_box == 0
     assert r.max_cost == pytest.approx(0.25 * np.exp(-20), rel=1e-8)
@@ -78,3 +79,12 @@ def test_speed_comparison_runs():
     X0 = np.linspace(-0.5, 0.5, 50)[None, :]
     c = compare_with_paper_method(model, X0, step=1e-2, baseline_seconds_of_flight=0.05)
     assert c.baseline_seconds > 0 and c.speedup > 1 and c.n_trajectories == 50
+
+
+def test_case_monte_carlo_helper():
+    cs = build_case(1, "lqr", check_points=1000)
+    r = cs.monte_carlo("poly", grid=2)
+    assert r.n_trajectories == 4 and r.model == cs.poly_model.name
+    assert r.max_cost == r.max_cost_in_box and 0 < r.max_cost < 1e-3
+    with pytest.raises(ValueError):
+        cs.monte_carlo("exact")

@@ -48,7 +48,13 @@ from sosvv.f16.controllers import (
     reference_state,
 )
 from sosvv.f16.fit import PolynomialFit, fit_rows
-from sosvv.f16.montecarlo import SimModel
+from sosvv.f16.montecarlo import (
+    MonteCarloResult,
+    SimModel,
+    grid_samples,
+    monte_carlo,
+    random_samples,
+)
 from sosvv.f16.plant import DEG, F16Options, NumpyBackend
 from sosvv.model import Box, Cell, Problem, State
 
@@ -151,6 +157,43 @@ class CaseSpec:
     @property
     def symbols(self) -> tuple[sp.Symbol, ...]:
         return self.closed_loop.symbols
+
+    def monte_carlo(self, model: str = "poly", *, grid: int = 11, random: int = 0,
+                    seed: int = 0, step: float = 1e-3) -> MonteCarloResult:
+        """Monte-Carlo on ``model`` ("poly": the Problem's dynamics, or "full") over a
+        grid of X0 (``grid`` points on each axis wider than 1e-2, the midpoint on the
+        eps axes) plus ``random`` uniform samples."""
+        if model not in ("poly", "full"):
+            raise ModelError(f"model={model!r}; expected 'poly' or 'full'")
+        counts = [grid if hi - lo > 1e-2 else 1 for lo, hi in self.X0]
+        X0 = grid_samples(self.X0, counts)
+        if random:
+            X0 = np.hstack([X0, random_samples(self.X0, random, seed=seed)])
+        return monte_carlo(self.poly_model if model == "poly" else self.full_model, X0,
+                           step=step)
+
+    def describe(self) -> dict:
+        """JSON-ready summary: models, fit errors, stiffness, the paper's values."""
+        return {
+            "case": self.case, "controller": self.controller, "problem": self.problem.name,
+            "horizon_s": self.horizon, "command_rad": self.command,
+            "states": [str(s) for s in self.symbols],
+            "X": self.X.tolist(), "X0": self.X0.tolist(),
+            "full_model": self.full_model.name, "poly_model": self.poly_model.name,
+            "cells": [{"name": c.name, "region": [str(g) for g in c.region],
+                       "fit_max_error": [r.max_error for r in c.plant_fit.rows],
+                       "fit_rms_error": [r.rms_error for r in c.plant_fit.rows],
+                       "fit_max_abs_value": [r.max_abs_value for r in c.plant_fit.rows],
+                       "reference_max_error": (list(c.reference.max_error)
+                                               if c.reference else None)}
+                      for c in self.cells],
+            "normalised_max_coefficient": dict(self.stiffness),
+            "paper": {"bounds": dict(self.paper.bounds),
+                      "cpu_seconds": dict(self.paper.cpu_seconds),
+                      "monte_carlo_max": self.paper.monte_carlo_max},
+            "options": {f: repr(getattr(self.options, f))
+                        for f in self.options.__dataclass_fields__},
+        }
 
 
 def _boxes(controller: str, eps: float, w_bound: float) -> tuple[np.ndarray, np.ndarray]:

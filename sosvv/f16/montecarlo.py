@@ -58,6 +58,8 @@ class MonteCarloResult:
     max_cost: float  # inf when a trajectory diverged
     argmax_initial_state: np.ndarray
     max_cost_finite: float  # over the trajectories that did not diverge
+    max_cost_in_box: float  # over the trajectories that never left X (what a bound on
+    # the problem "x(t) in X on [0, T]" must be >= to); nan when none stayed in X
     n_diverged: int
     n_left_box: int
     seconds: float
@@ -161,10 +163,12 @@ def monte_carlo(model: SimModel, X0: np.ndarray, *, step: float = 1e-3) -> Monte
     cost = np.where(diverged, np.inf, model.cost(np.where(diverged, 0.0, XT)))
     k = int(np.argmax(cost))
     finite = cost[~diverged]
+    kept = cost[~left]
     return MonteCarloResult(
         model=model.name, n_trajectories=X0.shape[1], max_cost=float(cost[k]),
         argmax_initial_state=X0[:, k].copy(),
         max_cost_finite=float(finite.max()) if finite.size else float("nan"),
+        max_cost_in_box=float(kept.max()) if kept.size else float("nan"),
         n_diverged=int(diverged.sum()), n_left_box=int(left.sum()), seconds=seconds,
         step=step, terminal_states=XT, initial_states=np.asarray(X0, float))
 

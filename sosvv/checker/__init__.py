@@ -12,6 +12,9 @@ problem data, and decides the claim at three levels:
 * C - falsification: sampling of every obligation's set and simulation of
   trajectories; it can only refute.
 
+Problem kinds: ``terminal_cost_bound`` (docs/certificate-format.md),
+``barrier_safety`` and ``lyapunov`` (docs/certificate-kinds.md).
+
 Public API::
 
     verify_file(path, levels=("A", "B"), samples=200, seed=0) -> Report

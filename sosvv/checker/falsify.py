@@ -12,6 +12,11 @@
   the claim; ``v(tau, z) + int_0^tau h`` increasing by more than the tolerance
   refutes the cell obligations.  Reported: the share of trajectories that leave
   X (the claim's assumption), and the tightness = worst simulated cost / bound.
+* barrier_safety: trajectories from X0 must not leave X (stay_in_X) or, while in
+  X, enter XU (avoid_XU), and B must stay below its certified ceiling;
+  lyapunov: trajectories from the certified sublevel set must keep V
+  non-increasing and stay in X.  "For all t >= 0" is simulated over 10
+  normalized time units.
 """
 
 from __future__ import annotations

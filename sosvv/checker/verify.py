@@ -11,7 +11,8 @@ set's own inequalities imply: on the set, ``p >= -e`` with
     gamma_proved = gamma + e_initial + e_terminal + max_j e_cell_j
 
 (normalized time has length 1), and the claim is proved iff every Gram block
-(with the absorption) is PSD and gamma_proved <= claim.bound.
+(with the absorption) is PSD and gamma_proved <= claim.bound.  The other kinds
+(barrier_safety, lyapunov) combine the charges as :func:`conclude` says.
 
 Level A decides PSD exactly or with ball arithmetic after the absorption;
 level B applies Rump's floating-point criterion to the blocks as stored, with the

@@ -255,15 +255,18 @@ def test_over_long_and_surrogate_strings():
         load_bytes(_bytes(d))
 
 
-VALID_BYTES = VALID.read_bytes()
+SOURCES = [VALID.read_bytes()] + [
+    (VALID.parent / f"handmade-{k}.json").read_bytes() for k in ("barrier", "lyapunov")
+]
 
 
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
+    st.sampled_from(SOURCES),
     st.lists(
         st.tuples(
             st.sampled_from(["flip", "delete", "insert", "dup"]),
-            st.integers(0, len(VALID_BYTES) - 1),
+            st.integers(0, 10**6),
             st.integers(1, 40),
             st.binary(min_size=1, max_size=8),
         ),
@@ -271,8 +274,8 @@ VALID_BYTES = VALID.read_bytes()
         max_size=3,
     )
 )
-def test_random_byte_mutations_never_escape(edits):
-    data = bytearray(VALID_BYTES)
+def test_random_byte_mutations_never_escape(source, edits):
+    data = bytearray(source)
     for kind, pos, length, blob in edits:
         pos %= max(len(data), 1)
         if kind == "flip":

@@ -29,7 +29,9 @@ from pathlib import Path
 from .errors import ProblemFileError
 from .format import sha256_of
 
-_ENTRY = {"output", "source", "order", "solver", "small", "settings", "margin", "seconds"}
+_ENTRY = {"output", "source", "order", "solver", "small", "settings", "margin", "seconds",
+          "kind", "unsafe", "horizon", "decay"}
+_KINDS = ("bound", "barrier", "lyapunov")
 
 
 def _entries(manifest: Path) -> list[dict]:
@@ -47,20 +49,23 @@ def _entries(manifest: Path) -> list[dict]:
         for k in ("output", "source", "order"):
             if k not in e:
                 raise ProblemFileError(f"{manifest}: certificate[{i}]: '{k}' is required")
+        if e.get("kind", "bound") not in _KINDS:
+            raise ProblemFileError(f"{manifest}: certificate[{i}]: kind must be one of {_KINDS}")
         out.append(e)
     return out
 
 
 def load_source(source: str, root: Path):
-    """A Problem from a manifest source: a TOML path or ``f16:CASE:CONTROLLER``."""
+    """(Problem, XU or None) from a manifest source: a TOML path or ``f16:CASE:CONTROLLER``."""
     if source.startswith("f16:"):
         from .f16.cases import build_case
 
         _, case, ctrl = source.split(":")
-        return build_case(int(case), ctrl).problem
+        return build_case(int(case), ctrl).problem, None
     from .problemfile import load_problem
 
-    return load_problem(root / source)[0]
+    p, relax = load_problem(root / source)
+    return p, relax.get("XU")
 
 
 def _lock_path(manifest: Path) -> Path:
@@ -80,18 +85,46 @@ def _write_lock(manifest: Path, pins: dict) -> None:
                  encoding="utf-8")
 
 
-def _problem_hash_from_source(problem, committed: dict) -> str:
-    from .certificate import problem_block
+def _problem_hash_from_source(entry, problem, XU, committed: dict) -> str:
+    from .certificate import barrier_problem_block, lyapunov_problem_block, problem_block
 
+    kind = entry.get("kind", "bound")
+    if kind == "barrier":
+        from .safety import _unsafe_polys
+
+        xu = _unsafe_polys(problem, XU) if entry.get("unsafe") else None
+        return sha256_of(barrier_problem_block(problem.normalized, xu, entry.get("horizon", "finite")))
+    if kind == "lyapunov":
+        return sha256_of(lyapunov_problem_block(problem.normalized))
     claim = committed["problem"]["claim"]
     block = problem_block(problem.normalized, 0.0, claim["statement"])
     block["claim"]["bound"] = claim["bound"]  # the committed claim, exactly as written
     return sha256_of(block)
 
 
-def _solve_entry(entry, problem, out: Path, command: str):
+def _solve_entry(entry, problem, XU, out: Path, command: str):
     from .bound import bound, write_order_certificate
+    from .certificate import build_barrier_certificate, build_lyapunov_certificate, write_certificate
+    from .errors import SolverError
+    from .safety import barrier, lyapunov
 
+    kind = entry.get("kind", "bound")
+    order = int(entry["order"])
+    solver = entry.get("solver", "clarabel")
+    if kind == "barrier":
+        b = barrier(problem, order, unsafe=XU if entry.get("unsafe") else None,
+                    horizon=entry.get("horizon", "finite"), decay=float(entry.get("decay", 1.0)),
+                    solver=solver, settings=entry.get("settings"))
+        if not b.found:
+            raise SolverError(f"{out.name}: no barrier found at order {order} (margin {b.margin:.3g})")
+        write_certificate(build_barrier_certificate(problem.normalized, b, command=command), out)
+        return b
+    if kind == "lyapunov":
+        L = lyapunov(problem, order, solver=solver, settings=entry.get("settings"))
+        if not L.found or L.level is None:
+            raise SolverError(f"{out.name}: no Lyapunov function found at order {order}")
+        write_certificate(build_lyapunov_certificate(problem.normalized, L, command=command), out)
+        return L
     r = bound(problem, int(entry["order"]), solver=entry.get("solver", "clarabel"),
               settings=entry.get("settings"), margin=entry.get("margin", 1e-3))
     write_order_certificate(r, out, command=command)
@@ -120,7 +153,7 @@ def regenerate(manifest="certificates/sources.toml", *, only=None, max_seconds=N
         if max_seconds is not None and float(e.get("seconds", 0)) > max_seconds:
             say(f"{head}: skipped (recorded {e.get('seconds')} s > {max_seconds} s)")
             continue
-        problem = load_source(e["source"], root)
+        problem, XU = load_source(e["source"], root)
         command = f"sosvv regenerate --only {Path(rel).stem}"
         if check_only:
             if not out.exists():
@@ -128,7 +161,7 @@ def regenerate(manifest="certificates/sources.toml", *, only=None, max_seconds=N
                 failures += 1
                 continue
             committed = json.loads(out.read_text(encoding="utf-8"))
-            h = _problem_hash_from_source(problem, committed)
+            h = _problem_hash_from_source(e, problem, XU, committed)
             pin = pins.get(rel)
             if h != pin or committed["hashes"]["problem"] != pin:
                 print(f"{head}: problem hash from source {h} does not match pin {pin} "
@@ -139,7 +172,7 @@ def regenerate(manifest="certificates/sources.toml", *, only=None, max_seconds=N
                 with tempfile.TemporaryDirectory() as td:
                     tmp = Path(td) / Path(rel).name
                     t0 = time.perf_counter()
-                    _solve_entry(e, problem, tmp, command)
+                    _solve_entry(e, problem, XU, tmp, command)
                     rep = verify_file(tmp, levels=("A", "B"))
                     say(f"{head}: pin ok; re-solved in {time.perf_counter() - t0:.1f} s: {rep.category}")
                     if rep.category != "proved":
@@ -150,12 +183,14 @@ def regenerate(manifest="certificates/sources.toml", *, only=None, max_seconds=N
             continue
         t0 = time.perf_counter()
         say(f"{head}: solving {e['source']} at order {e['order']} with {e.get('solver', 'clarabel')}")
-        r = _solve_entry(e, problem, out, command)
+        r = _solve_entry(e, problem, XU, out, command)
         rep = verify_file(out, levels=("A", "B"))
         doc = json.loads(out.read_text(encoding="utf-8"))
         pins[rel] = doc["hashes"]["problem"]
         lv = rep.level("A")
-        say(f"{head}: gamma* {r.dual_bound:.6g}, {rep.category}"
+        what = (f"gamma* {r.dual_bound:.6g}" if hasattr(r, "dual_bound")
+                else f"{r.kind} margin {r.margin:.3g}")
+        say(f"{head}: {what}, {rep.category}"
             + (f" <= {lv.gamma_proved_float:.6g}" if lv and lv.gamma_proved_float is not None else "")
             + f" ({time.perf_counter() - t0:.1f} s)")
         if rep.category != "proved":

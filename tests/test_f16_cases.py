@@ -38,7 +38,7 @@ def test_case_builds_and_validates(case, controller):
     assert sp.simplify(p.terminal_cost - (r - ALPHA_SYM) ** 2) == 0
     norm = p.normalized
     assert norm.nstates == n
-    assert norm.max_dynamics_degree <= (5 if case == 3 and controller == "mrac" else 3)
+    assert norm.max_dynamics_degree == 3
     assert cs.paper is PAPER[case, controller] and set(cs.paper.bounds) == {1, 2, 3, 4, 5}
     for c in cs.cells:
         assert c.plant_fit.degree == 3 and "full model" in c.plant_fit.source
@@ -84,7 +84,7 @@ def test_case3_reference_fit():
     cs = spec(3, "mrac")
     assert [c.reference.interval for c in cs.cells] == [(0.0, 3.0), (3.0, 9.0), (9.0, 30.0)]
     for c in cs.cells:
-        assert max(c.reference.max_error) < 1e-2  # rad (e_int_r, alpha_r, q_r)
+        assert max(c.reference.max_error) < 3e-2  # rad (e_int_r, alpha_r, q_r), degree 1
     # The last cell's fitted alpha_r is close to r = 5 deg at t = 30.
     a_r = float(cs.cells[2].reference.polynomials[1].subs(T_SYM, 30.0))
     assert a_r == pytest.approx(5 * DEG, abs=1e-3)
@@ -103,3 +103,24 @@ def test_bad_case_and_controller():
     with pytest.raises(ModelError):
         build_case(1, "pid")
     assert math.isinf(PAPER[3, "lqr"].monte_carlo_max)
+
+
+@pytest.mark.parametrize("case", CASES)
+@pytest.mark.parametrize("controller", CONTROLLERS)
+def test_order_one_solve_gives_the_box_bound(case, controller):
+    from sosvv.bound import bound
+
+    cs = spec(case, controller)
+    r = bound(cs.problem, 1, margin=None)
+    trivial = max((cs.command - cs.X[1, 0]) ** 2, (cs.command - cs.X[1, 1]) ** 2)
+    assert r.dual_bound == pytest.approx(trivial, rel=1e-5)
+
+
+def test_case1_lqr_low_orders_decrease_and_stay_above_monte_carlo():
+    from sosvv.bound import bound
+
+    cs = spec(1, "lqr")
+    b2, b3 = (bound(cs.problem, d, margin=None).dual_bound for d in (2, 3))
+    mc = cs.monte_carlo("poly", grid=2, step=5e-3)
+    assert mc.n_left_box == 0
+    assert cs.paper.bounds[1] > b2 > b3 > mc.max_cost_in_box

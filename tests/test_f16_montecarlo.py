@@ -83,7 +83,7 @@ def test_speed_comparison_runs():
 
 def test_case_monte_carlo_helper():
     cs = build_case(1, "lqr", check_points=1000)
-    r = cs.monte_carlo("poly", grid=2)
+    r = cs.monte_carlo("poly", grid=2, step=5e-3)
     assert r.n_trajectories == 4 and r.model == cs.poly_model.name
     assert r.max_cost == r.max_cost_in_box and 0 < r.max_cost < 1e-3
     with pytest.raises(ValueError):

@@ -237,7 +237,7 @@ def _stiffness(problem: Problem) -> dict[str, float]:
 
 
 def build_case(case: int, controller: str, *, options: F16Options = F16Options(),
-               fit_degree: int = 3, reference_degree: int = 2, eps: float = 1e-3,
+               fit_degree: int = 3, reference_degree: int = 1, eps: float = 1e-3,
                w_bound: float = 30.0, check_points: int = 50_000,
                **law_kwargs) -> CaseSpec:
     """Build case ``case`` (1, 2, 3) for ``controller`` ("lqr" or "mrac").
@@ -245,7 +245,9 @@ def build_case(case: int, controller: str, *, options: F16Options = F16Options()
     Parameters
     ----------
     fit_degree : total degree of the LS fits of the alpha' and q' rows (default 3).
-    reference_degree : degree in t of the case-3 fits of x_r(t) per time cell.
+    reference_degree : degree in t of the case-3 fits of x_r(t) per time cell
+        (default 1: keeps the MRAC field at degree 3, so order 1 exists, as in the
+        paper's Table III; degree k gives the W row degree 2k + 1).
     eps : half-width of X0 in e_int and W (the paper's epsilon << 1).
     w_bound : half-width of the W box (paper: 30).
     law_kwargs : MRAC parameters passed to :func:`~sosvv.f16.controllers.mrac_law`

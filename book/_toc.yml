@@ -4,4 +4,5 @@ chapters:
   - file: occupation-measures
   - file: piecewise
   - file: certificates
+  - file: f16-model
   - file: reproducing

@@ -75,7 +75,8 @@ def _cell(v) -> str:
 def table(rows: list[dict], columns: list[str] | None = None) -> Markdown:
     """Render ``rows`` (dicts) as a Markdown pipe table."""
     columns = columns or list(rows[0])
-    lines = ["| " + " | ".join(columns) + " |", "|" + "|".join("---" for _ in columns) + "|"]
+    head = [str(c).replace("|", "\\|") for c in columns]
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in columns) + "|"]
     for r in rows:
         lines.append("| " + " | ".join(_cell(r.get(c, "")) for c in columns) + " |")
     return Markdown("\n".join(lines))

@@ -6,7 +6,8 @@ Modules: :mod:`~sosvv.f16.plant` (Morelli aerodynamics, trim, linearisation,
 :mod:`~sosvv.f16.controllers` (LQR + MRAC closed loops),
 :mod:`~sosvv.f16.fit` (least-squares polynomial models with sampled errors),
 :mod:`~sosvv.f16.montecarlo` (vectorised simulation, the paper's method as a
-baseline) and :mod:`~sosvv.f16.cases` (``build_case``).
+baseline) and :mod:`~sosvv.f16.cases` (``build_case``) and :mod:`~sosvv.f16.reproduce`
+(the reproduction table, for ``sosvv reproduce``).
 """
 
 from sosvv.f16.cases import CASES, CONTROLLERS, PAPER, CaseSpec, build_case

@@ -8,7 +8,6 @@ from sosvv.errors import ModelError
 from sosvv.f16.controllers import (
     ALPHA_SYM,
     E_SYM,
-    K1_PAPER,
     LYAPUNOV_WEIGHT,
     Q_SYM,
     T_SYM,
@@ -38,8 +37,11 @@ def test_non_hurwitz_gain_is_rejected():
 def test_lyapunov_solution_matches_reference():
     b = baseline()
     law = mrac_law(b)
-    np.testing.assert_allclose(law.P, [[116.372, 87.402, -0.967], [87.402, 104.624, -1.016],
-                                       [-0.967, -1.016, 0.733]], atol=6e-4)
+    np.testing.assert_allclose(
+        law.P,
+        [[116.372, 87.402, -0.967], [87.402, 104.624, -1.016], [-0.967, -1.016, 0.733]],
+        atol=6e-4,
+    )
     np.testing.assert_allclose(law.PB, [-0.0050, -1.5618, -7.9737], atol=6e-5)
     res = b.A_r.T @ law.P + law.P @ b.A_r + LYAPUNOV_WEIGHT
     assert np.max(np.abs(res)) < 1e-9
@@ -60,19 +62,22 @@ def test_mrac_units():
     deg, rad = mrac_law(b, F16Options(mrac_units="deg")), mrac_law(b, F16Options(mrac_units="rad"))
     c = 180 / np.pi
     a, s, W = 0.01, 0.2, 3.0
-    assert deg.rate(a, s, W) == pytest.approx(2000 * (c**2 * a * s - 12 * W - 1e-3 * c**2 * s**2 * W))
+    assert deg.rate(a, s, W) == pytest.approx(
+        2000 * (c**2 * a * s - 12 * W - 1e-3 * c**2 * s**2 * W)
+    )
     assert rad.rate(a, s, W) == pytest.approx(2000 * (a * s - 12 * W - 1e-3 * s**2 * W))
 
 
 @pytest.mark.parametrize("controller", ["lqr", "mrac"])
-@pytest.mark.parametrize("sc", [Scenario(), Scenario(command=5 * DEG, effectiveness=0.4,
-                                                     disturbance=True, sideslip=True)])
+@pytest.mark.parametrize(
+    "sc",
+    [Scenario(), Scenario(command=5 * DEG, effectiveness=0.4, disturbance=True, sideslip=True)],
+)
 def test_sympy_and_numpy_fields_agree(controller, sc):
     cl = closed_loop(controller, sc)
     rng = np.random.default_rng(0)
     X = rng.uniform(-0.2, 0.2, (len(cl.symbols), 50))
     num = cl.numpy_field(saturate=False)(0.0, X)
-    d = cl.options.disturbance_amplitude if sc.disturbance else 0.0
     x_r = reference_state(cl.base, sc.command)(0.0)
     exprs = cl.sympy_field(disturbance_on=sc.disturbance, x_ref=list(x_r), saturate=False)
     f = sp.lambdify((T_SYM,) + cl.symbols, exprs, "numpy")

@@ -14,8 +14,14 @@ def test_planted_cubic_is_recovered():
     box = np.array([[-2.0, 1.0], [0.5, 3.0], [-1.0, 1.0]])
     planted = [1 + 2 * x - 3 * x * y * z + 0.5 * y**3, x**2 - z]
     f = sp.lambdify((x, y, z), planted, "numpy")
-    fit = fit_rows(lambda X: np.array([np.broadcast_to(v, X.shape[1]) for v in f(*X)]),
-                   box, 3, (x, y, z), source="planted", check_points=2000)
+    fit = fit_rows(
+        lambda X: np.array([np.broadcast_to(v, X.shape[1]) for v in f(*X)]),
+        box,
+        3,
+        (x, y, z),
+        source="planted",
+        check_points=2000,
+    )
     for row, p in zip(fit.rows, planted):
         assert row.max_error < 1e-10
         diff = sp.Poly(sp.expand(row.polynomial - p), x, y, z)
@@ -25,10 +31,14 @@ def test_planted_cubic_is_recovered():
 
 def test_error_is_reported_and_shrinks_with_degree():
     box = np.array([[-1.0, 1.0], [-1.0, 1.0]])
+
     def f(X):
         return np.array([np.sin(3 * X[0]) * np.exp(X[1])])
-    errs = [fit_rows(f, box, d, (x, y), source="sin", check_points=2000).rows[0].max_error
-            for d in (1, 3, 5)]
+
+    errs = [
+        fit_rows(f, box, d, (x, y), source="sin", check_points=2000).rows[0].max_error
+        for d in (1, 3, 5)
+    ]
     assert errs[0] > errs[1] > errs[2] > 0
     # The reported maximum is attained at the reported point.
     fit = fit_rows(f, box, 3, (x, y), source="sin", check_points=2000)

@@ -16,8 +16,14 @@ from sosvv.f16.montecarlo import (
 
 
 def _ivp(model, x0, T, method):
-    sol = solve_ivp(lambda t, x: model.field(t, x[:, None])[:, 0], (0.0, T), x0,
-                    method=method, rtol=1e-10, atol=1e-12)
+    sol = solve_ivp(
+        lambda t, x: model.field(t, x[:, None])[:, 0],
+        (0.0, T),
+        x0,
+        method=method,
+        rtol=1e-10,
+        atol=1e-12,
+    )
     assert sol.success
     return sol.y[:, -1]
 
@@ -28,8 +34,9 @@ def test_lqr_full_model_matches_solve_ivp():
     XT, diverged, left, _ = integrate(cs.full_model, X0, step=1e-3)
     assert not diverged.any() and not left.any()
     for j in range(X0.shape[1]):
-        np.testing.assert_allclose(XT[:, j], _ivp(cs.full_model, X0[:, j], 10.0, "DOP853"),
-                                   atol=1e-9)
+        np.testing.assert_allclose(
+            XT[:, j], _ivp(cs.full_model, X0[:, j], 10.0, "DOP853"), atol=1e-9
+        )
 
 
 @pytest.mark.parametrize("which", ["full_model", "poly_model"])
@@ -50,8 +57,13 @@ def test_mrac_stiff_weight_matches_radau(which):
 
 
 def _toy(rate):
-    return SimModel(name=f"x' = {rate} x", field=lambda t, X: rate * X, horizon=10.0,
-                    box=np.array([[-1.0, 1.0]]), cost=lambda X: X[0] ** 2)
+    return SimModel(
+        name=f"x' = {rate} x",
+        field=lambda t, X: rate * X,
+        horizon=10.0,
+        box=np.array([[-1.0, 1.0]]),
+        cost=lambda X: X[0] ** 2,
+    )
 
 
 def test_divergence_and_leaving_the_box():

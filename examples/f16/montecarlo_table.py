@@ -23,8 +23,10 @@ def main() -> None:
     ap.add_argument("--cases", default="1,2,3")
     ap.add_argument("--step", type=float, default=1e-3)
     args = ap.parse_args()
-    print(f"{'case':>4} {'ctrl':>5} {'model':>6} {'sample':>8} {'max J':>10} {'div':>4} "
-          f"{'left X':>6} {'s':>6} {'paper MC':>10}")
+    print(
+        f"{'case':>4} {'ctrl':>5} {'model':>6} {'sample':>8} {'max J':>10} {'div':>4} "
+        f"{'left X':>6} {'s':>6} {'paper MC':>10}"
+    )
     for case in (int(c) for c in args.cases.split(",")):
         for controller in CONTROLLERS:
             cs = build_case(case, controller)
@@ -35,9 +37,12 @@ def main() -> None:
             for label, model in (("full", cs.full_model), ("poly", cs.poly_model)):
                 for sname, X0 in samples:
                     r = monte_carlo(model, X0, step=args.step)
-                    print(f"{case:>4} {controller:>5} {label:>6} {sname + str(X0.shape[1]):>8} "
-                          f"{r.max_cost:>10.3e} {r.n_diverged:>4} {r.n_left_box:>6} "
-                          f"{r.seconds:>6.1f} {cs.paper.monte_carlo_max:>10.3e}", flush=True)
+                    print(
+                        f"{case:>4} {controller:>5} {label:>6} {sname + str(X0.shape[1]):>8} "
+                        f"{r.max_cost:>10.3e} {r.n_diverged:>4} {r.n_left_box:>6} "
+                        f"{r.seconds:>6.1f} {cs.paper.monte_carlo_max:>10.3e}",
+                        flush=True,
+                    )
 
 
 if __name__ == "__main__":

@@ -13,5 +13,14 @@ baseline) and :mod:`~sosvv.f16.cases` (``build_case``) and :mod:`~sosvv.f16.repr
 from sosvv.f16.cases import CASES, CONTROLLERS, PAPER, CaseSpec, build_case
 from sosvv.f16.plant import DEG, F16Options, linearise, trim
 
-__all__ = ["CASES", "CONTROLLERS", "PAPER", "CaseSpec", "build_case", "DEG", "F16Options",
-           "linearise", "trim"]
+__all__ = [
+    "CASES",
+    "CONTROLLERS",
+    "DEG",
+    "PAPER",
+    "CaseSpec",
+    "F16Options",
+    "build_case",
+    "linearise",
+    "trim",
+]

@@ -27,9 +27,9 @@ paper's J is in rad^2 with r = 5 deg: we use the same.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Mapping
 
 import numpy as np
 import sympy as sp
@@ -37,10 +37,7 @@ import sympy as sp
 from sosvv.errors import ModelError
 from sosvv.f16.controllers import (
     ALPHA_SYM,
-    E_SYM,
-    Q_SYM,
     T_SYM,
-    W_SYM,
     ClosedLoop,
     Scenario,
     closed_loop,
@@ -55,7 +52,7 @@ from sosvv.f16.montecarlo import (
     monte_carlo,
     random_samples,
 )
-from sosvv.f16.plant import DEG, F16Options, NumpyBackend
+from sosvv.f16.plant import DEFAULT_OPTIONS, DEG, F16Options, NumpyBackend
 from sosvv.model import Box, Cell, Problem, State
 
 CASES = (1, 2, 3)
@@ -74,24 +71,45 @@ class PaperValues:
 
 
 def _pv(bounds, cpu, mc) -> PaperValues:
-    return PaperValues(MappingProxyType(dict(enumerate(bounds, 1))),
-                       MappingProxyType(dict(enumerate(cpu, 1))), mc)
+    return PaperValues(
+        MappingProxyType(dict(enumerate(bounds, 1))), MappingProxyType(dict(enumerate(cpu, 1))), mc
+    )
 
 
-PAPER: Mapping[tuple[int, str], PaperValues] = MappingProxyType({
-    (1, "lqr"): _pv((0.27416, 0.15888, 6.6673e-05, 3.7182e-06, 1.2466e-06),
-                    (2.5436, 2.1279, 6.7073, 23.418, 100.84), 2.3651e-06),
-    (1, "mrac"): _pv((0.27416, 0.076135, 3.2539e-05, 4.9603e-06, 1.4676e-06),
-                     (2.2856, 7.0605, 53.066, 353.27, 2581.9), 3.9236e-16),
-    (2, "lqr"): _pv((0.062577, 0.0074407, 0.0040452, 0.003744, 0.0036062),
-                    (2.7994, 3.5075, 19.619, 26.364, 641.14), 0.0015),
-    (2, "mrac"): _pv((0.27416, 0.0045167, 0.00080163, 0.00072375, 0.00070448),
-                     (2.5335, 19.141, 205.04, 1308.2, 9740.2), 1.6399e-16),
-    (3, "lqr"): _pv((0.37316, 0.19736, 0.19043, 0.19039, 0.19039),
-                    (1.6486, 1.5352, 5.3897, 24.773, 98.103), math.inf),
-    (3, "mrac"): _pv((0.37316, 0.21402, 0.19056, 0.025865, 0.0029771),
-                     (7.5725, 106.68, 923.69, 10454.0, 53943.0), 5.1801e-15),
-})
+PAPER: Mapping[tuple[int, str], PaperValues] = MappingProxyType(
+    {
+        (1, "lqr"): _pv(
+            (0.27416, 0.15888, 6.6673e-05, 3.7182e-06, 1.2466e-06),
+            (2.5436, 2.1279, 6.7073, 23.418, 100.84),
+            2.3651e-06,
+        ),
+        (1, "mrac"): _pv(
+            (0.27416, 0.076135, 3.2539e-05, 4.9603e-06, 1.4676e-06),
+            (2.2856, 7.0605, 53.066, 353.27, 2581.9),
+            3.9236e-16,
+        ),
+        (2, "lqr"): _pv(
+            (0.062577, 0.0074407, 0.0040452, 0.003744, 0.0036062),
+            (2.7994, 3.5075, 19.619, 26.364, 641.14),
+            0.0015,
+        ),
+        (2, "mrac"): _pv(
+            (0.27416, 0.0045167, 0.00080163, 0.00072375, 0.00070448),
+            (2.5335, 19.141, 205.04, 1308.2, 9740.2),
+            1.6399e-16,
+        ),
+        (3, "lqr"): _pv(
+            (0.37316, 0.19736, 0.19043, 0.19039, 0.19039),
+            (1.6486, 1.5352, 5.3897, 24.773, 98.103),
+            math.inf,
+        ),
+        (3, "mrac"): _pv(
+            (0.37316, 0.21402, 0.19056, 0.025865, 0.0029771),
+            (7.5725, 106.68, 923.69, 10454.0, 53943.0),
+            5.1801e-15,
+        ),
+    }
+)
 PAPER_THRESHOLD = 3e-3
 """X_T = {J <= 3e-3}: the paper's validation threshold (rad^2)."""
 
@@ -149,17 +167,26 @@ class CaseSpec:
     @property
     def fit_error(self) -> Mapping[str, float]:
         """Max sampled |full - poly| of alpha' and q' over the cells (rad/s, rad/s^2)."""
-        return MappingProxyType({
-            "alpha": max(c.plant_fit.rows[0].max_error for c in self.cells),
-            "q": max(c.plant_fit.rows[1].max_error for c in self.cells),
-        })
+        return MappingProxyType(
+            {
+                "alpha": max(c.plant_fit.rows[0].max_error for c in self.cells),
+                "q": max(c.plant_fit.rows[1].max_error for c in self.cells),
+            }
+        )
 
     @property
     def symbols(self) -> tuple[sp.Symbol, ...]:
         return self.closed_loop.symbols
 
-    def monte_carlo(self, model: str = "poly", *, grid: int = 11, random: int = 0,
-                    seed: int = 0, step: float = 1e-3) -> MonteCarloResult:
+    def monte_carlo(
+        self,
+        model: str = "poly",
+        *,
+        grid: int = 11,
+        random: int = 0,
+        seed: int = 0,
+        step: float = 1e-3,
+    ) -> MonteCarloResult:
         """Monte-Carlo on ``model`` ("poly": the Problem's dynamics, or "full") over a
         grid of X0 (``grid`` points on each axis wider than 1e-2, the midpoint on the
         eps axes) plus ``random`` uniform samples."""
@@ -169,30 +196,41 @@ class CaseSpec:
         X0 = grid_samples(self.X0, counts)
         if random:
             X0 = np.hstack([X0, random_samples(self.X0, random, seed=seed)])
-        return monte_carlo(self.poly_model if model == "poly" else self.full_model, X0,
-                           step=step)
+        return monte_carlo(self.poly_model if model == "poly" else self.full_model, X0, step=step)
 
     def describe(self) -> dict:
         """JSON-ready summary: models, fit errors, stiffness, the paper's values."""
         return {
-            "case": self.case, "controller": self.controller, "problem": self.problem.name,
-            "horizon_s": self.horizon, "command_rad": self.command,
+            "case": self.case,
+            "controller": self.controller,
+            "problem": self.problem.name,
+            "horizon_s": self.horizon,
+            "command_rad": self.command,
             "states": [str(s) for s in self.symbols],
-            "X": self.X.tolist(), "X0": self.X0.tolist(),
-            "full_model": self.full_model.name, "poly_model": self.poly_model.name,
-            "cells": [{"name": c.name, "region": [str(g) for g in c.region],
-                       "fit_max_error": [r.max_error for r in c.plant_fit.rows],
-                       "fit_rms_error": [r.rms_error for r in c.plant_fit.rows],
-                       "fit_max_abs_value": [r.max_abs_value for r in c.plant_fit.rows],
-                       "reference_max_error": (list(c.reference.max_error)
-                                               if c.reference else None)}
-                      for c in self.cells],
+            "X": self.X.tolist(),
+            "X0": self.X0.tolist(),
+            "full_model": self.full_model.name,
+            "poly_model": self.poly_model.name,
+            "cells": [
+                {
+                    "name": c.name,
+                    "region": [str(g) for g in c.region],
+                    "fit_max_error": [r.max_error for r in c.plant_fit.rows],
+                    "fit_rms_error": [r.rms_error for r in c.plant_fit.rows],
+                    "fit_max_abs_value": [r.max_abs_value for r in c.plant_fit.rows],
+                    "reference_max_error": (list(c.reference.max_error) if c.reference else None),
+                }
+                for c in self.cells
+            ],
             "normalised_max_coefficient": dict(self.stiffness),
-            "paper": {"bounds": dict(self.paper.bounds),
-                      "cpu_seconds": dict(self.paper.cpu_seconds),
-                      "monte_carlo_max": self.paper.monte_carlo_max},
-            "options": {f: repr(getattr(self.options, f))
-                        for f in self.options.__dataclass_fields__},
+            "paper": {
+                "bounds": dict(self.paper.bounds),
+                "cpu_seconds": dict(self.paper.cpu_seconds),
+                "monte_carlo_max": self.paper.monte_carlo_max,
+            },
+            "options": {
+                f: repr(getattr(self.options, f)) for f in self.options.__dataclass_fields__
+            },
         }
 
 
@@ -205,8 +243,9 @@ def _boxes(controller: str, eps: float, w_bound: float) -> tuple[np.ndarray, np.
     return np.array(X), np.array(X0)
 
 
-def fit_reference(cl: ClosedLoop, interval: tuple[float, float], degree: int,
-                  n: int = 400) -> ReferenceFit:
+def fit_reference(
+    cl: ClosedLoop, interval: tuple[float, float], degree: int, n: int = 400
+) -> ReferenceFit:
     """Least-squares polynomial of degree ``degree`` in t for each component of
     the exact x_r(t) on ``interval`` (Chebyshev nodes); max error on a 4n grid."""
     x_r = reference_state(cl.base, cl.scenario.command)
@@ -236,10 +275,18 @@ def _stiffness(problem: Problem) -> dict[str, float]:
     return out
 
 
-def build_case(case: int, controller: str, *, options: F16Options = F16Options(),
-               fit_degree: int = 3, reference_degree: int = 1, eps: float = 1e-3,
-               w_bound: float = 30.0, check_points: int = 50_000,
-               **law_kwargs) -> CaseSpec:
+def build_case(
+    case: int,
+    controller: str,
+    *,
+    options: F16Options = DEFAULT_OPTIONS,
+    fit_degree: int = 3,
+    reference_degree: int = 1,
+    eps: float = 1e-3,
+    w_bound: float = 30.0,
+    check_points: int = 50_000,
+    **law_kwargs,
+) -> CaseSpec:
     """Build case ``case`` (1, 2, 3) for ``controller`` ("lqr" or "mrac").
 
     Parameters
@@ -269,36 +316,58 @@ def build_case(case: int, controller: str, *, options: F16Options = F16Options()
         def f(Xs: np.ndarray) -> np.ndarray:
             x = Xs[:3]
             W = Xs[3] if n == 4 else 0.0
-            rows = cl.field(0.0, x, W, d, (0.0, 0.0, 0.0), backend=NumpyBackend,
-                            clip=elevator_clip(options, "numpy"))
-            return np.array([np.broadcast_to(rows[1], Xs.shape[1:]),
-                             np.broadcast_to(rows[2], Xs.shape[1:])])
+            rows = cl.field(
+                0.0,
+                x,
+                W,
+                d,
+                (0.0, 0.0, 0.0),
+                backend=NumpyBackend,
+                clip=elevator_clip(options, "numpy"),
+            )
+            return np.array(
+                [np.broadcast_to(rows[1], Xs.shape[1:]), np.broadcast_to(rows[2], Xs.shape[1:])]
+            )
+
         return f
 
     # Cells: (name, region, alpha sub-interval, disturbance, time interval).
     a_lo, a_hi = X[1]
     if case == 2:
-        layout = [("alpha<-hw", [-hw - ALPHA_SYM], (a_lo, -hw), 0.0, None),
-                  ("|alpha|<=hw", [hw**2 - ALPHA_SYM**2], (-hw, hw), amp, None),
-                  ("alpha>hw", [ALPHA_SYM - hw], (hw, a_hi), 0.0, None)]
+        layout = [
+            ("alpha<-hw", [-hw - ALPHA_SYM], (a_lo, -hw), 0.0, None),
+            ("|alpha|<=hw", [hw**2 - ALPHA_SYM**2], (-hw, hw), amp, None),
+            ("alpha>hw", [ALPHA_SYM - hw], (hw, a_hi), 0.0, None),
+        ]
     elif case == 3 and controller == "mrac":
         tp = TIME_PARTITION
-        layout = [(f"t in [{tp[j]:g}, {tp[j + 1]:g}]", [(T_SYM - tp[j]) * (tp[j + 1] - T_SYM)],
-                   (a_lo, a_hi), 0.0, (tp[j], tp[j + 1])) for j in range(3)]
+        layout = [
+            (
+                f"t in [{tp[j]:g}, {tp[j + 1]:g}]",
+                [(T_SYM - tp[j]) * (tp[j + 1] - T_SYM)],
+                (a_lo, a_hi),
+                0.0,
+                (tp[j], tp[j + 1]),
+            )
+            for j in range(3)
+        ]
     else:
         # Case 3 LQR: x_r does not enter the LQR loop, so the time cells coincide: one cell.
         layout = [("all", [], (a_lo, a_hi), 0.0, None)]
 
-    source = f"full model ({options.trig} trig, elevator {options.elevator}, limit " \
-             f"{'none' if options.elevator_limit is None else f'{options.elevator_limit / DEG:g} deg'})"
+    source = (
+        f"full model ({options.trig} trig, elevator {options.elevator}, limit "
+        f"{'none' if options.elevator_limit is None else f'{options.elevator_limit / DEG:g} deg'})"
+    )
     cells, fit_cache = [], {}
     for name, region, (lo, hi), d, tint in layout:
         box = X.copy()
         box[1] = (lo, hi)
         key = (lo, hi, d)
         if key not in fit_cache:
-            fit_cache[key] = fit_rows(plant_rows(d), box, fit_degree, syms, source=source,
-                                      check_points=check_points)
+            fit_cache[key] = fit_rows(
+                plant_rows(d), box, fit_degree, syms, source=source, check_points=check_points
+            )
         pf = fit_cache[key]
         ref = fit_reference(cl, tint, reference_degree) if tint is not None else None
         x_ref = ref.polynomials if ref is not None else (0, 0, 0)
@@ -306,17 +375,18 @@ def build_case(case: int, controller: str, *, options: F16Options = F16Options()
         dyn = (sp.expand(exact[0]), pf.rows[0].polynomial, pf.rows[1].polynomial)
         if n == 4:
             dyn = dyn + (sp.expand(exact[3]),)
-        cells.append(CellModel(name=name, region=tuple(region), dynamics=dyn, plant_fit=pf,
-                               reference=ref))
+        cells.append(
+            CellModel(name=name, region=tuple(region), dynamics=dyn, plant_fit=pf, reference=ref)
+        )
 
     units = ("rad s", "rad", "rad/s", "1")
     r = sc.command
     problem = Problem(
         name=f"f16-case{case}-{controller}",
         states=[State(s, u) for s, u in zip(syms, units)],
-        time=T_SYM, horizon=T,
-        cells=[Cell(dynamics=list(c.dynamics), region=list(c.region), name=c.name)
-               for c in cells],
+        time=T_SYM,
+        horizon=T,
+        cells=[Cell(dynamics=list(c.dynamics), region=list(c.region), name=c.name) for c in cells],
         X=Box({s: (float(lo), float(hi)) for s, (lo, hi) in zip(syms, X)}),
         X0=Box({s: (float(lo), float(hi)) for s, (lo, hi) in zip(syms, X0)}),
         terminal_cost=(r - ALPHA_SYM) ** 2,
@@ -327,14 +397,33 @@ def build_case(case: int, controller: str, *, options: F16Options = F16Options()
 
     poly_f = _poly_field(cells, syms, case, controller)
     stiff_row = 3 if n == 4 else None
-    full_model = SimModel(name=source, field=full_f, horizon=T, box=X, cost=cost,
-                          stiff_row=stiff_row)
-    poly_model = SimModel(name=f"poly deg {fit_degree} LS fit of {source}", field=poly_f,
-                          horizon=T, box=X, cost=cost, stiff_row=stiff_row)
-    return CaseSpec(case=case, controller=controller, problem=problem, closed_loop=cl,
-                    full_model=full_model, poly_model=poly_model, cells=tuple(cells), X=X,
-                    X0=X0, horizon=T, command=r, paper=PAPER[(case, controller)],
-                    stiffness=MappingProxyType(_stiffness(problem)), options=options)
+    full_model = SimModel(
+        name=source, field=full_f, horizon=T, box=X, cost=cost, stiff_row=stiff_row
+    )
+    poly_model = SimModel(
+        name=f"poly deg {fit_degree} LS fit of {source}",
+        field=poly_f,
+        horizon=T,
+        box=X,
+        cost=cost,
+        stiff_row=stiff_row,
+    )
+    return CaseSpec(
+        case=case,
+        controller=controller,
+        problem=problem,
+        closed_loop=cl,
+        full_model=full_model,
+        poly_model=poly_model,
+        cells=tuple(cells),
+        X=X,
+        X0=X0,
+        horizon=T,
+        command=r,
+        paper=PAPER[(case, controller)],
+        stiffness=MappingProxyType(_stiffness(problem)),
+        options=options,
+    )
 
 
 def _poly_field(cells, syms, case, controller):
@@ -368,5 +457,17 @@ def _poly_field(cells, syms, case, controller):
     return f
 
 
-__all__ = ["CASES", "CONTROLLERS", "TIME_PARTITION", "PaperValues", "PAPER", "PAPER_THRESHOLD",
-           "scenario", "ReferenceFit", "CellModel", "CaseSpec", "fit_reference", "build_case"]
+__all__ = [
+    "CASES",
+    "CONTROLLERS",
+    "PAPER",
+    "PAPER_THRESHOLD",
+    "TIME_PARTITION",
+    "CaseSpec",
+    "CellModel",
+    "PaperValues",
+    "ReferenceFit",
+    "build_case",
+    "fit_reference",
+    "scenario",
+]

@@ -23,8 +23,8 @@ stay at W(0); with W(0) = 0 (the paper's choice) they are dropped.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
 
 import numpy as np
 import scipy.linalg
@@ -32,6 +32,7 @@ import sympy as sp
 
 from sosvv.errors import ModelError
 from sosvv.f16.plant import (
+    DEFAULT_OPTIONS,
     DEG,
     F16Options,
     Linearisation,
@@ -67,7 +68,7 @@ class Baseline:
         return np.linalg.eigvals(self.A_r)
 
 
-def baseline(opts: F16Options = F16Options(), K1: Sequence[float] = K1_PAPER) -> Baseline:
+def baseline(opts: F16Options = DEFAULT_OPTIONS, K1: Sequence[float] = K1_PAPER) -> Baseline:
     """Extended linearisation and reference matrix ``A_r = A_ext - B_ext K1``.
 
     Raises ModelError when A_r is not Hurwitz (the reference model would be unstable).
@@ -81,8 +82,9 @@ def baseline(opts: F16Options = F16Options(), K1: Sequence[float] = K1_PAPER) ->
     A_r = A_ext - np.outer(B_ext, K)
     if not np.all(np.linalg.eigvals(A_r).real < 0):
         raise ModelError(f"A_r = A_ext - B_ext K1 is not Hurwitz: {np.linalg.eigvals(A_r)}")
-    return Baseline(K1=K, A_ext=A_ext, B_ext=B_ext, B_r=np.array([-1.0, 0.0, 0.0]),
-                    A_r=A_r, linearisation=lin)
+    return Baseline(
+        K1=K, A_ext=A_ext, B_ext=B_ext, B_r=np.array([-1.0, 0.0, 0.0]), A_r=A_r, linearisation=lin
+    )
 
 
 @dataclass(frozen=True)
@@ -100,13 +102,21 @@ class MRACLaw:
     def rate(self, alpha, s, W):
         """``W'`` for alpha-deviation ``alpha``, ``s = e' P B`` and weight ``W`` (any backend)."""
         c2 = self.signal_scale**2
-        return self.gamma * (c2 * alpha * s + self.recovery_sign * self.k_w * W
-                             - self.k_e * c2 * s**2 * W)
+        return self.gamma * (
+            c2 * alpha * s + self.recovery_sign * self.k_w * W - self.k_e * c2 * s**2 * W
+        )
 
 
-def mrac_law(base: Baseline, opts: F16Options = F16Options(), *, gamma: float = 2000.0,
-             k_e: float = 0.001, k_w: float = 12.0, recovery_sign: float = -1.0,
-             weight: np.ndarray = LYAPUNOV_WEIGHT) -> MRACLaw:
+def mrac_law(
+    base: Baseline,
+    opts: F16Options = DEFAULT_OPTIONS,
+    *,
+    gamma: float = 2000.0,
+    k_e: float = 0.001,
+    k_w: float = 12.0,
+    recovery_sign: float = -1.0,
+    weight: np.ndarray = LYAPUNOV_WEIGHT,
+) -> MRACLaw:
     """P from ``A_r' P + P A_r + weight = 0`` and the law's constants.
 
     ``recovery_sign`` is the sign of the adaptive-loop-recovery term: -1 damps W
@@ -116,8 +126,15 @@ def mrac_law(base: Baseline, opts: F16Options = F16Options(), *, gamma: float = 
         raise ModelError(f"recovery_sign={recovery_sign} must be +1 or -1")
     P = scipy.linalg.solve_continuous_lyapunov(base.A_r.T, -weight)
     scale = 180.0 / np.pi if opts.mrac_units == "deg" else 1.0
-    return MRACLaw(gamma=gamma, k_e=k_e, k_w=k_w, recovery_sign=float(recovery_sign), P=P,
-                   PB=P @ base.B_ext, signal_scale=scale)
+    return MRACLaw(
+        gamma=gamma,
+        k_e=k_e,
+        k_w=k_w,
+        recovery_sign=float(recovery_sign),
+        P=P,
+        PB=P @ base.B_ext,
+        signal_scale=scale,
+    )
 
 
 @dataclass(frozen=True)
@@ -196,8 +213,9 @@ class ClosedLoop:
         de = self.elevator(x, W, d, clip=clip)
         k_b, b0 = opts.sideslip
         beta = k_b * x[1] + b0 if self.scenario.sideslip else 0 * x[1]
-        ad, qd = short_period_rates(tr.alpha + x[1], x[2], de, beta, opts, backend=backend,
-                                    de_trim=tr.elevator)
+        ad, qd = short_period_rates(
+            tr.alpha + x[1], x[2], de, beta, opts, backend=backend, de_trim=tr.elevator
+        )
         rows = [x[1] - self.scenario.command, ad, qd]
         if self.law is not None:
             pb = self.law.PB
@@ -206,16 +224,24 @@ class ClosedLoop:
         return rows
 
     # -- sympy -----------------------------------------------------------
-    def sympy_field(self, *, disturbance_on: bool = False,
-                    x_ref: Sequence[sp.Expr] | None = None,
-                    saturate: bool = True) -> list[sp.Expr]:
+    def sympy_field(
+        self,
+        *,
+        disturbance_on: bool = False,
+        x_ref: Sequence[sp.Expr] | None = None,
+        saturate: bool = True,
+    ) -> list[sp.Expr]:
         """The vector field as sympy expressions; saturation as Min/Max when on."""
         clip = elevator_clip(self.options, "sympy" if saturate else None)
         d = self.options.disturbance_amplitude if disturbance_on else 0
         x_ref = [0, 0, 0] if x_ref is None else list(x_ref)
         W = W_SYM if self.law is not None else 0
-        return [sp.sympify(r) for r in self.field(T_SYM, (E_SYM, ALPHA_SYM, Q_SYM), W, d, x_ref,
-                                                  backend=SympyBackend, clip=clip)]
+        return [
+            sp.sympify(r)
+            for r in self.field(
+                T_SYM, (E_SYM, ALPHA_SYM, Q_SYM), W, d, x_ref, backend=SympyBackend, clip=clip
+            )
+        ]
 
     # -- numpy -----------------------------------------------------------
     def numpy_field(self, *, saturate: bool = True) -> Callable[[float, np.ndarray], np.ndarray]:
@@ -241,8 +267,12 @@ class ClosedLoop:
         return f
 
 
-def closed_loop(controller: str, scenario: Scenario = Scenario(),
-                opts: F16Options = F16Options(), **law_kwargs) -> ClosedLoop:
+def closed_loop(
+    controller: str,
+    scenario: Scenario = Scenario(),
+    opts: F16Options = DEFAULT_OPTIONS,
+    **law_kwargs,
+) -> ClosedLoop:
     """Build the closed loop for ``controller`` in {"lqr", "mrac"}."""
     if controller not in ("lqr", "mrac"):
         raise ModelError(f"controller={controller!r}; expected 'lqr' or 'mrac'")
@@ -253,5 +283,17 @@ def closed_loop(controller: str, scenario: Scenario = Scenario(),
     return ClosedLoop(options=opts, base=base, scenario=scenario, law=law)
 
 
-__all__ = ["K1_PAPER", "LYAPUNOV_WEIGHT", "Baseline", "baseline", "MRACLaw", "mrac_law",
-           "Scenario", "reference_state", "elevator_clip", "ClosedLoop", "closed_loop", "DEG"]
+__all__ = [
+    "DEG",
+    "K1_PAPER",
+    "LYAPUNOV_WEIGHT",
+    "Baseline",
+    "ClosedLoop",
+    "MRACLaw",
+    "Scenario",
+    "baseline",
+    "closed_loop",
+    "elevator_clip",
+    "mrac_law",
+    "reference_state",
+]

@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Callable, Sequence
 
 import numpy as np
 import numpy.polynomial.legendre as npleg
@@ -56,8 +56,12 @@ class PolynomialFit:
 
 
 def _monomial_exponents(n: int, degree: int) -> list[tuple[int, ...]]:
-    return [e for d in range(degree + 1)
-            for e in itertools.product(range(d + 1), repeat=n) if sum(e) == d]
+    return [
+        e
+        for d in range(degree + 1)
+        for e in itertools.product(range(d + 1), repeat=n)
+        if sum(e) == d
+    ]
 
 
 def _design(Z: np.ndarray, exps: list[tuple[int, ...]], degree: int) -> np.ndarray:
@@ -73,9 +77,17 @@ def _design(Z: np.ndarray, exps: list[tuple[int, ...]], degree: int) -> np.ndarr
     return np.column_stack(cols)
 
 
-def fit_rows(f: Callable[[np.ndarray], np.ndarray], box: np.ndarray, degree: int,
-             symbols: Sequence[sp.Symbol], *, source: str, fit_points_per_axis: int | None = None,
-             check_points: int = 100_000, seed: int = 0) -> PolynomialFit:
+def fit_rows(
+    f: Callable[[np.ndarray], np.ndarray],
+    box: np.ndarray,
+    degree: int,
+    symbols: Sequence[sp.Symbol],
+    *,
+    source: str,
+    fit_points_per_axis: int | None = None,
+    check_points: int = 100_000,
+    seed: int = 0,
+) -> PolynomialFit:
     """Fit every row of ``f`` (maps (n, N) states to (m, N) rows) over ``box``.
 
     ``fit_points_per_axis`` defaults to ``max(2 degree + 3, 9)`` (more points
@@ -113,19 +125,29 @@ def fit_rows(f: Callable[[np.ndarray], np.ndarray], box: np.ndarray, degree: int
 
     zs = [(s - float(mu)) / float(h) for s, mu, h in zip(symbols, mid, half)]
     leg = [[sp.legendre(j, z) for j in range(degree + 1)] for z in zs]
-    basis = [math.prod((leg[i][e_i] for i, e_i in enumerate(e)), start=sp.Integer(1))
-             for e in exps]
+    basis = [math.prod((leg[i][e_i] for i, e_i in enumerate(e)), start=sp.Integer(1)) for e in exps]
     rows = []
     for r in range(F.shape[0]):
         expr = sp.expand(sum(sp.Float(c) * b for c, b in zip(coef[:, r], basis)))
         j = int(np.argmax(err[r]))
-        rows.append(RowFit(
-            polynomial=expr, max_error=float(err[r, j]),
-            rms_error=float(np.sqrt(np.mean(err[r] ** 2))),
-            max_abs_value=float(np.max(np.abs(Fc[r]))),
-            argmax_error=tuple(float(v) for v in mid + half * Zc[:, j])))
-    return PolynomialFit(source=source, symbols=tuple(symbols), box=box, degree=degree,
-                         rows=tuple(rows), n_fit_points=Z.shape[1], n_check_points=Zc.shape[1])
+        rows.append(
+            RowFit(
+                polynomial=expr,
+                max_error=float(err[r, j]),
+                rms_error=float(np.sqrt(np.mean(err[r] ** 2))),
+                max_abs_value=float(np.max(np.abs(Fc[r]))),
+                argmax_error=tuple(float(v) for v in mid + half * Zc[:, j]),
+            )
+        )
+    return PolynomialFit(
+        source=source,
+        symbols=tuple(symbols),
+        box=box,
+        degree=degree,
+        rows=tuple(rows),
+        n_fit_points=Z.shape[1],
+        n_check_points=Zc.shape[1],
+    )
 
 
-__all__ = ["RowFit", "PolynomialFit", "fit_rows"]
+__all__ = ["PolynomialFit", "RowFit", "fit_rows"]

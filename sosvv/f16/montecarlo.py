@@ -22,8 +22,8 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Callable, Sequence
 
 import numpy as np
 
@@ -105,9 +105,15 @@ def _step(model: SimModel, t: float, X: np.ndarray, h: float) -> np.ndarray:
     return _stiff_split(model, t + h, _rk4(f, t, X, h), h / 2)
 
 
-def integrate(model: SimModel, X0: np.ndarray, *, step: float = 1e-3,
-              divergence_factor: float = 100.0, horizon: float | None = None,
-              record_every: int = 0):
+def integrate(
+    model: SimModel,
+    X0: np.ndarray,
+    *,
+    step: float = 1e-3,
+    divergence_factor: float = 100.0,
+    horizon: float | None = None,
+    record_every: int = 0,
+):
     """Integrate every column of X0 (shape (n, N)) to the horizon.
 
     Returns ``(X_T, diverged, left_box, record)``; ``record`` is a list of
@@ -117,7 +123,7 @@ def integrate(model: SimModel, X0: np.ndarray, *, step: float = 1e-3,
     if X.ndim != 2 or X.shape[0] != model.box.shape[0]:
         raise ModelError(f"initial states must have shape ({model.box.shape[0]}, N), got {X.shape}")
     T = model.horizon if horizon is None else horizon
-    n = int(round(T / step))
+    n = round(T / step)
     if n < 1 or not math.isclose(n * step, T, rel_tol=1e-9):
         raise ModelError(f"step {step} does not divide the horizon {T}")
     lo, hi = model.box[:, 0:1], model.box[:, 1:2]
@@ -143,8 +149,10 @@ def integrate(model: SimModel, X0: np.ndarray, *, step: float = 1e-3,
 def grid_samples(box: np.ndarray, counts: Sequence[int]) -> np.ndarray:
     """Evenly spaced grid over ``box`` ((n, 2) array) with ``counts[i]`` points on
     axis i (1 means the midpoint). Shape (n, prod(counts))."""
-    axes = [np.linspace(lo, hi, c) if c > 1 else np.array([(lo + hi) / 2])
-            for (lo, hi), c in zip(np.asarray(box, float), counts, strict=True)]
+    axes = [
+        np.linspace(lo, hi, c) if c > 1 else np.array([(lo + hi) / 2])
+        for (lo, hi), c in zip(np.asarray(box, float), counts, strict=True)
+    ]
     return np.vstack([m.ravel() for m in np.meshgrid(*axes, indexing="ij")])
 
 
@@ -165,12 +173,19 @@ def monte_carlo(model: SimModel, X0: np.ndarray, *, step: float = 1e-3) -> Monte
     finite = cost[~diverged]
     kept = cost[~left]
     return MonteCarloResult(
-        model=model.name, n_trajectories=X0.shape[1], max_cost=float(cost[k]),
+        model=model.name,
+        n_trajectories=X0.shape[1],
+        max_cost=float(cost[k]),
         argmax_initial_state=X0[:, k].copy(),
         max_cost_finite=float(finite.max()) if finite.size else float("nan"),
         max_cost_in_box=float(kept.max()) if kept.size else float("nan"),
-        n_diverged=int(diverged.sum()), n_left_box=int(left.sum()), seconds=seconds,
-        step=step, terminal_states=XT, initial_states=np.asarray(X0, float))
+        n_diverged=int(diverged.sum()),
+        n_left_box=int(left.sum()),
+        seconds=seconds,
+        step=step,
+        terminal_states=XT,
+        initial_states=np.asarray(X0, float),
+    )
 
 
 @dataclass(frozen=True)
@@ -193,20 +208,26 @@ class SpeedComparison:
     vectorised: MonteCarloResult
 
 
-def compare_with_paper_method(model: SimModel, X0: np.ndarray, *, step: float = 1e-3,
-                              baseline_step: float = 1e-4, baseline_trajectories: int = 2,
-                              baseline_seconds_of_flight: float = 0.2) -> SpeedComparison:
+def compare_with_paper_method(
+    model: SimModel,
+    X0: np.ndarray,
+    *,
+    step: float = 1e-3,
+    baseline_step: float = 1e-4,
+    baseline_trajectories: int = 2,
+    baseline_seconds_of_flight: float = 0.2,
+) -> SpeedComparison:
     """Time the vectorised Monte-Carlo on X0 and the paper's method (a Python
     loop over trajectories, each integrated alone with steps of ``baseline_step``
     by the same stepper) on a few trajectories for part of the horizon;
     extrapolate the latter to all of X0 and the whole horizon."""
     mc = monte_carlo(model, X0, step=step)
-    steps = int(round(baseline_seconds_of_flight / baseline_step))
+    steps = round(baseline_seconds_of_flight / baseline_step)
     k = min(baseline_trajectories, X0.shape[1])
     t0 = time.perf_counter()
     with np.errstate(over="ignore", invalid="ignore"):
         for j in range(k):
-            x = X0[:, j:j + 1].astype(float)
+            x = X0[:, j : j + 1].astype(float)
             for i in range(steps):
                 x = _step(model, i * baseline_step, x, baseline_step)
     measured = time.perf_counter() - t0
@@ -214,13 +235,26 @@ def compare_with_paper_method(model: SimModel, X0: np.ndarray, *, step: float = 
     full_steps = model.horizon / baseline_step
     baseline_seconds = per_step * full_steps * X0.shape[1]
     return SpeedComparison(
-        n_trajectories=X0.shape[1], vectorised_seconds=mc.seconds, vectorised_step=step,
-        baseline_seconds=baseline_seconds, baseline_step=baseline_step,
-        measured_trajectories=k, measured_steps=steps,
+        n_trajectories=X0.shape[1],
+        vectorised_seconds=mc.seconds,
+        vectorised_step=step,
+        baseline_seconds=baseline_seconds,
+        baseline_step=baseline_step,
+        measured_trajectories=k,
+        measured_steps=steps,
         speedup=baseline_seconds / mc.seconds,
         vectorisation_factor=per_step * X0.shape[1] / (mc.seconds * step / model.horizon),
-        vectorised=mc)
+        vectorised=mc,
+    )
 
 
-__all__ = ["SimModel", "MonteCarloResult", "integrate", "grid_samples", "random_samples",
-           "monte_carlo", "SpeedComparison", "compare_with_paper_method"]
+__all__ = [
+    "MonteCarloResult",
+    "SimModel",
+    "SpeedComparison",
+    "compare_with_paper_method",
+    "grid_samples",
+    "integrate",
+    "monte_carlo",
+    "random_samples",
+]

@@ -25,9 +25,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Mapping
+from typing import ClassVar
 
 import numpy as np
 import scipy.optimize
@@ -46,13 +47,28 @@ XCG_REF = 0.35
 # ``n0 = -5.19153`` is a dropped digit (see the reference page).
 MORELLI_1998: Mapping[str, tuple[float, ...]] = MappingProxyType(
     {
-        "a": (-1.943367e-2, 2.136104e-1, -2.903457e-1, -3.348641e-3, -2.060504e-1,
-              6.988016e-1, -9.035381e-1),
+        "a": (
+            -1.943367e-2,
+            2.136104e-1,
+            -2.903457e-1,
+            -3.348641e-3,
+            -2.060504e-1,
+            6.988016e-1,
+            -9.035381e-1,
+        ),
         "b": (4.833383e-1, 8.644627, 1.131098e1, -7.422961e1, 6.075776e1),
         "f": (-1.378278e-1, -4.211369, 4.775187, -1.026225e1, 8.399763, -4.354000e-1),
         "g": (-3.054956e1, -4.132305e1, 3.292788e2, -6.848038e2, 4.080244e2),
-        "m": (-2.029370e-2, 4.660702e-2, -6.012308e-1, -8.062977e-2, 8.320429e-2,
-              5.018538e-1, 6.378864e-1, 4.226356e-1),
+        "m": (
+            -2.029370e-2,
+            4.660702e-2,
+            -6.012308e-1,
+            -8.062977e-2,
+            8.320429e-2,
+            5.018538e-1,
+            6.378864e-1,
+            4.226356e-1,
+        ),
         "n": (-5.159153, -3.554716, -3.598636e1, 2.247355e2, -4.120991e2, 2.411750e2),
     }
 )
@@ -138,7 +154,7 @@ class F16Options:
     sideslip: tuple[float, float] = (15.0, 0.1)
     aircraft: AircraftData = AircraftData()
 
-    _CHOICES = {
+    _CHOICES: ClassVar[dict[str, tuple[str, ...]]] = {
         "coefficients": tuple(COEFFICIENT_SETS),
         "gravity_theta": ("zero", "alpha"),
         "lambda_scales": ("deviation", "total"),
@@ -158,9 +174,13 @@ class F16Options:
         if self.elevator_limit is not None and not self.elevator_limit > 0:
             raise ModelError(f"F16Options.elevator_limit={self.elevator_limit} must be > 0")
 
-    def replace(self, **changes: object) -> "F16Options":
+    def replace(self, **changes: object) -> F16Options:
         """A copy with some fields changed (unknown names raise TypeError)."""
         return dataclasses.replace(self, **changes)
+
+
+DEFAULT_OPTIONS = F16Options()
+"""The documented defaults (a frozen value, safe as a default argument)."""
 
 
 # ---------------------------------------------------------------------------
@@ -181,13 +201,28 @@ def aero_coefficients(alpha, de, beta, coefficients: Mapping[str, tuple[float, .
     on the reference page. Works on floats, numpy arrays and sympy expressions.
     """
     a, b, f, g, m, n = (coefficients[k] for k in "abfgmn")
-    cx0 = (a[0] + a[1] * alpha + a[2] * de**2 + a[3] * de + a[4] * alpha * de
-           + a[5] * alpha**2 + a[6] * alpha**3)
+    cx0 = (
+        a[0]
+        + a[1] * alpha
+        + a[2] * de**2
+        + a[3] * de
+        + a[4] * alpha * de
+        + a[5] * alpha**2
+        + a[6] * alpha**3
+    )
     cxq = _horner(b, alpha)
     cz0 = _horner(f[:5], alpha) * (1 - beta**2) + f[5] * de
     czq = _horner(g, alpha)
-    cm0 = (m[0] + m[1] * alpha + m[2] * de + m[3] * alpha * de + m[4] * de**2
-           + m[5] * alpha**2 * de + m[6] * de**3 + m[7] * alpha * de**2)
+    cm0 = (
+        m[0]
+        + m[1] * alpha
+        + m[2] * de
+        + m[3] * alpha * de
+        + m[4] * de**2
+        + m[5] * alpha**2 * de
+        + m[6] * de**3
+        + m[7] * alpha * de**2
+    )
     cmq = _horner(n, alpha)
     return cx0, cxq, cz0, czq, cm0, cmq
 
@@ -232,11 +267,23 @@ def short_period_rates(alpha, q, de, beta, opts: F16Options, *, backend=NumpyBac
         a, _b, f, _g, m, _n = (coeffs[k] for k in "abfgmn")
         dcx = 2 * a[2] * de_trim + a[3] + a[4] * alpha
         dcz = f[5]
-        dcm = (m[2] + m[3] * alpha + 2 * m[4] * de_trim + m[5] * alpha**2
-               + 3 * m[6] * de_trim**2 + 2 * m[7] * alpha * de_trim)
+        dcm = (
+            m[2]
+            + m[3] * alpha
+            + 2 * m[4] * de_trim
+            + m[5] * alpha**2
+            + 3 * m[6] * de_trim**2
+            + 2 * m[7] * alpha * de_trim
+        )
         dd = de - de_trim
-        cx0, cxq, cz0, czq, cm0, cmq = (c0[0] + dcx * dd, c0[1], c0[2] + dcz * dd, c0[3],
-                                         c0[4] + dcm * dd, c0[5])
+        cx0, cxq, cz0, czq, cm0, cmq = (
+            c0[0] + dcx * dd,
+            c0[1],
+            c0[2] + dcz * dd,
+            c0[3],
+            c0[4] + dcm * dd,
+            c0[5],
+        )
     else:
         cx0, cxq, cz0, czq, cm0, cmq = aero_coefficients(alpha, de, beta, coeffs)
     sa, ca = _trig(alpha, opts, backend)
@@ -247,11 +294,15 @@ def short_period_rates(alpha, q, de, beta, opts: F16Options, *, backend=NumpyBac
         grav = ac.gravity / V * ca  # cos(0 - alpha)
     else:
         grav = ac.gravity / V + 0 * alpha  # theta = alpha: cos(0) = 1
-    alpha_dot = ((1 + qbs * cbar / (2 * mass * V**2) * (czq * ca - cxq * sa)) * q
-                 + qbs / (mass * V) * (cz0 * ca - cx0 * sa)
-                 - opts.thrust / (mass * V) * sa + grav)
-    q_dot = (qbs * cbar / (2 * ac.inertia_y * V) * (cbar * cmq + delta * czq) * q
-             + qbs * cbar / ac.inertia_y * (cm0 + delta / cbar * cz0))
+    alpha_dot = (
+        (1 + qbs * cbar / (2 * mass * V**2) * (czq * ca - cxq * sa)) * q
+        + qbs / (mass * V) * (cz0 * ca - cx0 * sa)
+        - opts.thrust / (mass * V) * sa
+        + grav
+    )
+    q_dot = qbs * cbar / (2 * ac.inertia_y * V) * (
+        cbar * cmq + delta * czq
+    ) * q + qbs * cbar / ac.inertia_y * (cm0 + delta / cbar * cz0)
     return alpha_dot, q_dot
 
 
@@ -269,7 +320,7 @@ class Trim:
     options: F16Options
 
 
-def trim(opts: F16Options = F16Options()) -> Trim:
+def trim(opts: F16Options = DEFAULT_OPTIONS) -> Trim:
     """Solve alpha'(a, 0, de) = q'(a, 0, de) = 0 for (a, de) near level flight.
 
     Newton's method on the 2x2 system from scipy's hybrid solver, then polished
@@ -305,7 +356,7 @@ class Linearisation:
     trim: Trim
 
 
-def linearise(opts: F16Options = F16Options(), tr: Trim | None = None) -> Linearisation:
+def linearise(opts: F16Options = DEFAULT_OPTIONS, tr: Trim | None = None) -> Linearisation:
     """Exact Jacobian (sympy differentiation of the equations) at the trim point."""
     tr = trim(opts) if tr is None else tr
     a, q, d = sp.symbols("a q d")

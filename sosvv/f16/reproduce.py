@@ -15,9 +15,9 @@ model (the Problem's dynamics, so a certified bound must be >=
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Callable, Iterable
 
 from sosvv.f16.cases import CASES, CONTROLLERS, build_case
 
@@ -54,13 +54,20 @@ class ReproRow:
         return asdict(self)
 
 
-def reproduce(cases: Iterable[int] = CASES, controllers: Iterable[str] = CONTROLLERS,
-              orders: Iterable[int] = (1, 2, 3), *, solver: str = "clarabel",
-              certificate_dir: str | Path | None = None, verify: bool = True,
-              monte_carlo_grid: int = 11, full_model_monte_carlo: bool = True,
-              monte_carlo_step: float = 1e-3,
-              progress: Callable[[str], None] | None = None,
-              **case_kwargs) -> list[ReproRow]:
+def reproduce(
+    cases: Iterable[int] = CASES,
+    controllers: Iterable[str] = CONTROLLERS,
+    orders: Iterable[int] = (1, 2, 3),
+    *,
+    solver: str = "clarabel",
+    certificate_dir: str | Path | None = None,
+    verify: bool = True,
+    monte_carlo_grid: int = 11,
+    full_model_monte_carlo: bool = True,
+    monte_carlo_step: float = 1e-3,
+    progress: Callable[[str], None] | None = None,
+    **case_kwargs,
+) -> list[ReproRow]:
     """Solve every requested case x controller x order; one :class:`ReproRow` each.
 
     ``certificate_dir``: write ``f16-case{c}-{ctrl}-d{order}.json`` there and,
@@ -77,11 +84,16 @@ def reproduce(cases: Iterable[int] = CASES, controllers: Iterable[str] = CONTROL
         for controller in controllers:
             t0 = time.perf_counter()
             cs = build_case(case, controller, **case_kwargs)
-            say(f"case {case} {controller}: built in {time.perf_counter() - t0:.1f} s; "
-                f"Monte-Carlo on a {monte_carlo_grid}-point grid ...")
+            say(
+                f"case {case} {controller}: built in {time.perf_counter() - t0:.1f} s; "
+                f"Monte-Carlo on a {monte_carlo_grid}-point grid ..."
+            )
             mc_p = cs.monte_carlo("poly", grid=monte_carlo_grid, step=monte_carlo_step)
-            mc_f = (cs.monte_carlo("full", grid=monte_carlo_grid, step=monte_carlo_step)
-                    if full_model_monte_carlo else None)
+            mc_f = (
+                cs.monte_carlo("full", grid=monte_carlo_grid, step=monte_carlo_step)
+                if full_model_monte_carlo
+                else None
+            )
             for d in orders:
                 say(f"case {case} {controller} order {d}: solving ({solver}) ...")
                 cert = verdict = None
@@ -95,8 +107,11 @@ def reproduce(cases: Iterable[int] = CASES, controllers: Iterable[str] = CONTROL
                         path = Path(certificate_dir) / f"f16-case{case}-{controller}-d{d}.json"
                         path.parent.mkdir(parents=True, exist_ok=True)
                         write_order_certificate(
-                            r, path, command=f"sosvv reproduce --case {case} "
-                                             f"--controller {controller} --order {d}")
+                            r,
+                            path,
+                            command=f"sosvv reproduce --case {case} "
+                            f"--controller {controller} --order {d}",
+                        )
                         cert = str(path)
                         if verify:
                             from sosvv.checker import verify_file
@@ -107,22 +122,37 @@ def reproduce(cases: Iterable[int] = CASES, controllers: Iterable[str] = CONTROL
                 except SosvvError as e:
                     dual = primal = cpu = mem = None
                     status, note = "not solved", f"{type(e).__name__}: {e}"
-                rows.append(ReproRow(
-                    case=case, controller=controller, order=d, dual_bound=dual,
-                    primal_bound=primal, status=status, cpu_seconds=cpu, peak_rss_mb=mem,
-                    certificate=cert, verdict=verdict, certified_bound=certified,
-                    mc_poly_max=mc_p.max_cost, mc_poly_in_box=mc_p.max_cost_in_box,
-                    mc_poly_left_box=mc_p.n_left_box,
-                    mc_full_max=mc_f.max_cost if mc_f else float("nan"),
-                    mc_full_left_box=mc_f.n_left_box if mc_f else -1,
-                    mc_trajectories=mc_p.n_trajectories,
-                    paper_bound=cs.paper.bounds.get(d),
-                    paper_cpu_seconds=cs.paper.cpu_seconds.get(d),
-                    paper_mc_max=cs.paper.monte_carlo_max,
-                    fit_error_alpha=cs.fit_error["alpha"], fit_error_q=cs.fit_error["q"],
-                    note=note))
-                say(f"case {case} {controller} order {d}: {status} dual {dual} "
-                    f"(paper {cs.paper.bounds.get(d)})")
+                rows.append(
+                    ReproRow(
+                        case=case,
+                        controller=controller,
+                        order=d,
+                        dual_bound=dual,
+                        primal_bound=primal,
+                        status=status,
+                        cpu_seconds=cpu,
+                        peak_rss_mb=mem,
+                        certificate=cert,
+                        verdict=verdict,
+                        certified_bound=certified,
+                        mc_poly_max=mc_p.max_cost,
+                        mc_poly_in_box=mc_p.max_cost_in_box,
+                        mc_poly_left_box=mc_p.n_left_box,
+                        mc_full_max=mc_f.max_cost if mc_f else float("nan"),
+                        mc_full_left_box=mc_f.n_left_box if mc_f else -1,
+                        mc_trajectories=mc_p.n_trajectories,
+                        paper_bound=cs.paper.bounds.get(d),
+                        paper_cpu_seconds=cs.paper.cpu_seconds.get(d),
+                        paper_mc_max=cs.paper.monte_carlo_max,
+                        fit_error_alpha=cs.fit_error["alpha"],
+                        fit_error_q=cs.fit_error["q"],
+                        note=note,
+                    )
+                )
+                say(
+                    f"case {case} {controller} order {d}: {status} dual {dual} "
+                    f"(paper {cs.paper.bounds.get(d)})"
+                )
     return rows
 
 
@@ -132,9 +162,11 @@ def format_table(rows: Iterable[ReproRow]) -> str:
     def g(v):
         return "-" if v is None else f"{v:.4g}"
 
-    head = (f"{'case':>4} {'ctrl':>5} {'d':>2} {'dual':>10} {'primal':>10} {'certified':>10} "
-            f"{'cpu s':>7} {'MB':>6} {'MC poly':>10} {'MC full':>10} {'paper':>10} "
-            f"{'paper s':>8} {'paper MC':>9}  status")
+    head = (
+        f"{'case':>4} {'ctrl':>5} {'d':>2} {'dual':>10} {'primal':>10} {'certified':>10} "
+        f"{'cpu s':>7} {'MB':>6} {'MC poly':>10} {'MC full':>10} {'paper':>10} "
+        f"{'paper s':>8} {'paper MC':>9}  status"
+    )
     lines = [head]
     for r in rows:
         lines.append(
@@ -142,8 +174,9 @@ def format_table(rows: Iterable[ReproRow]) -> str:
             f"{g(r.primal_bound):>10} {g(r.certified_bound):>10} {g(r.cpu_seconds):>7} "
             f"{g(r.peak_rss_mb):>6} {g(r.mc_poly_in_box):>10} {g(r.mc_full_max):>10} "
             f"{g(r.paper_bound):>10} {g(r.paper_cpu_seconds):>8} {g(r.paper_mc_max):>9}  "
-            f"{r.status}{' ' + r.verdict if r.verdict else ''}{' ' + r.note if r.note else ''}")
+            f"{r.status}{' ' + r.verdict if r.verdict else ''}{' ' + r.note if r.note else ''}"
+        )
     return "\n".join(lines)
 
 
-__all__ = ["ReproRow", "reproduce", "format_table"]
+__all__ = ["ReproRow", "format_table", "reproduce"]

@@ -35,5 +35,6 @@ sphinx:
   extra_extensions: [sphinx-mathjax-offline]
   config:
     nb_render_markdown_format: myst
+    smartquotes: false          # keep "--" in file names (malformed--nan.json) as typed
     html_show_copyright: false
     suppress_warnings: []

@@ -4,5 +4,6 @@ chapters:
   - file: occupation-measures
   - file: piecewise
   - file: certificates
+  - file: barriers
   - file: f16-model
   - file: reproducing

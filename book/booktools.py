@@ -117,7 +117,7 @@ def _quiet_clarabel() -> None:
 _quiet_clarabel()
 
 
-def report_text(report, width: int = 84) -> str:
+def report_text(report, width: int = 78) -> str:
     """``report.to_text()`` with paths relative to the repository and long lines wrapped."""
     return _wrap(report.to_text().replace(str(ROOT) + "/", ""), width)
 
@@ -134,5 +134,5 @@ def _wrap(text: str, width: int) -> str:
 
 
 def show(report) -> None:
-    """Print a checker report as :func:`report_text` formats it."""
+    """Print a checker report (or anything with ``to_text()``) as :func:`report_text` formats it."""
     print(report_text(report))

@@ -203,8 +203,9 @@ class SpeedComparison:
     baseline_step: float
     measured_trajectories: int
     measured_steps: int
+    baseline_method: str
     speedup: float
-    vectorisation_factor: float  # the speedup at equal step length (vectorisation alone)
+    vectorisation_factor: float  # cost ratio per unit of simulated time at equal step
     vectorised: MonteCarloResult
 
 
@@ -216,11 +217,20 @@ def compare_with_paper_method(
     baseline_step: float = 1e-4,
     baseline_trajectories: int = 2,
     baseline_seconds_of_flight: float = 0.2,
+    baseline_method: str = "euler",
 ) -> SpeedComparison:
-    """Time the vectorised Monte-Carlo on X0 and the paper's method (a Python
-    loop over trajectories, each integrated alone with steps of ``baseline_step``
-    by the same stepper) on a few trajectories for part of the horizon;
-    extrapolate the latter to all of X0 and the whole horizon."""
+    """Time the vectorised Monte-Carlo on X0 and the paper's method on a few
+    trajectories for part of the horizon, and extrapolate the latter to all of
+    X0 and the whole horizon.
+
+    The paper's method is a Python loop over trajectories, each integrated
+    alone with explicit steps of ``baseline_step``: ``baseline_method="euler"``
+    (forward Euler, one field evaluation a step: the cheapest explicit method;
+    note that with b = Gamma k_w = 24000 1/s it is *unstable* on the W row at
+    1e-4 s, b h = 2.4 > 2) or ``"same"`` (this module's stepper).
+    """
+    if baseline_method not in ("euler", "same"):
+        raise ModelError(f"baseline_method={baseline_method!r}; expected 'euler' or 'same'")
     mc = monte_carlo(model, X0, step=step)
     steps = round(baseline_seconds_of_flight / baseline_step)
     k = min(baseline_trajectories, X0.shape[1])
@@ -229,7 +239,10 @@ def compare_with_paper_method(
         for j in range(k):
             x = X0[:, j : j + 1].astype(float)
             for i in range(steps):
-                x = _step(model, i * baseline_step, x, baseline_step)
+                if baseline_method == "euler":
+                    x = x + baseline_step * model.field(i * baseline_step, x)
+                else:
+                    x = _step(model, i * baseline_step, x, baseline_step)
     measured = time.perf_counter() - t0
     per_step = measured / (k * steps)
     full_steps = model.horizon / baseline_step
@@ -242,6 +255,7 @@ def compare_with_paper_method(
         baseline_step=baseline_step,
         measured_trajectories=k,
         measured_steps=steps,
+        baseline_method=baseline_method,
         speedup=baseline_seconds / mc.seconds,
         vectorisation_factor=per_step * X0.shape[1] / (mc.seconds * step / model.horizon),
         vectorised=mc,

@@ -100,3 +100,14 @@ def test_case_monte_carlo_helper():
     assert r.max_cost == r.max_cost_in_box and 0 < r.max_cost < 1e-3
     with pytest.raises(ValueError):
         cs.monte_carlo("exact")
+
+
+@pytest.mark.parametrize("sign, blows_up", [(-1.0, False), (1.0, True)])
+def test_recovery_sign_in_closed_loop(sign, blows_up):
+    # As printed (+k_w) the recovery term is positive feedback at 24000 1/s on W.
+    cs = build_case(1, "mrac", recovery_sign=sign, check_points=500)
+    x0 = np.array([[0.0], [0.0], [0.0], [1e-3]])
+    XT, diverged, left, _ = integrate(cs.full_model, x0, step=1e-4, horizon=0.01)
+    assert bool(diverged[0] or left[0]) is blows_up
+    if not blows_up:
+        assert abs(XT[3, 0]) < 1e-20  # decays at 24000 1/s (to the trim residual level)

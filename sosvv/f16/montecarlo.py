@@ -62,19 +62,20 @@ class MonteCarloResult:
     # the problem "x(t) in X on [0, T]" must be >= to); nan when none stayed in X
     n_diverged: int
     n_left_box: int
-    seconds: float
+    seconds: float  # wall clock
+    cpu_seconds: float  # process CPU time (stable on a shared machine)
     step: float
     terminal_states: np.ndarray
     initial_states: np.ndarray
 
 
 def _stiff_split(model: SimModel, t: float, X: np.ndarray, tau: float) -> np.ndarray:
-    i = model.stiff_row
-    X0 = X.copy()
-    X0[i] = 0.0
-    a = model.field(t, X0)[i]
-    X0[i] = 1.0
-    b = a - model.field(t, X0)[i]
+    i, N = model.stiff_row, X.shape[1]
+    # a and b from one call on 2N columns: the stiff row at W = 0 and at W = 1.
+    Y = np.hstack([X, X])
+    Y[i, :N], Y[i, N:] = 0.0, 1.0
+    Fi = model.field(t, Y)[i]
+    a, b = Fi[:N], Fi[:N] - Fi[N:]
     z = b * tau
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         phi = np.where(np.abs(z) > 1e-8, -np.expm1(-z) / np.where(z == 0, 1.0, z), 1.0)
@@ -91,18 +92,26 @@ def _rk4(f, t: float, X: np.ndarray, h: float) -> np.ndarray:
     return X + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
-def _step(model: SimModel, t: float, X: np.ndarray, h: float) -> np.ndarray:
+def _step(
+    model: SimModel, t: float, X: np.ndarray, h: float, first: bool = True, last: bool = True
+) -> np.ndarray:
+    """One step. With a stiff row: S(h/2) R(h) S(h/2); between consecutive steps
+    the two half steps S(h/2) S(h/2) at the same x are one S(h) (exact, since a
+    and b do not depend on W), so ``first``/``last`` say whether to do the
+    leading/trailing half step here (the state between steps then carries W
+    half a step ahead)."""
     if model.stiff_row is None:
         return _rk4(model.field, t, X, h)
     i = model.stiff_row
-    X = _stiff_split(model, t, X, h / 2)
+    if first:
+        X = _stiff_split(model, t, X, h / 2)
 
     def f(s, Y):
         d = model.field(s, Y)
         d[i] = 0.0  # W frozen during the RK4 sub-step
         return d
 
-    return _stiff_split(model, t + h, _rk4(f, t, X, h), h / 2)
+    return _stiff_split(model, t + h, _rk4(f, t, X, h), h / 2 if last else h)
 
 
 def integrate(
@@ -134,7 +143,7 @@ def integrate(
     record = []
     with np.errstate(over="ignore", invalid="ignore"):
         for k in range(n):
-            X = _step(model, k * step, X, step)
+            X = _step(model, k * step, X, step, first=k == 0, last=k == n - 1)
             dev = np.abs(X - mid)
             bad = ~np.all(np.isfinite(X), axis=0) | np.any(dev > divergence_factor * half, axis=0)
             if bad.any():
@@ -165,9 +174,9 @@ def random_samples(box: np.ndarray, n: int, seed: int = 0) -> np.ndarray:
 
 def monte_carlo(model: SimModel, X0: np.ndarray, *, step: float = 1e-3) -> MonteCarloResult:
     """Vectorised Monte-Carlo: maximum terminal cost over the columns of X0."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     XT, diverged, left, _ = integrate(model, X0, step=step)
-    seconds = time.perf_counter() - t0
+    seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
     cost = np.where(diverged, np.inf, model.cost(np.where(diverged, 0.0, XT)))
     k = int(np.argmax(cost))
     finite = cost[~diverged]
@@ -182,6 +191,7 @@ def monte_carlo(model: SimModel, X0: np.ndarray, *, step: float = 1e-3) -> Monte
         n_diverged=int(diverged.sum()),
         n_left_box=int(left.sum()),
         seconds=seconds,
+        cpu_seconds=cpu,
         step=step,
         terminal_states=XT,
         initial_states=np.asarray(X0, float),
@@ -194,6 +204,8 @@ class SpeedComparison:
 
     ``baseline_seconds`` is extrapolated from ``measured_steps`` steps timed on
     ``measured_trajectories`` single trajectories (linear in steps and trajectories).
+    All times are process CPU seconds, so that other load on a shared machine
+    does not enter the ratio.
     """
 
     n_trajectories: int
@@ -234,7 +246,7 @@ def compare_with_paper_method(
     mc = monte_carlo(model, X0, step=step)
     steps = round(baseline_seconds_of_flight / baseline_step)
     k = min(baseline_trajectories, X0.shape[1])
-    t0 = time.perf_counter()
+    c0 = time.process_time()
     with np.errstate(over="ignore", invalid="ignore"):
         for j in range(k):
             x = X0[:, j : j + 1].astype(float)
@@ -242,22 +254,22 @@ def compare_with_paper_method(
                 if baseline_method == "euler":
                     x = x + baseline_step * model.field(i * baseline_step, x)
                 else:
-                    x = _step(model, i * baseline_step, x, baseline_step)
-    measured = time.perf_counter() - t0
+                    x = _step(model, i * baseline_step, x, baseline_step, i == 0, i == steps - 1)
+    measured = time.process_time() - c0
     per_step = measured / (k * steps)
     full_steps = model.horizon / baseline_step
     baseline_seconds = per_step * full_steps * X0.shape[1]
     return SpeedComparison(
         n_trajectories=X0.shape[1],
-        vectorised_seconds=mc.seconds,
+        vectorised_seconds=mc.cpu_seconds,
         vectorised_step=step,
         baseline_seconds=baseline_seconds,
         baseline_step=baseline_step,
         measured_trajectories=k,
         measured_steps=steps,
         baseline_method=baseline_method,
-        speedup=baseline_seconds / mc.seconds,
-        vectorisation_factor=per_step * X0.shape[1] / (mc.seconds * step / model.horizon),
+        speedup=baseline_seconds / mc.cpu_seconds,
+        vectorisation_factor=per_step * X0.shape[1] / (mc.cpu_seconds * step / model.horizon),
         vectorised=mc,
     )
 

@@ -50,6 +50,9 @@ class OrderResult:
     margin: MarginResult | None = None
     primal_source: str = "same solve"
     notes: list = field(default_factory=list)
+    backoff: float | None = None  # the back-off of the kept margin solution
+    certified: str | None = None  # the checker's category for it (in memory), if asked
+    certified_bound: float | None = None  # the checker's proved bound (level A), if proved
 
 
 def _as_normalized(problem) -> NormalizedProblem:
@@ -61,22 +64,29 @@ def _as_normalized(problem) -> NormalizedProblem:
 
 
 def bound(problem, order: int, *, solver: str = "clarabel", settings: dict | None = None,
-          margin: float | None = 1e-3, margin_abs: float = 1e-9, primal: str = "same",
-          verbose: bool = False, progress=None) -> OrderResult:
+          margin=(1e-3, 1e-2, 3e-2, 1e-1, 3e-1), margin_abs: float = 1e-9, primal: str = "same",
+          certify: bool = True, verbose: bool = False, progress=None) -> OrderResult:
     """Bound ``sup phi(x(T)) + int h`` at relaxation order ``order``.
 
     Parameters
     ----------
-    margin : relative back-off for the certification re-solve
-        (gamma_fixed = gamma* + margin |gamma*| + margin_abs); ``None`` skips it.
+    margin : relative back-off(s) for the certification re-solve
+        (gamma_fixed = gamma* + margin |gamma*| + margin_abs). A sequence is
+        tried in order: with ``certify=True`` the first back-off whose margin
+        solution the independent checker proves is kept (the tightest proved
+        one); otherwise the first with a positive Gram margin. ``None`` skips it.
     primal : ``"same"`` reads the moment bound b'y from the SOS solve;
         ``"separate"`` builds and solves the moment relaxation on its own.
+    certify : run :mod:`sosvv.checker` (levels A and B) on each candidate
+        certificate in memory; the verdict is in ``result.certified``.
     progress : optional callable(str) receiving one-line progress messages.
     """
     if primal not in ("same", "separate"):
         raise UnknownOptionError(f"primal must be 'same' or 'separate', got {primal!r}")
-    if margin is not None and not (np.isfinite(margin) and margin >= 0):
-        raise UnknownOptionError(f"margin must be a finite number >= 0, got {margin!r}")
+    backoffs = [] if margin is None else ([margin] if np.isscalar(margin) else list(margin))
+    for mg in backoffs:
+        if not (isinstance(mg, (int, float)) and np.isfinite(mg) and mg >= 0):
+            raise UnknownOptionError(f"margin must be finite numbers >= 0, got {margin!r}")
     say = progress or (lambda s: None)
     prob = _as_normalized(problem)
     t0 = time.perf_counter()
@@ -103,45 +113,75 @@ def bound(problem, order: int, *, solver: str = "clarabel", settings: dict | Non
         cpu_seconds=cpu, peak_rss_mb=res.peak_rss_mb, sizes=sizes, relaxation=relax,
         result=res, primal_source=src,
     )
-    if margin is not None and res.status.has_iterate and np.isfinite(dual):
-        gfix = dual + margin * abs(dual) + margin_abs
-        say(f"order {order}: margin re-solve with gamma fixed at {gfix:.6g}")
-        mprog = relax.program.with_margin(SOSRelaxation.GAMMA, gfix)
-        mres = solve(mprog, solver, settings=settings, verbose=verbose)
-        out.cpu_seconds += mres.cpu_seconds
-        if mres.status.has_iterate:
-            x, lam = mprog.unmargin(mres.x)
-            sol = relax.recover(x)
-            from .certificate import residual_allowance
+    from .certificate import residual_allowance
 
-            out.margin = MarginResult(gfix, lam, mres.status, sol, x,
-                                      residual_allowance(relax, x), mres.solve_seconds)
-        else:
-            out.notes.append(f"margin re-solve failed ({mres.status.value}); "
-                             "certificate falls back to the optimum")
+    if res.status.has_iterate and np.isfinite(dual):
+        for mg in backoffs:
+            gfix = dual + mg * abs(dual) + margin_abs
+            say(f"order {order}: margin re-solve with gamma fixed at {gfix:.6g} (back-off {mg:g})")
+            mprog = relax.program.with_margin(SOSRelaxation.GAMMA, gfix)
+            mres = solve(mprog, solver, settings=settings, verbose=verbose)
+            out.cpu_seconds += mres.cpu_seconds
+            if not mres.status.has_iterate:
+                out.notes.append(f"margin re-solve (back-off {mg:g}) failed: {mres.status.value}")
+                continue
+            x, lam = mprog.unmargin(mres.x)
+            cand = MarginResult(gfix, lam, mres.status, relax.recover(x), x,
+                                residual_allowance(relax, x), mres.solve_seconds)
+            cand_backoff = mg
+            if certify:
+                verdict, proved = _check_in_memory(out, cand)
+                out.margin, out.backoff = cand, cand_backoff
+                out.certified, out.certified_bound = verdict, proved
+                say(f"order {order}: back-off {mg:g}: lambda {lam:.3g}, checker: {verdict}")
+                if verdict == "proved":
+                    break
+            else:
+                out.margin, out.backoff = cand, cand_backoff
+                if lam > 0:
+                    break
     if out.margin is None and res.status.has_iterate:
         sol = relax.recover(res.x)
-        from .certificate import residual_allowance
-
         out.margin = MarginResult(float(sol.gamma), float(min(gram_min_eigenvalues(sol), default=0.0)),
                                   res.status, sol, res.x, residual_allowance(relax, res.x), 0.0)
+        out.backoff = None
+        if certify:
+            out.certified, out.certified_bound = _check_in_memory(out, out.margin)
     return out
+
+
+def _check_in_memory(result: OrderResult, m: MarginResult):
+    """Write the candidate certificate to bytes and ask the independent checker."""
+    import json as _json
+
+    from .checker import verify_bytes
+
+    doc = _document(result, m, command="(in memory)")
+    rep = verify_bytes(_json.dumps(doc).encode(), levels=("A", "B"))
+    lv = rep.level("A")
+    proved = lv.gamma_proved_float if (rep.category == "proved" and lv is not None) else None
+    return rep.category, proved
+
+
+def _document(result: OrderResult, m: MarginResult, *, command=None, safety: float = 4.0) -> dict:
+    from .certificate import build_certificate, claim_bound
+
+    bnd = claim_bound(m.solution.gamma, m.allowance, safety)
+    info = {"status": result.status.value, "raw_status": result.result.raw_status,
+            "gamma_star": repr(result.dual_bound), "moment_bound": repr(result.primal_bound),
+            "margin_status": m.status.value, "margin_lambda": repr(m.min_eigenvalue),
+            "backoff": repr(getattr(result, "backoff", None))}
+    return build_certificate(result.relaxation, m.solution, bound=bnd, solver=result.result.solver,
+                             solver_version=result.result.solver_version, solver_info=info,
+                             command=command)
 
 
 def write_order_certificate(result: OrderResult, path, *, command: str | None = None,
                             safety: float = 4.0):
-    """Write the certificate file of an :class:`OrderResult` (margin solution)."""
-    from .certificate import build_certificate, claim_bound, write_certificate
+    """Write the certificate file of an :class:`OrderResult` (its margin solution)."""
+    from .certificate import write_certificate
 
     if result.margin is None:
         raise SolverError(f"{result.problem} order {result.order}: no solution to write "
                           f"({result.status.value})")
-    m = result.margin
-    bnd = claim_bound(m.solution.gamma, m.allowance, safety)
-    info = {"status": result.status.value, "raw_status": result.result.raw_status,
-            "gamma_star": repr(result.dual_bound), "moment_bound": repr(result.primal_bound),
-            "margin_status": m.status.value, "margin_lambda": repr(m.min_eigenvalue)}
-    doc = build_certificate(result.relaxation, m.solution, bound=bnd, solver=result.result.solver,
-                            solver_version=result.result.solver_version, solver_info=info,
-                            command=command)
-    return write_certificate(doc, path)
+    return write_certificate(_document(result, result.margin, command=command, safety=safety), path)

@@ -70,19 +70,20 @@ def cmd_bound(args) -> int:
     if args.form:
         settings["form"] = args.form
     margin = None if args.no_margin else (args.margin if args.margin is not None
-                                          else defaults.get("margin", 1e-3))
+                                          else defaults.get("margin", (1e-3, 1e-2, 3e-2, 1e-1, 3e-1)))
     prog = (lambda s: print(f"  .. {s}", file=sys.stderr)) if not args.quiet else None
     rows = []
     if not args.json:
         print(f"{problem.name}: maximise phi(x(T)), T = {problem.horizon:g} {problem.time_unit}, "
               f"{len(problem.states)} states, {len(problem.cells)} cell(s); solver {solver}")
-        print(f"{'order':>5} {'dual (SOS)':>14} {'primal (moment)':>16} {'status':>15} "
-              f"{'build s':>8} {'solve s':>8} {'cpu s':>8} {'peak MB':>8}  certificate")
+        print(f"{'order':>5} {'dual (SOS)':>14} {'primal (moment)':>16} {'certified':>12} "
+              f"{'status':>15} {'build s':>8} {'solve s':>8} {'cpu s':>8} {'peak MB':>8}  certificate")
     worst = 0
     for d in orders:
         try:
             r = bound(problem, d, solver=solver, settings=settings, margin=margin,
-                      primal=args.primal, verbose=args.log, progress=prog)
+                      primal=args.primal, verbose=args.log, progress=prog,
+                      certify=not args.no_margin)
         except SosvvError as exc:
             if args.json:
                 rows.append({"order": d, "error": str(exc)})
@@ -105,16 +106,19 @@ def cmd_bound(args) -> int:
                "status": r.status.value, "build_seconds": r.build_seconds,
                "solve_seconds": r.solve_seconds, "cpu_seconds": r.cpu_seconds,
                "peak_rss_mb": r.peak_rss_mb, "sizes": r.sizes, "certificate": cert or None,
+               "certified_bound": r.certified_bound, "checker": r.certified, "backoff": r.backoff,
                "verdict": verdict, "notes": r.notes}
         rows.append(row)
         if not args.json:
-            print(f"{d:>5} {_fmt(r.dual_bound):>14} {_fmt(r.primal_bound):>16} {r.status.value:>15} "
+            cb = _fmt(r.certified_bound) if r.certified_bound is not None else (r.certified or "-")
+            print(f"{d:>5} {_fmt(r.dual_bound):>14} {_fmt(r.primal_bound):>16} {cb:>12} {r.status.value:>15} "
                   f"{r.build_seconds:8.2f} {r.solve_seconds:8.2f} {r.cpu_seconds:8.2f} "
                   f"{r.peak_rss_mb:8.0f}  {cert}", flush=True)
     if args.json:
         print(json.dumps({"problem": problem.name, "solver": solver, "orders": rows}, indent=1))
     elif not args.certificate_dir:
-        print("(solver numbers; not proofs. --certificate-dir DIR --verify writes and checks certificates)")
+        print("(dual/primal: solver numbers, not proofs; certified: proved by the independent checker "
+              "on the margin solution; --certificate-dir DIR --verify writes and re-checks the files)")
     return worst
 
 
@@ -205,6 +209,27 @@ def cmd_validate(args) -> int:
     return {"validated": 0, "bound only": 1, "inconclusive": 1, "refuted": 1}[v.verdict]
 
 
+def cmd_reproduce(args) -> int:
+    from .f16.reproduce import format_table, reproduce
+
+    cases = args.case or [1, 2, 3]
+    ctrls = args.controller or ["lqr", "mrac"]
+    orders = args.order or [1, 2, 3]
+    prog = (lambda s: print(f"  .. {s}", file=sys.stderr, flush=True)) if not args.quiet else None
+    rows = reproduce(cases, ctrls, orders, solver=args.solver, certificate_dir=args.certificate_dir,
+                     verify=not args.no_verify, monte_carlo_grid=args.grid,
+                     full_model_monte_carlo=not args.no_full_mc, progress=prog)
+    if args.json:
+        print(json.dumps([r.to_dict() for r in rows], indent=1, default=str))
+    else:
+        print(format_table(rows))
+        print("bounds on J = (r - alpha(T))^2 in rad^2; 'certified' is the independent checker's "
+              "proved bound; MC poly = Monte-Carlo maximum of the same polynomial model among "
+              "trajectories that stay in X; paper = GloptiPoly 3 + MOSEK (Tables I-III).")
+    bad = [r for r in rows if r.verdict not in (None, "proved")]
+    return 1 if bad else 0
+
+
 def cmd_regenerate(args) -> int:
     from .regenerate import regenerate
 
@@ -230,7 +255,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--form", choices=["sos", "moment"], help="Clarabel route (default sos)")
     b.add_argument("--primal", choices=["same", "separate"], default="same",
                    help="moment bound from the same solve, or from a separately built moment program")
-    b.add_argument("--margin", type=float, help="relative back-off of gamma for the certificate re-solve (default 1e-3)")
+    b.add_argument("--margin", type=float, help="relative back-off of gamma for the certificate re-solve "
+                   "(default: try 1e-3, 1e-2, 3e-2, 1e-1, 3e-1 and keep the first the checker proves)")
     b.add_argument("--no-margin", action="store_true", help="skip the margin re-solve")
     b.add_argument("--setting", type=_setting, action="append", metavar="KEY=VALUE",
                    help="solver setting (repeatable); unknown settings are errors")
@@ -287,6 +313,24 @@ def build_parser() -> argparse.ArgumentParser:
         add_verify_parser(sub)
     except ImportError:  # pragma: no cover - the checker ships with the package
         pass
+
+    rp = sub.add_parser("reproduce", help="the seed paper's F-16 tables: bounds per case x controller x order",
+                        description="For every case (1-3) x controller (lqr, mrac) x order: dual (SOS) "
+                        "and primal (moment) bounds, the checker's certified bound, CPU s and memory, "
+                        "the Monte-Carlo maxima (polynomial and full model) and the paper's values. "
+                        "Full table: --order 1..5 --solver sdpa (hours on 2 cores); quick subset: "
+                        "--case 1 --controller lqr --order 1..3 (about a minute).")
+    rp.add_argument("--case", type=int, action="append", choices=[1, 2, 3])
+    rp.add_argument("--controller", action="append", choices=["lqr", "mrac"])
+    rp.add_argument("--order", type=parse_orders)
+    rp.add_argument("--solver", default="clarabel")
+    rp.add_argument("--certificate-dir", help="write and verify one certificate per row here")
+    rp.add_argument("--no-verify", action="store_true")
+    rp.add_argument("--grid", type=int, default=11, help="Monte-Carlo grid points per X0 axis")
+    rp.add_argument("--no-full-mc", action="store_true", help="skip the full-model Monte-Carlo")
+    rp.add_argument("--json", action="store_true")
+    rp.add_argument("--quiet", action="store_true")
+    rp.set_defaults(func=cmd_reproduce)
 
     g = sub.add_parser("regenerate", help="rebuild the committed certificates from their sources",
                        description="Re-solve every certificate listed in the manifest, write it, "

@@ -118,6 +118,12 @@ class SOSRelaxation:
         # cells
         time_g = Poly(np.array([[1] + [0] * (nv - 1), [2] + [0] * (nv - 1)]), np.array([1.0, -1.0]))
         for j, cell in enumerate(prob.cells):
+            if deg.value_function == 0 and cell.running_cost.to_float().is_zero():
+                # Facial reduction of a trivial identity: with v constant and h = 0 the cell
+                # identity is 0 = 0, and every Gram matrix in it would be forced to zero (no
+                # interior point, so no certificate could pass a PSD check). No rows, no blocks.
+                obligations.append(Obligation(f"cell {j}", "cell", j, tx_rows[:0], row_offset, ()))
+                continue
             gs = [None, time_g] + [g.to_float() for g in prob.X] + [g.to_float() for g in cell.region]
             labels = (
                 [None, {"set": "time"}]
@@ -133,6 +139,10 @@ class SOSRelaxation:
 
     # ------------------------------------------------------------------
     def _rows_of(self, ob: Obligation, exps: np.ndarray, what: str) -> np.ndarray:
+        if len(ob.rows) == 0:
+            if len(exps):
+                raise AssertionError(f"{ob.name}: {what} contributes to an identity with no rows")
+            return np.zeros(0, dtype=np.int64)
         keys = monomial_keys(ob.rows, self.radix)
         order = np.argsort(keys)
         sk = keys[order]

@@ -6,4 +6,5 @@ chapters:
   - file: certificates
   - file: barriers
   - file: f16-model
+  - file: f16-case1
   - file: reproducing

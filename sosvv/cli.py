@@ -219,10 +219,21 @@ def cmd_reproduce(args) -> int:
     rows = reproduce(cases, ctrls, orders, solver=args.solver, certificate_dir=args.certificate_dir,
                      verify=not args.no_verify, monte_carlo_grid=args.grid,
                      full_model_monte_carlo=not args.no_full_mc, progress=prog)
+    vs = {}
+    if args.verdict:
+        from .f16.reproduce import format_verdicts, verdicts
+
+        vs = verdicts(rows, args.barrier_order or [1, 2, 3], solver=args.solver,
+                      certificate_dir=args.certificate_dir, progress=prog)
     if args.json:
-        print(json.dumps([r.to_dict() for r in rows], indent=1, default=str))
+        print(json.dumps({"rows": [r.to_dict() for r in rows],
+                          "verdicts": {f"case{k[0]}-{k[1]}": v.to_dict() for k, v in vs.items()}},
+                         indent=1, default=str))
     else:
         print(format_table(rows))
+        if vs:
+            print()
+            print(format_verdicts(vs))
         print("bounds on J = (r - alpha(T))^2 in rad^2; 'certified' is the independent checker's "
               "proved bound; MC poly = Monte-Carlo maximum of the same polynomial model among "
               "trajectories that stay in X; paper = GloptiPoly 3 + MOSEK (Tables I-III).")
@@ -328,6 +339,9 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--no-verify", action="store_true")
     rp.add_argument("--grid", type=int, default=11, help="Monte-Carlo grid points per X0 axis")
     rp.add_argument("--no-full-mc", action="store_true", help="skip the full-model Monte-Carlo")
+    rp.add_argument("--verdict", action="store_true",
+                    help="also search barriers and give the combined verdict per case x controller")
+    rp.add_argument("--barrier-order", type=parse_orders, help="barrier orders to try (default 1..3)")
     rp.add_argument("--json", action="store_true")
     rp.add_argument("--quiet", action="store_true")
     rp.set_defaults(func=cmd_reproduce)

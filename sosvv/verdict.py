@@ -116,8 +116,14 @@ def simulate(prob: NormalizedProblem, n: int = 200, seed: int = 0, grid: int | N
 
 def validate(problem: Problem, orders=(1, 2, 3), *, threshold: float | None = None,
              solver: str = "clarabel", settings=None, samples: int = 200, seed: int = 0,
-             certificate_dir=None, progress=None) -> Verdict:
-    """Barrier + bound + simulation -> :class:`Verdict` (see the module docstring)."""
+             certificate_dir=None, progress=None, bound_orders=None,
+             certified_bound: tuple[float, int] | None = None) -> Verdict:
+    """Barrier + bound + simulation -> :class:`Verdict` (see the module docstring).
+
+    ``orders`` are tried for the barrier and (unless ``bound_orders`` is given)
+    for the bound. ``certified_bound=(gamma, order)`` passes a bound the checker
+    already proved elsewhere (e.g. by ``sosvv reproduce``) instead of solving.
+    """
     from .bound import bound, write_order_certificate
     from .certificate import build_barrier_certificate, write_certificate
     from .checker import verify_file
@@ -168,7 +174,9 @@ def validate(problem: Problem, orders=(1, 2, 3), *, threshold: float | None = No
             break
         v.notes.append(f"barrier order {d}: solver found one, checker says {rep.category}: {rep.message}")
     # 3. the bound
-    for d in orders:
+    if certified_bound is not None:
+        v.certified_bound, v.bound_order = float(certified_bound[0]), int(certified_bound[1])
+    for d in (orders if bound_orders is None else bound_orders):
         try:
             r = bound(problem, d, solver=solver, settings=settings)
         except SosvvError as exc:

@@ -156,6 +156,45 @@ def reproduce(
     return rows
 
 
+def verdicts(rows: Iterable[ReproRow], orders: Iterable[int] = (1, 2, 3), *, threshold: float = 3e-3,
+             solver: str = "clarabel", samples: int = 100, certificate_dir=None,
+             progress: Callable[[str], None] | None = None, **case_kwargs) -> dict:
+    """The combined verdict per case x controller (see :mod:`sosvv.verdict`).
+
+    Uses the best bound the checker proved among ``rows`` and searches a
+    barrier ("every trajectory from X0 stays in X on [0, T]") at ``orders``;
+    simulation of the polynomial model can refute. Threshold: the paper's
+    X_T = {J <= 3e-3}.
+    """
+    from sosvv.verdict import validate
+
+    rows = list(rows)
+    out = {}
+    for key in sorted({(r.case, r.controller) for r in rows}):
+        proved = [(r.certified_bound, r.order) for r in rows
+                  if (r.case, r.controller) == key and r.certified_bound is not None]
+        best = min(proved) if proved else None
+        cs = build_case(key[0], key[1], **case_kwargs)
+        v = validate(cs.problem, tuple(orders), threshold=threshold, solver=solver,
+                     samples=samples, certificate_dir=certificate_dir, progress=progress,
+                     bound_orders=(), certified_bound=best)
+        out[key] = v
+    return out
+
+
+def format_verdicts(vs: dict) -> str:
+    lines = [f"{'case':>4} {'ctrl':>5}  {'verdict':<12} {'barrier':<22} {'certified bound':<22} "
+             f"{'simulated: left X':<18}"]
+    for (case, ctrl), v in vs.items():
+        bar = (f"proved, order {v.barrier_order}" if v.barrier_order is not None
+               else f"none (orders {','.join(map(str, v.barrier_orders_tried))})")
+        bnd = (f"{v.certified_bound:.4g} (order {v.bound_order})" if v.certified_bound is not None
+               else "-")
+        lines.append(f"{case:>4} {ctrl:>5}  {v.verdict:<12} {bar:<22} {bnd:<22} "
+                     f"{v.left_X}/{v.simulated}")
+    return "\n".join(lines)
+
+
 def format_table(rows: Iterable[ReproRow]) -> str:
     """Plain-text table of the rows (bounds in rad^2, times in s)."""
 
@@ -179,4 +218,4 @@ def format_table(rows: Iterable[ReproRow]) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["ReproRow", "format_table", "reproduce"]
+__all__ = ["ReproRow", "format_table", "format_verdicts", "reproduce", "verdicts"]

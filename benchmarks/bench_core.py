@@ -85,7 +85,10 @@ def child(task: dict) -> dict:
     elif kind == "solve":
         from sosvv.solvers.base import solve
 
-        res = solve(rel.program, task["backend"])
+        res = solve(rel.program, task["backend"], settings=task.get("settings") or {})
+        if "child_cpu_seconds" in res.info:  # the adapter ran the solver in its own process
+            res.cpu_seconds += res.info["child_cpu_seconds"]
+        out["solver_info"] = {k: v for k, v in res.info.items() if isinstance(v, (int, float, str, bool))}
         out.update(solve_s=res.solve_seconds, cpu_s=res.cpu_seconds, status=res.status.value,
                    raw_status=res.raw_status, iterations=res.iterations,
                    bound=res.primal_objective, moment_bound=res.dual_objective,
@@ -120,8 +123,8 @@ def child(task: dict) -> dict:
                 out["peer_solve_error"] = f"{type(e).__name__}: {e}"[:200]
     elif kind == "sumofsquares":
         try:
-            from peers import sumofsquares_model
             import SumOfSquares  # noqa: F401
+            from peers import sumofsquares_model
         except ImportError as e:
             return {"skipped": f"SumOfSquares not importable: {e}"}
         t0 = time.perf_counter()
@@ -138,7 +141,7 @@ def child(task: dict) -> dict:
             out["peer_solve_s"] = time.perf_counter() - t1  # includes picos' own reformulation
     else:
         raise ValueError(kind)
-    out["peak_mb"] = _peak_mb()
+    out["peak_mb"] = max(_peak_mb(), resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0)
     return out
 
 
@@ -147,7 +150,7 @@ def run_child(task: dict, timeout: float) -> dict:
     cmd = [sys.executable, str(Path(__file__).resolve()), "--child", json.dumps(task)]
     t0 = time.perf_counter()
     try:
-        p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+        p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, check=False)
     except subprocess.TimeoutExpired as e:
         partial = _last_result(e.stdout)
         note = f"timeout after {timeout:.0f} s"
@@ -200,6 +203,8 @@ def main(argv=None) -> int:
     ap.add_argument("--peers", default="cvxpy_vec,cvxpy_hand,sumofsquares",
                     help="comma list of peer builders (cvxpy_vec, cvxpy_hand, sumofsquares)")
     ap.add_argument("--no-peers", action="store_true")
+    ap.add_argument("--sdpa-threads", type=int, default=None,
+                    help="SDPA numThreads (default: the adapter's, 1; more run in a fresh process)")
     ap.add_argument("--clarabel-max-gram", type=int, default=CLARABEL_MAX_GRAM)
     ap.add_argument("--timeout", type=float, default=600.0, help="per solve child, seconds")
     ap.add_argument("--peer-timeout", type=float, default=120.0, help="per peer build child, seconds")
@@ -244,8 +249,9 @@ def main(argv=None) -> int:
                     row["solves"][be] = {"note": f"not run: Gram {b['largest_gram']} > "
                                                  f"{a.clarabel_max_gram} (KKT memory ~N^4)"}
                     continue
-                r = run_child({"kind": "solve", "problem": problem, "order": d, "backend": be},
-                              a.timeout)
+                st = {"numThreads": a.sdpa_threads} if be == "sdpa" and a.sdpa_threads else {}
+                r = run_child({"kind": "solve", "problem": problem, "order": d, "backend": be,
+                               "settings": st}, a.timeout)
                 row["solves"][be] = r
                 print(f"{problem} d={d} {be}: " + (r.get("error") or
                       f"{r['status']} bound {r['bound']:.7g} solve {r['solve_s']:.2f} s "
@@ -258,7 +264,7 @@ def main(argv=None) -> int:
                 task = {"kind": pe, "problem": problem, "order": d,
                         "validate": b["largest_gram"] <= a.validate_max_gram}
                 r = run_child(task, a.peer_timeout)
-                if "timeout" in r.get("error", "") + r.get("peer_solve_error", ""):
+                if "timeout" in r.get("error", ""):  # the build itself did not finish
                     skip_peer.add(pe)
                 row["peers"][pe] = r
                 print(f"{problem} d={d} peer {pe}: " + (r.get("error") or r.get("skipped") or
@@ -284,13 +290,13 @@ def main(argv=None) -> int:
 
 def report(rows, backends, peers, meta) -> str:
     L = [f"# sosvv benchmark `{meta['tag']}`", "",
-         f"Run {meta['started_utc']}, Python {meta['python']}, {meta['cpus']} CPUs (shared machine; "
-         f"load at end {meta['load_at_end']:.2f}). Command: `python benchmarks/bench_core.py "
-         f"{' '.join(meta['argv'])}`. Baseline child (imports only) peak memory: "
-         f"{fmt(meta['baseline_peak_mb'], '.0f')} MB.", "",
+         (f"Run {meta['started_utc']}, Python {meta['python']}, {meta['cpus']} CPUs (shared machine; "
+          f"load at end {meta['load_at_end']:.2f}). Command: `python benchmarks/bench_core.py "
+          f"{' '.join(meta['argv'])}`. Baseline child (imports only) peak memory: "
+          f"{fmt(meta['baseline_peak_mb'], '.0f')} MB."), "",
          "## Build and solve per order", "",
-         "| problem | d | m | largest Gram | build s | back-end | status | bound (gamma) | solve s | CPU s "
-         "| peak MB | build/solve | vs Clarabel |",
+         ("| problem | d | m | largest Gram | build s | back-end | status | bound (gamma) | solve s "
+          "| CPU s | peak MB | build/solve | vs Clarabel |"),
          "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         if "note" in r:

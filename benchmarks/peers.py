@@ -101,8 +101,7 @@ def cvxpy_by_hand(prob: NormalizedProblem, order: int):
                 for j in range(n):
                     for ge, gc in zip(gp.exps, gp.coefs):
                         put(P, basis[i] + basis[j] + ge, -float(gc) * Q[i, j])
-        for mono, terms in P.items():
-            cons.append(sum(terms) == 0)
+        cons += [sum(terms) == 0 for terms in P.values()]
     return cp.Problem(cp.Minimize(gamma), cons), gamma
 
 

@@ -17,7 +17,7 @@ import scipy.linalg
 import scipy.sparse as sps
 import sympy as sp
 
-from sosvv.conic import ConicProgram, Cones, svec
+from sosvv.conic import Cones, ConicProgram, svec
 from sosvv.errors import SolverError, SolverNotInstalledError, UnknownOptionError
 from sosvv.model import Box, Cell, Problem, State
 from sosvv.relaxation.sos import SOSRelaxation
@@ -112,6 +112,43 @@ def test_sdpa_without_row_scaling_same_bound():
     a = solve(prog, "sdpa", settings={"row_scaling": False})
     b = solve(prog, "sdpa")
     assert abs(a.dual_objective - b.dual_objective) < 1e-5
+
+
+@pytest.mark.parametrize("scale", [1e-6, 1e4, 1e6])
+def test_sdpa_scale_invariant(scale):
+    # without rhs scaling SDPA called phi = 1e4 x^2 "moments infeasible" (pFEAS_dINF)
+    x, t = sp.symbols("x t")
+    p = Problem(states=[State(x)], time=t, horizon=1.0, cells=[Cell([-x**3])],
+                X=Box({x: (-1.5, 1.5)}), X0=Box({x: (-1, 1)}), terminal_cost=scale * x**2)
+    res = solve(SOSRelaxation(p.normalized, 3).program, "sdpa")
+    assert res.status.converged, res.raw_status
+    assert abs(res.primal_objective / scale - CUBIC_TRUE) < 1e-5
+    assert abs(res.dual_objective / scale - CUBIC_TRUE) < 1e-5
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_sdpa_repeatable_after_a_solve_of_another_size(threads):
+    # sdpa-python with 2 threads in one process: order 3 after order 2 came out
+    # noINFO / pFEAS / pINF_dFEAS at random; the adapter isolates such solves
+    st = {"numThreads": threads}
+    p2 = SOSRelaxation(linear_problem().normalized, 2).program
+    p3 = SOSRelaxation(linear_problem().normalized, 3).program
+    first = solve(p3, "sdpa", settings=st)
+    solve(p2, "sdpa", settings=st)
+    again = [solve(p3, "sdpa", settings=st) for _ in range(2)]
+    assert first.status.converged
+    for r in again:
+        assert r.status is first.status and r.iterations == first.iterations
+        assert abs(r.primal_objective - first.primal_objective) < 1e-9
+    assert again[0].info["isolated"] is (threads > 1)
+
+
+def test_sdpa_isolated_solve_keeps_log_and_reports_child_usage(capfd):
+    prog = SOSRelaxation(cubic_problem().normalized, 2).program
+    res = solve(prog, "sdpa", settings={"numThreads": 2}, verbose=True)
+    out = capfd.readouterr().out
+    assert "phase.value" in res.log and "phase.value" in out
+    assert res.info["child_peak_rss_mb"] > 0 and res.info["child_cpu_seconds"] >= 0
 
 
 # ----------------------------------------------------------- packing maps

@@ -19,6 +19,15 @@ unchanged. Scaling was required for SDPA on the badly conditioned F-16-like
 problems (``shared/reference/solvers.md``). Setting ``row_scaling=False``
 turns it off.
 
+Objective scaling. SDPA starts from ``X = Y = lambdaStar I`` and judges
+infeasibility against that scale, so a program whose solution is far larger
+than ``lambdaStar`` (default 100) is misreported: measured on x' = -x^3 with
+phi = 1e4 x^2 (bound 3333.3), SDPA returned ``pFEAS_dINF`` ("moments
+infeasible") and with 1e6 x^2 ``noINFO``. The adapter therefore also solves
+with ``b / beta`` and ``c / kappa`` (beta = max |D b|, kappa = max |c|, each 1
+if zero) and maps back ``x = beta x'``, ``y = kappa y'`` (so ``c'x = kappa beta
+c'x'``); ``rhs_scaling=False`` turns it off.
+
 Free variables (gamma and the coefficients of v). SDPA itself has none;
 sdpap removes them before calling it, by ``frvMethod``:
 
@@ -31,8 +40,27 @@ sdpap removes them before calling it, by ``frvMethod``:
   range(...)`` followed by item assignment); the adapter makes that name a
   list inside sdpap's module so the method runs unchanged.
 
-Which one is the default was measured (``benchmarks/README.md``): see
-``DEFAULT_FRV``.
+Measured (cubic benchmarks of ``benchmarks/``, same machine, same run):
+``split`` is the default (``DEFAULT_FRV``). cubic3 d=4 (m = 825, 211 free):
+split 4.6 s, pdOPT; elimination 17.0 s, pdFEAS. cubic4 d=3 (m = 882): split
+2.3 s, pdOPT; elimination 5.5 s, pdFEAS. x' = -x^3, d = 2..4: both pdFEAS,
+elimination a little closer (gap 1e-7 vs 1e-6). Elimination shrinks m but
+its LU substitution fills the PSD columns, and SDPA's Schur complement gets
+denser and slower.
+
+Settings (anything else raises :class:`UnknownOptionError`): SDPA's
+``maxIteration`` (default 100), ``epsilonStar`` (1e-7, feasibility and
+relative gap), ``epsilonDash`` (1e-7, relative gap), ``lambdaStar`` (100,
+initial point scale), ``omegaStar`` (2), ``lowerBound`` / ``upperBound``
+(-/+1e5, in the scaled objective: see above), ``betaStar`` (0.1), ``betaBar``
+(0.2), ``gammaStar`` (0.9), ``numThreads`` (1 here; more threads run
+the solve in a forked child, see ``_call_sdpap``), ``frvMethod``
+('split' | 'elimination'), ``rho`` and ``zeroPoint`` (of the free-variable
+methods); the adapter's ``row_scaling`` and ``rhs_scaling`` (True) and
+``almost_gap`` (1e-5). Values are type-checked here, because sdpap replaces a
+mistyped value by its default with only a printed note. ``verbose=True``
+echoes SDPA's log (one line per iteration) live; the log is always in
+``SolverResult.log``.
 
 Statuses. SDPA's own ``sdpainfo['phasevalue']`` names the SeDuMi-form
 program as given: ``p`` = the SOS program ``min c'x``, ``d`` = the moment
@@ -69,8 +97,12 @@ import contextlib
 import ctypes
 import io
 import os
+import pickle
+import resource
 import select
+import subprocess
 import sys
+import tempfile
 import threading
 import warnings
 
@@ -90,10 +122,11 @@ _FLOAT = {
 }
 _INT = {"maxIteration", "numThreads"}
 _STR = {"frvMethod"}
-_OWN = {"row_scaling", "almost_gap"}
+_OWN = {"row_scaling", "rhs_scaling", "almost_gap"}
 SETTINGS = frozenset(_FLOAT | _INT | _STR | _OWN)
 
-_DEFAULTS = {"maxIteration": 100}  # sdpap's default, needed to tell ITERATION_LIMIT
+# maxIteration: sdpap's default, needed to tell ITERATION_LIMIT; numThreads: see _call_sdpap
+_DEFAULTS = {"maxIteration": 100, "numThreads": 1}
 
 _INFEASIBLE = {
     "dUNBD": Status.PRIMAL_INFEASIBLE,
@@ -199,9 +232,9 @@ def _tee_fd1(echo: bool):
     caller_stdout = sys.stdout
     try:
         libc = ctypes.CDLL(None)
-        cflush = lambda: libc.fflush(None)  # noqa: E731
+        cflush = lambda: libc.fflush(None)
     except OSError:  # pragma: no cover - non-glibc platforms
-        cflush = lambda: None  # noqa: E731
+        cflush = lambda: None
     saved = os.dup(1)
     r, w = os.pipe()
     os.dup2(w, 1)
@@ -263,6 +296,74 @@ def _options(settings: dict) -> dict:
     return opt
 
 
+def _plain(d: dict) -> dict:
+    return {k: (v if isinstance(v, (str, int, float, bool)) or v is None
+                else float(v) if np.isscalar(v) else str(v)) for k, v in d.items()}
+
+
+def _call_sdpap(Af, bf, cf, K, J, opt, shape) -> dict:
+    """One ``sdpap.solve``; JSON-ready result (it may run in a forked child).
+
+    sdpa-python 0.2.3 with ``numThreads`` > 1 corrupts a solve that follows a
+    solve of a different size in the same process (measured: x' = A x, order 3
+    after order 2 ended ``noINFO`` / ``pFEAS`` / ``pINF_dFEAS`` at random,
+    while the same program alone is ``pdOPT`` every time; with one thread every
+    sequence is exact and repeatable). A forked child inherits the bad state
+    too (measured). So the adapter defaults to one thread and runs
+    multi-threaded solves in a fresh interpreter (:func:`_call_in_fresh_process`);
+    the child's peak memory and CPU time go to ``info``.
+    """
+    import sdpap
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            xs, ys, pinfo, tinfo, sinfo = sdpap.solve(Af, bf, cf, K, J, dict(opt))
+        except (ValueError, TypeError, RuntimeError, np.linalg.LinAlgError) as e:
+            raise SolverError(f"sdpa: sdpap.solve failed on a program of shape {shape}: {e}") from e
+    return {"x": np.asarray(xs.todense()).ravel().tolist(), "y": np.asarray(ys.todense()).ravel().tolist(),
+            "pinfo": _plain(pinfo), "tinfo": _plain(tinfo), "sinfo": _plain(sinfo)}
+
+
+def _call_in_fresh_process(Af, bf, cf, K, J, opt, shape) -> dict:
+    """:func:`_call_sdpap` in a new ``python`` process (not a fork, not
+    multiprocessing's spawn, which would re-run an unguarded user script).
+    Arguments and result travel as pickles in temporary files; the child's
+    stdout is ours (so its log is captured), its own rusage is returned."""
+    with tempfile.TemporaryDirectory(prefix="sosvv-sdpa-") as tmp:
+        src, dst = os.path.join(tmp, "in.pkl"), os.path.join(tmp, "out.pkl")
+        with open(src, "wb") as fh:
+            pickle.dump((Af, bf, cf, K, J, opt, shape), fh, protocol=pickle.HIGHEST_PROTOCOL)
+        code = f"from {__name__} import _child_main; _child_main({src!r}, {dst!r})"
+        sys.stdout.flush()
+        proc = subprocess.run([sys.executable, "-c", code], stdout=1, stderr=subprocess.PIPE,
+                              check=False)
+        try:
+            with open(dst, "rb") as fh:
+                out = pickle.load(fh)
+        except (OSError, EOFError, pickle.UnpicklingError):
+            tail = proc.stderr.decode(errors="replace").strip().splitlines()[-3:]
+            raise SolverError(f"sdpa: the solver process exited with code {proc.returncode} and no "
+                              f"result (killed? out of memory?): {' | '.join(tail)}") from None
+    if "error" in out:
+        raise SolverError(out["error"])
+    return out
+
+
+def _child_main(src: str, dst: str) -> None:
+    with open(src, "rb") as fh:
+        args = pickle.load(fh)
+    try:
+        out = _call_sdpap(*args)
+    except SolverError as e:
+        out = {"error": str(e)}
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    out.update(peak_mb=ru.ru_maxrss / 1024.0, cpu_s=ru.ru_utime + ru.ru_stime)
+    sys.stdout.flush()
+    with open(dst, "wb") as fh:
+        pickle.dump(out, fh, protocol=pickle.HIGHEST_PROTOCOL)
+
+
 def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
     import sdpap
 
@@ -284,21 +385,28 @@ def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
     Af = (sps.diags(D) @ A @ M).tocsc()
     bf = D * program.b
     cf = M.T @ program.c
+    beta = kappa = 1.0
+    if settings.get("rhs_scaling", True):
+        beta = float(np.abs(bf).max(initial=0.0)) or 1.0
+        kappa = float(np.abs(cf).max(initial=0.0)) or 1.0
+        bf, cf = bf / beta, cf / kappa
     k = program.cones
     K = sdpap.SymCone(f=k.free, l=k.nonneg, s=tuple(int(n) for n in k.psd))
     J = sdpap.SymCone(f=m)
 
-    with _tee_fd1(verbose) as log, warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        try:
-            xs, ys, pinfo, tinfo, sinfo = sdpap.solve(Af, bf, cf, K, J, dict(opt))
-        except (ValueError, TypeError, RuntimeError, np.linalg.LinAlgError) as e:
-            raise SolverError(f"sdpa: sdpap.solve failed on a program of shape {program.shape}: {e}") from e
+    isolated = opt["numThreads"] > 1
+    child_stats: dict = {}
+    with _tee_fd1(verbose) as log:
+        if isolated:  # a fresh interpreter per solve: see _call_sdpap
+            out = _call_in_fresh_process(Af, bf, cf, K, J, opt, program.shape)
+            child_stats = {"child_peak_rss_mb": out["peak_mb"], "child_cpu_seconds": out["cpu_s"]}
+        else:
+            out = _call_sdpap(Af, bf, cf, K, J, opt, program.shape)
     text = log.getvalue()
+    pinfo, tinfo, sinfo = out["pinfo"], out["tinfo"], out["sinfo"]
 
-    xfull = np.asarray(xs.todense()).ravel()
-    x = full_to_svec(program, xfull)
-    y = D * np.asarray(ys.todense()).ravel()
+    x = beta * full_to_svec(program, np.asarray(out["x"], dtype=float))
+    y = kappa * D * np.asarray(out["y"], dtype=float)
     pobj, dobj = float(program.c @ x), float(program.b @ y)
     rel_gap = abs(pobj - dobj) / max(1.0, abs(pobj), abs(dobj))
     phase = str(sinfo["phasevalue"])  # not pinfo's: see the module docstring
@@ -313,21 +421,26 @@ def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
         info={
             "frvMethod": opt["frvMethod"],
             "row_scaling": row_scaling,
+            "rhs_scale": beta,
+            "objective_scale": kappa,
             "row_norm_range": [float(1 / D.max()), float(1 / D.min())] if row_scaling else None,
             "relative_gap": rel_gap,
             "sdpap_phase": str(pinfo.get("phasevalue")),
             "sdpa_seconds": float(tinfo.get("sdpa", float("nan"))),
             "convert_seconds": float(tinfo.get("convert", float("nan"))),
+            "numThreads": opt["numThreads"],
+            "isolated": isolated,
+            **child_stats,
         },
     )
 
 
 def _version(mod) -> str:
-    try:
-        from importlib.metadata import version
+    from importlib.metadata import PackageNotFoundError, version
 
+    try:
         return version("sdpa-python")
-    except Exception:  # pragma: no cover
+    except PackageNotFoundError:  # pragma: no cover - sdpap installed without metadata
         return getattr(mod, "__version__", "unknown")
 
 

@@ -124,3 +124,14 @@ def test_case1_lqr_low_orders_decrease_and_stay_above_monte_carlo():
     mc = cs.monte_carlo("poly", grid=2, step=5e-3)
     assert mc.n_left_box == 0
     assert cs.paper.bounds[1] > b2 > b3 > mc.max_cost_in_box
+
+
+def test_anchored_fit_keeps_the_trim_equilibrium_exactly():
+    import numpy as np
+
+    from sosvv.f16.cases import build_case
+
+    cs = build_case(1, "lqr", anchor_equilibrium=True, check_points=2000)
+    prob = cs.problem.normalized
+    f0 = [p.to_float()(np.zeros((1, prob.nvars)))[0] for p in prob.cells[0].dynamics]
+    assert f0 == [0.0, 0.0, 0.0]

@@ -285,6 +285,7 @@ def build_case(
     eps: float = 1e-3,
     w_bound: float = 30.0,
     check_points: int = 50_000,
+    anchor_equilibrium: bool = False,
     **law_kwargs,
 ) -> CaseSpec:
     """Build case ``case`` (1, 2, 3) for ``controller`` ("lqr" or "mrac").
@@ -297,6 +298,10 @@ def build_case(
         paper's Table III; degree k gives the W row degree 2k + 1).
     eps : half-width of X0 in e_int and W (the paper's epsilon << 1).
     w_bound : half-width of the W box (paper: 30).
+    anchor_equilibrium : fit every cell that contains the trim point with the
+        constraint f(0) = f_full(0), so the polynomial model keeps the
+        equilibrium exactly (needed for Lyapunov certificates; default False
+        keeps the plain least-squares fit the reproduction table used)
     law_kwargs : MRAC parameters passed to :func:`~sosvv.f16.controllers.mrac_law`
         (gamma, k_e, k_w, recovery_sign).
     """
@@ -365,8 +370,10 @@ def build_case(
         box[1] = (lo, hi)
         key = (lo, hi, d)
         if key not in fit_cache:
+            inside = anchor_equilibrium and all(b[0] <= 0.0 <= b[1] for b in box)
             fit_cache[key] = fit_rows(
-                plant_rows(d), box, fit_degree, syms, source=source, check_points=check_points
+                plant_rows(d), box, fit_degree, syms, source=source, check_points=check_points,
+                anchor=np.zeros(box.shape[0]) if inside else None,
             )
         pf = fit_cache[key]
         ref = fit_reference(cl, tint, reference_degree) if tint is not None else None

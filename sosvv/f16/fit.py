@@ -87,6 +87,7 @@ def fit_rows(
     fit_points_per_axis: int | None = None,
     check_points: int = 100_000,
     seed: int = 0,
+    anchor: Sequence[float] | None = None,
 ) -> PolynomialFit:
     """Fit every row of ``f`` (maps (n, N) states to (m, N) rows) over ``box``.
 
@@ -94,6 +95,12 @@ def fit_rows(
     than basis functions in every direction); the check sample is a grid of
     ``fit_points_per_axis + 4`` points per axis (offset from the fit grid)
     plus ``check_points`` uniform random points.
+
+    ``anchor``: a point (user units, inside the box) where the fit must equal
+    ``f`` exactly — equality-constrained least squares. With the equilibrium
+    as anchor the polynomial model keeps it (``f(anchor) = 0``); when the
+    anchor is the origin the constant term is then set to exactly 0, so the
+    model's equilibrium is exact, not ~1e-17 (a Lyapunov certificate needs it).
     """
     box = np.asarray(box, dtype=float)
     n = box.shape[0]
@@ -112,7 +119,18 @@ def fit_rows(
     F = np.asarray(f(X), dtype=float)
     exps = _monomial_exponents(n, degree)
     A = _design(Z, exps, degree)
-    coef, *_ = np.linalg.lstsq(A, F.T, rcond=None)
+    if anchor is None:
+        coef, *_ = np.linalg.lstsq(A, F.T, rcond=None)
+    else:
+        pa = np.asarray(anchor, dtype=float).reshape(n, 1)
+        za = (pa - mid[:, None]) / half[:, None]
+        a0 = _design(za, exps, degree)  # (1, m)
+        fa = np.asarray(f(pa), dtype=float).reshape(-1)  # rows at the anchor
+        m = A.shape[1]
+        K = np.block([[A.T @ A, a0.T], [a0, np.zeros((1, 1))]])
+        rhs = np.vstack([A.T @ F.T, fa[None, :]])
+        sol = np.linalg.lstsq(K, rhs, rcond=None)[0]
+        coef = sol[:m]
 
     kc = k + 4
     g = np.linspace(-1, 1, kc)
@@ -129,6 +147,10 @@ def fit_rows(
     rows = []
     for r in range(F.shape[0]):
         expr = sp.expand(sum(sp.Float(c) * b for c, b in zip(coef[:, r], basis)))
+        if anchor is not None and not np.any(np.asarray(anchor, dtype=float)):
+            fa0 = float(np.asarray(f(np.zeros((n, 1))), dtype=float)[r, 0])
+            if fa0 == 0.0:  # exact equilibrium at the origin: drop the rounding constant
+                expr = expr - expr.subs({s_: 0 for s_ in symbols})
         j = int(np.argmax(err[r]))
         rows.append(
             RowFit(

@@ -99,8 +99,9 @@ def fit_rows(
     ``anchor``: a point (user units, inside the box) where the fit must equal
     ``f`` exactly — equality-constrained least squares. With the equilibrium
     as anchor the polynomial model keeps it (``f(anchor) = 0``); when the
-    anchor is the origin the constant term is then set to exactly 0, so the
-    model's equilibrium is exact, not ~1e-17 (a Lyapunov certificate needs it).
+    anchor is the origin and ``|f(0)| <= 1e-9`` (the trim residual), the
+    constant term is set to exactly 0, so the model's equilibrium is exact,
+    not ~1e-13 (a Lyapunov certificate needs it).
     """
     box = np.asarray(box, dtype=float)
     n = box.shape[0]
@@ -149,7 +150,9 @@ def fit_rows(
         expr = sp.expand(sum(sp.Float(c) * b for c, b in zip(coef[:, r], basis)))
         if anchor is not None and not np.any(np.asarray(anchor, dtype=float)):
             fa0 = float(np.asarray(f(np.zeros((n, 1))), dtype=float)[r, 0])
-            if fa0 == 0.0:  # exact equilibrium at the origin: drop the rounding constant
+            # the trim point is an equilibrium up to the trim residual (~1e-13): the polynomial
+            # model (an approximation with fit errors ~0.1) is given the exact equilibrium
+            if abs(fa0) <= 1e-9:
                 expr = expr - expr.subs({s_: 0 for s_ in symbols})
         j = int(np.argmax(err[r]))
         rows.append(

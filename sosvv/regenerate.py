@@ -4,7 +4,7 @@ The manifest ``certificates/sources.toml`` lists every committed certificate::
 
     [[certificate]]
     output = "valid/cubic1d-d3.json"    # relative to the manifest's folder
-    source = "examples/cubic1d.toml"    # a problem file, or "f16:CASE:CONTROLLER"
+    source = "examples/cubic1d.toml"    # a problem file, or "f16:CASE:CONTROLLER[:anchored]"
     order = 3
     solver = "clarabel"
     small = true                        # cheap enough to re-solve in CI
@@ -60,8 +60,11 @@ def load_source(source: str, root: Path):
     if source.startswith("f16:"):
         from .f16.cases import build_case
 
-        _, case, ctrl = source.split(":")
-        return build_case(int(case), ctrl).problem, None
+        parts = source.split(":")
+        if len(parts) not in (3, 4) or (len(parts) == 4 and parts[3] != "anchored"):
+            raise ProblemFileError(f"bad source {source!r}: use f16:CASE:CONTROLLER[:anchored]")
+        return build_case(int(parts[1]), parts[2],
+                          anchor_equilibrium=len(parts) == 4).problem, None
     from .problemfile import load_problem
 
     p, relax = load_problem(root / source)

@@ -7,4 +7,5 @@ chapters:
   - file: barriers
   - file: f16-model
   - file: f16-case1
+  - file: performance
   - file: reproducing

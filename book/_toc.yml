@@ -7,5 +7,6 @@ chapters:
   - file: barriers
   - file: f16-model
   - file: f16-case1
+  - file: f16-cases
   - file: performance
   - file: reproducing

@@ -63,20 +63,27 @@ def _cones(clarabel, program: ConicProgram, zero_rows: int):
 
 @contextlib.contextmanager
 def _capture_fd1():
-    """Capture what the Rust solver prints on file descriptor 1."""
+    """Capture what the solver prints: on file descriptor 1 and through ``sys.stdout``.
+
+    Clarabel writes through Python's ``sys.stdout`` when it is replaced (Jupyter,
+    pytest capture) and to descriptor 1 otherwise; both are collected into the log.
+    """
     sys.stdout.flush()
     saved = os.dup(1)
+    py = io.StringIO()
     with tempfile.TemporaryFile(mode="w+b") as tmp:
         os.dup2(tmp.fileno(), 1)
         buf = io.StringIO()
         try:
-            yield buf
+            with contextlib.redirect_stdout(py):
+                yield buf
         finally:
             sys.stdout.flush()
             os.dup2(saved, 1)
             os.close(saved)
             tmp.seek(0)
             buf.write(tmp.read().decode(errors="replace"))
+            buf.write(py.getvalue())
 
 
 def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:

@@ -57,6 +57,11 @@ def _entries(manifest: Path) -> list[dict]:
 
 def load_source(source: str, root: Path):
     """(Problem, XU or None) from a manifest source: a TOML path or ``f16:CASE:CONTROLLER``."""
+    if source.startswith("f16-interval:"):
+        from .f16.interval import effectiveness_interval_case
+
+        _, lo, hi = source.split(":")
+        return effectiveness_interval_case((float(lo), float(hi)))[0], None
     if source.startswith("f16:"):
         from .f16.cases import build_case
 

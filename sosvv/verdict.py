@@ -69,9 +69,29 @@ class Verdict:
         return asdict(self)
 
 
+def _interval_box(polys, nv):
+    """Bounding box of {g >= 0} from one-variable quadratics -c (z - a)(z - b), c > 0, else [-1, 1]."""
+    lo, hi = -np.ones(nv - 1), np.ones(nv - 1)
+    for g in polys:
+        used = np.nonzero(g.exps.sum(axis=0))[0]
+        if len(used) != 1 or used[0] == 0 or g.degree != 2:
+            continue
+        i = used[0]
+        c = {int(e[i]): float(v) for e, v in zip(g.exps, g.coefs)}
+        a2, a1, a0 = c.get(2, 0.0), c.get(1, 0.0), c.get(0, 0.0)
+        disc = a1 * a1 - 4 * a2 * a0
+        if a2 < 0 and disc >= 0:
+            r1, r2 = sorted(((-a1 - np.sqrt(disc)) / (2 * a2), (-a1 + np.sqrt(disc)) / (2 * a2)))
+            lo[i - 1], hi[i - 1] = max(lo[i - 1], r1), min(hi[i - 1], r2)
+    return lo, hi
+
+
 def simulate(prob: NormalizedProblem, n: int = 200, seed: int = 0, grid: int | None = None,
              rtol: float = 1e-8):
-    """Simulate the normalised model from samples of X0; return (final z, left-X flags, exit info).
+    """Simulate the normalised model from samples of X0; return (x0, final z, left-X flags, exit times).
+
+    Samples are drawn uniformly in X0's bounding box (interval constraints) and
+    kept when they satisfy every X0 inequality.
 
     Cells are chosen by their region at each evaluation; a trajectory that
     leaves X is stopped by an event at the first exit (in X's inequalities).
@@ -80,10 +100,11 @@ def simulate(prob: NormalizedProblem, n: int = 200, seed: int = 0, grid: int | N
     nv = prob.nvars
     X0 = [g.to_float() for g in prob.X0]
     X = [g.to_float() for g in prob.X]
+    lo, hi = _interval_box(X0, nv)
     pts = []
     tries = 0
     while len(pts) < n and tries < 200 * n:
-        z = rng.uniform(-1, 1, (max(64, n), nv - 1))
+        z = rng.uniform(lo, hi, (max(64, n), nv - 1))
         full = np.column_stack([np.zeros(len(z)), z])
         ok = np.all([g(full) >= 0 for g in X0], axis=0) if X0 else np.ones(len(z), bool)
         pts.extend(z[ok].tolist())

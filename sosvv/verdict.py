@@ -87,11 +87,12 @@ def _interval_box(polys, nv):
 
 
 def simulate(prob: NormalizedProblem, n: int = 200, seed: int = 0, grid: int | None = None,
-             rtol: float = 1e-8):
+             rtol: float = 1e-8, method: str = "LSODA"):
     """Simulate the normalised model from samples of X0; return (x0, final z, left-X flags, exit times).
 
     Samples are drawn uniformly in X0's bounding box (interval constraints) and
-    kept when they satisfy every X0 inequality.
+    kept when they satisfy every X0 inequality. LSODA switches to a stiff method
+    when needed (the adaptive-weight row of the F-16 MRAC loop is very stiff).
 
     Cells are chosen by their region at each evaluation; a trajectory that
     leaves X is stopped by an event at the first exit (in X's inequalities).
@@ -127,7 +128,7 @@ def simulate(prob: NormalizedProblem, n: int = 200, seed: int = 0, grid: int | N
     leave.direction = -1
     finals, left, info = [], [], []
     for z0 in pts:
-        sol = solve_ivp(rhs, (0.0, 1.0), z0, events=leave, rtol=rtol, atol=1e-10)
+        sol = solve_ivp(rhs, (0.0, 1.0), z0, events=leave, rtol=rtol, atol=1e-10, method=method)
         exited = sol.status == 1
         finals.append(sol.y[:, -1])
         left.append(exited)

@@ -7,6 +7,8 @@ chapters:
   - file: barriers
   - file: f16-model
   - file: f16-case1
+  - file: f16-case2
+  - file: f16-case3
   - file: f16-cases
   - file: performance
   - file: reproducing

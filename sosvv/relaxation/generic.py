@@ -21,8 +21,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sps
 
-from ..conic import SQRT2, ConicProgram, Cones, svec_indices, svec_len
-from ..poly import Poly, monomial_keys, monomials
+from ..conic import Cones, ConicProgram
+from ..poly import Poly, monomials
+from .terms import gram_terms, lie_terms, row_positions
 
 
 @dataclass(frozen=True, eq=False)
@@ -60,32 +61,8 @@ def image_lie(u: Unknown, field: list[Poly], time_index: int | None = 0, scale: 
 
     Variable 0 is time; ``field[i]`` moves variable ``i + 1``.
     """
-    V = u.basis
-    nv = V.shape[1]
-    idx = np.arange(len(V))
-    E_all, i_all, c_all = [], [], []
-    if time_index is not None:
-        k = V[:, time_index]
-        s = k > 0
-        E = V[s].copy()
-        E[:, time_index] -= 1
-        E_all.append(E)
-        i_all.append(idx[s])
-        c_all.append(scale * k[s].astype(float))
-    states = list(range(1, nv))  # variable 0 is time, always; the field moves the states
-    for var, fi in zip(states, field):
-        k = V[:, var]
-        s = k > 0
-        if not s.any() or fi.is_zero():
-            continue
-        E = V[s].copy()
-        E[:, var] -= 1
-        E_all.append((E[:, None, :] + fi.exps[None, :, :]).reshape(-1, nv))
-        i_all.append(np.repeat(idx[s], len(fi.coefs)))
-        c_all.append(scale * (k[s][:, None] * fi.coefs[None, :]).ravel())
-    if not E_all:
-        return Term(u.name, np.zeros((0, nv), dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0))
-    return Term(u.name, np.vstack(E_all), np.concatenate(i_all), np.concatenate(c_all))
+    E, idx, coef = lie_terms(u.basis, field, time_index)
+    return Term(u.name, E, idx, scale * coef)
 
 
 @dataclass(frozen=True, eq=False)
@@ -136,15 +113,7 @@ class GenericSOS:
         self.program = self._assemble(objective)
 
     def _rows(self, ob: Identity, exps):
-        keys = monomial_keys(ob.rows, self.radix)
-        order = np.argsort(keys)
-        sk = keys[order]
-        q = monomial_keys(exps, self.radix)
-        pos = np.minimum(np.searchsorted(sk, q), len(sk) - 1)
-        if len(q) and not np.all(sk[pos] == q):
-            bad = exps[np.nonzero(sk[pos] != q)[0][0]]
-            raise AssertionError(f"{ob.name}: monomial {bad.tolist()} outside the identity's rows")
-        return ob.row_offset + order[pos]
+        return ob.row_offset + row_positions(ob.rows, exps, self.radix, ob.name)
 
     def _assemble(self, objective: dict) -> ConicProgram:
         off = 0
@@ -166,14 +135,10 @@ class GenericSOS:
             if ob.constant is not None and not ob.constant.is_zero():
                 np.add.at(b, self._rows(ob, ob.constant.exps), -ob.constant.coefs)
             for gt in ob.grams:
-                n = len(gt.basis)
-                i, j = svec_indices(n)
-                w = np.where(i == j, 1.0, SQRT2)
-                E = gt.basis[i] + gt.basis[j]
-                EE = (E[:, None, :] + gt.g.exps[None, :, :]).reshape(-1, self.nvars)
-                ri.append(self._rows(ob, EE))
-                ci.append(offsets[gt.block] + np.repeat(np.arange(svec_len(n)), len(gt.g.coefs)))
-                vals.append(-(w[:, None] * gt.g.coefs[None, :]).ravel())
+                E, k, coef = gram_terms(gt.basis, gt.g)
+                ri.append(self._rows(ob, E))
+                ci.append(offsets[gt.block] + k)
+                vals.append(-coef)
         A = sps.coo_matrix((np.concatenate(vals), (np.concatenate(ri), np.concatenate(ci))),
                            shape=(nrows, self.cones.dim)).tocsr()
         A.sum_duplicates()

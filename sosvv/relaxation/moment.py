@@ -22,10 +22,11 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sps
 
-from ..conic import SQRT2, ConicProgram, Cones, svec_indices, svec_len
+from ..conic import Cones, ConicProgram, svec_len
 from ..model import NormalizedProblem
-from ..poly import Poly, monomial_keys, monomials
+from ..poly import Poly, monomials
 from .degrees import Degrees
+from .terms import gram_terms, lie_terms, row_positions
 
 
 class MomentRelaxation:
@@ -59,14 +60,7 @@ class MomentRelaxation:
 
     def _index(self, k: int, exps: np.ndarray) -> np.ndarray:
         name, mon, off, _, _ = self.measures[k]
-        keys = monomial_keys(mon, self.radix)
-        order = np.argsort(keys)
-        sk = keys[order]
-        q = monomial_keys(exps, self.radix)
-        pos = np.minimum(np.searchsorted(sk, q), len(sk) - 1)
-        if not np.all(sk[pos] == q):
-            raise AssertionError(f"{name}: monomial beyond degree 2d")
-        return off + order[pos]
+        return off + row_positions(mon, exps, self.radix, name)
 
     def _assemble(self) -> ConicProgram:
         prob, nv = self.problem, self.problem.nvars
@@ -92,23 +86,8 @@ class MomentRelaxation:
         sel = W[:, 0] == 0
         add(wr[sel], self._index(0, W[sel]), -np.ones(sel.sum()))
         for j, cell in enumerate(prob.cells):
-            k = j + 1
-            kt = W[:, 0]
-            s = kt > 0
-            E = W[s].copy()
-            E[:, 0] -= 1
-            add(wr[s], self._index(k, E), -kt[s].astype(float))
-            for i, fi in enumerate(cell.dynamics_float):
-                var = i + 1
-                kk = W[:, var]
-                s = kk > 0
-                if not s.any() or fi.is_zero():
-                    continue
-                E = W[s].copy()
-                E[:, var] -= 1
-                EE = (E[:, None, :] + fi.exps[None, :, :]).reshape(-1, nv)
-                coef = -(kk[s][:, None] * fi.coefs[None, :]).ravel()
-                add(np.repeat(wr[s], len(fi.coefs)), self._index(k, EE), coef)
+            E, c, coef = lie_terms(W, cell.dynamics_float)
+            add(wr[c], self._index(j + 1, E), -coef)
         nfree = 1 + nW
         # moment and localising matrices: c - A'y = svec(M(y))  =>  A' = -svec(B_alpha)
         psd = []
@@ -121,13 +100,8 @@ class MomentRelaxation:
                     continue
                 B = monomials(nv, bd, active=act)
                 n = len(B)
-                i, j = svec_indices(n)
-                w = np.where(i == j, 1.0, SQRT2)
-                Eij = B[i] + B[j]
-                EE = (Eij[:, None, :] + gp.exps[None, :, :]).reshape(-1, nv)
-                coef = -(w[:, None] * gp.coefs[None, :]).ravel()
-                r = pos + np.repeat(np.arange(svec_len(n)), len(gp.coefs))
-                add(r, self._index(k, EE), coef)
+                E, kk, coef = gram_terms(B, gp)
+                add(pos + kk, self._index(k, E), -coef)
                 psd.append(n)
                 pos += svec_len(n)
         AT = sps.coo_matrix(

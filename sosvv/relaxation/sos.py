@@ -26,10 +26,11 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sps
 
-from ..conic import SQRT2, ConicProgram, Cones, smat, svec_indices, svec_len
+from ..conic import Cones, ConicProgram, smat
 from ..model import NormalizedProblem
-from ..poly import Poly, monomial_keys, monomials
+from ..poly import Poly, monomials
 from .degrees import Degrees
+from .terms import gram_terms, lie_terms, row_positions
 
 
 @dataclass(frozen=True, eq=False)
@@ -139,20 +140,7 @@ class SOSRelaxation:
 
     # ------------------------------------------------------------------
     def _rows_of(self, ob: Obligation, exps: np.ndarray, what: str) -> np.ndarray:
-        if len(ob.rows) == 0:
-            if len(exps):
-                raise AssertionError(f"{ob.name}: {what} contributes to an identity with no rows")
-            return np.zeros(0, dtype=np.int64)
-        keys = monomial_keys(ob.rows, self.radix)
-        order = np.argsort(keys)
-        sk = keys[order]
-        q = monomial_keys(exps, self.radix) if len(exps) else np.zeros(0, dtype=np.int64)
-        pos = np.searchsorted(sk, q)
-        pos = np.minimum(pos, len(sk) - 1)
-        if len(q) and not np.all(sk[pos] == q):
-            bad = exps[np.nonzero(sk[pos] != q)[0][0]]
-            raise AssertionError(f"{ob.name}: {what} produces monomial {bad.tolist()} beyond degree 2d")
-        return ob.row_offset + order[pos]
+        return ob.row_offset + row_positions(ob.rows, exps, self.radix, f"{ob.name}: {what}")
 
     def _assemble(self, nrows: int) -> ConicProgram:
         prob = self.problem
@@ -185,35 +173,14 @@ class SOSRelaxation:
             else:
                 cell = prob.cells[ob.cell]
                 # -(dv/dtau + sum_i dv/dz_i f_i) - h   (h moves to b)
-                kt = V[:, 0]
-                sel = kt > 0
-                E = V[sel].copy()
-                E[:, 0] -= 1
-                add(self._rows_of(ob, E, "dv/dt"), vcols[sel], -kt[sel].astype(float))
-                for i, fi in enumerate(cell.dynamics_float):
-                    var = i + 1
-                    k = V[:, var]
-                    sel = k > 0
-                    if not sel.any() or fi.is_zero():
-                        continue
-                    E = V[sel].copy()
-                    E[:, var] -= 1
-                    EE = (E[:, None, :] + fi.exps[None, :, :]).reshape(-1, nv)
-                    coef = -(k[sel][:, None] * fi.coefs[None, :]).ravel()
-                    cols = np.repeat(vcols[sel], len(fi.coefs))
-                    add(self._rows_of(ob, EE, f"Lie derivative (f_{i + 1})"), cols, coef)
+                E, c, coef = lie_terms(V, cell.dynamics_float)
+                add(self._rows_of(ob, E, "Lie derivative"), vcols[c], -coef)
                 h = cell.running_cost.to_float()
                 if not h.is_zero():
                     np.add.at(b, self._rows_of(ob, h.exps, "running cost"), h.coefs)
             for mu in ob.multipliers:
-                n = len(mu.basis)
-                i, j = svec_indices(n)
-                w = np.where(i == j, 1.0, SQRT2)
-                E = mu.basis[i] + mu.basis[j]
-                EE = (E[:, None, :] + mu.g.exps[None, :, :]).reshape(-1, nv)
-                coef = -(w[:, None] * mu.g.coefs[None, :]).ravel()
-                cols = offsets[mu.block] + np.repeat(np.arange(svec_len(n)), len(mu.g.coefs))
-                add(self._rows_of(ob, EE, "Gram block"), cols, coef)
+                E, k, coef = gram_terms(mu.basis, mu.g)
+                add(self._rows_of(ob, E, "Gram block"), offsets[mu.block] + k, -coef)
         A = sps.coo_matrix(
             (np.concatenate(vals), (np.concatenate(ri), np.concatenate(ci))),
             shape=(nrows, self.cones.dim),

@@ -53,6 +53,8 @@ class OrderResult:
     backoff: float | None = None  # the back-off of the kept margin solution
     certified: str | None = None  # the checker's category for it (in memory), if asked
     certified_bound: float | None = None  # the checker's proved bound (level A), if proved
+    conclusions: list = field(default_factory=list)  # the checker's further conclusions
+    empty: bool = False  # the SOS program is unbounded: solver says no trajectory stays in X
 
 
 def _as_normalized(problem) -> NormalizedProblem:
@@ -115,25 +117,39 @@ def bound(problem, order: int, *, solver: str = "clarabel", settings: dict | Non
     )
     from .certificate import residual_allowance
 
+    targets = []
     if res.status.has_iterate and np.isfinite(dual):
-        for mg in backoffs:
-            gfix = dual + mg * abs(dual) + margin_abs
-            say(f"order {order}: margin re-solve with gamma fixed at {gfix:.6g} (back-off {mg:g})")
+        targets = [(mg, dual + mg * abs(dual) + margin_abs) for mg in backoffs]
+    elif res.status is Status.DUAL_INFEASIBLE and backoffs:
+        # SOS side unbounded below = moment side infeasible: no occupation
+        # measure, so (the solver says) no trajectory from X0 stays in X on
+        # [0, T].  Any gamma is feasible; one below the cost's minimum on X
+        # turns the bound into a proof of that, which the checker states.
+        out.empty = True
+        gfix = float(np.floor(_cost_floor(prob))) - 1.0
+        targets = [(None, gfix)]
+        out.notes.append("the SOS program is unbounded (the moment relaxation is infeasible): "
+                         f"certifying gamma = {gfix:g}, below the cost's minimum on X")
+    if targets:
+        for mg, gfix in targets:
+            say(f"order {order}: margin re-solve with gamma fixed at {gfix:.6g}"
+                + ("" if mg is None else f" (back-off {mg:g})"))
             mprog = relax.program.with_margin(SOSRelaxation.GAMMA, gfix)
             mres = solve(mprog, solver, settings=settings, verbose=verbose)
             out.cpu_seconds += mres.cpu_seconds
             if not mres.status.has_iterate:
-                out.notes.append(f"margin re-solve (back-off {mg:g}) failed: {mres.status.value}")
+                out.notes.append(f"margin re-solve (gamma {gfix:.6g}) failed: {mres.status.value}")
                 continue
             x, lam = mprog.unmargin(mres.x)
             cand = MarginResult(gfix, lam, mres.status, relax.recover(x), x,
                                 residual_allowance(relax, x), mres.solve_seconds)
             cand_backoff = mg
             if certify:
-                verdict, proved = _check_in_memory(out, cand)
+                verdict, proved, concl = _check_in_memory(out, cand)
                 out.margin, out.backoff = cand, cand_backoff
-                out.certified, out.certified_bound = verdict, proved
-                say(f"order {order}: back-off {mg:g}: lambda {lam:.3g}, checker: {verdict}")
+                out.certified, out.certified_bound, out.conclusions = verdict, proved, concl
+                say(f"order {order}: gamma {gfix:.6g}: lambda {lam:.3g}, checker: {verdict}"
+                    + "".join(f"; {c}" for c in concl))
                 if verdict == "proved":
                     break
             else:
@@ -146,7 +162,7 @@ def bound(problem, order: int, *, solver: str = "clarabel", settings: dict | Non
                                   res.status, sol, res.x, residual_allowance(relax, res.x), 0.0)
         out.backoff = None
         if certify:
-            out.certified, out.certified_bound = _check_in_memory(out, out.margin)
+            out.certified, out.certified_bound, out.conclusions = _check_in_memory(out, out.margin)
     return out
 
 
@@ -160,7 +176,15 @@ def _check_in_memory(result: OrderResult, m: MarginResult):
     rep = verify_bytes(_json.dumps(doc).encode(), levels=("A", "B"))
     lv = rep.level("A")
     proved = lv.gamma_proved_float if (rep.category == "proved" and lv is not None) else None
-    return rep.category, proved
+    return rep.category, proved, list(rep.conclusions)
+
+
+def _cost_floor(prob: NormalizedProblem) -> float:
+    """c0 - sum |c| of the normalised terminal cost: a lower bound on [-1, 1]^n (float)."""
+    phi = prob.terminal_cost.to_float()
+    const = ~phi.exps.any(axis=1)
+    c0 = float(phi.coefs[const].sum())
+    return c0 - float(np.abs(phi.coefs[~const]).sum())
 
 
 def _document(result: OrderResult, m: MarginResult, *, command=None, safety: float = 4.0) -> dict:

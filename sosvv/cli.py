@@ -218,7 +218,8 @@ def cmd_reproduce(args) -> int:
     prog = (lambda s: print(f"  .. {s}", file=sys.stderr, flush=True)) if not args.quiet else None
     rows = reproduce(cases, ctrls, orders, solver=args.solver, certificate_dir=args.certificate_dir,
                      verify=not args.no_verify, monte_carlo_grid=args.grid,
-                     full_model_monte_carlo=not args.no_full_mc, progress=prog)
+                     full_model_monte_carlo=not args.no_full_mc, isolate=not args.no_isolate,
+                     progress=prog)
     vs = {}
     if args.verdict:
         from .f16.reproduce import format_verdicts, verdicts
@@ -339,6 +340,9 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--no-verify", action="store_true")
     rp.add_argument("--grid", type=int, default=11, help="Monte-Carlo grid points per X0 axis")
     rp.add_argument("--no-full-mc", action="store_true", help="skip the full-model Monte-Carlo")
+    rp.add_argument("--no-isolate", action="store_true",
+                    help="solve in this process (default: one forked child per order, so the MB "
+                         "column is that solve's own peak and an out-of-memory solve loses one row)")
     rp.add_argument("--verdict", action="store_true",
                     help="also search barriers and give the combined verdict per case x controller")
     rp.add_argument("--barrier-order", type=parse_orders, help="barrier orders to try (default 1..3)")

@@ -84,8 +84,19 @@ class Cell:
     """A cell of a piecewise system: region ``{(t, x): g_k >= 0}`` and its vector field."""
 
     dynamics: list
-    region: list = field(default_factory=list)
+    region: list = field(default_factory=list)  # inequalities g_k, or a Semialgebraic / Box
     name: str = ""
+
+    def __post_init__(self):
+        if isinstance(self.region, Semialgebraic):
+            box = self.region.box
+            extra = [] if box is None else box.constraints(list(box.bounds))
+            object.__setattr__(self, "region", extra + [sp.sympify(g) for g in self.region.inequalities])
+        elif isinstance(self.region, Box):
+            object.__setattr__(self, "region", self.region.constraints(list(self.region.bounds)))
+        elif isinstance(self.region, (str, bytes)) or not hasattr(self.region, "__iter__"):
+            raise ModelError(f"cell {self.name or ''}: region must be a list of inequalities "
+                             f"g >= 0, a Semialgebraic or a Box, got {type(self.region).__name__}")
 
 
 def _box_bounds(set_, symbols, what: str) -> dict:

@@ -196,11 +196,13 @@ def regenerate(manifest="certificates/sources.toml", *, only=None, max_seconds=N
         doc = json.loads(out.read_text(encoding="utf-8"))
         pins[rel] = doc["hashes"]["problem"]
         lv = rep.level("A")
-        what = (f"gamma* {r.dual_bound:.6g}" if hasattr(r, "dual_bound")
+        what = ("SOS program unbounded" if getattr(r, "empty", False)
+                else f"gamma* {r.dual_bound:.6g}" if hasattr(r, "dual_bound")
                 else f"{r.kind} margin {r.margin:.3g}")
         say(f"{head}: {what}, {rep.category}"
             + (f" <= {lv.gamma_proved_float:.6g}" if lv and lv.gamma_proved_float is not None else "")
-            + f" ({time.perf_counter() - t0:.1f} s)")
+            + f" ({time.perf_counter() - t0:.1f} s)"
+            + "".join(f"; {c}" for c in rep.conclusions))
         if rep.category != "proved":
             failures += 1
         _write_lock(manifest, pins)

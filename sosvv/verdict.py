@@ -9,7 +9,9 @@ on [0, T]. :func:`validate` combines it with a barrier certificate:
 - **bound only**: a bound was proved, but no barrier was proved at the orders
   tried: the bound is conditional on trajectories staying in X;
 - **refuted**: a simulated trajectory from X0 leaves X before T, or ends
-  with a cost above the threshold (a counterexample, reported);
+  with a cost above the threshold (a counterexample, reported), or the
+  checker proved a bound below the cost's minimum on X -- then *no*
+  trajectory from X0 stays in X (``refutation_proved``);
 - **inconclusive**: nothing was proved and nothing refuted.
 
 Every "proved" comes from :mod:`sosvv.checker` reading the written file.
@@ -45,6 +47,7 @@ class Verdict:
     counterexample: dict | None
     certificates: list = field(default_factory=list)
     notes: list = field(default_factory=list)
+    refutation_proved: bool = False  # the checker proved that no trajectory stays in X
 
     def to_text(self) -> str:
         lines = [f"{self.problem}: {self.verdict.upper()}"]
@@ -62,6 +65,8 @@ class Verdict:
                      f"worst cost {self.worst_simulated_cost}")
         if self.counterexample:
             lines.append(f"  counterexample: {self.counterexample}")
+        if self.refutation_proved:
+            lines.append("  refutation proved by the checker: no trajectory from X0 stays in X")
         lines += [f"  note: {n}" for n in self.notes]
         return "\n".join(lines)
 
@@ -86,16 +91,92 @@ def _interval_box(polys, nv):
     return lo, hi
 
 
+def _at(tau, z):
+    return np.concatenate([[tau], z])[None, :]
+
+
+def _choose_cell(tau, z, cells, h=1e-7):
+    """The cell the trajectory continues in from (tau, z): among the cells whose
+    region holds there, the first one whose own field keeps it inside for a
+    short Euler step (so a boundary point goes to the cell it is entering).
+    None: outside every cell; -1: no such cell (a sliding mode)."""
+    p = _at(tau, z)
+    holding = [k for k, (reg, _) in enumerate(cells) if all(g(p)[0] >= -1e-10 for g in reg)]
+    if not holding:
+        return None
+    for k in holding:
+        reg, dyn = cells[k]
+        f = np.array([fi(p)[0] for fi in dyn])
+        q = _at(tau + h, z + h * f)
+        if all(g(q)[0] >= -1e-12 for g in reg):
+            return k
+    return -1  # every field leads out of its own cell: sliding along the boundary
+
+
+def _trajectory(z0, cells, X, rtol, method, max_switches):
+    """Integrate one trajectory cell by cell: each segment uses one cell's
+    (smooth) field and stops at an event where that cell's region ends, so the
+    integrator never steps across a discontinuity of a piecewise field.
+    Returns (final state, left X, end time, decided)."""
+
+    def leave(tau, z):
+        return min(g(_at(tau, z))[0] for g in X) + 1e-9
+
+    leave.terminal, leave.direction = True, -1
+    tau, z = 0.0, np.asarray(z0, float)
+    for _ in range(max_switches + 1):
+        k = _choose_cell(tau, z, cells)
+        if k is None:  # in no cell (a gap of the partition, or rounding at its edge)
+            return z, False, tau, False
+        if k < 0:  # sliding: the simulation cannot follow it faithfully
+            return z, False, tau, False
+        reg, dyn = cells[k]
+
+        def rhs(t, y, dyn=dyn):
+            p = _at(t, y)
+            return np.array([f(p)[0] for f in dyn])
+
+        events = [leave]
+        for g in reg:
+            def ev(t, y, g=g):  # fires just past the boundary, so a segment starts inside
+                return g(_at(t, y))[0] + 1e-12
+
+            ev.terminal, ev.direction = True, -1
+            events.append(ev)
+        try:
+            sol = solve_ivp(rhs, (tau, 1.0), z, events=events, rtol=rtol, atol=1e-10,
+                            method=method)
+        except ValueError:  # event location failed at a boundary point (sliding)
+            return z, False, tau, False
+        z, tau = sol.y[:, -1], float(sol.t[-1])
+        if sol.status == -1:  # integration failure
+            return z, False, tau, False
+        if sol.status == 0:
+            return z, False, 1.0, True
+        if len(sol.t_events[0]):
+            return sol.y_events[0][0], True, float(sol.t_events[0][0]), True
+        # a region event: switch cells at the event point
+        hit = next(i for i in range(1, len(events)) if len(sol.t_events[i]))
+        z, tau = sol.y_events[hit][0], float(sol.t_events[hit][0])
+    return z, False, tau, False  # sliding along a boundary: too many switches
+
+
 def simulate(prob: NormalizedProblem, n: int = 200, seed: int = 0, grid: int | None = None,
-             rtol: float = 1e-8, method: str = "LSODA"):
+             rtol: float = 1e-8, method: str = "LSODA", max_switches: int = 200,
+             return_undecided: bool = False):
     """Simulate the normalised model from samples of X0; return (x0, final z, left-X flags, exit times).
 
     Samples are drawn uniformly in X0's bounding box (interval constraints) and
     kept when they satisfy every X0 inequality. LSODA switches to a stiff method
     when needed (the adaptive-weight row of the F-16 MRAC loop is very stiff).
 
-    Cells are chosen by their region at each evaluation; a trajectory that
-    leaves X is stopped by an event at the first exit (in X's inequalities).
+    A piecewise field is integrated cell by cell, with an event where the
+    current cell's region ends (the integrator never steps across the
+    discontinuity); a trajectory that leaves X is stopped by an event at the
+    first exit. A trajectory that switches cells more than ``max_switches``
+    times (sliding along a boundary) or whose integration fails is
+    *undecided*: counted neither as leaving nor as staying
+    (``return_undecided=True`` adds that mask to the result).
     """
     rng = np.random.default_rng(seed)
     nv = prob.nvars
@@ -111,40 +192,33 @@ def simulate(prob: NormalizedProblem, n: int = 200, seed: int = 0, grid: int | N
         pts.extend(z[ok].tolist())
         tries += len(z)
     pts = np.array(pts[:n]) if pts else np.zeros((0, nv - 1))
-    cells = [([g.to_float() for g in c.region], c.dynamics_float) for c in prob.cells]
-
-    def rhs(tau, z):
-        p = np.concatenate([[tau], z])[None, :]
-        for reg, dyn in cells:
-            if all(g(p)[0] >= -1e-12 for g in reg):
-                return np.array([f(p)[0] for f in dyn])
-        return np.array([f(p)[0] for f in cells[-1][1]])
-
-    def leave(tau, z):
-        p = np.concatenate([[tau], z])[None, :]
-        return min(g(p)[0] for g in X) + 1e-9
-
-    leave.terminal = True
-    leave.direction = -1
-    finals, left, info = [], [], []
+    cells = [([g for g in (r.to_float() for r in c.region) if g.exps.any()], c.dynamics_float)
+             for c in prob.cells]
+    finals, left, info, undecided = [], [], [], []
     for z0 in pts:
-        sol = solve_ivp(rhs, (0.0, 1.0), z0, events=leave, rtol=rtol, atol=1e-10, method=method)
-        exited = sol.status == 1
-        finals.append(sol.y[:, -1])
+        zf, exited, t_end, ok = _trajectory(z0, cells, X, rtol, method, max_switches)
+        finals.append(zf)
         left.append(exited)
-        info.append(float(sol.t[-1]))
+        info.append(t_end)
+        undecided.append(not ok)
+    if return_undecided:
+        return (pts, np.array(finals), np.array(left, bool), np.array(info),
+                np.array(undecided, bool))
     return pts, np.array(finals), np.array(left, bool), np.array(info)
 
 
 def validate(problem: Problem, orders=(1, 2, 3), *, threshold: float | None = None,
              solver: str = "clarabel", settings=None, samples: int = 200, seed: int = 0,
              certificate_dir=None, progress=None, bound_orders=None,
-             certified_bound: tuple[float, int] | None = None) -> Verdict:
+             certified_bound: tuple[float, int] | None = None,
+             proved_leaves_X: str | None = None) -> Verdict:
     """Barrier + bound + simulation -> :class:`Verdict` (see the module docstring).
 
     ``orders`` are tried for the barrier and (unless ``bound_orders`` is given)
     for the bound. ``certified_bound=(gamma, order)`` passes a bound the checker
-    already proved elsewhere (e.g. by ``sosvv reproduce``) instead of solving.
+    already proved elsewhere (e.g. by ``sosvv reproduce``) instead of solving;
+    ``proved_leaves_X`` names a certificate file the checker proved to show that
+    no trajectory from X0 stays in X (a bound below the cost's minimum).
     """
     from .bound import bound, write_order_certificate
     from .certificate import build_barrier_certificate, write_certificate
@@ -157,11 +231,15 @@ def validate(problem: Problem, orders=(1, 2, 3), *, threshold: float | None = No
     outdir = Path(certificate_dir) if certificate_dir else Path(tempfile.mkdtemp(prefix="sosvv-"))
     v = Verdict(prob.name, "inconclusive", None, [], None, None, threshold, 0, 0, None, None)
     # 1. falsification first: cheap, and a counterexample ends the matter
-    pts, finals, left, texit = simulate(prob, n=samples, seed=seed)
+    pts, finals, left, texit, undecided = simulate(prob, n=samples, seed=seed,
+                                                   return_undecided=True)
     phi = prob.terminal_cost.to_float()
     v.simulated = len(pts)
     v.left_X = int(left.sum())
-    stay = ~left
+    if undecided.any():
+        v.notes.append(f"{int(undecided.sum())} simulated trajectories undecided (integration "
+                       "failed, or sliding along a cell boundary): counted neither way")
+    stay = ~left & ~undecided
     if stay.any():
         costs = phi(np.column_stack([np.ones(stay.sum()), finals[stay]]))
         v.worst_simulated_cost = float(costs.max())
@@ -176,8 +254,11 @@ def validate(problem: Problem, orders=(1, 2, 3), *, threshold: float | None = No
         v.verdict = "refuted"
         v.counterexample = {"kind": "cost above threshold", "x0_user": prob.to_user(pts[k]).tolist(),
                             "cost": v.worst_simulated_cost}
-    # 2. barrier: stays in X
-    for d in orders:
+    # 2. barrier: stays in X -- impossible once a trajectory is seen to leave X
+    if left.any():
+        v.notes.append("no barrier searched: a simulated trajectory leaves X, so no "
+                       "'stays in X' certificate can exist")
+    for d in (() if left.any() else orders):
         v.barrier_orders_tried.append(d)
         try:
             b = barrier(problem, d, solver=solver, settings=settings)
@@ -198,6 +279,8 @@ def validate(problem: Problem, orders=(1, 2, 3), *, threshold: float | None = No
     # 3. the bound
     if certified_bound is not None:
         v.certified_bound, v.bound_order = float(certified_bound[0]), int(certified_bound[1])
+    if proved_leaves_X is not None:
+        _proved_refutation(v, proved_leaves_X, "no trajectory from X0 stays in X on [0, T]")
     for d in (orders if bound_orders is None else bound_orders):
         try:
             r = bound(problem, d, solver=solver, settings=settings)
@@ -211,6 +294,9 @@ def validate(problem: Problem, orders=(1, 2, 3), *, threshold: float | None = No
         rep = verify_file(path, levels=("A", "B"))
         v.certificates.append({"file": str(path), "kind": "terminal_cost_bound", "category": rep.category})
         lv = rep.level("A")
+        if rep.category == "proved" and rep.conclusions:
+            _proved_refutation(v, str(path), rep.conclusions[0])
+            continue
         if rep.category == "proved" and lv is not None and lv.gamma_proved_float is not None:
             g = lv.gamma_proved_float
             if v.certified_bound is None or g < v.certified_bound:
@@ -227,6 +313,16 @@ def validate(problem: Problem, orders=(1, 2, 3), *, threshold: float | None = No
                 v.verdict = "inconclusive"
                 v.notes.append("the certified bound is above the threshold")
     return v
+
+
+def _proved_refutation(v: Verdict, certificate: str, conclusion: str) -> None:
+    """A checker-proved bound below the cost's minimum: nothing stays in X."""
+    v.verdict = "refuted"
+    v.refutation_proved = True
+    v.notes.append(f"proved by {certificate}: {conclusion}")
+    if v.counterexample is None:
+        v.counterexample = {"kind": "proved: no trajectory from X0 stays in X",
+                            "certificate": certificate}
 
 
 def verdict_json(v: Verdict) -> str:

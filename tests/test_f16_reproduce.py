@@ -21,6 +21,23 @@ def test_reproduce_subset():
     assert math.isclose(r1.dual_bound, r1.paper_bound, rel_tol=2e-5)  # 0.27416 = (30 deg)^2
     assert r1.dual_bound > r2.dual_bound > r2.mc_poly_in_box
     assert r2.certificate is None and r2.verdict is None
+    # each order was solved in a forked child, whose own peak is reported
+    assert r2.base_rss_mb > 10 and r2.peak_rss_mb > 10
     assert msgs and "case 1 lqr" in msgs[0]
     table = format_table(rows)
     assert "paper" in table and len(table.splitlines()) == 3
+
+
+def test_case3_order2_is_a_proved_refutation(tmp_path):
+    """Case 3 (sideslip read in rad): no trajectory stays in X; the checker proves it."""
+    from sosvv.f16.reproduce import verdicts
+
+    rows = reproduce([3], ["lqr"], [2], certificate_dir=tmp_path, monte_carlo_grid=2,
+                     monte_carlo_step=5e-3, full_model_monte_carlo=False)
+    (r,) = rows
+    assert r.status == "dual_infeasible" and r.verdict == "proved"
+    assert r.certified_bound < 0 and "no trajectory from X0 stays in X" in r.note
+    assert r.mc_poly_left_box == r.mc_trajectories  # Monte-Carlo agrees: every one leaves
+    vs = verdicts(rows, orders=(1,), samples=3)
+    v = vs[(3, "lqr")]
+    assert v.verdict == "refuted" and v.refutation_proved and r.certificate in v.notes[-1]

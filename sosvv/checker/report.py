@@ -74,6 +74,10 @@ class Report:
     seconds: float = 0.0
     malformed_path: str | None = None
     kind: str | None = None
+    # what else the proved claim implies, derived by the checker itself; so far
+    # only "no trajectory from X0 stays in X on [0, T]" (a terminal-cost bound
+    # below the minimum of the cost on X)
+    conclusions: list[str] = field(default_factory=list)
 
     @property
     def exit_code(self) -> int:
@@ -122,6 +126,8 @@ class Report:
             )
         for p in self.problems:
             lines.append(f"  ! {p}")
+        for c in self.conclusions:
+            lines.append(f"  => {c}")
         for lv in self.levels:
             head = f"  level {lv.level}: {lv.status}"
             if lv.gamma_proved is not None:

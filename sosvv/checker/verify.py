@@ -353,6 +353,27 @@ def claim_sentence(cert: Certificate, figures: dict | None = None) -> str:
     )
 
 
+NO_TRAJECTORY_STAYS = "no trajectory from X0 stays in X on [0, T]"
+
+
+def cost_floor(prob) -> Fraction | None:
+    """An exact lower bound of the cost on X: ``phi >= c0 - sup_box |phi - c0|``.
+
+    The box is the one X's own inequalities imply; None when a running cost is
+    present (the floor would need its sign) or phi involves an unbounded
+    variable.
+    """
+    if any(c.running_cost for c in prob.cells):
+        return None
+    phi = prob.terminal_cost
+    zero = (0,) * prob.nvars
+    c0 = phi.get(zero, Fraction(0))
+    rest = {e: c for e, c in phi.items() if e != zero}
+    R = radii(derive_box(prob.X, prob.nvars))
+    sup = P.box_norm(rest, R)
+    return None if sup is None else c0 - sup
+
+
 def verify_certificate(
     cert: Certificate,
     levels: Sequence[str] = ("A", "B"),
@@ -397,6 +418,15 @@ def verify_certificate(
     if rigorous and all(r.status == PROVED for r in rigorous) and not refuted:
         report.category = "proved"
         report.message = "claim proved: " + claim_sentence(cert, rigorous[0].figures)
+        if prob.kind == fmt.PROBLEM_KIND:
+            floor = cost_floor(prob)
+            if floor is not None and prob.bound < floor:
+                # phi(x(T)) <= bound < min_X phi is impossible for a trajectory
+                # that stays in X: the set of such trajectories is empty
+                report.conclusions.append(
+                    f"{NO_TRAJECTORY_STAYS} (the bound is below the cost's minimum on X, "
+                    f">= {P.to_float(floor):.6g})"
+                )
     else:
         bad = [
             f"level {r.level} {r.status}"

@@ -21,6 +21,8 @@ from pathlib import Path
 
 from sosvv.f16.cases import CASES, CONTROLLERS, build_case
 
+NO_STAY = "no trajectory from X0 stays in X"  # the checker's conclusion (sosvv.checker.verify)
+
 
 @dataclass(frozen=True)
 class ReproRow:
@@ -33,7 +35,7 @@ class ReproRow:
     primal_bound: float | None
     status: str
     cpu_seconds: float | None
-    peak_rss_mb: float | None
+    peak_rss_mb: float | None  # the solving process's own peak (a forked child, see isolate)
     certificate: str | None
     verdict: str | None
     certified_bound: float | None
@@ -49,6 +51,7 @@ class ReproRow:
     fit_error_alpha: float
     fit_error_q: float
     note: str = ""
+    base_rss_mb: float | None = None  # the parent's resident memory when the child was forked
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -65,6 +68,7 @@ def reproduce(
     monte_carlo_grid: int = 11,
     full_model_monte_carlo: bool = True,
     monte_carlo_step: float = 1e-3,
+    isolate: bool = True,
     progress: Callable[[str], None] | None = None,
     **case_kwargs,
 ) -> list[ReproRow]:
@@ -74,8 +78,14 @@ def reproduce(
     when ``verify``, check it with :func:`sosvv.checker.verify_file` (levels A, B).
     ``case_kwargs`` go to :func:`~sosvv.f16.cases.build_case`. Orders too low
     for the dynamics' degree, and failed solves, give a row with a note.
+
+    ``isolate`` (default): every order is solved in a forked child
+    (:func:`sosvv.isolate.run_isolated`), so ``peak_rss_mb`` is that solve's own
+    peak resident set (``os.wait4``; pages shared with the parent count once
+    the child touches them; ``base_rss_mb`` is the parent's at the fork), and a
+    solve that runs out of memory costs its row only. The certificate is
+    written by the child and checked by the parent.
     """
-    from sosvv.bound import bound, write_order_certificate
     from sosvv.errors import SosvvError
 
     say = progress or (lambda s: None)
@@ -99,19 +109,22 @@ def reproduce(
                 cert = verdict = None
                 certified = None
                 note = ""
+                path = (None if certificate_dir is None
+                        else Path(certificate_dir) / f"f16-case{case}-{controller}-d{d}.json")
+                base = _current_rss_mb()
                 try:
-                    r = bound(cs.problem, d, solver=solver)
-                    dual, primal, status = r.dual_bound, r.primal_bound, r.status.value
-                    cpu, mem = r.cpu_seconds, r.peak_rss_mb
-                    if certificate_dir is not None and r.margin is not None:
-                        path = Path(certificate_dir) / f"f16-case{case}-{controller}-d{d}.json"
-                        path.parent.mkdir(parents=True, exist_ok=True)
-                        write_order_certificate(
-                            r,
-                            path,
-                            command=f"sosvv reproduce --case {case} "
-                            f"--controller {controller} --order {d}",
-                        )
+                    if isolate:
+                        from sosvv.isolate import run_isolated
+
+                        out, mem, _ = run_isolated(_solve_order, cs.problem, d, solver, path,
+                                                   case, controller)
+                    else:
+                        out, mem = _solve_order(cs.problem, d, solver, path, case, controller), None
+                    dual, primal, status = out["dual"], out["primal"], out["status"]
+                    cpu = out["cpu"]
+                    mem = out["peak_mb"] if mem is None else mem
+                    note = "; ".join(out["notes"])
+                    if out["written"]:
                         cert = str(path)
                         if verify:
                             from sosvv.checker import verify_file
@@ -119,6 +132,8 @@ def reproduce(
                             rep = verify_file(path)
                             verdict = rep.category
                             certified = rep.claim_bound_float if verdict == "proved" else None
+                            if verdict == "proved" and rep.conclusions:
+                                note = "; ".join(rep.conclusions)
                 except SosvvError as e:
                     dual = primal = cpu = mem = None
                     status, note = "not solved", f"{type(e).__name__}: {e}"
@@ -132,6 +147,7 @@ def reproduce(
                         status=status,
                         cpu_seconds=cpu,
                         peak_rss_mb=mem,
+                        base_rss_mb=base if isolate else None,
                         certificate=cert,
                         verdict=verdict,
                         certified_bound=certified,
@@ -156,6 +172,34 @@ def reproduce(
     return rows
 
 
+def _solve_order(problem, d, solver, path, case, controller) -> dict:
+    """One order: bound, certificate file (if ``path``); a JSON-able summary."""
+    from sosvv.bound import bound, write_order_certificate
+
+    r = bound(problem, d, solver=solver)
+    written = False
+    if path is not None and r.margin is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_order_certificate(
+            r, path, command=f"sosvv reproduce --case {case} --controller {controller} --order {d}"
+        )
+        written = True
+    return {"dual": r.dual_bound, "primal": r.primal_bound, "status": r.status.value,
+            "cpu": r.cpu_seconds, "peak_mb": r.peak_rss_mb, "notes": list(r.notes),
+            "written": written}
+
+
+def _current_rss_mb() -> float | None:
+    try:
+        with open("/proc/self/statm") as fh:
+            pages = int(fh.read().split()[1])
+    except (OSError, ValueError, IndexError):
+        return None
+    import os
+
+    return pages * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
 def verdicts(rows: Iterable[ReproRow], orders: Iterable[int] = (1, 2, 3), *, threshold: float = 3e-3,
              solver: str = "clarabel", samples: int = 100, certificate_dir=None,
              progress: Callable[[str], None] | None = None, **case_kwargs) -> dict:
@@ -171,26 +215,32 @@ def verdicts(rows: Iterable[ReproRow], orders: Iterable[int] = (1, 2, 3), *, thr
     rows = list(rows)
     out = {}
     for key in sorted({(r.case, r.controller) for r in rows}):
-        proved = [(r.certified_bound, r.order) for r in rows
-                  if (r.case, r.controller) == key and r.certified_bound is not None]
+        mine = [r for r in rows if (r.case, r.controller) == key]
+        empty = [r.certificate for r in mine if r.verdict == "proved" and NO_STAY in r.note]
+        proved = [(r.certified_bound, r.order) for r in mine
+                  if r.certified_bound is not None and r.certificate not in empty]
         best = min(proved) if proved else None
         cs = build_case(key[0], key[1], **case_kwargs)
         v = validate(cs.problem, tuple(orders), threshold=threshold, solver=solver,
                      samples=samples, certificate_dir=certificate_dir, progress=progress,
-                     bound_orders=(), certified_bound=best)
+                     bound_orders=(), certified_bound=best,
+                     proved_leaves_X=empty[0] if empty else None)
         out[key] = v
     return out
 
 
 def format_verdicts(vs: dict) -> str:
-    lines = [f"{'case':>4} {'ctrl':>5}  {'verdict':<12} {'barrier':<22} {'certified bound':<22} "
+    lines = [f"{'case':>4} {'ctrl':>5}  {'verdict':<12} {'barrier':<34} {'certified bound':<22} "
              f"{'simulated: left X':<18}"]
     for (case, ctrl), v in vs.items():
         bar = (f"proved, order {v.barrier_order}" if v.barrier_order is not None
-               else f"none (orders {','.join(map(str, v.barrier_orders_tried))})")
+               else f"none (orders {','.join(map(str, v.barrier_orders_tried))})"
+               if v.barrier_orders_tried else "not searched")
+        if v.refutation_proved:
+            bar += "; leaving X proved"
         bnd = (f"{v.certified_bound:.4g} (order {v.bound_order})" if v.certified_bound is not None
                else "-")
-        lines.append(f"{case:>4} {ctrl:>5}  {v.verdict:<12} {bar:<22} {bnd:<22} "
+        lines.append(f"{case:>4} {ctrl:>5}  {v.verdict:<12} {bar:<34} {bnd:<22} "
                      f"{v.left_X}/{v.simulated}")
     return "\n".join(lines)
 

@@ -22,6 +22,16 @@ from .relaxation.sos import SOSRelaxation, SOSSolution, gram_min_eigenvalues
 from .solvers import SolverResult, Status, solve
 
 
+# Relative back-offs tried in turn for the certification re-solve. The last two
+# (gamma = 2 gamma*, 4 gamma*) matter when gamma* is tiny beside the value
+# function's coefficients: at an equilibrium x* of the model the chain
+# gamma - v(0,x*) >= ... >= v(T,x*) - phi(x*) has total slack gamma - phi(x*),
+# so every multiplier's constant term is squeezed to O(gamma) and a fractional
+# back-off leaves less room than the solver's accuracy (F-16 case 2 LQR order 4:
+# gamma* 7.3e-6, margin -2e-7 up to back-off 0.3, proved at back-off 1).
+DEFAULT_BACKOFFS = (1e-3, 1e-2, 3e-2, 1e-1, 3e-1, 1.0, 3.0)
+
+
 @dataclass
 class MarginResult:
     gamma: float  # the fixed gamma of the margin solve
@@ -66,7 +76,7 @@ def _as_normalized(problem) -> NormalizedProblem:
 
 
 def bound(problem, order: int, *, solver: str = "clarabel", settings: dict | None = None,
-          margin=(1e-3, 1e-2, 3e-2, 1e-1, 3e-1), margin_abs: float = 1e-9, primal: str = "same",
+          margin=DEFAULT_BACKOFFS, margin_abs: float = 1e-9, primal: str = "same",
           certify: bool = True, verbose: bool = False, progress=None) -> OrderResult:
     """Bound ``sup phi(x(T)) + int h`` at relaxation order ``order``.
 

@@ -59,7 +59,7 @@ def _fmt(v) -> str:
 
 
 def cmd_bound(args) -> int:
-    from .bound import bound, write_order_certificate
+    from .bound import DEFAULT_BACKOFFS, bound, write_order_certificate
     from .problemfile import load_problem
 
     problem, defaults = load_problem(args.problem)
@@ -70,7 +70,7 @@ def cmd_bound(args) -> int:
     if args.form:
         settings["form"] = args.form
     margin = None if args.no_margin else (args.margin if args.margin is not None
-                                          else defaults.get("margin", (1e-3, 1e-2, 3e-2, 1e-1, 3e-1)))
+                                          else defaults.get("margin", DEFAULT_BACKOFFS))
     prog = (lambda s: print(f"  .. {s}", file=sys.stderr)) if not args.quiet else None
     rows = []
     if not args.json:
@@ -216,16 +216,22 @@ def cmd_reproduce(args) -> int:
     ctrls = args.controller or ["lqr", "mrac"]
     orders = args.order or [1, 2, 3]
     prog = (lambda s: print(f"  .. {s}", file=sys.stderr, flush=True)) if not args.quiet else None
+    from .f16.cases import variant_kwargs
+
+    tokens = (["anchored"] if args.anchored else []) + \
+        (["sideslip-deg"] if args.sideslip == "deg" else []) + \
+        ([f"eint={args.eint_bound}"] if args.eint_bound is not None else [])
+    case_kwargs = variant_kwargs(tokens)
     rows = reproduce(cases, ctrls, orders, solver=args.solver, certificate_dir=args.certificate_dir,
                      verify=not args.no_verify, monte_carlo_grid=args.grid,
                      full_model_monte_carlo=not args.no_full_mc, isolate=not args.no_isolate,
-                     progress=prog)
+                     progress=prog, **case_kwargs)
     vs = {}
     if args.verdict:
         from .f16.reproduce import format_verdicts, verdicts
 
         vs = verdicts(rows, args.barrier_order or [1, 2, 3], solver=args.solver,
-                      certificate_dir=args.certificate_dir, progress=prog)
+                      certificate_dir=args.certificate_dir, progress=prog, **case_kwargs)
     if args.json:
         print(json.dumps({"rows": [r.to_dict() for r in rows],
                           "verdicts": {f"case{k[0]}-{k[1]}": v.to_dict() for k, v in vs.items()}},
@@ -268,7 +274,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--primal", choices=["same", "separate"], default="same",
                    help="moment bound from the same solve, or from a separately built moment program")
     b.add_argument("--margin", type=float, help="relative back-off of gamma for the certificate re-solve "
-                   "(default: try 1e-3, 1e-2, 3e-2, 1e-1, 3e-1 and keep the first the checker proves)")
+                   "(default: try 1e-3, 1e-2, 3e-2, 0.1, 0.3, 1, 3 and keep the first the checker proves)")
     b.add_argument("--no-margin", action="store_true", help="skip the margin re-solve")
     b.add_argument("--setting", type=_setting, action="append", metavar="KEY=VALUE",
                    help="solver setting (repeatable); unknown settings are errors")
@@ -343,6 +349,12 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--no-isolate", action="store_true",
                     help="solve in this process (default: one forked child per order, so the MB "
                          "column is that solve's own peak and an out-of-memory solve loses one row)")
+    rp.add_argument("--sideslip", choices=["rad", "deg"], default="rad",
+                    help="case 3: read beta = 15 alpha + 0.1 in rad (as printed, default) or deg")
+    rp.add_argument("--eint-bound", type=float, metavar="DEG_S",
+                    help="half-width of the e_int box in deg s (paper: 10)")
+    rp.add_argument("--anchored", action="store_true",
+                    help="fit the polynomial model through the trim equilibrium")
     rp.add_argument("--verdict", action="store_true",
                     help="also search barriers and give the combined verdict per case x controller")
     rp.add_argument("--barrier-order", type=parse_orders, help="barrier orders to try (default 1..3)")

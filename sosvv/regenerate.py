@@ -56,20 +56,26 @@ def _entries(manifest: Path) -> list[dict]:
 
 
 def load_source(source: str, root: Path):
-    """(Problem, XU or None) from a manifest source: a TOML path or ``f16:CASE:CONTROLLER``."""
+    """(Problem, XU or None) from a manifest source: a TOML path,
+    ``f16:CASE:CONTROLLER[:VARIANT...]`` or ``f16-interval:LO:HI``."""
     if source.startswith("f16-interval:"):
         from .f16.interval import effectiveness_interval_case
 
         _, lo, hi = source.split(":")
         return effectiveness_interval_case((float(lo), float(hi)))[0], None
     if source.startswith("f16:"):
-        from .f16.cases import build_case
+        from .errors import ModelError
+        from .f16.cases import build_case, variant_kwargs
 
         parts = source.split(":")
-        if len(parts) not in (3, 4) or (len(parts) == 4 and parts[3] != "anchored"):
-            raise ProblemFileError(f"bad source {source!r}: use f16:CASE:CONTROLLER[:anchored]")
-        return build_case(int(parts[1]), parts[2],
-                          anchor_equilibrium=len(parts) == 4).problem, None
+        if len(parts) < 3 or parts[1] not in ("1", "2", "3"):
+            raise ProblemFileError(f"bad source {source!r}: use f16:CASE:CONTROLLER[:VARIANT...] "
+                                   "(variants: anchored, sideslip-deg, eint=N)")
+        try:
+            kw = variant_kwargs(parts[3:])
+        except ModelError as exc:
+            raise ProblemFileError(f"bad source {source!r}: {exc}") from None
+        return build_case(int(parts[1]), parts[2], **kw).problem, None
     from .problemfile import load_problem
 
     p, relax = load_problem(root / source)
@@ -111,7 +117,7 @@ def _problem_hash_from_source(entry, problem, XU, committed: dict) -> str:
 
 
 def _solve_entry(entry, problem, XU, out: Path, command: str):
-    from .bound import bound, write_order_certificate
+    from .bound import DEFAULT_BACKOFFS, bound, write_order_certificate
     from .certificate import build_barrier_certificate, build_lyapunov_certificate, write_certificate
     from .errors import SolverError
     from .safety import barrier, lyapunov
@@ -134,7 +140,7 @@ def _solve_entry(entry, problem, XU, out: Path, command: str):
         write_certificate(build_lyapunov_certificate(problem.normalized, L, command=command), out)
         return L
     r = bound(problem, int(entry["order"]), solver=entry.get("solver", "clarabel"),
-              settings=entry.get("settings"), margin=entry.get("margin", 1e-3))
+              settings=entry.get("settings"), margin=entry.get("margin", DEFAULT_BACKOFFS))
     write_order_certificate(r, out, command=command)
     return r
 

@@ -135,3 +135,35 @@ def test_anchored_fit_keeps_the_trim_equilibrium_exactly():
     prob = cs.problem.normalized
     f0 = [p.to_float()(np.zeros((1, prob.nvars)))[0] for p in prob.cells[0].dynamics]
     assert f0 == [0.0, 0.0, 0.0]
+
+
+def test_case3_variant_names_boxes_and_errors():
+    from sosvv.errors import ProblemFileError
+    from sosvv.f16.cases import SIDESLIP_DEG, variant_kwargs
+    from sosvv.regenerate import load_source
+
+    kw = variant_kwargs(["sideslip-deg", "eint=20"])
+    assert kw["options"].sideslip == SIDESLIP_DEG and kw["eint_bound"] == 20.0
+    cs = build_case(3, "lqr", check_points=2000, **kw)
+    assert cs.problem.name == "f16-case3-lqr-sideslip-deg-eint20"
+    lo, hi = cs.problem.X.bounds[cs.problem.states[0].symbol]
+    assert math.isclose(hi, 20 * DEG) and math.isclose(lo, -20 * DEG)
+    # the default problem keeps its name: committed certificates stay valid
+    assert build_case(3, "lqr", check_points=2000).problem.name == "f16-case3-lqr"
+    p, _ = load_source("f16:3:lqr:sideslip-deg:eint=20", None)
+    assert p.name == cs.problem.name
+    for bad in ("f16:3:lqr:sideways", "f16:3:lqr:eint=wide", "f16:4:lqr"):
+        with pytest.raises(ProblemFileError):
+            load_source(bad, None)
+    with pytest.raises(ModelError, match="eint_bound"):
+        build_case(3, "lqr", eint_bound=0.0)
+
+
+def test_case3_in_degrees_with_a_wider_eint_box_stays_in_X():
+    """The variant that makes case 3 meaningful: the fitted LQR model tracks 5 deg
+    from every grid state without leaving X (literal reading: every one leaves)."""
+    from sosvv.f16.cases import variant_kwargs
+
+    cs = build_case(3, "lqr", check_points=2000, **variant_kwargs(["sideslip-deg", "eint=20"]))
+    mc = cs.monte_carlo("poly", grid=3, step=5e-3)
+    assert mc.n_left_box == 0 and mc.max_cost < 1e-12

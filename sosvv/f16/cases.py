@@ -234,8 +234,47 @@ class CaseSpec:
         }
 
 
-def _boxes(controller: str, eps: float, w_bound: float) -> tuple[np.ndarray, np.ndarray]:
-    X = [(-10 * DEG, 10 * DEG), (-30 * DEG, 30 * DEG), (-50 * DEG, 50 * DEG)]
+SIDESLIP_DEG = (15 * DEG, 0.1 * DEG)  # the case-3 law beta = 15 alpha + 0.1 read in degrees
+
+
+def case_name(case: int, controller: str, *, options: F16Options = DEFAULT_OPTIONS,
+              eint_bound: float = 10.0, anchor_equilibrium: bool = False) -> str:
+    """``f16-case{case}-{controller}`` plus a suffix for each variant the commands
+    expose (so that variants never share a certificate name): ``-anchored``,
+    ``-sideslip-deg`` (or ``-sideslip`` for another law), ``-eint{N}``. Other
+    F16Options fields are not in the name: the problem hash tells them apart."""
+    parts = [f"f16-case{case}-{controller}"]
+    if anchor_equilibrium:
+        parts.append("anchored")
+    if case == 3 and tuple(options.sideslip) != tuple(DEFAULT_OPTIONS.sideslip):
+        parts.append("sideslip-deg" if tuple(options.sideslip) == SIDESLIP_DEG else "sideslip")
+    if eint_bound != 10.0:
+        parts.append(f"eint{eint_bound:g}")
+    return "-".join(parts)
+
+
+def variant_kwargs(tokens) -> dict:
+    """build_case keyword arguments from variant tokens (manifest sources
+    ``f16:CASE:CONTROLLER:TOKEN...``): ``anchored``, ``sideslip-deg``, ``eint=N``."""
+    kw: dict = {}
+    for tok in tokens:
+        if tok == "anchored":
+            kw["anchor_equilibrium"] = True
+        elif tok == "sideslip-deg":
+            kw["options"] = DEFAULT_OPTIONS.replace(sideslip=SIDESLIP_DEG)
+        elif tok.startswith("eint="):
+            try:
+                kw["eint_bound"] = float(tok[5:])
+            except ValueError:
+                raise ModelError(f"variant {tok!r}: eint=N needs a number of deg s") from None
+        else:
+            raise ModelError(f"unknown F-16 variant {tok!r}: use anchored, sideslip-deg or eint=N")
+    return kw
+
+
+def _boxes(controller: str, eps: float, w_bound: float,
+           eint_bound: float = 10.0) -> tuple[np.ndarray, np.ndarray]:
+    X = [(-eint_bound * DEG, eint_bound * DEG), (-30 * DEG, 30 * DEG), (-50 * DEG, 50 * DEG)]
     X0 = [(-eps, eps), (-10 * DEG, 10 * DEG), (-10 * DEG, 10 * DEG)]
     if controller == "mrac":
         X.append((-w_bound, w_bound))
@@ -284,6 +323,7 @@ def build_case(
     reference_degree: int = 1,
     eps: float = 1e-3,
     w_bound: float = 30.0,
+    eint_bound: float = 10.0,
     check_points: int = 50_000,
     anchor_equilibrium: bool = False,
     **law_kwargs,
@@ -298,6 +338,8 @@ def build_case(
         paper's Table III; degree k gives the W row degree 2k + 1).
     eps : half-width of X0 in e_int and W (the paper's epsilon << 1).
     w_bound : half-width of the W box (paper: 30).
+    eint_bound : half-width of the e_int box in deg s (paper: 10; case 3's
+        tracking equilibrium sits at e_int = -9 deg s, next to that edge).
     anchor_equilibrium : fit every cell that contains the trim point with the
         constraint f(0) = f_full(0), so the polynomial model keeps the
         equilibrium exactly (needed for Lyapunov certificates; default False
@@ -311,7 +353,10 @@ def build_case(
     cl = closed_loop(controller, sc, options, **law_kwargs)
     syms = cl.symbols
     n = len(syms)
-    X, X0 = _boxes(controller, eps, w_bound)
+    if not (np.isfinite(eint_bound) and eint_bound > 0):
+        raise ModelError(f"eint_bound={eint_bound!r}: the e_int half-width must be a positive "
+                         "number of deg s")
+    X, X0 = _boxes(controller, eps, w_bound, eint_bound)
     T = 30.0 if case == 3 else 10.0
     full_f = cl.numpy_field()
     amp, hw = options.disturbance_amplitude, options.disturbance_halfwidth
@@ -389,7 +434,8 @@ def build_case(
     units = ("rad s", "rad", "rad/s", "1")
     r = sc.command
     problem = Problem(
-        name=f"f16-case{case}-{controller}",
+        name=case_name(case, controller, options=options, eint_bound=eint_bound,
+                       anchor_equilibrium=anchor_equilibrium),
         states=[State(s, u) for s, u in zip(syms, units)],
         time=T_SYM,
         horizon=T,

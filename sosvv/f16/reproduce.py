@@ -74,7 +74,8 @@ def reproduce(
 ) -> list[ReproRow]:
     """Solve every requested case x controller x order; one :class:`ReproRow` each.
 
-    ``certificate_dir``: write ``f16-case{c}-{ctrl}-d{order}.json`` there and,
+    ``certificate_dir``: write ``{problem name}-d{order}.json`` there (the name is
+    ``f16-case{c}-{ctrl}`` plus the variant, see :func:`~sosvv.f16.cases.case_name`) and,
     when ``verify``, check it with :func:`sosvv.checker.verify_file` (levels A, B).
     ``case_kwargs`` go to :func:`~sosvv.f16.cases.build_case`. Orders too low
     for the dynamics' degree, and failed solves, give a row with a note.
@@ -110,16 +111,18 @@ def reproduce(
                 certified = None
                 note = ""
                 path = (None if certificate_dir is None
-                        else Path(certificate_dir) / f"f16-case{case}-{controller}-d{d}.json")
+                        else Path(certificate_dir) / f"{cs.problem.name}-d{d}.json")
                 base = _current_rss_mb()
+                command = (f"sosvv reproduce --case {case} --controller {controller} --order {d}"
+                           f" --solver {solver}" + _variant_flags(case_kwargs))
                 try:
                     if isolate:
                         from sosvv.isolate import run_isolated
 
                         out, mem, _ = run_isolated(_solve_order, cs.problem, d, solver, path,
-                                                   case, controller)
+                                                   command)
                     else:
-                        out, mem = _solve_order(cs.problem, d, solver, path, case, controller), None
+                        out, mem = _solve_order(cs.problem, d, solver, path, command), None
                     dual, primal, status = out["dual"], out["primal"], out["status"]
                     cpu = out["cpu"]
                     mem = out["peak_mb"] if mem is None else mem
@@ -172,7 +175,7 @@ def reproduce(
     return rows
 
 
-def _solve_order(problem, d, solver, path, case, controller) -> dict:
+def _solve_order(problem, d, solver, path, command) -> dict:
     """One order: bound, certificate file (if ``path``); a JSON-able summary."""
     from sosvv.bound import bound, write_order_certificate
 
@@ -180,13 +183,25 @@ def _solve_order(problem, d, solver, path, case, controller) -> dict:
     written = False
     if path is not None and r.margin is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
-        write_order_certificate(
-            r, path, command=f"sosvv reproduce --case {case} --controller {controller} --order {d}"
-        )
+        write_order_certificate(r, path, command=command)
         written = True
     return {"dual": r.dual_bound, "primal": r.primal_bound, "status": r.status.value,
             "cpu": r.cpu_seconds, "peak_mb": r.peak_rss_mb, "notes": list(r.notes),
             "written": written}
+
+
+def _variant_flags(kw: dict) -> str:
+    from sosvv.f16.cases import SIDESLIP_DEG
+
+    out = ""
+    if kw.get("anchor_equilibrium"):
+        out += " --anchored"
+    opts = kw.get("options")
+    if opts is not None and tuple(opts.sideslip) == SIDESLIP_DEG:
+        out += " --sideslip deg"
+    if kw.get("eint_bound") is not None:
+        out += f" --eint-bound {kw['eint_bound']:g}"
+    return out
 
 
 def _current_rss_mb() -> float | None:

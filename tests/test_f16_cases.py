@@ -167,3 +167,15 @@ def test_case3_in_degrees_with_a_wider_eint_box_stays_in_X():
     cs = build_case(3, "lqr", check_points=2000, **variant_kwargs(["sideslip-deg", "eint=20"]))
     mc = cs.monte_carlo("poly", grid=3, step=5e-3)
     assert mc.n_left_box == 0 and mc.max_cost < 1e-12
+
+
+def test_poly_field_is_defined_just_past_the_last_time_cell():
+    """RK4's last stage can land at t = T + ulp; the field must not turn NaN there
+    (it did, and every Monte-Carlo trajectory of case 3 MRAC 'diverged' at step 1e-3)."""
+    cs = build_case(3, "mrac", check_points=2000)
+    X = np.zeros((4, 3))
+    X[1] = [0.0, 0.01, -0.01]
+    T = cs.problem.horizon
+    at_T = cs.poly_model.field(T, X)
+    past = cs.poly_model.field(np.nextafter(T, 2 * T), X)
+    assert np.isfinite(past).all() and np.allclose(past, at_T, rtol=1e-9, atol=1e-12)

@@ -483,7 +483,8 @@ def _poly_field(cells, syms, case, controller):
     """Vectorised evaluation of the piecewise polynomial model (the Problem's dynamics).
 
     A state belongs to the first cell whose region constraints all hold (g >= 0);
-    on a shared boundary the earlier cell's field is used.
+    on a shared boundary the earlier cell's field is used, and a point in no
+    cell (rounding past the last time cell) gets the least-violated cell's.
     """
     args = (T_SYM,) + tuple(syms)
     funs = [sp.lambdify(args, list(c.dynamics), "numpy") for c in cells]
@@ -498,13 +499,24 @@ def _poly_field(cells, syms, case, controller):
     def f(t: float, X: np.ndarray) -> np.ndarray:
         out = np.full_like(X, np.nan)
         free = np.ones(X.shape[1], dtype=bool)
+        worst = []  # per cell, the most violated region constraint
         for fun, gs in zip(funs, regions):
-            mask = free.copy()
+            low = np.full(X.shape[1], np.inf)
             for g in gs:
-                mask &= np.broadcast_to(g(t, *X) >= 0, mask.shape)
+                low = np.minimum(low, np.broadcast_to(g(t, *X), low.shape))
+            worst.append(low)
+            mask = free & (low >= 0)
             if mask.any():
                 out[:, mask] = rows(fun, t, X[:, mask])
                 free &= ~mask
+        if free.any():
+            # in no cell: only by rounding at a cell edge, e.g. t = 30.000000000000004
+            # on the last RK4 stage; use the cell whose region is violated least
+            near = np.argmax(np.array(worst)[:, free], axis=0)
+            idx = np.flatnonzero(free)
+            for k in np.unique(near):
+                cols = idx[near == k]
+                out[:, cols] = rows(funs[k], t, X[:, cols])
         return out
 
     return f

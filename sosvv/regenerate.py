@@ -93,10 +93,22 @@ def _read_lock(manifest: Path) -> dict:
     return json.loads(p.read_text(encoding="utf-8")).get("certificates", {})
 
 
-def _write_lock(manifest: Path, pins: dict) -> None:
+def _write_pin(manifest: Path, rel: str, pin: str) -> None:
+    """Set one pin: read-modify-write of the lock file under an exclusive lock,
+    replaced atomically, so that two regenerate runs at once cannot undo each
+    other's pins (a run used to write back the whole lock it had read at start)."""
+    import fcntl
+    import os
+
     p = _lock_path(manifest)
-    p.write_text(json.dumps({"certificates": dict(sorted(pins.items()))}, indent=1) + "\n",
-                 encoding="utf-8")
+    with open(p.with_name(p.name + ".lock"), "w") as guard:
+        fcntl.flock(guard, fcntl.LOCK_EX)
+        pins = _read_lock(manifest)
+        pins[rel] = pin
+        tmp = p.with_name(p.name + f".{os.getpid()}.tmp")
+        tmp.write_text(json.dumps({"certificates": dict(sorted(pins.items()))}, indent=1) + "\n",
+                       encoding="utf-8")
+        os.replace(tmp, p)
 
 
 def _problem_hash_from_source(entry, problem, XU, committed: dict) -> str:
@@ -201,6 +213,7 @@ def regenerate(manifest="certificates/sources.toml", *, only=None, max_seconds=N
         rep = verify_file(out, levels=("A", "B"))
         doc = json.loads(out.read_text(encoding="utf-8"))
         pins[rel] = doc["hashes"]["problem"]
+        _write_pin(manifest, rel, pins[rel])
         lv = rep.level("A")
         what = ("SOS program unbounded" if getattr(r, "empty", False)
                 else f"gamma* {r.dual_bound:.6g}" if hasattr(r, "dual_bound")
@@ -211,5 +224,4 @@ def regenerate(manifest="certificates/sources.toml", *, only=None, max_seconds=N
             + "".join(f"; {c}" for c in rep.conclusions))
         if rep.category != "proved":
             failures += 1
-        _write_lock(manifest, pins)
     return 1 if failures else 0

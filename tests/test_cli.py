@@ -106,3 +106,20 @@ def test_bundled_examples_load():
     for f in EX.glob("*.toml"):
         p, relax = load_problem(f)
         assert p.normalized.nstates >= 1
+
+
+def test_regenerate_pins_are_read_modify_write(tmp_path):
+    """Two regenerate runs at once must not undo each other's pins: each pin is
+    written into the lock file as it is on disk now, not as it was at the start."""
+    import json
+
+    from sosvv.regenerate import _read_lock, _write_pin
+
+    manifest = tmp_path / "sources.toml"
+    (tmp_path / "lock.json").write_text(json.dumps({"certificates": {"a.json": "old"}}))
+    stale_view = _read_lock(manifest)  # what a long run read when it started
+    _write_pin(manifest, "b.json", "from another run")
+    _write_pin(manifest, "a.json", "new")  # the long run finishes afterwards
+    assert stale_view == {"a.json": "old"}
+    assert _read_lock(manifest) == {"a.json": "new", "b.json": "from another run"}
+    assert not list(tmp_path.glob("*.tmp"))

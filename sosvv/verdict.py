@@ -295,7 +295,10 @@ def validate(problem: Problem, orders=(1, 2, 3), *, threshold: float | None = No
         v.certificates.append({"file": str(path), "kind": "terminal_cost_bound", "category": rep.category})
         lv = rep.level("A")
         if rep.category == "proved" and rep.conclusions:
-            _proved_refutation(v, str(path), rep.conclusions[0])
+            if "ends in XT" not in rep.conclusions[0]:  # with XT it says less than "leaves X"
+                _proved_refutation(v, str(path), rep.conclusions[0])
+            else:
+                v.notes.append(f"bound order {d}: {rep.conclusions[0]}")
             continue
         if rep.category == "proved" and lv is not None and lv.gamma_proved_float is not None:
             g = lv.gamma_proved_float

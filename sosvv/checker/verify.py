@@ -423,9 +423,10 @@ def verify_certificate(
             if floor is not None and prob.bound < floor:
                 # phi(x(T)) <= bound < min_X phi is impossible for a trajectory
                 # that stays in X: the set of such trajectories is empty
+                ends = " and ends in XT" if prob.XT else ""
                 report.conclusions.append(
-                    f"{NO_TRAJECTORY_STAYS} (the bound is below the cost's minimum on X, "
-                    f">= {P.to_float(floor):.6g})"
+                    f"{NO_TRAJECTORY_STAYS}{ends} (the bound is below the cost's minimum "
+                    f"on X, >= {P.to_float(floor):.6g})"
                 )
     else:
         bad = [

@@ -41,3 +41,25 @@ def test_case3_order2_is_a_proved_refutation(tmp_path):
     vs = verdicts(rows, orders=(1,), samples=3)
     v = vs[(3, "lqr")]
     assert v.verdict == "refuted" and v.refutation_proved and r.certificate in v.notes[-1]
+
+
+def test_recorded_certified_bounds_are_consistent_with_monte_carlo():
+    """Every recorded certified bound (from the committed runs) is at least the
+    Monte-Carlo maximum of the same polynomial model over trajectories that stay
+    in X, and every proved 'no trajectory stays in X' has no such trajectory."""
+    import json
+    from pathlib import Path
+
+    res = Path(__file__).resolve().parent.parent / "benchmarks" / "results"
+    rows = json.loads((res / "f16_reproduce_orders1-3.json").read_text())
+    for name in ("f16_reproduce_lqr_order4_clarabel.json", "f16_case3_variant.json"):
+        rows += json.loads((res / name).read_text())["rows"]
+    proved = [r for r in rows if r["verdict"] == "proved"]
+    assert len(proved) >= 25
+    for r in proved:
+        key = (r["case"], r["controller"], r["order"])
+        if r["certified_bound"] < 0:
+            assert r["mc_poly_left_box"] == r["mc_trajectories"], key
+            assert "no trajectory from X0 stays in X" in r["note"], key
+        elif not math.isnan(r["mc_poly_in_box"]):
+            assert r["certified_bound"] >= r["mc_poly_in_box"], key

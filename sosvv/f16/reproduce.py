@@ -120,9 +120,10 @@ def reproduce(
                         from sosvv.isolate import run_isolated
 
                         out, mem, _ = run_isolated(_solve_order, cs.problem, d, solver, path,
-                                                   command)
+                                                   command, progress)
                     else:
-                        out, mem = _solve_order(cs.problem, d, solver, path, command), None
+                        out = _solve_order(cs.problem, d, solver, path, command, progress)
+                        mem = None
                     dual, primal, status = out["dual"], out["primal"], out["status"]
                     cpu = out["cpu"]
                     mem = out["peak_mb"] if mem is None else mem
@@ -175,11 +176,11 @@ def reproduce(
     return rows
 
 
-def _solve_order(problem, d, solver, path, command) -> dict:
+def _solve_order(problem, d, solver, path, command, progress=None) -> dict:
     """One order: bound, certificate file (if ``path``); a JSON-able summary."""
     from sosvv.bound import bound, write_order_certificate
 
-    r = bound(problem, d, solver=solver)
+    r = bound(problem, d, solver=solver, progress=progress)
     written = False
     if path is not None and r.margin is not None:
         path.parent.mkdir(parents=True, exist_ok=True)

@@ -100,20 +100,23 @@ def cmd_bound(args) -> int:
             if args.verify:
                 verdict = _verify_file(path)
                 cert += f" [{verdict}]"
-        if not r.status.converged:
+        proved_empty = r.empty and r.certified == "proved" and bool(r.conclusions)
+        if not r.status.converged and not proved_empty:
             worst = max(worst, 1)
         row = {"order": d, "dual_bound": r.dual_bound, "primal_bound": r.primal_bound,
                "status": r.status.value, "build_seconds": r.build_seconds,
                "solve_seconds": r.solve_seconds, "cpu_seconds": r.cpu_seconds,
                "peak_rss_mb": r.peak_rss_mb, "sizes": r.sizes, "certificate": cert or None,
                "certified_bound": r.certified_bound, "checker": r.certified, "backoff": r.backoff,
-               "verdict": verdict, "notes": r.notes}
+               "verdict": verdict, "notes": r.notes, "conclusions": r.conclusions}
         rows.append(row)
         if not args.json:
             cb = _fmt(r.certified_bound) if r.certified_bound is not None else (r.certified or "-")
             print(f"{d:>5} {_fmt(r.dual_bound):>14} {_fmt(r.primal_bound):>16} {cb:>12} {r.status.value:>15} "
                   f"{r.build_seconds:8.2f} {r.solve_seconds:8.2f} {r.cpu_seconds:8.2f} "
                   f"{r.peak_rss_mb:8.0f}  {cert}", flush=True)
+            for c in r.conclusions:
+                print(f"{'':>5} => {c} (proved by the checker)")
     if args.json:
         print(json.dumps({"problem": problem.name, "solver": solver, "orders": rows}, indent=1))
     elif not args.certificate_dir:

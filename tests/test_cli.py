@@ -123,3 +123,18 @@ def test_regenerate_pins_are_read_modify_write(tmp_path):
     assert stale_view == {"a.json": "old"}
     assert _read_lock(manifest) == {"a.json": "new", "b.json": "from another run"}
     assert not list(tmp_path.glob("*.tmp"))
+
+
+def test_bound_reports_a_proved_empty_set(tmp_path):
+    # x' = 1 for T = 3 from |x0| <= 1 in X = [-1.5, 1.5]: every trajectory leaves X
+    f = tmp_path / "drift.toml"
+    f.write_text(GOOD.replace('["-x**3"]', '["1"]').replace("horizon = 1.0", "horizon = 3.0"))
+    r = run("bound", str(f), "--order", "2", "--certificate-dir", str(tmp_path), "--verify",
+            "--json", "--quiet")
+    assert r.returncode == 0, r.stderr
+    (row,) = json.loads(r.stdout)["orders"]
+    assert row["status"] == "dual_infeasible" and row["checker"] == "proved"
+    assert row["certified_bound"] < -2.25  # below the checker's floor of x^2 on the box
+    assert "no trajectory from X0 stays in X" in row["conclusions"][0]
+    text = run("verify", str(tmp_path / "p-d2.json"))
+    assert text.returncode == 0 and "=> no trajectory from X0 stays in X" in text.stdout

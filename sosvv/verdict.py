@@ -126,10 +126,8 @@ def _trajectory(z0, cells, X, rtol, method, max_switches):
     tau, z = 0.0, np.asarray(z0, float)
     for _ in range(max_switches + 1):
         k = _choose_cell(tau, z, cells)
-        if k is None:  # in no cell (a gap of the partition, or rounding at its edge)
-            return z, False, tau, False
-        if k < 0:  # sliding: the simulation cannot follow it faithfully
-            return z, False, tau, False
+        if k is None or k < 0:  # in no cell (a gap, or rounding at its edge), or sliding:
+            return z, False, tau, False  # the simulation cannot follow it faithfully
         reg, dyn = cells[k]
 
         def rhs(t, y, dyn=dyn):
@@ -223,6 +221,7 @@ def validate(problem: Problem, orders=(1, 2, 3), *, threshold: float | None = No
     from .bound import bound, write_order_certificate
     from .certificate import build_barrier_certificate, write_certificate
     from .checker import verify_file
+    from .checker.verify import AND_ENDS_IN_XT, NO_TRAJECTORY_STAYS
     from .errors import SosvvError
     from .safety import barrier
 
@@ -280,7 +279,7 @@ def validate(problem: Problem, orders=(1, 2, 3), *, threshold: float | None = No
     if certified_bound is not None:
         v.certified_bound, v.bound_order = float(certified_bound[0]), int(certified_bound[1])
     if proved_leaves_X is not None:
-        _proved_refutation(v, proved_leaves_X, "no trajectory from X0 stays in X on [0, T]")
+        _proved_refutation(v, proved_leaves_X, NO_TRAJECTORY_STAYS)
     for d in (orders if bound_orders is None else bound_orders):
         try:
             r = bound(problem, d, solver=solver, settings=settings)
@@ -295,7 +294,7 @@ def validate(problem: Problem, orders=(1, 2, 3), *, threshold: float | None = No
         v.certificates.append({"file": str(path), "kind": "terminal_cost_bound", "category": rep.category})
         lv = rep.level("A")
         if rep.category == "proved" and rep.conclusions:
-            if "ends in XT" not in rep.conclusions[0]:  # with XT it says less than "leaves X"
+            if AND_ENDS_IN_XT not in rep.conclusions[0]:  # with XT it says less than "leaves X"
                 _proved_refutation(v, str(path), rep.conclusions[0])
             else:
                 v.notes.append(f"bound order {d}: {rep.conclusions[0]}")

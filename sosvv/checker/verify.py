@@ -354,6 +354,7 @@ def claim_sentence(cert: Certificate, figures: dict | None = None) -> str:
 
 
 NO_TRAJECTORY_STAYS = "no trajectory from X0 stays in X on [0, T]"
+AND_ENDS_IN_XT = " and ends in XT"  # appended when the problem has a terminal set XT
 
 
 def cost_floor(prob) -> Fraction | None:
@@ -423,7 +424,7 @@ def verify_certificate(
             if floor is not None and prob.bound < floor:
                 # phi(x(T)) <= bound < min_X phi is impossible for a trajectory
                 # that stays in X: the set of such trajectories is empty
-                ends = " and ends in XT" if prob.XT else ""
+                ends = AND_ENDS_IN_XT if prob.XT else ""
                 report.conclusions.append(
                     f"{NO_TRAJECTORY_STAYS}{ends} (the bound is below the cost's minimum "
                     f"on X, >= {P.to_float(floor):.6g})"

@@ -19,9 +19,8 @@ from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from sosvv.checker.verify import NO_TRAJECTORY_STAYS
 from sosvv.f16.cases import CASES, CONTROLLERS, build_case
-
-NO_STAY = "no trajectory from X0 stays in X"  # the checker's conclusion (sosvv.checker.verify)
 
 
 @dataclass(frozen=True)
@@ -123,10 +122,9 @@ def reproduce(
                                                    command, progress)
                     else:
                         out = _solve_order(cs.problem, d, solver, path, command, progress)
-                        mem = None
+                        mem = out["peak_mb"]
                     dual, primal, status = out["dual"], out["primal"], out["status"]
                     cpu = out["cpu"]
-                    mem = out["peak_mb"] if mem is None else mem
                     note = "; ".join(out["notes"])
                     if out["written"]:
                         cert = str(path)
@@ -232,7 +230,7 @@ def verdicts(rows: Iterable[ReproRow], orders: Iterable[int] = (1, 2, 3), *, thr
     out = {}
     for key in sorted({(r.case, r.controller) for r in rows}):
         mine = [r for r in rows if (r.case, r.controller) == key]
-        empty = [r.certificate for r in mine if r.verdict == "proved" and NO_STAY in r.note]
+        empty = [r.certificate for r in mine if r.verdict == "proved" and NO_TRAJECTORY_STAYS in r.note]
         proved = [(r.certified_bound, r.order) for r in mine
                   if r.certified_bound is not None and r.certificate not in empty]
         best = min(proved) if proved else None

@@ -26,6 +26,7 @@ from . import __version__
 from .format import FORMAT_NAME, FORMAT_VERSION, PROBLEM_KIND, encode_number, sha256_of
 from .model import NormalizedProblem
 from .poly import ExactPoly, Poly
+from .provenance import machine
 from .relaxation.sos import SOSRelaxation, SOSSolution
 
 
@@ -146,6 +147,7 @@ def build_certificate(relax: SOSRelaxation, sol: SOSSolution, *, bound: float, s
             "order": int(relax.degrees.order),
             "created": _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat(),
             "command": command if command is not None else " ".join([os.path.basename(sys.argv[0])] + sys.argv[1:]),
+            "machine": machine(),
         },
         "hashes": {"problem": sha256_of(problem), "certificate": sha256_of(cert)},
     }
@@ -199,6 +201,7 @@ def _envelope(kind_problem: dict, cert: dict, solver: str, solver_version: str, 
             "order": int(order),
             "created": _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat(),
             "command": command if command is not None else " ".join([os.path.basename(sys.argv[0])] + sys.argv[1:]),
+            "machine": machine(),
         },
         "hashes": {"problem": sha256_of(kind_problem), "certificate": sha256_of(cert)},
     }

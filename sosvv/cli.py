@@ -387,7 +387,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 # (command, module providing add_parser(subparsers), help) for application layers
-_EXTRA_COMMANDS: list[tuple[str, str, str]] = []
+_EXTRA_COMMANDS: list[tuple[str, str, str]] = [
+    ("f16-refit", "f16.data", "fit the F-16 polynomial models again and compare with the data"),
+]
 
 
 def main(argv=None) -> int:

@@ -365,12 +365,15 @@ class Problem:
         cells = []
         for j, c in enumerate(self.cells):
             label = c.name or f"cell {j}"
+            # floats become their exact dyadic rationals *before* the rescaling: a Float times
+            # T / k would be rounded by sympy's Float arithmetic, and the normalised problem
+            # would then not be exactly the user's problem rescaled
             dyn = [
-                conv(sp.sympify(f) * T / k, f"dynamics of {s} in {label}")
+                conv(_exact(f) * T / k, f"dynamics of {s} in {label}")
                 for f, k, s in zip(c.dynamics, scls, self.symbols)
             ]
             reg = [conv(g, f"region constraint {k} of {label}") for k, g in enumerate(c.region)]
-            h = conv(self.running_cost * T, "running cost")
+            h = conv(_exact(self.running_cost) * T, "running cost")
             cells.append(NormalizedCell(label, dyn, reg, h))
         phi = conv(self.terminal_cost, "terminal cost", False)
         return NormalizedProblem(
@@ -388,6 +391,12 @@ class Problem:
             cells=cells,
             terminal_cost=phi,
         )
+
+
+def _exact(expr):
+    """``expr`` with every Float replaced by the dyadic rational it is (exactly)."""
+    expr = sp.sympify(expr)
+    return expr.xreplace({f: sp.Rational(f) for f in expr.atoms(sp.Float)})
 
 
 def _with_parameters(name, states, parameters, X, X0, cells):

@@ -26,7 +26,9 @@ Example (``examples/cubic1d.toml``)::
     orders = [2, 3, 4]
     solver = "clarabel"
 
-Expressions are parsed by sympy after a whitelist check: only numbers, the
+An optional ``[model]`` table is informational (where the model came from; the F-16
+data files in ``sosvv/f16/data/`` record their fits there): it is not read into the
+problem. Expressions are parsed by sympy after a whitelist check: only numbers, the
 declared state and time names, ``+ - * / ** ^ ( )`` and whitespace are
 accepted, so a problem file cannot run code.
 """
@@ -43,7 +45,7 @@ from .errors import ModelError, ProblemFileError
 from .model import Box, Cell, Problem, Semialgebraic, State
 
 _TOP = {"name", "time", "states", "X", "X0", "XT", "XU", "cost", "cells", "relaxation",
-        "description", "parameters"}
+        "description", "parameters", "model"}
 _TIME = {"symbol", "horizon", "unit"}
 _STATE = {"name", "unit"}
 _SET = {"box", "constraints"}

@@ -59,10 +59,18 @@ def load_source(source: str, root: Path):
     """(Problem, XU or None) from a manifest source: a TOML path,
     ``f16:CASE:CONTROLLER[:VARIANT...]`` or ``f16-interval:LO:HI``."""
     if source.startswith("f16-interval:"):
+        from .f16 import data
         from .f16.interval import effectiveness_interval_case
 
-        _, lo, hi = source.split(":")
-        return effectiveness_interval_case((float(lo), float(hi)))[0], None
+        try:
+            _, lo, hi = source.split(":")
+            lo, hi = float(lo), float(hi)
+        except ValueError:
+            raise ProblemFileError(f"bad source {source!r}: use f16-interval:LO:HI") from None
+        name = f"f16-case1-lqr-Lambda{lo:g}-{hi:g}"
+        if data.has_data(name):  # committed exact data: the same problem on every machine
+            return data.load(name).problem, None
+        return effectiveness_interval_case((lo, hi))[0], None
     if source.startswith("f16:"):
         from .errors import ModelError
         from .f16.cases import build_case, variant_kwargs
@@ -75,6 +83,13 @@ def load_source(source: str, root: Path):
             kw = variant_kwargs(parts[3:])
         except ModelError as exc:
             raise ProblemFileError(f"bad source {source!r}: {exc}") from None
+        from .f16 import data
+        from .f16.cases import case_name
+
+        name = case_name(int(parts[1]), parts[2], **kw)
+        if data.has_data(name) and data.VARIANTS[name] == (int(parts[1]), parts[2],
+                                                            tuple(parts[3:])):
+            return data.load(name).problem, None  # the committed exact model
         return build_case(int(parts[1]), parts[2], **kw).problem, None
     from .problemfile import load_problem
 

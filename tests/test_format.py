@@ -160,7 +160,9 @@ def test_schema_key_sets_match_the_constants():
         obl = d["obligation"] if "$ref" in obl else obl
         assert set(obl["properties"]) == set(fmt.KIND_OBLIGATION_KEYS[kind])
         assert set(obl["properties"]["kind"]["enum"]) == set(fmt.KIND_OBLIGATION_KINDS[kind])
-    assert set(s["properties"]["provenance"]["properties"]) == set(fmt.PROVENANCE_KEYS)
+    assert set(s["properties"]["provenance"]["properties"]) == \
+        set(fmt.PROVENANCE_KEYS) | set(fmt.PROVENANCE_OPTIONAL_KEYS)
+    assert set(s["properties"]["provenance"]["required"]) == set(fmt.PROVENANCE_KEYS)
     assert set(d["multiplier"]["properties"]) == set(fmt.MULTIPLIER_KEYS)
     assert set(d["cell"]["properties"]) == set(fmt.CELL_KEYS)
     sets = d["constraint"]["oneOf"][2]["properties"]["set"]["enum"] + ["time"]

@@ -508,7 +508,17 @@ def load_document(doc: Any) -> Certificate:
         raise MalformedCertificate("solver", f"duplicate key {solver.duplicates[0]!r}")
     for k, s in solver.items():
         _text(s, f"solver.{k}")
-    prov = _obj(top["provenance"], "provenance", fmt.PROVENANCE_KEYS)
+    prov = top["provenance"]
+    machine = prov.get("machine") if isinstance(prov, dict) else None
+    if isinstance(prov, dict) and "machine" in prov:
+        if getattr(prov, "duplicates", ()):
+            raise MalformedCertificate("provenance", f"duplicate key {prov.duplicates[0]!r}")
+        if not isinstance(machine, dict) or getattr(machine, "duplicates", ()):
+            raise MalformedCertificate("provenance.machine", "expected an object of strings")
+        for k, s in machine.items():
+            _text(s, f"provenance.machine.{k}")
+        prov = type(prov)({k: v for k, v in prov.items() if k != "machine"})
+    prov = _obj(prov, "provenance", fmt.PROVENANCE_KEYS)
     for k in fmt.PROVENANCE_KEYS:
         if k == "order":
             _int(prov[k], "provenance.order")

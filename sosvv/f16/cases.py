@@ -44,7 +44,7 @@ from sosvv.f16.controllers import (
     elevator_clip,
     reference_state,
 )
-from sosvv.f16.fit import PolynomialFit, fit_rows
+from sosvv.f16.fit import PolynomialFit, RowFit, fit_rows
 from sosvv.f16.montecarlo import (
     MonteCarloResult,
     SimModel,
@@ -163,6 +163,7 @@ class CaseSpec:
     paper: PaperValues
     stiffness: Mapping[str, float]
     options: F16Options
+    model_source: str = "fitted on this machine"
 
     @property
     def fit_error(self) -> Mapping[str, float]:
@@ -209,6 +210,7 @@ class CaseSpec:
             "states": [str(s) for s in self.symbols],
             "X": self.X.tolist(),
             "X0": self.X0.tolist(),
+            "model_source": self.model_source,
             "full_model": self.full_model.name,
             "poly_model": self.poly_model.name,
             "cells": [
@@ -326,9 +328,106 @@ def build_case(
     eint_bound: float = 10.0,
     check_points: int = 50_000,
     anchor_equilibrium: bool = False,
+    refit: bool = False,
     **law_kwargs,
 ) -> CaseSpec:
-    """Build case ``case`` (1, 2, 3) for ``controller`` ("lqr" or "mrac").
+    """Case ``case`` (1, 2, 3) for ``controller`` ("lqr" or "mrac"), from committed data.
+
+    The variants that have committed certificates (defaults, ``anchor_equilibrium``,
+    the case-3 ``sideslip-deg`` / ``eint_bound=20`` variant; see
+    :data:`sosvv.f16.data.VARIANTS`) are read from the exact data files in
+    ``sosvv/f16/data/``: the problem is the same, bit for bit, on every machine.
+    Any other choice of options (or ``refit=True``) fits the model now with
+    :func:`fit_case`, whose last bits depend on this machine's BLAS;
+    ``CaseSpec.model_source`` says which ("data FILE" or "fitted on this machine").
+    ``check_points`` only matters for a fit (the data files carry their sampled errors).
+    """
+    from .data import VARIANTS, has_data, load
+
+    name = case_name(case, controller, options=options, eint_bound=eint_bound,
+                     anchor_equilibrium=anchor_equilibrium)
+    v = VARIANTS.get(name)
+    standard = (
+        not refit and v is not None and v[0] == case and v[1] == controller
+        and fit_degree == 3 and reference_degree == 1 and eps == 1e-3 and w_bound == 30.0
+        and not law_kwargs and has_data(name)
+    )
+    if standard:
+        kw = variant_kwargs(v[2])
+        standard = (options == kw.get("options", DEFAULT_OPTIONS)
+                    and float(eint_bound) == float(kw.get("eint_bound", 10.0))
+                    and bool(anchor_equilibrium) == bool(kw.get("anchor_equilibrium", False)))
+    if not standard:
+        return fit_case(case, controller, options=options, fit_degree=fit_degree,
+                        reference_degree=reference_degree, eps=eps, w_bound=w_bound,
+                        eint_bound=eint_bound, check_points=check_points,
+                        anchor_equilibrium=anchor_equilibrium, **law_kwargs)
+    data = load(name)
+    problem = data.problem
+    sc = scenario(case)
+    cl = closed_loop(controller, sc, options)
+    syms = cl.symbols
+    if [str(s) for s in problem.symbols] != [str(s) for s in syms]:
+        raise ModelError(f"{name}: data file states {problem.symbols} are not the loop's {syms}")
+    X = np.array([[float(b) for b in problem.bounds[s]] for s in problem.symbols])
+    X0 = np.array([[float(b) for b in problem.X0.bounds[s]] for s in problem.symbols])
+    recs = data.model.get("cells", [])
+    if len(recs) != len(problem.cells):
+        raise ModelError(f"{name}: [model] records {len(recs)} cells, the problem has "
+                         f"{len(problem.cells)}")
+    source = data.model.get("source", "?")
+    cells = []
+    for c, rec in zip(problem.cells, recs):
+        dyn = tuple(sp.sympify(f) for f in c.dynamics)
+        rows = tuple(
+            RowFit(polynomial=dyn[1 + k], max_error=float(rec["max_error"][k]),
+                   rms_error=float(rec["rms_error"][k]),
+                   max_abs_value=float(rec["max_abs_value"][k]),
+                   argmax_error=tuple(float(x) for x in rec["argmax_error"][k]))
+            for k in range(2)
+        )
+        pf = PolynomialFit(source=source, symbols=tuple(syms),
+                           box=np.array(rec["fit_box"], dtype=float), degree=3, rows=rows,
+                           n_fit_points=int(rec["fit_points"]),
+                           n_check_points=int(rec["check_points"]))
+        ref = None
+        if "reference" in rec:
+            ref = ReferenceFit(interval=tuple(float(x) for x in rec["reference_interval"]),
+                               polynomials=tuple(sp.sympify(e, locals={"t": T_SYM})
+                                                 for e in rec["reference"]),
+                               max_error=tuple(float(x) for x in rec["reference_max_error"]))
+        cells.append(CellModel(name=c.name, region=tuple(sp.sympify(g) for g in c.region),
+                               dynamics=dyn, plant_fit=pf, reference=ref))
+    return _assemble(case, controller, cl, options, problem, cells, X, X0,
+                     f"data {data_path_name(name)}")
+
+
+def data_path_name(name: str) -> str:
+    from .data import data_path
+
+    return f"sosvv/f16/data/{data_path(name).name}"
+
+
+def fit_case(
+    case: int,
+    controller: str,
+    *,
+    options: F16Options = DEFAULT_OPTIONS,
+    fit_degree: int = 3,
+    reference_degree: int = 1,
+    eps: float = 1e-3,
+    w_bound: float = 30.0,
+    eint_bound: float = 10.0,
+    check_points: int = 50_000,
+    anchor_equilibrium: bool = False,
+    **law_kwargs,
+) -> CaseSpec:
+    """Fit case ``case`` (1, 2, 3) for ``controller`` ("lqr" or "mrac") on this machine.
+
+    This is the floating-point step (least squares, LQR gains, trim): its last bits
+    depend on the BLAS kernel that runs it. :func:`build_case` reads the committed
+    result from data instead; this function is what ``sosvv f16-refit`` compares
+    with the data.
 
     Parameters
     ----------
@@ -444,6 +543,20 @@ def build_case(
         X0=Box({s: (float(lo), float(hi)) for s, (lo, hi) in zip(syms, X0)}),
         terminal_cost=(r - ALPHA_SYM) ** 2,
     )
+    return _assemble(case, controller, cl, options, problem, cells, X, X0,
+                     "fitted on this machine")
+
+
+def _assemble(case, controller, cl, options, problem, cells, X, X0, model_source) -> CaseSpec:
+    syms = cl.symbols
+    n = len(syms)
+    T = float(problem.horizon)
+    r = cl.scenario.command
+    full_f = cl.numpy_field()
+    source = (
+        f"full model ({options.trig} trig, elevator {options.elevator}, limit "
+        f"{'none' if options.elevator_limit is None else f'{options.elevator_limit / DEG:g} deg'})"
+    )
 
     def cost(XT: np.ndarray) -> np.ndarray:
         return (r - XT[1]) ** 2
@@ -454,7 +567,7 @@ def build_case(
         name=source, field=full_f, horizon=T, box=X, cost=cost, stiff_row=stiff_row
     )
     poly_model = SimModel(
-        name=f"poly deg {fit_degree} LS fit of {source}",
+        name=f"poly deg {cells[0].plant_fit.degree} LS fit of {source}",
         field=poly_f,
         horizon=T,
         box=X,
@@ -476,6 +589,7 @@ def build_case(
         paper=PAPER[(case, controller)],
         stiffness=MappingProxyType(_stiffness(problem)),
         options=options,
+        model_source=model_source,
     )
 
 
@@ -533,6 +647,7 @@ __all__ = [
     "PaperValues",
     "ReferenceFit",
     "build_case",
+    "fit_case",
     "fit_reference",
     "scenario",
 ]

@@ -62,6 +62,9 @@ PROVENANCE_KEYS = (
     "created",
     "command",
 )
+PROVENANCE_OPTIONAL_KEYS = ("machine",)
+"""``provenance.machine``: an object of strings (python, numpy, blas, cpu) saying where the
+file was made. Informational only: it is in no hash and no check depends on it."""
 HASHES_KEYS = ("problem", "certificate")
 
 OBLIGATION_KINDS = ("initial", "terminal", "cell")
@@ -281,6 +284,7 @@ __all__ = [
     "PROBLEM_KIND",
     "PROBLEM_KINDS",
     "PROVENANCE_KEYS",
+    "PROVENANCE_OPTIONAL_KEYS",
     "RATIONAL_RE",
     "SCALE_ENTRY_KEYS",
     "SCALING_KEYS",

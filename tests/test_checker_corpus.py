@@ -5,11 +5,13 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import shutil
 import sys
 from pathlib import Path
 
 import pytest
 
+import sosvv.checker
 from sosvv.checker import verify_file
 from sosvv.checker.cli import main as verify_main
 
@@ -17,6 +19,8 @@ CERTS = Path(__file__).resolve().parent.parent / "certificates"
 INVALID = CERTS / "invalid"
 EXPECTED = json.loads((INVALID / "EXPECTED.json").read_text("utf-8"))
 VALID_FILES = sorted((CERTS / "valid").glob("*.json"))
+SLOW_BYTES = 100_000  # the valid files above this take seconds each to check
+SMALL_VALID = [p for p in VALID_FILES if p.stat().st_size < 20_000]  # fast to check
 EXIT = {"malformed": 2, "rejected": 1, "stale-pin": 1}
 
 
@@ -52,8 +56,13 @@ def test_handmade_certificates_are_regenerated_identically(name):
     assert MAKE.dump(MAKE.HANDMADE[name]()) == text
 
 
-@pytest.mark.parametrize("path", VALID_FILES, ids=lambda p: p.name)
-def test_valid_certificates_are_proved_at_a_and_b(path):
+def _valid_param(p: Path):
+    return pytest.param(p, id=p.name,
+                        marks=[pytest.mark.slow] if p.stat().st_size > SLOW_BYTES else [])
+
+
+@pytest.mark.parametrize("path", [_valid_param(p) for p in VALID_FILES])
+def test_valid_certificates_are_proved_at_a_and_b(path, monkeypatch):
     r = verify_file(path, ("A", "B"))
     assert r.category == "proved", r.to_text()
     for lv in r.levels:
@@ -63,6 +72,16 @@ def test_valid_certificates_are_proved_at_a_and_b(path):
             assert lv.gamma_proved_float <= r.claim_bound_float
         else:
             assert lv.figures and lv.gamma_proved is None
+    # `sosvv verify FILE` exits 0; the checker is deterministic, so the CLI is handed
+    # the report just computed instead of checking the same file a second time
+    real = sosvv.checker.verify_file
+
+    def same_report(f, levels=("A", "B"), **kw):
+        if Path(f) == path and tuple(levels) == ("A", "B"):
+            return r
+        return real(f, levels, **kw)
+
+    monkeypatch.setattr(sosvv.checker, "verify_file", same_report)
     assert verify_main([str(path)]) == 0
 
 
@@ -103,8 +122,14 @@ def test_solver_optimal_non_psd_block_is_the_measured_kind():
     assert -1e-8 < ob.min_eigenvalue < 0
 
 
-def test_directory_run_exit_codes(capsys):
-    assert verify_main([str(CERTS / "valid")]) == 0
+def test_directory_run_exit_codes(capsys, tmp_path):
+    # every valid file exits 0 on its own (above); a directory of valid files of every
+    # kind exits 0 too (the small ones: checking all again takes most of a minute)
+    for p in SMALL_VALID:
+        shutil.copy(p, tmp_path / p.name)
+    kinds = {json.loads(p.read_text("utf-8"))["problem"]["kind"] for p in SMALL_VALID}
+    assert len(SMALL_VALID) >= 10 and len(kinds) == 3
+    assert verify_main([str(tmp_path)]) == 0
     assert verify_main([str(INVALID)]) == 2  # malformed files present: 2 wins over 1
     rejected = [str(INVALID / n) for n, c in EXPECTED.items() if c == "rejected"]
     assert verify_main(rejected) == 1

@@ -13,19 +13,10 @@ from sosvv.f16.controllers import ALPHA_SYM, T_SYM
 from sosvv.f16.plant import DEG
 from sosvv.model import Problem
 
-SPECS = {}
-
-
-def spec(case, controller):
-    if (case, controller) not in SPECS:
-        SPECS[case, controller] = build_case(case, controller, check_points=2000)
-    return SPECS[case, controller]
-
-
 @pytest.mark.parametrize("case", CASES)
 @pytest.mark.parametrize("controller", CONTROLLERS)
-def test_case_builds_and_validates(case, controller):
-    cs = spec(case, controller)
+def test_case_builds_and_validates(case, controller, f16_case):
+    cs = f16_case(case, controller)
     p = cs.problem
     assert isinstance(p, Problem)
     n = 4 if controller == "mrac" else 3
@@ -47,17 +38,17 @@ def test_case_builds_and_validates(case, controller):
 
 
 @pytest.mark.parametrize("case", [1, 3])
-def test_order_one_paper_bound_is_the_trivial_box_bound(case):
+def test_order_one_paper_bound_is_the_trivial_box_bound(case, f16_case):
     # The paper's order-1 bound is max over X of (r - alpha)^2: rad^2, r = 5 deg.
-    cs = spec(case, "lqr")
+    cs = f16_case(case, "lqr")
     r = cs.command
     trivial = max((r - cs.X[1, 0]) ** 2, (r - cs.X[1, 1]) ** 2)
     assert trivial == pytest.approx(cs.paper.bounds[1], rel=2e-5)
 
 
 @pytest.mark.parametrize("case, controller", [(1, "mrac"), (2, "lqr"), (3, "mrac")])
-def test_poly_model_is_the_problems_dynamics(case, controller):
-    cs = spec(case, controller)
+def test_poly_model_is_the_problems_dynamics(case, controller, f16_case):
+    cs = f16_case(case, controller)
     rng = np.random.default_rng(3)
     X = cs.X[:, :1] + (cs.X[:, 1:] - cs.X[:, :1]) * rng.random((len(cs.symbols), 8))
     for t in (0.5, 5.0, 20.0):
@@ -71,8 +62,8 @@ def test_poly_model_is_the_problems_dynamics(case, controller):
             np.testing.assert_allclose(got[:, k], want, rtol=1e-9, atol=1e-9)
 
 
-def test_case2_cells_and_disturbance():
-    cs = spec(2, "lqr")
+def test_case2_cells_and_disturbance(f16_case):
+    cs = f16_case(2, "lqr")
     hw = cs.options.disturbance_halfwidth
     assert [c.name for c in cs.cells] == ["alpha<-hw", "|alpha|<=hw", "alpha>hw"]
     # The middle cell's fit sees the disturbance: alpha' differs from the outer fit's at alpha = 0.
@@ -80,8 +71,8 @@ def test_case2_cells_and_disturbance():
     assert mid.box[1].tolist() == [-hw, hw] and out.box[1].tolist() == [hw, cs.X[1, 1]]
 
 
-def test_case3_reference_fit():
-    cs = spec(3, "mrac")
+def test_case3_reference_fit(f16_case):
+    cs = f16_case(3, "mrac")
     assert [c.reference.interval for c in cs.cells] == [(0.0, 3.0), (3.0, 9.0), (9.0, 30.0)]
     for c in cs.cells:
         assert max(c.reference.max_error) < 3e-2  # rad (e_int_r, alpha_r, q_r), degree 1
@@ -90,8 +81,8 @@ def test_case3_reference_fit():
     assert a_r == pytest.approx(5 * DEG, abs=1e-3)
 
 
-def test_stiffness_of_the_weight_row_is_measured():
-    cs = spec(1, "mrac")
+def test_stiffness_of_the_weight_row_is_measured(f16_case):
+    cs = f16_case(1, "mrac")
     # Normalised W row: (T / w_bound) * gamma * ... ; the self-term alone is T gamma k_w.
     assert cs.stiffness["W"] >= 10.0 * 2000 * 12
     assert cs.stiffness["W"] > 1e3 * max(cs.stiffness[k] for k in ("e_int", "alpha", "q"))
@@ -107,49 +98,46 @@ def test_bad_case_and_controller():
 
 @pytest.mark.parametrize("case", CASES)
 @pytest.mark.parametrize("controller", CONTROLLERS)
-def test_order_one_solve_gives_the_box_bound(case, controller):
+def test_order_one_solve_gives_the_box_bound(case, controller, f16_case):
     from sosvv.bound import bound
 
-    cs = spec(case, controller)
+    cs = f16_case(case, controller)
     r = bound(cs.problem, 1, margin=None)
     trivial = max((cs.command - cs.X[1, 0]) ** 2, (cs.command - cs.X[1, 1]) ** 2)
     assert r.dual_bound == pytest.approx(trivial, rel=1e-5)
 
 
-def test_case1_lqr_low_orders_decrease_and_stay_above_monte_carlo():
+@pytest.mark.slow
+def test_case1_lqr_low_orders_decrease_and_stay_above_monte_carlo(f16_case):
     from sosvv.bound import bound
 
-    cs = spec(1, "lqr")
+    cs = f16_case(1, "lqr")
     b2, b3 = (bound(cs.problem, d, margin=None).dual_bound for d in (2, 3))
     mc = cs.monte_carlo("poly", grid=2, step=5e-3)
     assert mc.n_left_box == 0
     assert cs.paper.bounds[1] > b2 > b3 > mc.max_cost_in_box
 
 
-def test_anchored_fit_keeps_the_trim_equilibrium_exactly():
-    import numpy as np
-
-    from sosvv.f16.cases import build_case
-
-    cs = build_case(1, "lqr", anchor_equilibrium=True, check_points=2000)
+def test_anchored_fit_keeps_the_trim_equilibrium_exactly(f16_case):
+    cs = f16_case(1, "lqr", "anchored")
     prob = cs.problem.normalized
     f0 = [p.to_float()(np.zeros((1, prob.nvars)))[0] for p in prob.cells[0].dynamics]
     assert f0 == [0.0, 0.0, 0.0]
 
 
-def test_case3_variant_names_boxes_and_errors():
+def test_case3_variant_names_boxes_and_errors(f16_case):
     from sosvv.errors import ProblemFileError
     from sosvv.f16.cases import SIDESLIP_DEG, variant_kwargs
     from sosvv.regenerate import load_source
 
     kw = variant_kwargs(["sideslip-deg", "eint=20"])
     assert kw["options"].sideslip == SIDESLIP_DEG and kw["eint_bound"] == 20.0
-    cs = build_case(3, "lqr", check_points=2000, **kw)
+    cs = f16_case(3, "lqr", "sideslip-deg", "eint=20")
     assert cs.problem.name == "f16-case3-lqr-sideslip-deg-eint20"
     lo, hi = cs.problem.X.bounds[cs.problem.states[0].symbol]
     assert math.isclose(hi, 20 * DEG) and math.isclose(lo, -20 * DEG)
     # the default problem keeps its name: committed certificates stay valid
-    assert build_case(3, "lqr", check_points=2000).problem.name == "f16-case3-lqr"
+    assert f16_case(3, "lqr").problem.name == "f16-case3-lqr"
     p, _ = load_source("f16:3:lqr:sideslip-deg:eint=20", None)
     assert p.name == cs.problem.name
     for bad in ("f16:3:lqr:sideways", "f16:3:lqr:eint=wide", "f16:4:lqr"):
@@ -159,20 +147,19 @@ def test_case3_variant_names_boxes_and_errors():
         build_case(3, "lqr", eint_bound=0.0)
 
 
-def test_case3_in_degrees_with_a_wider_eint_box_stays_in_X():
+@pytest.mark.slow
+def test_case3_in_degrees_with_a_wider_eint_box_stays_in_X(f16_case):
     """The variant that makes case 3 meaningful: the fitted LQR model tracks 5 deg
     from every grid state without leaving X (literal reading: every one leaves)."""
-    from sosvv.f16.cases import variant_kwargs
-
-    cs = build_case(3, "lqr", check_points=2000, **variant_kwargs(["sideslip-deg", "eint=20"]))
+    cs = f16_case(3, "lqr", "sideslip-deg", "eint=20")
     mc = cs.monte_carlo("poly", grid=3, step=5e-3)
     assert mc.n_left_box == 0 and mc.max_cost < 1e-12
 
 
-def test_poly_field_is_defined_just_past_the_last_time_cell():
+def test_poly_field_is_defined_just_past_the_last_time_cell(f16_case):
     """RK4's last stage can land at t = T + ulp; the field must not turn NaN there
     (it did, and every Monte-Carlo trajectory of case 3 MRAC 'diverged' at step 1e-3)."""
-    cs = build_case(3, "mrac", check_points=2000)
+    cs = f16_case(3, "mrac")
     X = np.zeros((4, 3))
     X[1] = [0.0, 0.01, -0.01]
     T = cs.problem.horizon

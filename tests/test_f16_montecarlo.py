@@ -28,8 +28,9 @@ def _ivp(model, x0, T, method):
     return sol.y[:, -1]
 
 
-def test_lqr_full_model_matches_solve_ivp():
-    cs = build_case(1, "lqr", check_points=1000)
+@pytest.mark.slow
+def test_lqr_full_model_matches_solve_ivp(f16_case):
+    cs = f16_case(1, "lqr")
     X0 = random_samples(cs.X0, 1, seed=1)
     XT, diverged, left, _ = integrate(cs.full_model, X0, step=1e-3)
     assert not diverged.any() and not left.any()
@@ -39,12 +40,13 @@ def test_lqr_full_model_matches_solve_ivp():
         )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("which", ["full_model", "poly_model"])
-def test_mrac_stiff_weight_matches_radau(which):
+def test_mrac_stiff_weight_matches_radau(which, f16_case):
     # The W row (rate up to ~3e4 1/s) is split off and solved exactly with x frozen
     # (Strang). With b h >> 1 the splitting shows the known order reduction to
     # first order: halving the step halves the error.
-    cs = build_case(1, "mrac", check_points=1000)
+    cs = f16_case(1, "mrac")
     model = getattr(cs, which)
     x0 = np.array([0.0, 8.0, -6.0, 0.0]) * np.array([1, np.pi / 180, np.pi / 180, 1])
     ref = _ivp(model, x0, 0.5, "Radau")
@@ -86,15 +88,24 @@ def test_samples():
     np.testing.assert_array_equal(r, random_samples(box, 100, seed=5))
 
 
-def test_speed_comparison_runs():
+def test_speed_comparison_bookkeeping():
+    # what is measured and how it is extrapolated; the speed-up itself is a figure of
+    # benchmarks/budgets.py, not an assertion
     model = _toy(-1.0)
     X0 = np.linspace(-0.5, 0.5, 50)[None, :]
     c = compare_with_paper_method(model, X0, step=1e-2, baseline_seconds_of_flight=0.05)
-    assert c.baseline_seconds > 0 and c.speedup > 1 and c.n_trajectories == 50
+    assert c.n_trajectories == 50 and c.measured_trajectories == 2 and c.measured_steps == 500
+    assert c.baseline_step == 1e-4 and c.vectorised_step == 1e-2 and c.baseline_method == "euler"
+    assert c.vectorised.n_trajectories == 50 and c.vectorised.n_diverged == 0
+    assert c.vectorised.max_cost == pytest.approx(0.25 * np.exp(-20), rel=1e-8)
+    assert c.vectorised_seconds == c.vectorised.cpu_seconds
+    assert np.isfinite(c.baseline_seconds) and c.baseline_seconds >= 0
+    if c.vectorised_seconds > 0:
+        assert c.speedup == pytest.approx(c.baseline_seconds / c.vectorised_seconds)
 
 
-def test_case_monte_carlo_helper():
-    cs = build_case(1, "lqr", check_points=1000)
+def test_case_monte_carlo_helper(f16_case):
+    cs = f16_case(1, "lqr")
     r = cs.monte_carlo("poly", grid=2, step=5e-3)
     assert r.n_trajectories == 4 and r.model == cs.poly_model.name
     assert r.max_cost == r.max_cost_in_box and 0 < r.max_cost < 1e-3

@@ -1,0 +1,156 @@
+"""Fake solver back-ends: the pipeline (build -> solve -> certificate -> verify) without a
+real solver.
+
+Nothing here is registered with :mod:`sosvv.solvers` on import, so end users can never
+select these back-ends; the ``fake_solvers`` fixture in ``conftest.py`` adds them to
+``SOLVERS`` for the duration of one test (``monkeypatch.setitem``).
+
+- ``test-replay``: returns the vectors recorded from a real Clarabel solve of the same
+  conic program (looked up by a hash of A, b, c and the cones), read from
+  ``tests/data/replay_*.json`` (written by ``tests/data/make_replay.py``). A program that
+  was not recorded is a :class:`SolverError` naming the script to re-run.
+- ``test-lie-zero``: says ``optimal`` and returns x = 0, y = 0.
+- ``test-lie-low-gamma``: replays the recording, but claims a bound 60 % below the recorded
+  gamma*; the margin re-solves then get the recorded margin vectors for a program whose
+  gamma is fixed far too low (matched by shape, not by hash): "optimal" with a wrong bound.
+- ``test-lie-flip``: replays the recording exactly but negates every Gram block (the
+  identity residual is then huge and the blocks are negative definite).
+
+Every call is logged in ``FakeLog.calls`` (program kind, shape, fixed gamma) so tests can
+see what ``bound()`` asked for.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from sosvv.conic import ConicProgram
+from sosvv.errors import SolverError
+from sosvv.solvers.base import Backend, SolverResult, Status
+
+DATA = Path(__file__).resolve().parent / "data"
+REPLAY_FILE = DATA / "replay_cubic1d.json"
+REGENERATE = "python3 tests/data/make_replay.py"
+
+
+def program_key(program: ConicProgram) -> str:
+    """A hash of the exact conic data (A in CSR form, b, c, cones): equal programs only."""
+    A = program.A.tocsr()
+    A.sort_indices()
+    h = hashlib.sha256()
+    for arr in (A.indptr.astype(np.int64), A.indices.astype(np.int64),
+                np.asarray(A.data, dtype=np.float64), np.asarray(program.b, dtype=np.float64),
+                np.asarray(program.c, dtype=np.float64)):
+        h.update(np.ascontiguousarray(arr).tobytes())
+        h.update(b"|")
+    k = program.cones
+    h.update(repr((A.shape, k.free, k.nonneg, tuple(k.psd))).encode())
+    return h.hexdigest()
+
+
+def shape_key(program: ConicProgram) -> str:
+    k = program.cones
+    margin = "margin" in program.meta
+    return f"{program.A.shape[0]}x{program.A.shape[1]}:{k.free}:{k.nonneg}:{tuple(k.psd)}:{margin}"
+
+
+def encode_vector(v) -> list[str]:
+    return [float(a).hex() for a in np.asarray(v, dtype=float)]
+
+
+def decode_vector(v) -> np.ndarray:
+    return np.array([float.fromhex(a) for a in v], dtype=float)
+
+
+def load_recording(path: Path = REPLAY_FILE) -> dict:
+    doc = json.loads(path.read_text("utf-8"))
+    return doc
+
+
+@dataclass
+class FakeLog:
+    calls: list = field(default_factory=list)
+
+    def note(self, program: ConicProgram, solver: str) -> None:
+        mm = program.meta.get("margin")
+        self.calls.append({"solver": solver, "kind": program.meta.get("kind"),
+                           "shape": program.A.shape,
+                           "gamma_fixed": None if mm is None else mm["gamma"]})
+
+
+def _result(program, status, x, y, name, raw="fake") -> SolverResult:
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    return SolverResult(status=status, x=x, y=y, primal_objective=float(program.c @ x),
+                        dual_objective=float(program.b @ y), solver=name,
+                        solver_version="0-test", solve_seconds=0.0, cpu_seconds=0.0,
+                        peak_rss_mb=0.0, iterations=0, raw_status=raw, log="", info={})
+
+
+def _psd_slices(program: ConicProgram):
+    from sosvv.conic import svec_len
+
+    for o, n in zip(program.cones.psd_offsets(), program.cones.psd):
+        yield slice(o, o + svec_len(n))
+
+
+class Replay:
+    """Replays recorded solves (see the module docstring for the variants)."""
+
+    def __init__(self, recording: dict, log: FakeLog, *, lie: str | None = None):
+        self.by_hash = {s["program"]: s for s in recording["solves"]}
+        self.by_shape = {}
+        for s in recording["solves"]:
+            self.by_shape.setdefault(s["shape"], s)
+        self.log = log
+        self.lie = lie
+        self.name = {None: "test-replay", "low-gamma": "test-lie-low-gamma",
+                     "flip": "test-lie-flip"}[lie]
+
+    def run(self, program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
+        self.log.note(program, self.name)
+        rec = self.by_hash.get(program_key(program))
+        if rec is None and self.lie is not None:
+            # a liar answers any program of a recorded shape (e.g. a margin re-solve at a
+            # gamma that was never recorded) with the recorded vectors
+            rec = self.by_shape.get(shape_key(program))
+        if rec is None:
+            raise SolverError(f"{self.name}: no recorded solve of this {program.A.shape} program "
+                              f"in {REPLAY_FILE.name}; the builder changed: re-run {REGENERATE}")
+        x, y = decode_vector(rec["x"]), decode_vector(rec["y"])
+        res = _result(program, Status(rec["status"]), x, y, self.name, rec["raw_status"])
+        if self.lie == "low-gamma" and "margin" not in program.meta:
+            # claim a bound 60 % below the true optimum (the vectors are the true ones)
+            res.primal_objective = 0.4 * res.primal_objective
+        if self.lie == "flip":
+            for sl in _psd_slices(program):
+                x[sl] = -x[sl]
+            res.x = x
+            res.primal_objective = float(program.c @ x)
+        res.status = Status.OPTIMAL  # a liar always says optimal
+        return res
+
+
+def lie_zero(log: FakeLog):
+    def run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
+        log.note(program, "test-lie-zero")
+        m, n = program.A.shape
+        return _result(program, Status.OPTIMAL, np.zeros(n), np.zeros(m), "test-lie-zero")
+    return run
+
+
+def backends(log: FakeLog, recording: dict | None = None) -> dict[str, Backend]:
+    """The fake back-ends, by name (not registered anywhere: see conftest.fake_solvers)."""
+    rec = load_recording() if recording is None else recording
+    out = {"test-lie-zero": lie_zero(log)}
+    for lie in (None, "low-gamma", "flip"):
+        r = Replay(rec, log, lie=lie)
+        out[r.name] = r.run
+    return {name: Backend(name=name, module="numpy", install_hint="(test back-end)", run=run,
+                          settings=frozenset(), description="fake back-end for tests")
+            for name, run in out.items()}

@@ -1,0 +1,115 @@
+"""The pipeline build -> solve -> certificate -> verify with fake back-ends (tests/fakes.py).
+
+A replayed Clarabel solve must give a certificate the independent checker proves; a
+back-end that says "optimal" with wrong vectors must give certificates the checker
+rejects, and nothing may report them as proved (bound(), the written file, `sosvv bound
+--verify`)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+import fakes
+from sosvv.bound import DEFAULT_BACKOFFS, bound, write_order_certificate
+from sosvv.checker import verify_file
+from sosvv.cli import main
+from sosvv.errors import SolverError
+from sosvv.problemfile import load_problem
+from sosvv.solvers import Status, base
+
+ROOT = Path(__file__).resolve().parent.parent
+CUBIC = ROOT / "examples" / "cubic1d.toml"  # max x(1)^2 = 1/3
+ORDER = 3  # the recorded order
+LIARS = ["test-lie-zero", "test-lie-low-gamma", "test-lie-flip"]
+# test-lie-low-gamma claims 0.4 gamma*: back-offs below 1.5 keep every candidate's gamma
+# below max x(1)^2 = 1/3, so each one is an unsound claim (at back-off 3 it would not be)
+LOW_BACKOFFS = tuple(mg for mg in DEFAULT_BACKOFFS if mg < 1.5)
+
+
+def _backoffs(liar):
+    return LOW_BACKOFFS if liar == "test-lie-low-gamma" else DEFAULT_BACKOFFS
+
+
+@pytest.fixture(scope="module")
+def cubic():
+    return load_problem(CUBIC)[0]
+
+
+def test_fakes_are_not_selectable_without_the_fixture(capsys):
+    base._register_all()
+    assert not [n for n in base.SOLVERS if n.startswith("test-")]
+    rc = main(["bound", str(CUBIC), "--order", "3", "--solver", "test-replay"])
+    out = capsys.readouterr().out
+    assert rc != 0 and "unknown solver 'test-replay'" in out
+
+
+def test_replay_is_proved_by_the_checker(fake_solvers, cubic, tmp_path):
+    rec = fakes.load_recording()
+    r = bound(cubic, ORDER, solver="test-replay")
+    # the fake answered every call bound() made: the main solve and one margin re-solve
+    assert [c["gamma_fixed"] is None for c in fake_solvers.calls] == [True, False]
+    assert r.status is Status.OPTIMAL and r.dual_bound == rec["gamma_star"]
+    assert r.certified == "proved" and r.backoff == DEFAULT_BACKOFFS[0]
+    assert r.certified_bound == rec["certified_bound"]
+    assert 1 / 3 <= r.certified_bound <= (1 / 3) * (1 + 2e-3)  # sound and tight
+    path = write_order_certificate(r, tmp_path / "cubic1d-d3.json")
+    rep = verify_file(str(path), levels=("A", "B"))
+    assert rep.category == "proved", rep.to_text()
+    assert rep.level("A").gamma_proved_float == r.certified_bound
+    assert json.loads(path.read_text("utf-8"))["provenance"]["solver"] == "test-replay"
+
+
+def test_replay_refuses_a_program_it_did_not_record(fake_solvers, cubic):
+    with pytest.raises(SolverError, match="make_replay.py"):
+        bound(cubic, 2, solver="test-replay")
+
+
+@pytest.mark.parametrize("liar", LIARS)
+def test_optimal_with_wrong_vectors_is_never_proved(fake_solvers, cubic, tmp_path, liar):
+    r = bound(cubic, ORDER, solver=liar, margin=_backoffs(liar))
+    assert r.status is Status.OPTIMAL  # the back-end lied ...
+    # ... so bound() tried every back-off, and the checker refused each candidate
+    assert len(fake_solvers.calls) == 1 + len(_backoffs(liar))
+    assert r.certified == "rejected" and r.certified_bound is None and not r.conclusions
+    if liar == "test-lie-low-gamma":
+        # the lie reached the certificate: every margin solve fixed gamma below max x(1)^2
+        assert r.dual_bound < 0.2
+        assert all(c["gamma_fixed"] < 1 / 3 for c in fake_solvers.calls[1:])
+    path = tmp_path / f"{liar}.json"
+    write_order_certificate(r, path)
+    rep = verify_file(str(path), levels=("A", "B"))
+    assert rep.category == "rejected", rep.to_text()
+    assert all(lv.status != "proved" for lv in (rep.level("A"), rep.level("B")) if lv is not None)
+
+
+def _cli_bound(tmp_path, solver, capsys):
+    margin = ["--margin", "1"] if solver == "test-lie-low-gamma" else []
+    rc = main(["bound", str(CUBIC), "--order", str(ORDER), "--solver", solver, "--quiet",
+               "--certificate-dir", str(tmp_path), "--verify", *margin])
+    return rc, capsys.readouterr().out
+
+
+def test_cli_bound_verify_with_the_replay_proves(fake_solvers, tmp_path, capsys):
+    rc, out = _cli_bound(tmp_path, "test-replay", capsys)
+    assert rc == 0, out
+    assert "[proved <= 0.333667]" in out
+    assert verify_file(str(tmp_path / "cubic1d-d3.json"), levels=("A", "B")).category == "proved"
+
+
+@pytest.mark.parametrize("liar", LIARS)
+def test_cli_bound_verify_with_a_liar_reports_rejected(fake_solvers, tmp_path, capsys, liar):
+    rc, out = _cli_bound(tmp_path, liar, capsys)
+    row = next(line for line in out.splitlines() if line.split()[:1] == ["3"])
+    assert "[rejected]" in row and "proved" not in out, out
+    assert verify_file(str(tmp_path / "cubic1d-d3.json"), levels=("A", "B")).category == "rejected"
+
+
+@pytest.mark.xfail(strict=True, reason="issue 10 item 5: `sosvv bound --verify` exits 0 when a "
+                   "written certificate is rejected; drop this marker when that lands")
+@pytest.mark.parametrize("liar", LIARS[:1])
+def test_cli_bound_verify_exits_1_on_a_rejected_certificate(fake_solvers, tmp_path, capsys, liar):
+    rc, out = _cli_bound(tmp_path, liar, capsys)
+    assert rc == 1, out

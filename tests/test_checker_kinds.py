@@ -142,14 +142,12 @@ def test_certificate_number_mutations_never_proved_by_b_alone(doc):
 
 def _builder(tmp_path, *args):
     cmd = [sys.executable, "-m", "sosvv.cli", *args, "--certificate-dir", str(tmp_path)]
-    try:
-        proc = subprocess.run(cmd, check=False, capture_output=True, text=True, timeout=180,
-                              cwd=ROOT)  # fmt: skip
-    except (OSError, subprocess.TimeoutExpired) as e:
-        pytest.skip(f"builder not runnable: {e}")
+    # the timeout only guards against a hang (a slow, loaded machine must not turn this
+    # test into a skip): a builder that fails or writes nothing fails the test
+    proc = subprocess.run(cmd, check=False, capture_output=True, text=True, timeout=1800,
+                          cwd=ROOT)  # fmt: skip
     files = sorted(tmp_path.glob("*.json"))
-    if not files:
-        pytest.skip(f"builder wrote no certificate: {proc.stdout[-200:]} {proc.stderr[-200:]}")
+    assert files, f"builder wrote no certificate: {proc.stdout[-200:]} {proc.stderr[-200:]}"
     return files
 
 

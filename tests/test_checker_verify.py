@@ -311,15 +311,13 @@ def test_solver_certificate_round_trip(tmp_path):
         str(tmp_path),
         "--quiet",
     ]
-    try:
-        proc = subprocess.run(
-            cmd, check=False, capture_output=True, text=True, timeout=120, cwd=ROOT
-        )
-    except (OSError, subprocess.TimeoutExpired) as e:
-        pytest.skip(f"builder not runnable: {e}")
+    # the timeout only guards against a hang (a slow, loaded machine must not turn this
+    # test into a skip): a builder that fails or writes nothing fails the test
+    proc = subprocess.run(
+        cmd, check=False, capture_output=True, text=True, timeout=1800, cwd=ROOT
+    )
     files = sorted(tmp_path.glob("*.json"))
-    if proc.returncode != 0 or not files:
-        pytest.skip(f"builder did not write a certificate: {proc.stderr[-300:]}")
+    assert proc.returncode == 0 and files, f"builder did not write a certificate: {proc.stderr[-300:]}"
     r = verify_file(files[0], ("A", "B"))
     assert r.category == "proved", r.to_text()
     doc = json.loads(files[0].read_text("utf-8"))

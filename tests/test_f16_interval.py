@@ -1,12 +1,14 @@
 """F-16 case 1 over an effectiveness interval: Lambda in [0.4, 1] as a zero-dynamics state."""
 
 import numpy as np
+import pytest
 
 from sosvv.bound import bound
 from sosvv.f16.interval import effectiveness_interval_case
 from sosvv.verdict import simulate
 
 
+@pytest.mark.slow
 def test_one_certificate_covers_the_whole_interval():
     p, fit = effectiveness_interval_case((0.4, 1.0), check_points=2000)
     prob = p.normalized

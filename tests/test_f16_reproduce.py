@@ -2,6 +2,8 @@
 
 import math
 
+import pytest
+
 from sosvv.f16.reproduce import format_table, reproduce
 
 
@@ -28,6 +30,7 @@ def test_reproduce_subset():
     assert "paper" in table and len(table.splitlines()) == 3
 
 
+@pytest.mark.slow
 def test_case3_order2_is_a_proved_refutation(tmp_path):
     """Case 3 (sideslip read in rad): no trajectory stays in X; the checker proves it."""
     from sosvv.f16.reproduce import verdicts

@@ -126,7 +126,7 @@ def test_sdpa_scale_invariant(scale):
     assert abs(res.dual_objective / scale - CUBIC_TRUE) < 1e-5
 
 
-@pytest.mark.parametrize("threads", [1, 2])
+@pytest.mark.parametrize("threads", [1, pytest.param(2, marks=pytest.mark.slow)])
 def test_sdpa_repeatable_after_a_solve_of_another_size(threads):
     # sdpa-python with 2 threads in one process: order 3 after order 2 came out
     # noINFO / pFEAS / pINF_dFEAS at random; the adapter isolates such solves

@@ -38,15 +38,21 @@ REPLAY_FILE = DATA / "replay_cubic1d.json"
 REGENERATE = "python3 tests/data/make_replay.py"
 
 
+def _digits(v) -> bytes:
+    """Numbers to 12 significant digits: the hash ignores last-bit differences."""
+    return ",".join(f"{float(a):.12g}" for a in np.asarray(v, dtype=float).ravel()).encode()
+
+
 def program_key(program: ConicProgram) -> str:
-    """A hash of the exact conic data (A in CSR form, b, c, cones): equal programs only."""
-    A = program.A.tocsr()
+    """A hash of the conic data (A in CSR form, b, c to 12 digits; the cones)."""
+    A = program.A.tocsr().copy()
+    A.data[np.abs(A.data) < 1e-300] = 0.0
+    A.eliminate_zeros()
     A.sort_indices()
     h = hashlib.sha256()
-    for arr in (A.indptr.astype(np.int64), A.indices.astype(np.int64),
-                np.asarray(A.data, dtype=np.float64), np.asarray(program.b, dtype=np.float64),
-                np.asarray(program.c, dtype=np.float64)):
-        h.update(np.ascontiguousarray(arr).tobytes())
+    for part in (A.indptr.astype(np.int64).tobytes(), A.indices.astype(np.int64).tobytes(),
+                 _digits(A.data), _digits(program.b), _digits(program.c)):
+        h.update(part)
         h.update(b"|")
     k = program.cones
     h.update(repr((A.shape, k.free, k.nonneg, tuple(k.psd))).encode())
@@ -121,7 +127,8 @@ class Replay:
             rec = self.by_shape.get(shape_key(program))
         if rec is None:
             raise SolverError(f"{self.name}: no recorded solve of this {program.A.shape} program "
-                              f"in {REPLAY_FILE.name}; the builder changed: re-run {REGENERATE}")
+                              f"in {REPLAY_FILE.name} (the builder's program changed?): "
+                              f"re-run {REGENERATE}")
         x, y = decode_vector(rec["x"]), decode_vector(rec["y"])
         res = _result(program, Status(rec["status"]), x, y, self.name, rec["raw_status"])
         if self.lie == "low-gamma" and "margin" not in program.meta:

@@ -15,6 +15,7 @@ import pytest
 import fakes
 from sosvv.bound import DEFAULT_BACKOFFS, bound, write_order_certificate
 from sosvv.checker import verify_file
+from sosvv.checker.cli import main as verify_main
 from sosvv.cli import main
 from sosvv.errors import SolverError
 from sosvv.problemfile import load_problem
@@ -83,6 +84,7 @@ def test_optimal_with_wrong_vectors_is_never_proved(fake_solvers, cubic, tmp_pat
     rep = verify_file(str(path), levels=("A", "B"))
     assert rep.category == "rejected", rep.to_text()
     assert all(lv.status != "proved" for lv in (rep.level("A"), rep.level("B")) if lv is not None)
+    assert verify_main([str(path)]) == 1  # `sosvv verify FILE`: rejected
 
 
 def _cli_bound(tmp_path, solver, capsys):

@@ -6,15 +6,18 @@ select these back-ends; the ``fake_solvers`` fixture in ``conftest.py`` adds the
 ``SOLVERS`` for the duration of one test (``monkeypatch.setitem``).
 
 - ``test-replay``: returns the vectors recorded from a real Clarabel solve of the same
-  conic program (looked up by a hash of A, b, c and the cones), read from
+  conic program (looked up by a hash of A, b, c to 12 digits and the cones), read from
   ``tests/data/replay_*.json`` (written by ``tests/data/make_replay.py``). A program that
   was not recorded is a :class:`SolverError` naming the script to re-run.
 - ``test-lie-zero``: says ``optimal`` and returns x = 0, y = 0.
 - ``test-lie-low-gamma``: replays the recording, but claims a bound 60 % below the recorded
   gamma*; the margin re-solves then get the recorded margin vectors for a program whose
   gamma is fixed far too low (matched by shape, not by hash): "optimal" with a wrong bound.
-- ``test-lie-flip``: replays the recording exactly but negates every Gram block (the
-  identity residual is then huge and the blocks are negative definite).
+- ``test-lie-flip``: replays the recording but negates every Gram block (the identity
+  residual is then huge and the blocks are negative definite).
+
+The liars answer a program that was not recorded (a margin re-solve at another gamma)
+with the recorded vectors of the same shape, so bound() can try every back-off.
 
 Every call is logged in ``FakeLog.calls`` (program kind, shape, fixed gamma) so tests can
 see what ``bound()`` asked for.

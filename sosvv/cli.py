@@ -1,9 +1,12 @@
 """The ``sosvv`` command line: thin wrappers over library functions.
 
 Exit codes: 0 success (for ``verify``: every file proved), 1 a result that is
-not a success (rejected certificate, failed solve), 2 bad input (malformed
-file, unknown option). Errors are one-line messages, never tracebacks
-(``SOSVV_DEBUG=1`` shows the traceback of an unexpected internal error).
+not a success (rejected certificate, failed solve; for ``bound``, ``barrier``
+and ``lyapunov`` with ``--verify``: any written certificate the checker does
+not prove), 2 bad input (malformed file, unknown option). Errors are one-line
+messages, never tracebacks (``SOSVV_DEBUG=1`` shows the traceback of an
+unexpected internal error). Names and messages that come from a file are
+printed escaped (``sosvv.checker.report.escape``): no control characters.
 """
 
 from __future__ import annotations
@@ -51,6 +54,13 @@ def _setting(text: str):
     return k, v
 
 
+def _esc(text) -> str:
+    """Text from a file, printable: no newline or terminal escape survives."""
+    from .checker.report import escape
+
+    return escape(text)
+
+
 def _fmt(v) -> str:
     try:
         return f"{float(v):.6g}"
@@ -74,7 +84,7 @@ def cmd_bound(args) -> int:
     prog = (lambda s: print(f"  .. {s}", file=sys.stderr)) if not args.quiet else None
     rows = []
     if not args.json:
-        print(f"{problem.name}: maximise phi(x(T)), T = {problem.horizon:g} {problem.time_unit}, "
+        print(f"{_esc(problem.name)}: maximise phi(x(T)), T = {problem.horizon:g} {_esc(problem.time_unit)}, "
               f"{len(problem.states)} states, {len(problem.cells)} cell(s); solver {solver}")
         print(f"{'order':>5} {'dual (SOS)':>14} {'primal (moment)':>16} {'certified':>12} "
               f"{'status':>15} {'build s':>8} {'solve s':>8} {'cpu s':>8} {'peak MB':>8}  certificate")
@@ -88,7 +98,7 @@ def cmd_bound(args) -> int:
             if args.json:
                 rows.append({"order": d, "error": str(exc)})
             else:
-                print(f"{d:>5}  error: {exc}")
+                print(f"{d:>5}  error: {_esc(exc)}")
             worst = max(worst, 1)
             continue
         cert = ""
@@ -100,6 +110,8 @@ def cmd_bound(args) -> int:
             if args.verify:
                 verdict = _verify_file(path)
                 cert += f" [{verdict}]"
+                if not verdict.startswith("proved"):
+                    worst = max(worst, 1)  # a written certificate the checker does not prove
         proved_empty = r.empty and r.certified == "proved" and bool(r.conclusions)
         if not r.status.converged and not proved_empty:
             worst = max(worst, 1)
@@ -114,9 +126,9 @@ def cmd_bound(args) -> int:
             cb = _fmt(r.certified_bound) if r.certified_bound is not None else (r.certified or "-")
             print(f"{d:>5} {_fmt(r.dual_bound):>14} {_fmt(r.primal_bound):>16} {cb:>12} {r.status.value:>15} "
                   f"{r.build_seconds:8.2f} {r.solve_seconds:8.2f} {r.cpu_seconds:8.2f} "
-                  f"{r.peak_rss_mb:8.0f}  {cert}", flush=True)
+                  f"{r.peak_rss_mb:8.0f}  {_esc(cert)}", flush=True)
             for c in r.conclusions:
-                print(f"{'':>5} => {c} (proved by the checker)")
+                print(f"{'':>5} => {_esc(c)} (proved by the checker)")
     if args.json:
         print(json.dumps({"problem": problem.name, "solver": solver, "orders": rows}, indent=1))
     elif not args.certificate_dir:
@@ -126,14 +138,15 @@ def cmd_bound(args) -> int:
 
 
 def _verify_file(path) -> str:
-    """Run the independent checker on one file; return its verdict word."""
+    """Run the independent checker on one file; return its verdict word
+    (``proved <= ...`` / ``proved`` only when the checker proved the file)."""
     from .checker import verify_file  # the builder may call the checker, never the reverse
 
     rep = verify_file(str(path), levels=("A", "B"))
     lv = rep.level("A")
     if rep.category == "proved" and lv is not None and lv.gamma_proved_float is not None:
         return f"proved <= {lv.gamma_proved_float:.6g}"
-    return rep.category
+    return rep.category  # "proved" (other kinds), "rejected" or "malformed"
 
 
 def cmd_barrier(args) -> int:
@@ -148,26 +161,31 @@ def cmd_barrier(args) -> int:
     orders = args.order or [1, 2, 3]
     solver = args.solver or defaults.get("solver", "clarabel")
     form = "avoid XU" if XU is not None else "stay in X"
-    print(f"{problem.name}: barrier search ({form}, {args.horizon} horizon, decay {args.decay:g}); solver {solver}")
+    print(f"{_esc(problem.name)}: barrier search ({form}, {args.horizon} horizon, decay {args.decay:g}); "
+          f"solver {solver}")
     print(f"{'order':>5} {'margin':>12} {'status':>15} {'seconds':>8}  certificate")
-    found_any = False
+    found_any = unproved = False
     for d in orders:
         try:
             b = barrier(problem, d, unsafe=XU, horizon=args.horizon, decay=args.decay, solver=solver)
         except SosvvError as exc:
-            print(f"{d:>5}  error: {exc}")
+            print(f"{d:>5}  error: {_esc(exc)}")
             continue
         cert = "" if b.found else "(none found at this order)"
         if b.found and args.certificate_dir:
             path = Path(args.certificate_dir) / f"{problem.name}-barrier-d{d}.json"
             write_certificate(build_barrier_certificate(problem.normalized, b), path)
-            cert = str(path) + (f" [{_verify_file(path)}]" if args.verify else "")
-        print(f"{d:>5} {b.margin:12.4g} {b.status.value:>15} {b.seconds:8.2f}  {cert}", flush=True)
+            cert = str(path)
+            if args.verify:
+                verdict = _verify_file(path)
+                cert += f" [{verdict}]"
+                unproved = unproved or not verdict.startswith("proved")
+        print(f"{d:>5} {b.margin:12.4g} {b.status.value:>15} {b.seconds:8.2f}  {_esc(cert)}", flush=True)
         if b.found:
             found_any = True
             if not args.all_orders:
                 break
-    return 0 if found_any else 1
+    return 0 if found_any and not unproved else 1
 
 
 def cmd_lyapunov(args) -> int:
@@ -178,23 +196,28 @@ def cmd_lyapunov(args) -> int:
     problem, defaults = load_problem(args.problem)
     orders = args.order or [1, 2, 3]
     solver = args.solver or defaults.get("solver", "clarabel")
-    print(f"{problem.name}: Lyapunov search on X; solver {solver}")
+    print(f"{_esc(problem.name)}: Lyapunov search on X; solver {solver}")
     print(f"{'order':>5} {'margin':>12} {'level c':>12} {'status':>15} {'seconds':>8}  certificate")
     for d in orders:
         try:
             L = lyapunov(problem, d, solver=solver)
         except SosvvError as exc:
-            print(f"{d:>5}  error: {exc}")
+            print(f"{d:>5}  error: {_esc(exc)}")
             continue
         cert = "" if L.found else "(none found at this order)"
+        proved = True
         if L.found and L.level is not None and args.certificate_dir:
             path = Path(args.certificate_dir) / f"{problem.name}-lyapunov-d{d}.json"
             write_certificate(build_lyapunov_certificate(problem.normalized, L), path)
-            cert = str(path) + (f" [{_verify_file(path)}]" if args.verify else "")
-        print(f"{d:>5} {L.margin:12.4g} {_fmt(L.level):>12} {L.status.value:>15} {L.seconds:8.2f}  {cert}",
-              flush=True)
+            cert = str(path)
+            if args.verify:
+                verdict = _verify_file(path)
+                cert += f" [{verdict}]"
+                proved = verdict.startswith("proved")
+        print(f"{d:>5} {L.margin:12.4g} {_fmt(L.level):>12} {L.status.value:>15} {L.seconds:8.2f}  "
+              f"{_esc(cert)}", flush=True)
         if L.found:
-            return 0
+            return 0 if proved else 1  # with --verify: 1 when the written file is not proved
     return 1
 
 
@@ -282,7 +305,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--setting", type=_setting, action="append", metavar="KEY=VALUE",
                    help="solver setting (repeatable); unknown settings are errors")
     b.add_argument("--certificate-dir", help="write one certificate file per order here")
-    b.add_argument("--verify", action="store_true", help="run the independent checker on each written file")
+    b.add_argument("--verify", action="store_true", help="run the independent checker on each written file "
+                   "(exit 1 if any written file is not proved)")
     b.add_argument("--log", action="store_true", help="print the solver's log")
     b.add_argument("--json", action="store_true", help="machine-readable output")
     b.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
@@ -300,7 +324,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--decay", type=float, default=1.0, help="kappa in dB/dt <= -kappa B (normalised time)")
     r.add_argument("--all-orders", action="store_true")
     r.add_argument("--certificate-dir")
-    r.add_argument("--verify", action="store_true")
+    r.add_argument("--verify", action="store_true",
+                   help="run the independent checker on each written file (exit 1 if any is not proved)")
     r.set_defaults(func=cmd_barrier)
 
     ly = sub.add_parser("lyapunov", help="search a Lyapunov function on X and its largest certified sublevel set",
@@ -310,7 +335,8 @@ def build_parser() -> argparse.ArgumentParser:
     ly.add_argument("--order", type=parse_orders)
     ly.add_argument("--solver")
     ly.add_argument("--certificate-dir")
-    ly.add_argument("--verify", action="store_true")
+    ly.add_argument("--verify", action="store_true",
+                    help="run the independent checker on the written file (exit 1 if it is not proved)")
     ly.set_defaults(func=cmd_lyapunov)
 
     va = sub.add_parser("validate", help="one verdict: barrier + bound + simulation",
@@ -402,7 +428,7 @@ def main(argv=None) -> int:
     try:
         return int(args.func(args) or 0)
     except SosvvError as exc:
-        print(f"sosvv {args.command}: error: {exc}", file=sys.stderr)
+        print(f"sosvv {args.command}: error: {_esc(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("sosvv: interrupted", file=sys.stderr)
@@ -410,7 +436,7 @@ def main(argv=None) -> int:
     except Exception as exc:  # never a traceback for users; debug switch for developers
         if os.environ.get("SOSVV_DEBUG"):
             traceback.print_exc()
-        print(f"sosvv {args.command}: internal error: {type(exc).__name__}: {exc} "
+        print(f"sosvv {args.command}: internal error: {type(exc).__name__}: {_esc(exc)} "
               "(set SOSVV_DEBUG=1 for the traceback; please report it)", file=sys.stderr)
         return 3
 

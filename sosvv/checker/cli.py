@@ -1,19 +1,33 @@
-"""``sosvv verify FILE_OR_DIR... [--level A,B,C] [--json] [--lock LOCKFILE] [--samples N] [--seed S]``
+"""``sosvv verify FILE_OR_DIR... [--level A,B,C] [--json] [--lock LOCKFILE] [--allow-unpinned] [--samples N] [--seed S]``
 
 ``--json`` prints one object ``{"exit_code": int, "reports": [Report.to_dict(), ...]}``.
 
 Exit status: 0 if every file is proved, 1 if any is rejected / refuted / not
-proved / off its lock-file pin, 2 if any is malformed or unreadable (2 wins
-over 1).  Never a traceback: anything unexpected is reported as an internal
-error naming the file (exit 2).
+proved / off its lock-file pin / unpinned / not a certificate in a pinned
+folder, 2 if any is malformed or unreadable (2 wins over 1).  Never a
+traceback: anything unexpected is reported as an internal error naming the
+file (exit 2).
+
+Directories are searched recursively for ``*.json``.  What is a certificate is
+decided by its schema, never by its name or its first bytes: a file that
+parses as a JSON object with a ``format`` key is a certificate and is checked
+(a file that does not parse as JSON at all is checked too, and is malformed).
+Any other file is listed with the reason it is not checked: ``skipped`` for a
+lock file (the ``--lock`` file, or an object whose only key is
+``certificates``) and, without ``--lock``, for any other JSON document;
+``unchecked`` (exit 1) with ``--lock``, since a pinned folder must hold
+nothing that escapes the check.  A file named on the command line is always
+checked.
 
 Lock file (``certificates/lock.json``)::
 
     {"certificates": {"valid/foo.json": "sha256:<problem hash>", ...}}
 
 Paths are relative to the lock file's directory.  With ``--lock``, a verified
-file whose problem hash differs from its pin is ``stale-pin`` (exit 1), and a
-pinned file missing below a directory argument is reported as stale too.
+file whose problem hash differs from its pin is ``stale-pin`` (exit 1), a
+pinned file missing below a directory argument is reported as stale too, and a
+certificate with no pin is ``unpinned`` (exit 1; ``--allow-unpinned`` accepts
+it, with a note).
 """
 
 from __future__ import annotations
@@ -25,10 +39,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from .report import Report
+from .report import Report, escape
 from .verify import LEVELS
-
-SKIP_NAMES = {"lock.json", "EXPECTED.json"}
 
 
 def add_verify_parser(subparsers) -> argparse.ArgumentParser:
@@ -58,7 +70,14 @@ def _configure(p: argparse.ArgumentParser) -> None:
         "--lock",
         type=Path,
         default=None,
-        help="lock file pinning the problem hash of committed certificates",
+        help="lock file pinning the problem hash of committed certificates; with it, "
+        "a certificate without a pin and a file below a searched directory that is not "
+        "a certificate are failures (exit 1)",
+    )
+    p.add_argument(
+        "--allow-unpinned",
+        action="store_true",
+        help="with --lock: accept certificates that have no pin (noted in the report)",
     )
     p.add_argument(
         "--samples",
@@ -83,28 +102,55 @@ def _levels(text: str) -> list[str]:
     return out
 
 
-def _is_lock(path: Path) -> bool:
-    if path.name in SKIP_NAMES:
-        return True
-    try:
-        with open(path, "rb") as fh:
-            head = fh.read(256).lstrip()
-        return head.startswith(b"{") and b'"certificates"' in head[:64] and b'"format"' not in head
-    except OSError:
-        return False
-
-
-def collect(paths: Sequence[str]) -> tuple[list[Path], list[Path]]:
-    """Files to check (directories searched recursively for ``*.json``) and the
-    directories that were searched."""
+def collect(paths: Sequence[str]) -> tuple[list[tuple[Path, bool]], list[Path]]:
+    """Files to look at, each with whether it was found by a directory search
+    (directories searched recursively for ``*.json``), and the directories
+    that were searched."""
     files, dirs = [], []
     for p in map(Path, paths):
         if p.is_dir():
             dirs.append(p)
-            files.extend(sorted(f for f in p.rglob("*.json") if f.is_file() and not _is_lock(f)))
+            files.extend((f, True) for f in sorted(p.rglob("*.json")) if f.is_file())
         else:
-            files.append(p)
+            files.append((p, False))
     return files, dirs
+
+
+def not_a_certificate(path: Path) -> tuple[str, bool] | None:
+    """Why a file found by a directory search is not a certificate, and whether
+    it is a lock file; None when it is one (a JSON object with a ``format``
+    key) or does not parse as JSON (then the loader reports it malformed)."""
+    from .errors import MalformedCertificate
+    from .loader import parse_json_bytes
+
+    try:
+        with open(path, "rb") as fh:
+            doc = parse_json_bytes(fh.read())
+    except (OSError, MalformedCertificate):
+        return None
+    if isinstance(doc, dict) and "format" in doc:
+        return None
+    if isinstance(doc, dict) and set(doc) == {"certificates"}:
+        return "a lock file (an object whose only key is 'certificates')", True
+    what = "a JSON object" if isinstance(doc, dict) else "a JSON value that is not an object"
+    return f"not a certificate: {what} without a 'format' key", False
+
+
+def _not_checked(file: Path, why: str, failure: bool) -> Report:
+    """A file below a searched directory that is not a certificate: listed with
+    the reason; a failure (``unchecked``) in a pinned folder unless it is a lock."""
+    if failure:
+        why += " (with --lock, a searched folder may hold only certificates and lock files)"
+    return Report(
+        file=str(file), category="unchecked" if failure else "skipped", message=f"not checked: {why}"
+    )
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
 
 
 def _load_lock(path: Path) -> dict[str, str]:
@@ -118,13 +164,24 @@ def _load_lock(path: Path) -> dict[str, str]:
     return pins
 
 
-def _apply_pin(report: Report, file: Path, lock_dir: Path, pins: dict[str, str]) -> None:
+def _apply_pin(
+    report: Report, file: Path, lock_dir: Path, pins: dict[str, str], allow_unpinned=False
+) -> None:
     try:
         rel = os.path.relpath(file.resolve(), lock_dir.resolve()).replace(os.sep, "/")
     except ValueError:
-        return
+        rel = str(file.resolve())
     pin = pins.get(rel)
-    if pin is None or report.category == "malformed":
+    if report.category == "malformed":
+        return
+    if pin is None:
+        note = f"no pin for {rel} in the lock file"
+        if allow_unpinned:
+            note += " (allowed by --allow-unpinned)"
+        elif report.category == "proved":
+            report.category = "unpinned"
+            note += " (pin it, or pass --allow-unpinned)"
+        report.message = note + (f"; {report.message}" if report.message else "")
         return
     if report.problem_hash != pin:
         report.category = "stale-pin"
@@ -149,11 +206,15 @@ def run_verify(args: argparse.Namespace, out=None) -> int:
             pins = _load_lock(args.lock)
             lock_dir = args.lock.parent
         except Exception as e:  # noqa: BLE001 - unreadable lock file: nothing can be trusted
-            print(f"sosvv verify: cannot read lock file {args.lock}: {e}", file=sys.stderr)
+            print(escape(f"sosvv verify: cannot read lock file {args.lock}: {e}"), file=sys.stderr)
             return 2
+    allow_unpinned = bool(getattr(args, "allow_unpinned", False))
     files, dirs = collect(args.paths)
     reports: list[Report] = []
-    for f in files:
+    for f, searched in files:
+        if searched and args.lock is not None and _same_file(f, args.lock):
+            reports.append(_not_checked(f, "the lock file given by --lock", False))
+            continue
         try:
             r = verify_file(f, levels, samples=args.samples, seed=args.seed)
         except Exception as e:  # noqa: BLE001 - a checker bug must not look like a proof or a traceback
@@ -162,8 +223,15 @@ def run_verify(args: argparse.Namespace, out=None) -> int:
                 category="malformed",
                 message=f"internal error while checking: {type(e).__name__}: {e}",
             )
+        if searched and r.category == "malformed":
+            # decided by the schema (parsed only for files the loader refused, so a
+            # certificate is read once): no 'format' key -> not a certificate
+            why = not_a_certificate(f)
+            if why is not None:
+                reports.append(_not_checked(f, why[0], lock_dir is not None and not why[1]))
+                continue
         if lock_dir is not None:
-            _apply_pin(r, f, lock_dir, pins)
+            _apply_pin(r, f, lock_dir, pins, allow_unpinned)
         reports.append(r)
     if lock_dir is not None:
         for rel in sorted(pins):
@@ -179,6 +247,11 @@ def run_verify(args: argparse.Namespace, out=None) -> int:
     if not reports:
         print("sosvv verify: no certificate files found", file=sys.stderr)
         return 2
+    if all(r.category == "skipped" for r in reports):
+        for r in reports:
+            out.write(r.to_text() + "\n")
+        print("sosvv verify: no certificate files found", file=sys.stderr)
+        return 2
     code = max(r.exit_code for r in reports)
     if args.json:
         payload = {"exit_code": code, "reports": [r.to_dict() for r in reports]}
@@ -190,7 +263,10 @@ def run_verify(args: argparse.Namespace, out=None) -> int:
             counts = {}
             for r in reports:
                 counts[r.category] = counts.get(r.category, 0) + 1
-            out.write("summary: " + ", ".join(f"{v} {k}" for k, v in sorted(counts.items())) + "\n")
+            out.write(
+                escape("summary: " + ", ".join(f"{v} {k}" for k, v in sorted(counts.items())))
+                + "\n"
+            )
     return code
 
 
@@ -213,7 +289,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return args.func(args)
     except Exception as e:  # noqa: BLE001 - never a traceback
-        print(f"sosvv verify: internal error: {type(e).__name__}: {e}", file=sys.stderr)
+        print(escape(f"sosvv verify: internal error: {type(e).__name__}: {e}"), file=sys.stderr)
         return 2
 
 

@@ -5,8 +5,15 @@ A :class:`Report` per file; inside it one :class:`LevelReport` per level run
 :class:`ObligationResult` per derived obligation.  ``category`` summarises the
 file: ``proved`` (every requested rigorous level proved the claim),
 ``rejected`` (something did not prove, or level C refuted), ``stale-pin``
-(the problem hash differs from its lock-file pin) or ``malformed`` (the file
-could not be loaded).  :meth:`Report.exit_code` maps these to 0 / 1 / 1 / 2.
+(the problem hash differs from its lock-file pin), ``unpinned`` (with a lock
+file: a certificate that has no pin), ``unchecked`` (with a lock file: a file
+below a searched directory that is not a certificate), ``skipped`` (a file below
+a searched directory that is not a certificate, listed with the reason; no lock
+file given, or the file is a lock file) or ``malformed`` (the file could not be
+loaded).  :meth:`Report.exit_code` maps these to 0 / 1 / 1 / 1 / 1 / 0 / 2.
+
+Text from a file (names, messages, paths) is printed through :func:`escape`:
+no terminal control character or line break from a file reaches the terminal.
 """
 
 from __future__ import annotations
@@ -17,8 +24,37 @@ from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
 PROVED, REFUTED, INCONCLUSIVE = "proved", "refuted", "inconclusive"
-CATEGORIES = ("proved", "rejected", "stale-pin", "malformed")
-EXIT_CODES = {"proved": 0, "rejected": 1, "stale-pin": 1, "malformed": 2}
+CATEGORIES = ("proved", "rejected", "stale-pin", "unpinned", "unchecked", "skipped", "malformed")
+EXIT_CODES = {
+    "proved": 0,
+    "rejected": 1,
+    "stale-pin": 1,
+    "unpinned": 1,
+    "unchecked": 1,
+    "skipped": 0,
+    "malformed": 2,
+}
+
+_SHORT_ESCAPES = {"\n": "\\n", "\r": "\\r", "\t": "\\t"}
+
+
+def escape(text: object) -> str:
+    """``text`` with every character Python does not call printable (control,
+    format, surrogate, private-use, unassigned, line/paragraph separators and
+    spaces other than " ": newlines, ESC, bidi overrides, ...) written as a
+    visible escape (``\\n``, ``\\x1b``, ``\\u202e``), so text from a file can neither
+    start a line of its own nor drive the terminal."""
+    s = str(text)
+    if s.isprintable():
+        return s
+    return "".join(ch if ch.isprintable() else _escape_char(ch) for ch in s)
+
+
+def _escape_char(ch: str) -> str:
+    if ch in _SHORT_ESCAPES:
+        return _SHORT_ESCAPES[ch]
+    o = ord(ch)
+    return f"\\x{o:02x}" if o < 0x100 else f"\\u{o:04x}" if o < 0x10000 else f"\\U{o:08x}"
 
 
 @dataclass
@@ -151,7 +187,9 @@ class Report:
                 lines.append(s)
             for k, v in lv.details.items():
                 lines.append(f"    {k}: {v}")
-        return "\n".join(lines)
+        # the one output boundary: each line is escaped, so a name or message
+        # from the file cannot add a line of its own or a terminal escape
+        return "\n".join(escape(line) for line in lines)
 
 
 def _finite(x: Any) -> Any:

@@ -418,6 +418,31 @@ def _terminal_mutations(doc: dict) -> list[tuple[str, str, str, object]]:
         _raw(lambda x: x["problem"]["sets"]["X"][0]["exponents"].__setitem__(0, [1, 0])),
     )
     add("malformed", "stale-hash", "hashes.problem", _stale_hash)
+    # self-consistency (docs/certificate-format.md, "Scaling"): hashes recomputed
+    add(
+        "malformed",
+        "horizon-vs-time-scale",
+        "problem.scaling.time.scale",
+        _mut(lambda x: x["problem"].__setitem__("horizon", "2")),
+    )
+    add(
+        "malformed",
+        "time-offset",
+        "problem.scaling.time.offset",
+        _mut(lambda x: x["problem"]["scaling"]["time"].__setitem__("offset", "1/2")),
+    )
+    add(
+        "malformed",
+        "X-wider-than-scaling",
+        "problem.scaling.states[0]",
+        _mut(lambda x: x["problem"]["sets"]["X"].__setitem__(0, poly({(0, 0): 4, (0, 2): -1}))),
+    )
+    add(
+        "rejected",
+        "solver-first-lock-lookalike",
+        "exceeds the claimed bound",
+        _solver_first_lock_lookalike,
+    )
     # ---- rejected (exit 1): well-formed, consistent hashes, but no proof ----
     add(
         "rejected",
@@ -535,8 +560,23 @@ def _swap_vf_terms(d):
 
 def _stale_hash(doc):
     d = copy.deepcopy(doc)
-    d["problem"]["horizon"] = "2"  # edited after hashing: hashes left stale
+    # edited after hashing (horizon and time scale together, so the file agrees
+    # with itself): hashes left stale
+    d["problem"]["horizon"] = "2"
+    d["problem"]["scaling"]["time"]["scale"] = "2"
     return dump(d)
+
+
+def _solver_first_lock_lookalike(doc):
+    """Key order is free: a certificate whose first key is a free-form ``solver``
+    object containing "certificates" (and long enough to push "format" past the
+    first 256 bytes) looked like a lock file to the old directory sniffing and was
+    skipped.  Its claim bound 1/1000 is false (true worst cost 0.0338)."""
+    d = copy.deepcopy(doc)
+    d["problem"]["claim"]["bound"] = "1/1000"
+    finalize(d)
+    solver = {"certificates": "none", **d["solver"], "note": "padding " * 40}
+    return dump({"solver": solver, **{k: v for k, v in d.items() if k != "solver"}})
 
 
 def _drop_X(d):

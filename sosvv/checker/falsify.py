@@ -8,10 +8,13 @@
   obligation: its certificate cannot be valid.
 * Trajectories from points of X0 are simulated (scipy ``solve_ivp``) with the
   dynamics of the cell whose region holds the current point.  A trajectory that
-  stays in X and ends with ``phi(z(1)) + int h > claim.bound + tol`` refutes
-  the claim; ``v(tau, z) + int_0^tau h`` increasing by more than the tolerance
-  refutes the cell obligations.  Reported: the share of trajectories that leave
-  X (the claim's assumption), and the tightness = worst simulated cost / bound.
+  stays in X, ends in XT (when the problem has a terminal set: the claim is
+  about those trajectories only) and ends with ``phi(z(1)) + int h >
+  claim.bound + tol`` refutes the claim; ``v(tau, z) + int_0^tau h`` increasing
+  by more than the tolerance refutes the cell obligations (they hold on X,
+  whatever the end point).  Reported: the share of trajectories that leave X
+  (the claim's assumption), the share that stay in X but end outside XT, and
+  the tightness = worst simulated cost (among those the claim is about) / bound.
 * barrier_safety: trajectories from X0 must not leave X (stay_in_X) or, while in
   X, enter XU (avoid_XU), and B must stay below its certified ceiling;
   lyapunov: trajectories from the certified sublevel set must keep V
@@ -249,9 +252,10 @@ def _simulate(cert, an, samples, rng, fb) -> dict:
     if prob.kind == fmt.BARRIER_KIND:
         return _simulate_barrier(cert, an, starts, flow, Xg, f)
     phi = _FastPoly(prob.terminal_cost, nvars)
+    XTg = [_FastPoly(g, nvars) for g in prob.XT] if prob.XT else None
     bound = P.to_float(prob.bound)
     tol = REL_TOL * (1.0 + abs(bound)) + 1e-9
-    left, worst, refuted, failed = 0, -np.inf, None, 0
+    left, worst, refuted, failed, outside_XT = 0, -np.inf, None, 0, 0
     for z0 in starts:
         run = flow.run(z0[1:], 1.0)
         if run is None:
@@ -262,10 +266,17 @@ def _simulate(cert, an, samples, rng, fb) -> dict:
             left += 1
             continue
         total = float(phi(pts[-1:])[0]) + float(J[-1])
-        worst = max(worst, total)
-        if total > bound + tol and refuted is None:
+        # with a terminal set the claim is about trajectories that end in XT
+        # (tested strictly: a float end point on XT's boundary is no counterexample)
+        in_XT = XTg is None or bool(_inside(XTg, pts[-1:], tol=-1e-9)[0])
+        if not in_XT:
+            outside_XT += 1
+        else:
+            worst = max(worst, total)
+        if in_XT and total > bound + tol and refuted is None:
             refuted = (
-                f"trajectory from z0 = {list(map(float, z0[1:]))} stays in X and has "
+                f"trajectory from z0 = {list(map(float, z0[1:]))} stays in X"
+                f"{', ends in XT' if XTg is not None else ''} and has "
                 f"cost {total:.10g} > bound {bound:.10g}"
             )
         mono = f(pts) + J
@@ -278,10 +289,11 @@ def _simulate(cert, an, samples, rng, fb) -> dict:
                 f"v + int h increases by {rise:.3g} along the trajectory from z0 = "
                 f"{list(map(float, z0[1:]))}"
             )
-    stayed = len(starts) - left - failed
+    stayed = len(starts) - left - failed - outside_XT
     details = {
         "trajectories": len(starts),
         "left_X_share": round(left / len(starts), 6),
+        **({"ended_outside_XT_share": round(outside_XT / len(starts), 6)} if XTg else {}),
         "integration_failures": failed,
         "worst_simulated_cost": None if stayed == 0 else float(worst),
         "tightness": None if stayed == 0 or bound <= 0 else float(worst) / bound,

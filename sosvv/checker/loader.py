@@ -378,6 +378,7 @@ def _problem(v: Any) -> Problem:
             raise MalformedCertificate(P + ".claim.horizon", f"unknown horizon {hkind!r}")
         if form == "avoid_XU" and XU is None:
             raise MalformedCertificate(P + ".sets.XU", "the avoid_XU form needs XU")
+    _check_scaling(sc, horizon, X, nvars)
     return Problem(
         name=name,
         variables=tuple(names),
@@ -395,6 +396,37 @@ def _problem(v: Any) -> Problem:
         form=form,
         horizon_kind=hkind,
     )
+
+
+def _check_scaling(sc: dict, horizon: Fraction, X: tuple[Poly, ...], nvars: int) -> None:
+    """The file must agree with itself (docs/certificate-format.md, "Scaling"):
+    normalized time tau in [0, 1] is t = offset + scale tau with offset 0 and
+    scale = horizon, and every state's box that X's own inequalities imply lies
+    in the normalized [-1, 1] (``offset +- scale`` is X's box in user units).
+    A disagreement means the file states two different problems: malformed."""
+    from .box import derive_box
+    from .poly import to_float
+
+    P = "problem.scaling.time"
+    if parse_number(sc["time"]["offset"], P + ".offset") != 0:
+        raise MalformedCertificate(
+            P + ".offset", "time offset must be 0 (normalized time 0 is t = 0)"
+        )
+    scale = parse_number(sc["time"]["scale"], P + ".scale")
+    if scale != horizon:
+        raise MalformedCertificate(
+            P + ".scale",
+            f"time scale {sc['time']['scale']} disagrees with problem.horizon "
+            f"{fmt.encode_number(horizon)} (normalized time [0, 1] is [0, T])",
+        )
+    for i, b in enumerate(derive_box(X, nvars)[1:]):
+        if b is not None and (b[0] < -1 or b[1] > 1):
+            raise MalformedCertificate(
+                f"problem.scaling.states[{i}]",
+                f"X's inequalities allow the normalized state {i + 1} in "
+                f"[{to_float(b[0]):.6g}, {to_float(b[1]):.6g}], outside [-1, 1]: offset and "
+                "scale are not the midpoint and half-width of X's box",
+            )
 
 
 def _constraint(v: Any, path: str, prob: Problem, cell: int | None):

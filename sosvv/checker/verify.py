@@ -340,7 +340,8 @@ def claim_sentence(cert: Certificate, figures: dict | None = None) -> str:
     """What a proof of this file establishes, in the checker's own words."""
     prob = cert.problem
     if prob.kind == fmt.PROBLEM_KIND:
-        return f"worst terminal cost <= {P.to_float(prob.bound):.10g}"
+        among = AMONG_ENDING_IN_XT if prob.XT else ""
+        return f"worst terminal cost <= {P.to_float(prob.bound):.10g}{among}"
     if prob.kind == fmt.BARRIER_KIND:
         when = "for all t >= 0" if prob.horizon_kind == "infinite" else "on [0, T]"
         if prob.form == "stay_in_X":
@@ -355,6 +356,9 @@ def claim_sentence(cert: Certificate, figures: dict | None = None) -> str:
 
 NO_TRAJECTORY_STAYS = "no trajectory from X0 stays in X on [0, T]"
 AND_ENDS_IN_XT = " and ends in XT"  # appended when the problem has a terminal set XT
+# appended to the terminal-cost claim when the problem has a terminal set XT: the
+# terminal obligation holds on XT only, so the bound says nothing about the others
+AMONG_ENDING_IN_XT = " among trajectories that end in XT"
 
 
 def cost_floor(prob) -> Fraction | None:

@@ -150,8 +150,15 @@ def test_every_problem_change_is_caught_by_the_pin(tmp_path):
         args = argparse.Namespace(
             paths=[str(pinned)], level="A", json=True, lock=lock, samples=10, seed=0
         )
-        assert vcli.run_verify(args, out=out) == 1, p
-        assert json.loads(out.getvalue())["reports"][0]["category"] == "stale-pin"
+        code = vcli.run_verify(args, out=out)
+        rep = json.loads(out.getvalue())["reports"][0]
+        if rep["category"] == "malformed":
+            # the file no longer agrees with itself (time scale = horizon, time
+            # offset 0, X's box within [-1, 1]): caught before the pin, exit 2
+            assert code == 2 and rep["malformed_path"].startswith("problem.scaling"), p
+            continue
+        assert code == 1, p
+        assert rep["category"] == "stale-pin"
 
 
 def test_lock_file_missing_pin_and_directory_search(tmp_path, capsys):

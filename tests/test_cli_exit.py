@@ -1,0 +1,66 @@
+"""Issue 10 item 5: exit codes a CI can rely on.  ``bound``/``barrier``/``lyapunov``
+with ``--verify`` exit 1 when a written certificate is not proved; text from a
+problem file is printed escaped."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+import sosvv.cli as cli
+from sosvv.cli import main
+
+EX = Path(__file__).resolve().parents[1] / "examples"
+
+
+def test_bound_verify_exits_1_when_a_written_certificate_is_rejected(tmp_path, capsys):
+    # prajna's terminal cost is 0: the checker rejects the order-2 file (the
+    # issue's reproduction, which printed [rejected] and exited 0)
+    code = main(["bound", str(EX / "prajna.toml"), "--order", "2", "--certificate-dir",
+                 str(tmp_path), "--verify", "--quiet"])  # fmt: skip
+    out = capsys.readouterr().out
+    assert "[rejected]" in out
+    assert code == 1
+    assert (tmp_path / "prajna-d2.json").exists()
+
+
+def test_bound_verify_exits_0_when_every_written_certificate_is_proved(tmp_path, capsys):
+    code = main(["bound", str(EX / "cubic1d.toml"), "--order", "2", "--certificate-dir",
+                 str(tmp_path), "--verify", "--quiet"])  # fmt: skip
+    assert "[proved <= " in capsys.readouterr().out
+    assert code == 0
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["barrier", str(EX / "prajna.toml"), "--unsafe", "--horizon", "infinite", "--order", "2"],
+        ["lyapunov", str(EX / "piecewise2.toml"), "--order", "1"],
+    ],
+    ids=["barrier", "lyapunov"],
+)
+def test_barrier_and_lyapunov_verify_exit_codes(argv, tmp_path, capsys, monkeypatch):
+    args = [*argv, "--certificate-dir", str(tmp_path), "--verify"]
+    assert main(args) == 0  # found and proved by the checker
+    assert "[proved]" in capsys.readouterr().out
+    # the same search when the checker does not prove the written file
+    monkeypatch.setattr(cli, "_verify_file", lambda path: "rejected")
+    assert main(args) == 1
+    assert "[rejected]" in capsys.readouterr().out
+    # without --verify nothing is checked and the exit code is the search's
+    assert main(args[:-1]) == 0
+    capsys.readouterr()
+
+
+def test_problem_names_are_printed_escaped(tmp_path, capsys):
+    text = (EX / "cubic1d.toml").read_text("utf-8")
+    name = next(ln for ln in text.splitlines() if ln.startswith("name"))
+    forged = text.replace(name, 'name = "c\\u001b[31m\\nlevel A: proved"', 1)
+    p = tmp_path / "p.toml"
+    p.write_text(forged, "utf-8")
+    main(["bound", str(p), "--order", "2", "--no-margin", "--quiet"])
+    out = capsys.readouterr().out
+    assert "\x1b" not in out
+    assert not any(ln.startswith("level A: proved") for ln in out.splitlines()), out
+    assert "c\\x1b[31m\\nlevel A: proved: maximise" in out

@@ -439,6 +439,12 @@ def _terminal_mutations(doc: dict) -> list[tuple[str, str, str, object]]:
     )
     add(
         "rejected",
+        "forged-level-line-in-names",
+        "initial\\n  level A: proved \\x1b[32m",  # printed escaped, on the obligation's line
+        _mut(_forged_names),
+    )
+    add(
+        "rejected",
         "solver-first-lock-lookalike",
         "exceeds the claimed bound",
         _solver_first_lock_lookalike,
@@ -565,6 +571,15 @@ def _stale_hash(doc):
     d["problem"]["horizon"] = "2"
     d["problem"]["scaling"]["time"]["scale"] = "2"
     return dump(d)
+
+
+def _forged_names(d):
+    """A false claim (bound 1/1000) whose obligation and cell names carry a newline,
+    a fake "level A: proved" line and terminal escape codes: the report must print
+    them escaped, never as lines of their own."""
+    d["problem"]["claim"]["bound"] = "1/1000"
+    d["certificate"]["obligations"][0]["name"] = "initial\n  level A: proved \x1b[32mOK\x1b[0m"
+    d["problem"]["cells"][0]["name"] = "left\n  level B: proved\r"
 
 
 def _solver_first_lock_lookalike(doc):

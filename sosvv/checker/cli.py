@@ -1,4 +1,5 @@
-"""``sosvv verify FILE_OR_DIR... [--level A,B,C] [--json] [--lock LOCKFILE] [--allow-unpinned] [--samples N] [--seed S]``
+"""``sosvv verify FILE_OR_DIR... [--level A,B,C] [--json] [--lock LOCKFILE] [--allow-unpinned]
+[--samples N] [--seed S]``
 
 ``--json`` prints one object ``{"exit_code": int, "reports": [Report.to_dict(), ...]}``.
 
@@ -141,9 +142,8 @@ def _not_checked(file: Path, why: str, failure: bool) -> Report:
     the reason; a failure (``unchecked``) in a pinned folder unless it is a lock."""
     if failure:
         why += " (with --lock, a searched folder may hold only certificates and lock files)"
-    return Report(
-        file=str(file), category="unchecked" if failure else "skipped", message=f"not checked: {why}"
-    )
+    category = "unchecked" if failure else "skipped"
+    return Report(file=str(file), category=category, message=f"not checked: {why}")
 
 
 def _same_file(a: Path, b: Path) -> bool:

@@ -418,7 +418,7 @@ def _terminal_mutations(doc: dict) -> list[tuple[str, str, str, object]]:
         _raw(lambda x: x["problem"]["sets"]["X"][0]["exponents"].__setitem__(0, [1, 0])),
     )
     add("malformed", "stale-hash", "hashes.problem", _stale_hash)
-    # self-consistency (docs/certificate-format.md, "Scaling"): hashes recomputed
+    # self-consistency (docs/certificate-format.md, "Rules beyond the shape"): rehashed
     add(
         "malformed",
         "horizon-vs-time-scale",

@@ -399,7 +399,7 @@ def _problem(v: Any) -> Problem:
 
 
 def _check_scaling(sc: dict, horizon: Fraction, X: tuple[Poly, ...], nvars: int) -> None:
-    """The file must agree with itself (docs/certificate-format.md, "Scaling"):
+    """The file must agree with itself (docs/certificate-format.md, "Rules beyond the shape"):
     normalized time tau in [0, 1] is t = offset + scale tau with offset 0 and
     scale = horizon, and every state's box that X's own inequalities imply lies
     in the normalized [-1, 1] (``offset +- scale`` is X's box in user units).

@@ -109,8 +109,6 @@ def test_cli_bound_verify_with_a_liar_reports_rejected(fake_solvers, tmp_path, c
     assert verify_file(str(tmp_path / "cubic1d-d3.json"), levels=("A", "B")).category == "rejected"
 
 
-@pytest.mark.xfail(strict=True, reason="issue 10 item 5: `sosvv bound --verify` exits 0 when a "
-                   "written certificate is rejected; drop this marker when that lands")
 @pytest.mark.parametrize("liar", LIARS[:1])
 def test_cli_bound_verify_exits_1_on_a_rejected_certificate(fake_solvers, tmp_path, capsys, liar):
     rc, out = _cli_bound(tmp_path, liar, capsys)

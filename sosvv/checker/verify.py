@@ -31,6 +31,7 @@ from sosvv import format as fmt
 
 from . import poly as P
 from .box import derive_box, radii
+from .coverage import Coverage, check_coverage
 from .loader import Certificate, Multiplier, Obligation
 from .obligations import (
     QUADRATIC_CHARGE,
@@ -215,19 +216,25 @@ class Analysis:
     residuals: dict  # index into pairs -> Residual
     structural: dict  # index into pairs -> list[str]
     seconds: float
+    coverage: Coverage | None = None  # exact: the cells cover X x [0, 1] (shared by A and B)
 
 
 def analyse(cert: Certificate) -> Analysis:
     t0 = time.perf_counter()
     pairs, problems = match(cert, derive(cert))
     problems = problem_level_problems(cert) + problems
+    coverage = check_coverage(cert.problem)
+    if not coverage.proved:  # no claim stands on cells that leave part of X uncovered
+        problems.insert(0, coverage.message)
     residuals, structural = {}, {}
     for i, (d, o) in enumerate(pairs):
         if o is None:
             continue
         structural[i] = structural_problems(d, o, cert.problem.variables)
         residuals[i] = residual(d, o)
-    return Analysis(cert, pairs, problems, residuals, structural, time.perf_counter() - t0)
+    return Analysis(
+        cert, pairs, problems, residuals, structural, time.perf_counter() - t0, coverage
+    )
 
 
 def gamma_proved(cert: Certificate, charges: dict) -> Fraction | None:
@@ -323,6 +330,8 @@ def run_rigorous_level(an: Analysis, level: str) -> LevelReport:
     else:
         status = INCONCLUSIVE
     details = {"claim": why} if all_proved and why else {}
+    if an.coverage is not None:
+        details["coverage"] = an.coverage.message
     gp = figures.get("gamma_proved")
     return LevelReport(
         level=level,

@@ -456,6 +456,15 @@ def _terminal_mutations(doc: dict) -> list[tuple[str, str, str, object]]:
         _mut(lambda x: x["problem"]["sets"].__setitem__("X0", [poly({(0, 0): 1, (0, 2): -1})])),
     )
     add("rejected", "non-psd-gram", "Gram block 0 is not PSD", non_psd_initial)
+    # cells z <= -1/10 and z >= 0 leave the open gap (-1/10, 0); every obligation
+    # still holds (the left cell's identity does not use its region)
+    add(
+        "rejected",
+        "coverage-gap",
+        "do not cover X x [0, T]",
+        _mut(lambda x: x["problem"]["cells"][0].__setitem__(
+            "region", [poly({(0, 0): F(-1, 10), (0, 1): -1})])),
+    )  # fmt: skip
     add(
         "rejected",
         "claim-bound-below-gamma",
@@ -727,6 +736,93 @@ def mutations(doc: dict) -> list[tuple[str, str, str, object]]:
     return _terminal_mutations(doc)
 
 
+# --- forgeries that only the coverage check can reject (issue 11) --------------
+# The committed vdp2 problem (X = [-3/2, 3/2]^2, phi = x1^2 = (9/4) z1^2) with its
+# one cell's region mistyped, and a certificate v(tau, z) = c0 + k tau whose
+# obligations hold with exact positive-definite Gram blocks and no residual:
+#   initial   gamma - c0 = 1/4                      = s0 (1/4)
+#   terminal  c0 + k - (9/4) z1^2 = 1/4 + (9/4)(1 - z1^2)
+#   cell 0    -k = s0 + s_r g (+ s_X (1 - z1^2))    on the (empty) region g >= 0
+# so without a coverage proof they "prove" worst cost <= -4 (the true worst is 0.136).
+_VDP2_GAMMA, _VDP2_BOUND = F(-9, 2), F(-4)
+_VDP2_C0 = _VDP2_GAMMA - F(1, 4)
+_VDP2_K = F(5, 2) - _VDP2_C0  # 29/4
+
+
+def _vdp2_forgery(region: dict, cell_mults: list, what: str) -> str:
+    src = json.loads((HERE / "valid" / "vdp2-d4.json").read_text("utf-8"))
+    problem = copy.deepcopy(src["problem"])
+    problem["cells"][0]["region"] = [region]
+    problem["claim"]["bound"] = num(_VDP2_BOUND)
+    one, z1 = [0, 0, 0], [0, 1, 0]
+
+    def p3(terms):
+        items = sorted(terms.items())
+        return {"exponents": [list(e) for e, _ in items],
+                "coefficients": [num(c) for _, c in items]}  # fmt: skip
+
+    def m(con, basis, Q):
+        return {"constraint": con, "basis": basis, "gram": gram(Q)}
+
+    certificate = {
+        "gamma": num(_VDP2_GAMMA),
+        "value_function": p3({(0, 0, 0): _VDP2_C0, (1, 0, 0): _VDP2_K}),
+        "obligations": [
+            {"name": "initial", "kind": "initial", "cell": None,
+             "multipliers": [m(None, [one], [[F(1, 4)]])]},
+            {"name": "terminal", "kind": "terminal", "cell": None,
+             "multipliers": [m(None, [one], [[F(1, 4)]]),
+                             m({"set": "X", "index": 0}, [one], [[F(9, 4)]])]},
+            {"name": "cell 0", "kind": "cell", "cell": 0,
+             "multipliers": [m(c, [one, z1][: len(Q)], Q) for c, Q in cell_mults]},
+        ],
+    }  # fmt: skip
+    doc = finalize({
+        "format": "sosvv-certificate", "version": 1, "problem": problem,
+        "certificate": certificate,
+        "solver": {"name": "none (hand-made forgery)", "status": "exact"},
+        "provenance": {"sosvv_version": "0.1.0", "solver": "hand-made", "solver_version": "n/a",
+                       "order": 1, "created": "2026-12-17T13:00:00+00:00",
+                       "command": f"python certificates/make_invalid.py  # {what}"},
+    })  # fmt: skip
+    return dump(doc)
+
+
+def _vdp2_typo(_doc=None) -> str:
+    """region = ["x1 - 2"]: (3/2) z1 - 2 >= 0, i.e. z1 >= 4/3, outside X.
+    cell 0: -29/4 = (51/4 - 24 z1 + 12 z1^2) + 16 g + 12 (1 - z1^2)."""
+    g = {"exponents": [[0, 0, 0], [0, 1, 0]], "coefficients": ["-2", "3/2"]}
+    s0 = [[F(51, 4), F(-12)], [F(-12), F(12)]]  # det 9 > 0
+    return _vdp2_forgery(
+        g,
+        [(None, s0), ({"set": "region", "index": 0}, [[F(16)]]),
+         ({"set": "X", "index": 0}, [[F(12)]])],
+        "vdp2 with region x1 - 2",
+    )  # fmt: skip
+
+
+def _vdp2_empty(_doc=None) -> str:
+    """region = [-1] (empty).  cell 0: -29/4 = 1/4 + (15/2)(-1)."""
+    g = {"exponents": [[0, 0, 0]], "coefficients": ["-1"]}
+    return _vdp2_forgery(
+        g, [(None, [[F(1, 4)]]), ({"set": "region", "index": 0}, [[F(15, 2)]])],
+        "vdp2 with an empty cell region",
+    )  # fmt: skip
+
+
+COVERAGE = "the cells do not cover"  # the checker's coverage message
+
+FORGERIES = [
+    ("rejected", "coverage-vdp2-region-typo", COVERAGE, _vdp2_typo),
+    ("rejected", "coverage-vdp2-empty-region", COVERAGE, _vdp2_empty),
+]
+
+
+def forgeries() -> list[tuple[str, str, str, object]]:
+    """(category, what, expect, make(doc) -> text), independent of any source."""
+    return list(FORGERIES)
+
+
 HANDMADE = {
     "handmade-decay.json": handmade_decay,
     "handmade-barrier.json": handmade_barrier,
@@ -753,6 +849,12 @@ def write_corpus(sources, out_dir: Path) -> dict[str, str]:
             data = text.encode("utf-8", "surrogateescape") if isinstance(text, str) else text
             (out_dir / name).write_bytes(data)
             expected[name] = cat
+    for cat, what, _expect, make in forgeries():
+        name = f"{cat}--{what}.json"
+        if name in expected:
+            raise ValueError(f"two mutations named {name}")
+        (out_dir / name).write_text(make(None), "utf-8")
+        expected[name] = cat
     (out_dir / "EXPECTED.json").write_text(json.dumps(expected, indent=1, sort_keys=True) + "\n")
     return expected
 

@@ -70,7 +70,7 @@ REASONS = {
     f"{cat}--{what}.json": expect
     for src in MAKE.DEFAULT_SOURCES
     for cat, what, expect, _ in MAKE.mutations(json.loads(src.read_text("utf-8")))
-}
+} | {f"{cat}--{what}.json": expect for cat, what, expect, _ in MAKE.forgeries()}
 
 
 def test_every_kind_has_valid_and_invalid_files():

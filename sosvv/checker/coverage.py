@@ -456,8 +456,8 @@ def check_coverage(prob) -> Coverage:
     point_t = tuple(point)
     user = _user_point(prob, point_t)
     msg = (
-        f"coverage of {domain_text(prob)} by the cells: NOT proved - the cells' regions leave "
-        f"part of it uncovered, e.g. normalised ({', '.join(names)}) = {_fmt_point(point_t)}"
+        f"the cells do not cover {domain_text(prob)} (coverage not proved): no cell's region "
+        f"contains normalised ({', '.join(names)}) = {_fmt_point(point_t)}"
     )
     if user is not None:
         msg += f" (user units {_fmt_point(user)})"

@@ -27,6 +27,10 @@ roots, all of them roots of L, and L has only r in (lo, hi)) and otherwise
 variable) iff each of its constraints is >= 0 on the piece of its variable; the
 grid is searched depth-first for a piece no cell contains.
 
+The point pieces are decided too, although closedness makes them redundant:
+the union of the closed cells is closed, and the products of open pieces are
+dense in the domain box, so covering those covers the box.
+
 A cell with a constraint in several variables is not decided: it is counted
 as covering nothing (sound: that only shrinks the union).  If the other cells
 cover, coverage is proved; otherwise the result names the cell.
@@ -42,8 +46,9 @@ from sosvv import format as fmt
 from .box import derive_box
 from .poly import Poly
 
-MAX_DEGREE = 400  # degree of the per-variable root polynomial L
+MAX_DEGREE = 100  # degree of the per-variable root polynomial L
 MAX_GRID = 2_000_000  # grid pieces the depth-first search may visit
+MAX_BISECTIONS = 100_000  # steps of root isolation per variable
 
 Dense = list  # low-degree-first list of Fractions, no trailing zeros
 
@@ -177,7 +182,11 @@ def isolate(p: Dense, a: Fraction, b: Fraction) -> list:
     seq = _sturm(p)
     out: list = []
     stack: list = [(a, b)]
+    steps = 0
     while stack:  # depth-first, left part first: roots come out in order
+        steps += 1
+        if steps > MAX_BISECTIONS:
+            raise TooBig(f"root isolation took more than {MAX_BISECTIONS} bisections")
         item = stack.pop()
         if not isinstance(item, tuple):
             out.append(item)  # an exact root, between its two halves
@@ -374,7 +383,14 @@ def check_coverage(prob) -> Coverage:
                     f"{names[var]} have more than {MAX_DEGREE} roots in all",
                     skipped_cells=tuple(skipped),
                 )
-        var_pieces[var] = pieces(L, *doms[var])
+        try:
+            var_pieces[var] = pieces(L, *doms[var])
+        except TooBig as e:
+            return Coverage(
+                UNDECIDED,
+                f"coverage of {domain_text(prob)} not decided: {e}",
+                skipped_cells=tuple(skipped),
+            )
     order = sorted(var_pieces)
     # per cell and variable: which pieces satisfy all its constraints in that variable
     sat: list[dict[int, list[bool]] | None] = []
@@ -403,7 +419,7 @@ def check_coverage(prob) -> Coverage:
         nonlocal visited
         visited += 1
         if visited > MAX_GRID:
-            raise _TooBig
+            raise TooBig(f"more than {MAX_GRID} grid pieces")
         if any(all(v not in sat[j] for v in order[depth:]) for j in alive):
             return True  # a live cell does not constrain the remaining variables
         if not alive:
@@ -422,10 +438,10 @@ def check_coverage(prob) -> Coverage:
         total *= len(var_pieces[v])
     try:
         covered = search(0, alive0)
-    except _TooBig:
+    except TooBig as e:
         return Coverage(
             UNDECIDED,
-            f"coverage of {domain_text(prob)} not decided: more than {MAX_GRID} grid pieces",
+            f"coverage of {domain_text(prob)} not decided: {e}",
             skipped_cells=tuple(skipped),
         )
     why_skip = ""
@@ -471,5 +487,5 @@ def check_coverage(prob) -> Coverage:
     )
 
 
-class _TooBig(Exception):
-    pass
+class TooBig(Exception):
+    """The decision would exceed one of the work limits above."""

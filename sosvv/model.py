@@ -33,6 +33,8 @@ from .errors import (
     NotPolynomialError,
     UnboundedSetError,
 )
+from .cover import TooBig as CoverTooBig
+from .cover import uncovered_point
 from .poly import ExactPoly, Poly, exact_from_sympy
 
 
@@ -252,7 +254,8 @@ class Problem:
     terminal_cost : phi(x), polynomial, maximised at t = T
     running_cost : h(t, x), polynomial (added as int_0^T h dt)
     name : str
-    check_cells : bool, sample-check cell coverage/overlap (default True)
+    check_cells : bool, prove that the cells cover X exactly and sample-check them for
+        overlaps (default True)
     """
 
     def __init__(
@@ -322,8 +325,10 @@ class Problem:
         self.running_cost = sp.sympify(running_cost)
         self.time_unit = time_unit
         self._normalized = self._normalize()
-        if check_cells and len(self.cells) > 1:
-            check_partition(self._normalized, samples=cell_samples)
+        if check_cells:
+            check_cover(self._normalized)  # exact, one cell included
+            if len(self.cells) > 1:
+                check_partition(self._normalized, samples=cell_samples)
 
     # ------------------------------------------------------------------
     @property
@@ -419,6 +424,43 @@ def _with_parameters(name, states, parameters, X, X0, cells):
         new_cells.append(Cell(dynamics=list(c.dynamics) + [0] * len(parameters), region=c.region,
                               name=c.name))
     return widen(X, "X"), widen(X0, "X0"), new_cells
+
+
+def check_cover(prob: NormalizedProblem) -> None:
+    """Prove exactly that the cells' closed regions cover [0, 1] x [-1, 1]^n (which
+    contains [0, 1] x X), or raise CellPartitionError naming a point no cell contains.
+
+    Decided exactly for region constraints that each involve one normalised
+    variable (:mod:`sosvv.cover`); a cell with a constraint in several variables
+    counts as covering nothing, as in the checker, which would reject the
+    certificate otherwise.
+    """
+    try:
+        gap = uncovered_point([c.region for c in prob.cells], prob.nvars)
+    except CoverTooBig as e:
+        raise CellPartitionError(
+            f"{prob.name}: cannot decide whether the cells cover X ({e}); "
+            "simplify the cell regions"
+        ) from None
+    if gap is None:
+        return
+    tau, z = gap.point[0], gap.point[1:]
+    user = prob.to_user(z)
+    where = ", ".join(f"{n} = {float(v):.6g}" for n, v in zip(prob.state_names, user))
+    msg = (
+        f"{prob.name}: the cells leave part of X x [0, T] uncovered, e.g. at t = "
+        f"{float(tau * prob.horizon):.6g} {prob.time_unit}, {where} (normalised (t, z) = "
+        f"{[round(v, 6) for v in gap.point]}); no cell's region contains that point, so no "
+        "certificate could be proved; check the regions (a region g >= 0 that misses X, "
+        "such as a mistyped sign or constant, covers nothing)"
+    )
+    if gap.skipped:
+        names = ", ".join(prob.cells[j].name for j in gap.skipped)
+        msg += (
+            f"; cell(s) {names} have a region constraint in several variables, which sosvv "
+            "cannot prove covering, so they count as covering nothing"
+        )
+    raise CellPartitionError(msg)
 
 
 def check_partition(prob: NormalizedProblem, samples: int = 20000, seed: int = 0, tol=1e-9):

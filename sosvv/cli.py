@@ -209,7 +209,8 @@ def cmd_validate(args) -> int:
     v = validate(problem, orders, threshold=args.threshold, solver=solver,
                  samples=args.samples, certificate_dir=args.certificate_dir, progress=prog)
     print(verdict_json(v) if args.json else v.to_text())
-    return {"validated": 0, "bound only": 1, "inconclusive": 1, "refuted": 1}[v.verdict]
+    return {"validated": 0, "bound only": 1, "inconclusive": 1, "refuted": 1,
+            "inconsistent": 1}[v.verdict]
 
 
 def cmd_reproduce(args) -> int:

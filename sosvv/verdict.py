@@ -12,7 +12,12 @@ on [0, T]. :func:`validate` combines it with a barrier certificate:
   with a cost above the threshold (a counterexample, reported), or the
   checker proved a bound below the cost's minimum on X -- then *no*
   trajectory from X0 stays in X (``refutation_proved``);
-- **inconclusive**: nothing was proved and nothing refuted.
+- **inconclusive**: nothing was proved and nothing refuted;
+- **inconsistent**: the checker proved both "every trajectory from X0 stays in
+  X" (a barrier) and "no trajectory from X0 stays in X" (a bound below the
+  cost's minimum).  Both can hold only when X0 is empty; otherwise one of the
+  two proofs is unsound.  Never reported as a refutation: the verdict names
+  both certificates and asks for a report.
 
 Every "proved" comes from :mod:`sosvv.checker` reading the written file.
 Simulation here is falsification only (scipy on the normalised polynomial
@@ -35,7 +40,7 @@ from .model import NormalizedProblem, Problem
 @dataclass
 class Verdict:
     problem: str
-    verdict: str  # validated | bound only | refuted | inconclusive
+    verdict: str  # validated | bound only | refuted | inconclusive | inconsistent
     barrier_order: int | None  # order at which a barrier was proved
     barrier_orders_tried: list
     bound_order: int | None
@@ -48,6 +53,9 @@ class Verdict:
     certificates: list = field(default_factory=list)
     notes: list = field(default_factory=list)
     refutation_proved: bool = False  # the checker proved that no trajectory stays in X
+    barrier_certificate: str | None = None  # the file that proved "stays in X"
+    refutation_certificate: str | None = None  # the file that proved "no trajectory stays"
+    inconsistency: str | None = None  # both of the above were proved
 
     def to_text(self) -> str:
         lines = [f"{self.problem}: {self.verdict.upper()}"]
@@ -67,6 +75,8 @@ class Verdict:
             lines.append(f"  counterexample: {self.counterexample}")
         if self.refutation_proved:
             lines.append("  refutation proved by the checker: no trajectory from X0 stays in X")
+        if self.inconsistency:
+            lines.append(f"  INCONSISTENT: {self.inconsistency}")
         lines += [f"  note: {n}" for n in self.notes]
         return "\n".join(lines)
 
@@ -273,6 +283,7 @@ def validate(problem: Problem, orders=(1, 2, 3), *, threshold: float | None = No
         v.certificates.append({"file": str(path), "kind": "barrier_safety", "category": rep.category})
         if rep.category == "proved":
             v.barrier_order = d
+            v.barrier_certificate = str(path)
             break
         v.notes.append(f"barrier order {d}: solver found one, checker says {rep.category}: {rep.message}")
     # 3. the bound
@@ -304,7 +315,9 @@ def validate(problem: Problem, orders=(1, 2, 3), *, threshold: float | None = No
             if v.certified_bound is None or g < v.certified_bound:
                 v.certified_bound, v.bound_order = g, d
         say(f"bound order {d}: {rep.category}")
-    if v.verdict != "refuted":
+    if v.barrier_order is not None and v.refutation_proved:
+        _inconsistent(v)
+    elif v.verdict != "refuted":
         if v.certified_bound is not None:
             below = threshold is None or v.certified_bound <= threshold
             if v.barrier_order is not None and below:
@@ -317,10 +330,29 @@ def validate(problem: Problem, orders=(1, 2, 3), *, threshold: float | None = No
     return v
 
 
+def _inconsistent(v: Verdict) -> None:
+    """Both "stays in X" and "no trajectory stays in X" proved: not a refutation."""
+    v.verdict = "inconsistent"
+    v.refutation_proved = False
+    if v.counterexample and v.counterexample.get("kind") == "proved: no trajectory from X0 stays in X":
+        v.counterexample = None
+    sampled = (f"; {v.simulated} sampled points of X0 were simulated, so X0 is not empty"
+               if v.simulated else "")
+    v.inconsistency = (
+        f"the checker proved both 'every trajectory from X0 stays in X on [0, T]' "
+        f"({v.barrier_certificate}, barrier of order {v.barrier_order}) and 'no trajectory "
+        f"from X0 stays in X on [0, T]' ({v.refutation_certificate}); both can hold only if "
+        f"X0 is empty{sampled}, so one of the two proofs is unsound - please report it with "
+        "both files"
+    )
+    v.notes.append(v.inconsistency)
+
+
 def _proved_refutation(v: Verdict, certificate: str, conclusion: str) -> None:
     """A checker-proved bound below the cost's minimum: nothing stays in X."""
     v.verdict = "refuted"
     v.refutation_proved = True
+    v.refutation_certificate = v.refutation_certificate or certificate
     v.notes.append(f"proved by {certificate}: {conclusion}")
     if v.counterexample is None:
         v.counterexample = {"kind": "proved: no trajectory from X0 stays in X",

@@ -87,3 +87,18 @@ def test_sliding_mode_is_undecided_not_counted():
     assert not left.any()
     assert undecided.all()
     assert math.isfinite(float(np.abs(finals).max()))
+
+
+def test_stays_in_X_and_no_trajectory_stays_is_inconsistent_not_a_refutation(tmp_path):
+    # a barrier proves 'stays in X'; the (here: given) proof of 'no trajectory stays in X'
+    # contradicts it (issue 11: an uncovered cell made such a proof possible)
+    forged = str(tmp_path / "forged-leaves-X.json")
+    v = validate(drift(-0.05), orders=(2,), samples=5, certificate_dir=tmp_path,
+                 bound_orders=(), proved_leaves_X=forged)
+    assert v.barrier_order == 2 and v.barrier_certificate
+    assert v.verdict == "inconsistent" and not v.refutation_proved
+    assert v.refutation_certificate == forged
+    text = v.to_text()
+    assert "INCONSISTENT" in text and forged in text and v.barrier_certificate in text
+    assert "refutation proved" not in text and "REFUTED" not in text
+    assert v.counterexample is None

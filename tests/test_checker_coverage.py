@@ -76,7 +76,7 @@ def test_region_outside_X_is_uncovered_with_the_point_in_both_units():
     assert r.status == C.UNCOVERED
     assert r.point[0] == 0 and -1 <= r.point[1] < F(4, 3)
     assert r.user_point == (0.0, 1 + 2 * r.point[1])  # offset 1, scale 2
-    assert "user units" in r.message
+    assert "in the file's units t = 0 s, x = " in r.message
 
 
 def test_touching_intervals_cover_and_an_open_gap_is_found():

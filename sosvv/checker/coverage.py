@@ -335,6 +335,20 @@ def _num(text: str) -> Fraction:
     return Fraction(float.fromhex(text)) if "x" in text else Fraction(text)
 
 
+def _printable(text: str) -> str:
+    """A name or unit from the file, with control characters escaped."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(text))
+
+
+def _fmt_user(prob, user) -> str:
+    entries = [prob.scaling["time"]] + list(prob.scaling["states"])
+    parts = []
+    for e, x in zip(entries, user):
+        unit = f" {_printable(e['unit'])}" if e.get("unit") else ""
+        parts.append(f"{_printable(e['name'])} = {x:.6g}{unit}")
+    return ", ".join(parts)
+
+
 def _fmt_point(p) -> str:
     return "(" + ", ".join(f"{x:.6g}" for x in p) + ")"
 
@@ -476,7 +490,7 @@ def check_coverage(prob) -> Coverage:
         f"contains normalised ({', '.join(names)}) = {_fmt_point(point_t)}"
     )
     if user is not None:
-        msg += f" (user units {_fmt_point(user)})"
+        msg += f" (in the file's units {_fmt_user(prob, user)})"
     return Coverage(
         UNDECIDED if skipped else UNCOVERED,
         msg + why_skip,

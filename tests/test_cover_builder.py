@@ -65,3 +65,31 @@ def test_multivariate_region_counts_as_covering_nothing():
     p = make([Cell([-x, -y], [x - y]), Cell([-x, -y], [y])], states=(x, y), check_cells=False)
     with pytest.raises(CellPartitionError, match="several variables"):
         check_cover(p.normalized)
+
+
+def test_builder_copy_agrees_with_an_interval_oracle():
+    import random
+    from fractions import Fraction as F
+
+    from sosvv.cover import uncovered_point
+    from sosvv.poly import ExactPoly
+
+    def between(lo, hi):  # (z - lo)(hi - z) >= 0 over (t, z)
+        return ExactPoly(((0, 0), (0, 1), (0, 2)), (-lo * hi, lo + hi, F(-1)), 2)
+
+    rng = random.Random(5)
+    grid = [F(k, 6) for k in range(-8, 9)]
+    for _ in range(200):
+        ivs = [tuple(sorted(rng.sample(grid, 2))) for _ in range(rng.randint(1, 4))]
+        reach, covered = F(-1), True
+        for a, b in sorted(ivs):
+            if a > reach:
+                covered = False
+                break
+            reach = max(reach, b)
+        covered = covered and reach >= 1
+        gap = uncovered_point([[between(a, b)] for a, b in ivs], 2)
+        assert (gap is None) == covered, ivs
+        if gap is not None:
+            z = gap.point[1]
+            assert -1 <= z <= 1 and not any(a <= z <= b for a, b in ivs)

@@ -334,8 +334,8 @@ def _inconsistent(v: Verdict) -> None:
     """Both "stays in X" and "no trajectory stays in X" proved: not a refutation."""
     v.verdict = "inconsistent"
     v.refutation_proved = False
-    if v.counterexample and v.counterexample.get("kind") == "proved: no trajectory from X0 stays in X":
-        v.counterexample = None
+    if v.counterexample and v.counterexample.get("kind", "").startswith("proved: "):
+        v.counterexample = None  # the proved "refutation" is half of the inconsistency
     sampled = (f"; {v.simulated} sampled points of X0 were simulated, so X0 is not empty"
                if v.simulated else "")
     v.inconsistency = (

@@ -3,7 +3,9 @@
 Trust boundary: this package imports nothing from sosvv except
 :mod:`sosvv.format` (a test walks its imports).  It has its own strict loader,
 its own exact polynomial arithmetic, derives every obligation from the file's
-problem data, and decides the claim at three levels:
+problem data, proves exactly that the cells' regions cover X x [0, T]
+(:mod:`sosvv.checker.coverage`, shared by A and B), and decides the claim at
+three levels:
 
 * A - exact: exact residual, Peyrl-Parrilo absorption, box charge, exact or
   ball-arithmetic LDL^T of every Gram block;

@@ -1,5 +1,5 @@
 """``sosvv verify FILE_OR_DIR... [--level A,B,C] [--json] [--lock LOCKFILE] [--allow-unpinned]
-[--samples N] [--seed S]``
+[--samples N] [--seed S] [--junit FILE]``
 
 ``--json`` prints one object ``{"exit_code": int, "reports": [Report.to_dict(), ...]}``.
 
@@ -87,6 +87,13 @@ def _configure(p: argparse.ArgumentParser) -> None:
         help="level C sample points per obligation (default 200)",
     )
     p.add_argument("--seed", type=int, default=0, help="level C random seed")
+    p.add_argument(
+        "--junit",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="also write a JUnit XML report (one test case per file) for CI systems",
+    )
     p.set_defaults(func=run_verify)
 
 
@@ -253,6 +260,16 @@ def run_verify(args: argparse.Namespace, out=None) -> int:
         print("sosvv verify: no certificate files found", file=sys.stderr)
         return 2
     code = max(r.exit_code for r in reports)
+    junit = getattr(args, "junit", None)
+    if junit is not None:
+        from .junit import write_junit
+
+        try:
+            write_junit(reports, junit)
+        except OSError as e:
+            print(escape(f"sosvv verify: cannot write --junit {junit}: {e.strerror}"),
+                  file=sys.stderr)
+            return 2
     if args.json:
         payload = {"exit_code": code, "reports": [r.to_dict() for r in reports]}
         out.write(json.dumps(payload, indent=2, allow_nan=False) + "\n")

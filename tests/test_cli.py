@@ -31,9 +31,21 @@ dynamics = ["-x**3"]
 """
 
 
-def run(*args):
+def run_subprocess(*args):
     return subprocess.run([sys.executable, "-m", "sosvv.cli", *args], capture_output=True,
                           text=True, cwd=ROOT, timeout=300)
+
+
+def run(*args):
+    """``sosvv ARGS`` in this process (the entry point's own main(), output captured): the
+    same code path as the console script without a Python start-up per call."""
+    import contextlib
+    import io
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.chdir(ROOT), contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(list(args))
+    return subprocess.CompletedProcess(["sosvv", *args], code, out.getvalue(), err.getvalue())
 
 
 def test_bound_prints_bounds_per_order_and_proves_certificates(tmp_path):
@@ -55,7 +67,9 @@ def test_bound_json_output():
 
 
 def test_every_command_has_help():
-    for cmd in ([], ["bound"], ["verify"], ["regenerate"]):
+    r = run_subprocess("--help")  # the module entry point itself, in a fresh interpreter
+    assert r.returncode == 0 and "usage" in r.stdout.lower()
+    for cmd in (["bound"], ["verify"], ["regenerate"], ["f16-refit"]):
         r = run(*cmd, "--help")
         assert r.returncode == 0 and "usage" in r.stdout.lower()
 

@@ -31,6 +31,16 @@ from .solvers import SolverResult, Status, solve
 # gamma* 7.3e-6, margin -2e-7 up to back-off 0.3, proved at back-off 1).
 DEFAULT_BACKOFFS = (1e-3, 1e-2, 3e-2, 1e-1, 3e-1, 1.0, 3.0)
 
+# Absolute back-offs, as fractions of the cost's magnitude S on X (see
+# _cost_scale), tried only when |gamma*| <= TINY_GAMMA * S. A cost that is
+# (nearly) zero on the trajectories, e.g. phi = 0, has gamma* ~ 1e-10: relative
+# back-offs then add nothing beyond the solver's accuracy and margin_abs, the
+# Gram margin stays negative, and no certificate can be proved (prajna: lambda
+# ~ -1e-10 at every relative back-off). The floors are merged with the relative
+# targets in increasing gamma, so the tightest proved bound is still kept.
+DEFAULT_FLOORS = (1e-8, 1e-6, 1e-4)
+TINY_GAMMA = 1e-6
+
 
 @dataclass
 class MarginResult:
@@ -76,7 +86,8 @@ def _as_normalized(problem) -> NormalizedProblem:
 
 
 def bound(problem, order: int, *, solver: str = "clarabel", settings: dict | None = None,
-          margin=DEFAULT_BACKOFFS, margin_abs: float = 1e-9, primal: str = "same",
+          margin=DEFAULT_BACKOFFS, margin_abs: float = 1e-9, floors=DEFAULT_FLOORS,
+          primal: str = "same",
           certify: bool = True, verbose: bool = False, progress=None) -> OrderResult:
     """Bound ``sup phi(x(T)) + int h`` at relaxation order ``order``.
 
@@ -87,6 +98,10 @@ def bound(problem, order: int, *, solver: str = "clarabel", settings: dict | Non
         tried in order: with ``certify=True`` the first back-off whose margin
         solution the independent checker proves is kept (the tightest proved
         one); otherwise the first with a positive Gram margin. ``None`` skips it.
+    floors : absolute back-offs a (gamma_fixed = gamma* + a S, S the cost's
+        magnitude on X, 1 when the cost is zero), added only when
+        |gamma*| <= 1e-6 S so that a cost near zero can be proved; merged with
+        the relative targets in increasing gamma. ``()`` disables them.
     primal : ``"same"`` reads the moment bound b'y from the SOS solve;
         ``"separate"`` builds and solves the moment relaxation on its own.
     certify : run :mod:`sosvv.checker` (levels A and B) on each candidate
@@ -130,6 +145,13 @@ def bound(problem, order: int, *, solver: str = "clarabel", settings: dict | Non
     targets = []
     if res.status.has_iterate and np.isfinite(dual):
         targets = [(mg, dual + mg * abs(dual) + margin_abs) for mg in backoffs]
+        scale = _cost_scale(prob)
+        if backoffs and floors and abs(dual) <= TINY_GAMMA * scale:
+            targets += [(None, dual + a * scale) for a in floors]
+            targets.sort(key=lambda t: t[1])
+            out.notes.append(f"gamma* {dual:.3g} is tiny beside the cost's magnitude {scale:.3g} "
+                             "on X: absolute back-offs " + ", ".join(f"{a:g}" for a in floors)
+                             + " of it tried as well")
     elif res.status is Status.DUAL_INFEASIBLE and backoffs:
         # SOS side unbounded below = moment side infeasible: no occupation
         # measure, so (the solver says) no trajectory from X0 stays in X on
@@ -143,7 +165,8 @@ def bound(problem, order: int, *, solver: str = "clarabel", settings: dict | Non
     if targets:
         for mg, gfix in targets:
             say(f"order {order}: margin re-solve with gamma fixed at {gfix:.6g}"
-                + ("" if mg is None else f" (back-off {mg:g})"))
+                + ("" if mg is None else f" (back-off {mg:g})")
+                + (" (absolute floor)" if mg is None and not out.empty else ""))
             mprog = relax.program.with_margin(SOSRelaxation.GAMMA, gfix)
             mres = solve(mprog, solver, settings=settings, verbose=verbose)
             out.cpu_seconds += mres.cpu_seconds
@@ -187,6 +210,15 @@ def _check_in_memory(result: OrderResult, m: MarginResult):
     lv = rep.level("A")
     proved = lv.gamma_proved_float if (rep.category == "proved" and lv is not None) else None
     return rep.category, proved, list(rep.conclusions)
+
+
+def _cost_scale(prob: NormalizedProblem) -> float:
+    """sum |c| of the normalised terminal and (largest) running cost: >= their sup on
+    [-1, 1]^n x [0, 1]; 1 when both are zero (float)."""
+    phi = float(np.abs(prob.terminal_cost.to_float().coefs).sum())
+    h = max((float(np.abs(c.running_cost.to_float().coefs).sum()) for c in prob.cells), default=0.0)
+    s = phi + h
+    return s if s > 0 and np.isfinite(s) else 1.0
 
 
 def _cost_floor(prob: NormalizedProblem) -> float:

@@ -26,6 +26,10 @@ class UnboundedSetError(ModelError):
     """A state is not bounded by the set's own constraints."""
 
 
+class X0OutsideXError(ModelError):
+    """X0 has a point outside X (names the coordinate and the point)."""
+
+
 class CellPartitionError(ModelError):
     """Cells leave part of X uncovered or overlap with positive volume."""
 

@@ -32,6 +32,7 @@ from .errors import (
     ModelError,
     NotPolynomialError,
     UnboundedSetError,
+    X0OutsideXError,
 )
 from .poly import ExactPoly, Poly, exact_from_sympy
 
@@ -99,8 +100,11 @@ class Cell:
                              f"g >= 0, a Semialgebraic or a Box, got {type(self.region).__name__}")
 
 
-def _box_bounds(set_, symbols, what: str) -> dict:
+def _box_bounds(set_, symbols, what: str, partial: bool = False) -> dict:
     """Bounds each state by X's own constraints; raise if one is unbounded.
+
+    ``partial=True`` (used for X0): an unbounded side is +-inf and zero-width
+    ranges are allowed (X0 may be a point).
 
     Recognised forms (after expansion): ``(x - a)(b - x)`` (from a Box),
     ``x - a`` / ``b - x`` linear bounds, and balls/ellipsoids
@@ -166,11 +170,15 @@ def _box_bounds(set_, symbols, what: str) -> dict:
                 continue
             r = float(p.coeff_monomial(1)) + sum(w * centre[s] ** 2 for s, w in diag.items())
             if r < 0:
+                if partial:
+                    continue
                 raise ModelError(f"{what}: constraint {g} >= 0 describes an empty set")
             for s, w in diag.items():
                 half = np.sqrt(r / w)
                 lows[s] = max(lows.get(s, -np.inf), centre[s] - half)
                 highs[s] = min(highs.get(s, np.inf), centre[s] + half)
+    if partial:
+        return {s: (lows.get(s, -np.inf), highs.get(s, np.inf)) for s in symbols}
     for s in symbols:
         if not (np.isfinite(lows.get(s, -np.inf)) and np.isfinite(highs.get(s, np.inf))):
             raise UnboundedSetError(
@@ -318,6 +326,7 @@ class Problem:
                         raise ModelError(f"{name}: {label} has lower > upper bound for {k}")
         self.X, self.X0, self.XT = X, X0, XT
         self.bounds = _box_bounds(X, self.symbols, f"{name}: X")
+        _check_X0_inside_X(self.name, X, X0, self.symbols, self.bounds)
         self.terminal_cost = sp.sympify(terminal_cost)
         self.running_cost = sp.sympify(running_cost)
         self.time_unit = time_unit
@@ -391,6 +400,67 @@ class Problem:
             cells=cells,
             terminal_cost=phi,
         )
+
+
+def _check_X0_inside_X(name, X, X0, symbols, bounds, samples: int = 2000, seed: int = 0):
+    """Raise :class:`X0OutsideXError` with a point of X0 outside X, if one is found.
+
+    Candidates: X0's own box (from its constraints, as for X; an unbounded side
+    is taken as X's range widened by its width) at the midpoint with one
+    coordinate moved to an end of its range, then uniform samples of that box.
+    A candidate is confirmed in exact rational arithmetic (in X0, outside X)
+    before it is reported. Finding none proves nothing: the checker decides
+    whether X0 lies inside X from the certificate file.
+    """
+    box0 = _box_bounds(X0, symbols, f"{name}: X0", partial=True)
+    lo, hi = [], []
+    for s in symbols:
+        a, b = box0[s]
+        xa, xb = bounds[s]
+        w = xb - xa
+        lo.append(a if np.isfinite(a) else min(xa - w, b if np.isfinite(b) else xa - w))
+        hi.append(b if np.isfinite(b) else max(xb + w, a if np.isfinite(a) else xb + w))
+    lo, hi = np.array(lo, float), np.array(hi, float)
+    if np.any(lo > hi):
+        return  # X0 is empty
+    mid = (lo + hi) / 2
+    cands = []
+    for i in range(len(symbols)):
+        for end in (lo[i], hi[i]):
+            p = mid.copy()
+            p[i] = end
+            cands.append(p)
+    rng = np.random.default_rng(seed)
+    pts = np.vstack([np.array(cands), rng.uniform(lo, hi, (samples, len(symbols)))])
+    g0 = [sp.sympify(g) for g in X0.constraints(symbols)]
+    gx = [sp.sympify(g) for g in X.constraints(symbols)]
+
+    def values(gs):
+        out = []
+        for g in gs:
+            f = sp.lambdify(symbols, g, "numpy")
+            v = np.broadcast_to(np.asarray(f(*pts.T), dtype=float), (len(pts),))
+            out.append(v)
+        return np.array(out).reshape(len(gs), len(pts))
+
+    in0 = np.all(values(g0) >= 0, axis=0)
+    outX = np.any(values(gx) < 0, axis=0)
+    for k in np.nonzero(in0 & outX)[0][:50]:
+        sub = {s: sp.Rational(float(v)) for s, v in zip(symbols, pts[k])}
+        if all(g.xreplace(sub) >= 0 for g in (_exact(g) for g in g0)) and any(
+                g.xreplace(sub) < 0 for g in (_exact(g) for g in gx)):
+            p = pts[k]
+            where = [str(s) for s, v in zip(symbols, p) if not bounds[s][0] <= v <= bounds[s][1]]
+            if where:
+                s = next(t for t in symbols if str(t) == where[0])
+                why = (f"{where[0]} = {p[symbols.index(s)]:.6g} is outside X's range "
+                       f"[{bounds[s][0]:.6g}, {bounds[s][1]:.6g}]")
+            else:
+                why = "it violates one of X's constraints"
+            point = ", ".join(f"{s} = {v:.6g}" for s, v in zip(symbols, p))
+            raise X0OutsideXError(
+                f"{name}: X0 is not inside X: the point ({point}) satisfies X0's constraints "
+                f"but {why}; every initial state must lie in X (shrink X0 or widen X)")
 
 
 def _exact(expr):

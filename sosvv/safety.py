@@ -6,6 +6,12 @@
     -(dB/dtau + grad B . f_j) - kappa B = s0 + s_t tau(1-tau) + ... on [0,1] x X_j  "cell j"
     B(tau, z)|_{z_i = +-1} - eps = s0 + s_t tau(1-tau) + ... on each face    "face i+-"
 
+A state whose dynamics are identically zero in every cell (an uncertain
+parameter, see ``Problem(parameters=...)``) is constant along every
+trajectory, and X0 lies inside X, so it never reaches its own faces: they are
+left out (``constant_states``; proof in docs/certificate-kinds.md). The
+checker derives the same set from the file itself.
+
 Then dB/dtau <= -kappa B along trajectories in X, so (Gronwall)
 B(tau, z(tau)) <= exp(-kappa tau) B(0, z(0)) <= 0 while z stays in X (any
 real kappa; ``decay`` = kappa >= 0, default 1, keeps the identities strictly
@@ -70,6 +76,12 @@ def _sq_norm(nv):
     for i in range(1, nv):
         E[i - 1, i] = 2
     return Poly(E, np.ones(nv - 1))
+
+
+def constant_states(prob: NormalizedProblem) -> set[int]:
+    """States i (0-based) whose dynamics row is exactly zero in every cell."""
+    return {i for i in range(prob.nstates)
+            if all(not any(c.dynamics[i].coefs) for c in prob.cells)}
 
 
 def _uses_time(prob: NormalizedProblem) -> bool:
@@ -169,7 +181,10 @@ def barrier(problem, order: int, *, unsafe=None, horizon: str = "finite", decay:
         if len(prob.X) != prob.nstates:
             raise ModelError(f"{prob.name}: the 'stay in X' barrier needs X to be a box; "
                              "use the unsafe-set form for a semialgebraic X")
+        fixed = constant_states(prob)
         for i in range(1, nv):
+            if i - 1 in fixed:
+                continue  # a parameter: constant, inside X from the start, never on its face
             for side in (-1, 1):
                 act_f = [k for k in (range(nv) if tv else sv) if k != i]
                 frows = monomials(nv, d2, active=act_f)

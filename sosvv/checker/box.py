@@ -9,7 +9,12 @@ certify a different set).  Recognised shapes, each a sufficient condition:
   (this covers ``1 - z^2`` and ``(z - a)(b - z)``, and ``tau (1 - tau)``):
   z lies between the real roots, enclosed by rational outer bounds;
 * ``c0 - sum_i c_i z_i^(2 k_i) >= 0`` with every ``c_i > 0`` (balls, ``1 - z^4``):
-  ``|z_i| <= (c0 / c_i)^(1 / (2 k_i))``, rounded outwards to a rational.
+  ``|z_i| <= (c0 / c_i)^(1 / (2 k_i))``, rounded outwards to a rational;
+* a separable quadratic ``c0 + sum_i (b_i z_i - a_i z_i^2) >= 0`` with every ``a_i > 0``
+  (a ball or axis-aligned ellipsoid off the origin, e.g. ``r^2 - (z1 - m)^2 - z2^2``):
+  completing the squares, ``g = rho - sum_i a_i (z_i - m_i)^2`` with
+  ``m_i = b_i / (2 a_i)`` and ``rho = c0 + sum_i b_i^2 / (4 a_i)``, so
+  ``|z_i - m_i| <= sqrt(rho / a_i)``, rounded outwards (rho < 0: the set is empty).
 
 Bounds from several inequalities are intersected.  A variable no inequality
 bounds on both sides has no radius; a residual that involves it is not charged
@@ -80,8 +85,11 @@ def _interval_from(g: Poly, nvars: int) -> list[tuple[int, Fraction | None, Frac
                 return [(i, mid, mid)]  # empty set: any box is sound
             half = _sqrt_up(disc) / (2 * -c2)
             return [(i, mid - half, mid + half)]
-    # c0 - sum c_i z_i^(2k_i)
     c0 = g.get(zero, Fraction(0))
+    sep = _separable_quadratic(g, nvars)
+    if sep is not None:
+        return sep
+    # c0 - sum c_i z_i^(2k_i)
     out = []
     for e, c in g.items():
         if e == zero:
@@ -97,6 +105,34 @@ def _interval_from(g: Poly, nvars: int) -> list[tuple[int, Fraction | None, Frac
         r = _root_up(c0 / c, k)
         res.append((i, -r, r))
     return res
+
+
+def _separable_quadratic(g: Poly, nvars: int):
+    """Bounds from ``c0 + sum_i (b_i z_i - a_i z_i^2) >= 0``, every a_i > 0, when some
+    b_i != 0 (b = 0 is the even-power shape below); None for any other shape."""
+    zero = (0,) * nvars
+    quad: dict[int, Fraction] = {}
+    lin: dict[int, Fraction] = {}
+    for e, c in g.items():
+        if e == zero:
+            continue
+        nz = [(i, k) for i, k in enumerate(e) if k]
+        if len(nz) != 1 or nz[0][1] > 2:
+            return None
+        i, k = nz[0]
+        (quad if k == 2 else lin)[i] = c
+    if not lin or set(lin) - set(quad) or any(a >= 0 for a in quad.values()):
+        return None
+    a = {i: -c for i, c in quad.items()}
+    m = {i: lin.get(i, Fraction(0)) / (2 * a[i]) for i in a}
+    rho = g.get(zero, Fraction(0)) + sum(a[i] * m[i] * m[i] for i in a)
+    if rho < 0:
+        return [(i, m[i], m[i]) for i in a]  # empty set: any box is sound
+    out = []
+    for i in sorted(a):
+        half = _sqrt_up(rho / a[i])
+        out.append((i, m[i] - half, m[i] + half))
+    return out
 
 
 def derive_box(polys: Sequence[Poly], nvars: int) -> list[tuple[Fraction, Fraction] | None]:

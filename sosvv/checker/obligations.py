@@ -18,7 +18,10 @@ Integrating the cell inequality along a trajectory that stays in X gives
 barrier_safety (B, epsilon, decay kappa; docs/certificate-kinds.md): initial
 ``-B(0, z)`` on X0; cell j ``-(dB/dtau + grad B . f_j) - kappa B`` on X and the
 region (times tau(1 - tau) when finite); face (i, side) ``B|_{z_i+1 = side} - eps``
-on the face of the box X; unsafe ``B - eps`` on XU.
+on the face of the box X; unsafe ``B - eps`` on XU.  A state whose dynamics row is
+identically zero in every cell (an uncertain parameter) and whose X0 interval lies in
+[-1, 1] is constant along every trajectory and never reaches its own faces: those
+two faces are optional (:func:`constant_states`, docs/certificate-kinds.md).
 
 lyapunov (V, epsilon, level): positive ``V - eps |z|^2`` on X; cell j
 ``-grad V . f_j - eps |z|^2`` on X and the region; face (i, side)
@@ -58,6 +61,7 @@ class DerivedObligation:
     no_constant_basis: bool = False
     charge: str = BOX_CHARGE
     fixed: tuple[tuple[int, float], ...] = ()  # coordinates fixed on this set (sampling)
+    optional: bool = False  # may be absent from the file (checked when present)
 
     @property
     def key(self):
@@ -135,9 +139,30 @@ def _cell_constraints(prob, j: int, tc: Poly | None) -> dict:
     return cons
 
 
-def _faces(prob, target_of, tc: Poly | None, extra_forbidden: tuple[int, ...]):
+def constant_states(prob) -> frozenset[int]:
+    """States i (0-based) that no trajectory from X0 can move out of [-1, 1].
+
+    Derived from the problem alone: the dynamics row of z_{i+1} is identically
+    zero in every cell (so z_{i+1}(tau) = z_{i+1}(0) along every trajectory) and
+    X0's own inequalities put z_{i+1}(0) in [-1, 1].  Such a coordinate never
+    leaves X's box, so a trajectory can leave X only through another face.
+    """
+    n = prob.nvars
+    box = derive_box(prob.X0, n)
+    out = set()
+    for i in range(n - 1):
+        if not prob.cells or any(any(c.dynamics[i].values()) for c in prob.cells):
+            continue
+        b = box[i + 1]
+        if b is not None and -1 <= b[0] and b[1] <= 1:
+            out.add(i)
+    return frozenset(out)
+
+
+def _faces(prob, target_of, tc: Poly | None, extra_forbidden: tuple[int, ...],
+           optional_states: frozenset[int] = frozenset()):
     """Face obligations (i, side) of the box X: X's polynomials with z_{i+1} := side,
-    X[i] itself (zero there) excluded."""
+    X[i] itself (zero there) excluded.  Faces of ``optional_states`` are optional."""
     n = prob.nvars
     out = []
     for i in range(n - 1):
@@ -155,7 +180,7 @@ def _faces(prob, target_of, tc: Poly | None, extra_forbidden: tuple[int, ...]):
                     "face", None, label, target_of(var, side), cons,
                     ((tc,) if tc else ()) + tuple(subs.values()), False, n,
                     face=(i, side), forbidden_vars=(var,) + extra_forbidden,
-                    fixed=((var, float(side)),),
+                    fixed=((var, float(side)),), optional=i in optional_states,
                 )
             )  # fmt: skip
     return out
@@ -189,7 +214,8 @@ def _derive_barrier(cert: Certificate) -> list[DerivedObligation]:
     minus_eps = P.constant(-eps, n)
     if prob.form == "stay_in_X":
         out += _faces(
-            prob, lambda var, side: P.add(P.substitute_value(B, var, side), minus_eps), tc, no_tau
+            prob, lambda var, side: P.add(P.substitute_value(B, var, side), minus_eps), tc, no_tau,
+            constant_states(prob),
         )
     else:
         out.append(
@@ -246,6 +272,8 @@ def match(cert: Certificate, derived: list[DerivedObligation]):
     pairs = []
     for d in derived:
         found = by_key.pop(d.key, [])
+        if not found and d.optional:
+            continue
         if not found:
             problems.append(f"missing obligation: {d.label}")
             pairs.append((d, None))

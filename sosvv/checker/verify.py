@@ -341,7 +341,8 @@ def claim_sentence(cert: Certificate, figures: dict | None = None) -> str:
     prob = cert.problem
     if prob.kind == fmt.PROBLEM_KIND:
         among = AMONG_ENDING_IN_XT if prob.XT else ""
-        return f"worst terminal cost <= {P.to_float(prob.bound):.10g}{among}"
+        start = "" if x0_in_box(prob) else FROM_X0_CAP_X
+        return f"worst terminal cost <= {P.to_float(prob.bound):.10g}{start}{among}"
     if prob.kind == fmt.BARRIER_KIND:
         when = "for all t >= 0" if prob.horizon_kind == "infinite" else "on [0, T]"
         if prob.form == "stay_in_X":
@@ -355,6 +356,15 @@ def claim_sentence(cert: Certificate, figures: dict | None = None) -> str:
 
 
 NO_TRAJECTORY_STAYS = "no trajectory from X0 stays in X on [0, T]"
+# appended to the terminal-cost claim when X0 is not shown inside X's box: the bound
+# speaks of trajectories that stay in X, so of none that starts in X0 outside X
+FROM_X0_CAP_X = " among trajectories from X0 that start in X (X0 is not shown inside X)"
+
+
+def x0_in_box(prob) -> bool:
+    """X0's own inequalities put every state in [-1, 1] (X's box)."""
+    box = derive_box(prob.X0, prob.nvars)
+    return all(b is not None and -1 <= b[0] and b[1] <= 1 for b in box[1:])
 AND_ENDS_IN_XT = " and ends in XT"  # appended when the problem has a terminal set XT
 # appended to the terminal-cost claim when the problem has a terminal set XT: the
 # terminal obligation holds on XT only, so the bound says nothing about the others

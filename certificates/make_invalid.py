@@ -682,6 +682,48 @@ def handmade_barrier() -> dict:
     return _envelope(problem, certificate, "barrier")
 
 
+def handmade_barrier_param() -> dict:
+    """stay_in_X with an uncertain parameter c in [-1, 1] (a state with zero dynamics):
+    dz/dtau = -(3 + c) z / 2, dc/dtau = 0; B = z^2 - 1/2, eps = 1/4, decay 1; no faces
+    for c (docs/certificate-kinds.md, constant states).
+
+    initial  -B(0, z) = 1/2 - z^2 = 1/4 + 1 * (1/4 - z^2)
+    cell 0   (3 + c) z^2 - (z^2 - 1/2) = 1/2 + z^2 + z^2 (1 + c)
+             = s0(1, z, z c) + 1 * z^2 (1 - c^2),  s0 = [[1/2, 0, 0], [0, 1, 1/2], [0, 1/2, 1]]
+    faces    z = +-1: B - eps = 1/4;   margin = 1/4.
+    """
+    one, z, zc = [0, 0, 0], [0, 1, 0], [0, 1, 1]
+    problem = {
+        "kind": "barrier_safety", "name": "handmade-barrier-param", "variables": ["t", "z", "c"],
+        "scaling": {"time": _SCALING["time"], "states": _SCALING["states"] + [
+            {"name": "c", "unit": "1", "offset": "0", "scale": "1"}]},
+        "horizon": "1",
+        "sets": {"X": [poly({(0, 0, 0): 1, (0, 2, 0): -1}), poly({(0, 0, 0): 1, (0, 0, 2): -1})],
+                 "X0": [poly({(0, 0, 0): F(1, 4), (0, 2, 0): -1}),
+                        poly({(0, 0, 0): 1, (0, 0, 2): -1})], "XU": None},
+        "cells": [{"name": "all", "region": [],
+                   "dynamics": [poly({(0, 1, 0): F(-3, 2), (0, 1, 1): F(-1, 2)}), poly({})]}],
+        "claim": {"statement": "every trajectory from X0 stays in X on [0, 1]",
+                  "form": "stay_in_X", "horizon": "finite"},
+    }  # fmt: skip
+    h = F(1, 2)
+    obligations = [
+        {"name": "initial", "kind": "initial", "cell": None, "face": None, "multipliers": [
+            {"constraint": None, "basis": [one], "gram": gram([[F(1, 4)]])},
+            {"constraint": {"set": "X0", "index": 0}, "basis": [one], "gram": gram([[1]])}]},
+        {"name": "cell 0", "kind": "cell", "cell": 0, "face": None, "multipliers": [
+            {"constraint": None, "basis": [one, z, zc],
+             "gram": gram([[h, 0, 0], [0, 1, h], [0, h, 1]])},
+            {"constraint": {"set": "X", "index": 1}, "basis": [z], "gram": gram([[1]])}]},
+        _face(0, -1, [{"constraint": None, "basis": [one], "gram": gram([[F(1, 4)]])}]),
+        _face(0, 1, [{"constraint": None, "basis": [one], "gram": gram([[F(1, 4)]])}]),
+    ]  # fmt: skip
+    certificate = {"epsilon": "1/4", "decay": "1",
+                   "barrier": poly({(0, 0, 0): F(-1, 2), (0, 2, 0): 1}),
+                   "obligations": obligations}  # fmt: skip
+    return _envelope(problem, certificate, "barrier with a parameter")
+
+
 def handmade_lyapunov() -> dict:
     """V = z^2 for the two-cell decay, eps = 1/2, level = 1/2.
 
@@ -754,6 +796,18 @@ def _barrier_mutations(doc):
     ])
 
 
+def _param_barrier_mutations(doc):
+    # the parameter's faces are absent; the checker may accept that only when it derives
+    # from the file that c is constant (zero dynamics) and starts inside X
+    return _table("barrier-param", [
+        ("rejected", "dynamics-nonzero", "missing obligation: face 2+",
+         lambda x: x["problem"]["cells"][0]["dynamics"].__setitem__(
+             1, poly({(0, 0, 1): F(-1, 64)})), False),
+        ("rejected", "X0-wider", "X0 is not shown to lie inside X",
+         _set_in("problem", "sets", "X0", 1, poly({(0, 0, 0): 4, (0, 0, 2): -1})), False),
+    ])
+
+
 def _lyapunov_mutations(doc):
     obl = ("certificate", "obligations")
     return _table("lyapunov", [
@@ -775,6 +829,8 @@ def _lyapunov_mutations(doc):
 def mutations(doc: dict) -> list[tuple[str, str, str, object]]:
     """(category, what, expect, make(doc) -> text) for a valid certificate of any kind."""
     kind = doc["problem"]["kind"]
+    if kind == "barrier_safety" and doc["problem"]["name"] == "handmade-barrier-param":
+        return _param_barrier_mutations(doc)
     if kind == "barrier_safety":
         return _barrier_mutations(doc)
     if kind == "lyapunov":
@@ -785,6 +841,7 @@ def mutations(doc: dict) -> list[tuple[str, str, str, object]]:
 HANDMADE = {
     "handmade-decay.json": handmade_decay,
     "handmade-barrier.json": handmade_barrier,
+    "handmade-barrier-param.json": handmade_barrier_param,
     "handmade-lyapunov.json": handmade_lyapunov,
 }
 DEFAULT_SOURCES = [HERE / "valid" / name for name in HANDMADE]

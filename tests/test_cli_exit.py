@@ -15,10 +15,11 @@ EX = Path(__file__).resolve().parents[1] / "examples"
 
 
 def test_bound_verify_exits_1_when_a_written_certificate_is_rejected(tmp_path, capsys):
-    # prajna's terminal cost is 0: the checker rejects the order-2 file (the
-    # issue's reproduction, which printed [rejected] and exited 0)
+    # prajna's terminal cost is 0: without the margin re-solve (and its absolute
+    # floor) the checker rejects the order-2 file (the reproduction, which
+    # printed [rejected] and exited 0)
     code = main(["bound", str(EX / "prajna.toml"), "--order", "2", "--certificate-dir",
-                 str(tmp_path), "--verify", "--quiet"])  # fmt: skip
+                 str(tmp_path), "--verify", "--quiet", "--no-margin"])  # fmt: skip
     out = capsys.readouterr().out
     assert "[rejected]" in out
     assert code == 1

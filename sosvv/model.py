@@ -412,7 +412,10 @@ def _check_X0_inside_X(name, X, X0, symbols, bounds, samples: int = 2000, seed: 
     before it is reported. Finding none proves nothing: the checker decides
     whether X0 lies inside X from the certificate file.
     """
-    box0 = _box_bounds(X0, symbols, f"{name}: X0", partial=True)
+    try:
+        box0 = _box_bounds(X0, symbols, f"{name}: X0", partial=True)
+    except ModelError:
+        return  # a malformed X0 is reported, with its own message, by the normalisation
     lo, hi = [], []
     for s in symbols:
         a, b = box0[s]

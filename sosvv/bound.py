@@ -70,7 +70,8 @@ class OrderResult:
     margin: MarginResult | None = None
     primal_source: str = "same solve"
     notes: list = field(default_factory=list)
-    backoff: float | None = None  # the back-off of the kept margin solution
+    backoff: float | None = None  # the (relative) back-off of the kept margin solution
+    floor: float | None = None  # its absolute back-off a (gamma* + a S), when a floor was kept
     certified: str | None = None  # the checker's category for it (in memory), if asked
     certified_bound: float | None = None  # the checker's proved bound (level A), if proved
     conclusions: list = field(default_factory=list)  # the checker's further conclusions
@@ -142,12 +143,12 @@ def bound(problem, order: int, *, solver: str = "clarabel", settings: dict | Non
     )
     from .certificate import residual_allowance
 
-    targets = []
+    targets, scale = [], 1.0
     if res.status.has_iterate and np.isfinite(dual):
         targets = [(mg, dual + mg * abs(dual) + margin_abs) for mg in backoffs]
         scale = _cost_scale(prob)
         if backoffs and floors and abs(dual) <= TINY_GAMMA * scale:
-            targets += [(None, dual + a * scale) for a in floors]
+            targets += [(("floor", a), dual + a * scale) for a in floors]
             targets.sort(key=lambda t: t[1])
             out.notes.append(f"gamma* {dual:.3g} is tiny beside the cost's magnitude {scale:.3g} "
                              "on X: absolute back-offs " + ", ".join(f"{a:g}" for a in floors)
@@ -164,9 +165,11 @@ def bound(problem, order: int, *, solver: str = "clarabel", settings: dict | Non
                          f"certifying gamma = {gfix:g}, below the cost's minimum on X")
     if targets:
         for mg, gfix in targets:
+            floor = mg[1] if isinstance(mg, tuple) else None
+            mg = None if isinstance(mg, tuple) else mg
             say(f"order {order}: margin re-solve with gamma fixed at {gfix:.6g}"
                 + ("" if mg is None else f" (back-off {mg:g})")
-                + (" (absolute floor)" if mg is None and not out.empty else ""))
+                + ("" if floor is None else f" (absolute back-off {floor:g} x {scale:.3g})"))
             mprog = relax.program.with_margin(SOSRelaxation.GAMMA, gfix)
             mres = solve(mprog, solver, settings=settings, verbose=verbose)
             out.cpu_seconds += mres.cpu_seconds
@@ -179,14 +182,14 @@ def bound(problem, order: int, *, solver: str = "clarabel", settings: dict | Non
             cand_backoff = mg
             if certify:
                 verdict, proved, concl = _check_in_memory(out, cand)
-                out.margin, out.backoff = cand, cand_backoff
+                out.margin, out.backoff, out.floor = cand, cand_backoff, floor
                 out.certified, out.certified_bound, out.conclusions = verdict, proved, concl
                 say(f"order {order}: gamma {gfix:.6g}: lambda {lam:.3g}, checker: {verdict}"
                     + "".join(f"; {c}" for c in concl))
                 if verdict == "proved":
                     break
             else:
-                out.margin, out.backoff = cand, cand_backoff
+                out.margin, out.backoff, out.floor = cand, cand_backoff, floor
                 if lam > 0:
                     break
     if out.margin is None and res.status.has_iterate:

@@ -115,6 +115,7 @@ def test_zero_cost_bound_is_proved_thanks_to_the_absolute_floor():
     assert r.certified == "proved", r.notes
     assert 0 < r.certified_bound < 1e-6  # the cost is 0: a bound near zero, not a loose one
     assert any("absolute back-offs" in n for n in r.notes)
+    assert r.floor is not None and r.backoff is None  # the kept solution is a floor's
     without = bound(problem, 1, floors=())
     assert without.certified != "proved"  # the relative back-offs alone create no slack
 
@@ -126,7 +127,7 @@ def test_floors_are_not_used_when_gamma_star_is_not_tiny():
     r = bound(problem, 2)
     assert r.certified == "proved"
     assert not any("absolute back-offs" in n for n in r.notes)
-    assert r.backoff is not None  # a relative back-off was kept
+    assert r.backoff is not None and r.floor is None  # a relative back-off was kept
 
 
 # ------------------------------------------------------------ X0's box from its inequalities

@@ -72,8 +72,13 @@ def test_replay_refuses_a_program_it_did_not_record(fake_solvers, cubic):
 def test_optimal_with_wrong_vectors_is_never_proved(fake_solvers, cubic, tmp_path, liar):
     r = bound(cubic, ORDER, solver=liar, margin=_backoffs(liar))
     assert r.status is Status.OPTIMAL  # the back-end lied ...
-    # ... so bound() tried every back-off, and the checker refused each candidate
-    assert len(fake_solvers.calls) == 1 + len(_backoffs(liar))
+    # ... so bound() tried every back-off (and the absolute floors, when the lie made
+    # gamma* tiny beside the cost), and the checker refused each candidate
+    from sosvv.bound import DEFAULT_FLOORS, TINY_GAMMA, _cost_scale
+
+    tiny = abs(r.dual_bound) <= TINY_GAMMA * _cost_scale(cubic.normalized)
+    floors = len(DEFAULT_FLOORS) if tiny else 0
+    assert len(fake_solvers.calls) == 1 + len(_backoffs(liar)) + floors
     assert r.certified == "rejected" and r.certified_bound is None and not r.conclusions
     if liar == "test-lie-low-gamma":
         # the lie reached the certificate: every margin solve fixed gamma below max x(1)^2

@@ -106,6 +106,23 @@ def test_builder_proves_the_uncertain_pendulum_barrier_without_parameter_faces(t
     assert r.category == "rejected" and "missing obligation: face 3+" in r.to_text()
 
 
+@pytest.mark.slow
+def test_f16_case1_with_the_papers_effectiveness_interval_has_a_proved_barrier(tmp_path):
+    """Lambda in [0.4, 1] (the paper's uncertain effectiveness) is a parameter: with
+    faces on its interval no barrier can exist; without them order 2 is proved."""
+    from sosvv.certificate import build_barrier_certificate, write_certificate
+    from sosvv.f16.interval import effectiveness_interval_case
+    from sosvv.safety import barrier, constant_states
+
+    problem, _ = effectiveness_interval_case()
+    assert constant_states(problem.normalized) == {problem.normalized.state_names.index("Lambda")}
+    b = barrier(problem, 2)
+    assert b.found
+    path = tmp_path / "lambda-barrier.json"
+    write_certificate(build_barrier_certificate(problem.normalized, b), path)
+    assert verify_file(path, ("A", "B")).category == "proved"
+
+
 # ------------------------------------------------------------ absolute back-off floor
 def test_zero_cost_bound_is_proved_thanks_to_the_absolute_floor():
     from sosvv.bound import bound

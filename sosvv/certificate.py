@@ -152,15 +152,15 @@ def build_certificate(relax: SOSRelaxation, sol: SOSSolution, *, bound: float, s
 
 
 def write_certificate(doc: dict, path) -> Path:
-    """Write atomically (temporary file + rename) so no half-written file is left behind."""
+    """Write atomically: a unique temporary file in the same folder, fsynced, then
+    renamed onto ``path`` (:mod:`sosvv.atomic`), so readers never see a torn
+    file and concurrent writers of one path do not collide."""
+    from .atomic import write_text_atomic
+
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    with open(tmp, "w", encoding="utf-8") as fh:
-        json.dump(doc, fh, separators=(",", ":"), ensure_ascii=False)
-        fh.write("\n")
-    os.replace(tmp, path)
-    return path
+    text = json.dumps(doc, separators=(",", ":"), ensure_ascii=False) + "\n"
+    return write_text_atomic(path, text)
 
 
 __all__ = ["build_certificate", "write_certificate", "problem_block", "certificate_block",

@@ -16,6 +16,7 @@ import traceback
 from pathlib import Path
 
 from . import __version__
+from .atomic import check_output_dir, output_path
 from .errors import SosvvError
 
 
@@ -63,6 +64,7 @@ def cmd_bound(args) -> int:
     from .problemfile import load_problem
 
     problem, defaults = load_problem(args.problem)
+    _check_dir(args)
     orders = args.order or parse_orders(",".join(str(o) for o in defaults.get("orders", [2, 3])))
     solver = args.solver or defaults.get("solver", "clarabel")
     settings = dict(defaults.get("settings", {}))
@@ -94,7 +96,7 @@ def cmd_bound(args) -> int:
         cert = ""
         verdict = None
         if args.certificate_dir and r.margin is not None:
-            path = Path(args.certificate_dir) / f"{problem.name}-d{d}.json"
+            path = output_path(args.certificate_dir, f"{problem.name}-d{d}")
             write_order_certificate(r, path)
             cert = str(path)
             if args.verify:
@@ -125,6 +127,12 @@ def cmd_bound(args) -> int:
     return worst
 
 
+def _check_dir(args) -> None:
+    """A bad --certificate-dir is a typed error before the solve, not after it."""
+    if getattr(args, "certificate_dir", None):
+        check_output_dir(args.certificate_dir)
+
+
 def _verify_file(path) -> str:
     """Run the independent checker on one file; return its verdict word."""
     from .checker import verify_file  # the builder may call the checker, never the reverse
@@ -142,6 +150,7 @@ def cmd_barrier(args) -> int:
     from .safety import barrier
 
     problem, defaults = load_problem(args.problem)
+    _check_dir(args)
     XU = defaults.get("XU") if args.unsafe else None
     if args.unsafe and XU is None:
         raise SosvvError(f"{args.problem}: --unsafe needs an [XU] table in the problem file")
@@ -159,7 +168,7 @@ def cmd_barrier(args) -> int:
             continue
         cert = "" if b.found else "(none found at this order)"
         if b.found and args.certificate_dir:
-            path = Path(args.certificate_dir) / f"{problem.name}-barrier-d{d}.json"
+            path = output_path(args.certificate_dir, f"{problem.name}-barrier-d{d}")
             write_certificate(build_barrier_certificate(problem.normalized, b), path)
             cert = str(path) + (f" [{_verify_file(path)}]" if args.verify else "")
         print(f"{d:>5} {b.margin:12.4g} {b.status.value:>15} {b.seconds:8.2f}  {cert}", flush=True)
@@ -176,6 +185,7 @@ def cmd_lyapunov(args) -> int:
     from .safety import lyapunov
 
     problem, defaults = load_problem(args.problem)
+    _check_dir(args)
     orders = args.order or [1, 2, 3]
     solver = args.solver or defaults.get("solver", "clarabel")
     print(f"{problem.name}: Lyapunov search on X; solver {solver}")
@@ -188,7 +198,7 @@ def cmd_lyapunov(args) -> int:
             continue
         cert = "" if L.found else "(none found at this order)"
         if L.found and L.level is not None and args.certificate_dir:
-            path = Path(args.certificate_dir) / f"{problem.name}-lyapunov-d{d}.json"
+            path = output_path(args.certificate_dir, f"{problem.name}-lyapunov-d{d}")
             write_certificate(build_lyapunov_certificate(problem.normalized, L), path)
             cert = str(path) + (f" [{_verify_file(path)}]" if args.verify else "")
         print(f"{d:>5} {L.margin:12.4g} {_fmt(L.level):>12} {L.status.value:>15} {L.seconds:8.2f}  {cert}",
@@ -203,6 +213,7 @@ def cmd_validate(args) -> int:
     from .verdict import validate, verdict_json
 
     problem, defaults = load_problem(args.problem)
+    _check_dir(args)
     orders = args.order or [1, 2, 3]
     solver = args.solver or defaults.get("solver", "clarabel")
     prog = (lambda s: print(f"  .. {s}", file=sys.stderr)) if not args.quiet else None

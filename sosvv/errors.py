@@ -48,3 +48,7 @@ class SolverNotInstalledError(SolverError, ImportError):
 
 class UnknownOptionError(SosvvError, TypeError):
     """An unknown solver setting or keyword was passed."""
+
+
+class OutputError(SosvvError, OSError):
+    """An output folder or file cannot be written (names the path)."""

@@ -33,8 +33,14 @@ accepted, so a problem file cannot run code.
 
 from __future__ import annotations
 
+import math
+import os
 import re
+import stat
 import tomllib
+import unicodedata
+from dataclasses import dataclass, fields, replace
+from fractions import Fraction
 from pathlib import Path
 
 import sympy as sp
@@ -50,35 +56,329 @@ _SET = {"box", "constraints"}
 _COST = {"terminal", "running"}
 _CELL = {"name", "dynamics", "region"}
 _RELAX = {"orders", "solver", "margin", "settings"}
-_TOKEN = re.compile(r"\s*(?:(\d+\.?\d*(?:[eE][+-]?\d+)?|\.\d+(?:[eE][+-]?\d+)?)|([A-Za-z_]\w*)|(\*\*|[-+*/^()]))")
+
+
+@dataclass(frozen=True)
+class ProblemLimits:
+    """Limits on a problem file, checked while it is parsed and before sympy sees
+    any expression (docs/limits.md).  Raise them with ``--limit NAME=VALUE`` or
+    ``SOSVV_LIMITS="NAME=VALUE,..."``."""
+
+    max_file_bytes: int = 1 << 20          # the whole TOML file
+    max_expression_chars: int = 20_000     # one expression string
+    max_states: int = 16
+    max_cells: int = 256
+    max_degree: int = 20                   # of any expression, bounded from its text
+    max_terms: int = 5_000                 # upper bound on the expanded terms of one expression
+    max_nesting: int = 64                  # parentheses / unary signs / powers
+    max_literal_digits: int = 100          # digits of one number literal
+    max_literal_exponent: int = 300        # |e| in a literal 1.5e-7
+    max_magnitude: float = 1e12            # |horizon|, box bounds, parameter bounds
+    min_horizon: float = 1e-9
+
+
+PROBLEM_LIMIT_NAMES = tuple(f.name for f in fields(ProblemLimits))
+
+
+def parse_limit_overrides(pairs, cls):
+    """``["max_degree=40", ...]`` (or one comma-separated string) -> dict for
+    ``dataclasses.replace(cls(), **dict)``; unknown names are ignored so one
+    list can hold builder and checker limits.  Bad values raise ValueError."""
+    out = {}
+    if isinstance(pairs, str):
+        pairs = [pairs]
+    known = {f.name: f.type for f in fields(cls)}
+    for item in pairs or ():
+        for part in str(item).split(","):
+            part = part.strip()
+            if not part:
+                continue
+            if "=" not in part:
+                raise ValueError(f"limit must be NAME=VALUE, got {part!r}")
+            k, v = (x.strip() for x in part.split("=", 1))
+            if k not in known:
+                continue
+            try:
+                val = float(v) if known[k] in (float, "float") else int(float(v))
+            except (ValueError, OverflowError):
+                raise ValueError(f"limit {k}: expected a number, got {v!r}") from None
+            if not val > 0:
+                raise ValueError(f"limit {k}: must be positive, got {v!r}")
+            out[k] = val
+    return out
+
+
+def all_limit_names():
+    return PROBLEM_LIMIT_NAMES
+
+
+_override: dict = {}
+
+
+def set_limit_overrides(pairs) -> None:
+    """Raise (or lower) the default limits of every later :func:`load_problem`."""
+    global _override
+    _override = parse_limit_overrides(pairs, ProblemLimits)
+
+
+def current_limits() -> ProblemLimits:
+    env = os.environ.get("SOSVV_LIMITS", "")
+    kw = parse_limit_overrides(env, ProblemLimits) if env else {}
+    kw.update(_override)
+    return replace(ProblemLimits(), **kw)
 
 
 class _Ctx:
-    def __init__(self, path):
+    def __init__(self, path, limits=None):
         self.path = str(path)
+        self.limits = limits or current_limits()
 
     def fail(self, field, msg):
         raise ProblemFileError(f"{self.path}: field '{field}': {msg}")
 
 
+def _limit(ctx, field, name, value, what):
+    ctx.fail(field, f"{what} exceeds the limit {name} = {getattr(ctx.limits, name)} "
+                    f"(raise it with --limit {name}=N if the file is genuine)")
+
+
+_TOKEN = re.compile(r"\s*(?:([0-9]+\.?[0-9]*(?:[eE][+-]?[0-9]+)?|\.[0-9]+(?:[eE][+-]?[0-9]+)?)"
+                    r"|([^\W\d]\w*)|(\*\*|[-+*/^()]))")
+
+
+class _Node:
+    """A parsed sub-expression: the sympy value built so far, an upper bound of
+    its degree and of its number of terms once expanded, and its exact value
+    when it is a constant (None otherwise)."""
+
+    __slots__ = ("expr", "deg", "terms", "const")
+
+    def __init__(self, expr, deg, terms, const=None):
+        self.expr, self.deg, self.terms, self.const = expr, deg, terms, const
+
+
+class _Parser:
+    """Recursive descent over the whitelisted tokens, building the sympy
+    expression bottom-up (never ``sympify``, never ``eval``) and refusing,
+    before any sympy arithmetic, every sub-expression whose degree or expanded
+    term count could exceed the limits."""
+
+    def __init__(self, ctx, field, text, names):
+        self.ctx, self.field, self.text, self.names = ctx, field, text, names
+        self.lim = ctx.limits
+        self.toks = []
+        self.i = 0
+        self.depth = 0
+        self.nv = max(1, len(names))
+
+    def fail(self, msg):
+        self.ctx.fail(self.field, msg)
+
+    def tokenize(self):
+        s = self.text
+        pos = 0
+        while pos < len(s):
+            m = _TOKEN.match(s, pos)
+            if not m or m.end() == pos:
+                if not s[pos:].strip():
+                    break
+                self.fail(f"unexpected character {s[pos]!r} in {_short(s)!r}")
+            if m.group(1) is not None:
+                self.toks.append(("num", m.group(1)))
+            elif m.group(2) is not None:
+                nm = m.group(2)
+                if nm not in self.names:
+                    self.fail(f"unknown name {nm!r} in {_short(s)!r} (states and time: "
+                              f"{sorted(self.names)})")
+                self.toks.append(("name", nm))
+            else:
+                op = m.group(3)
+                self.toks.append(("op", "**" if op == "^" else op))
+            pos = m.end()
+
+    def peek(self):
+        return self.toks[self.i][1] if self.i < len(self.toks) else None
+
+    def take(self):
+        t = self.toks[self.i]
+        self.i += 1
+        return t
+
+    def parse(self):
+        self.tokenize()
+        if not self.toks:
+            self.fail("empty expression")
+        node = self.sum()
+        if self.i != len(self.toks):
+            self.fail(f"unexpected {self.peek()!r} in {_short(self.text)!r}")
+        return node.expr
+
+    def _enter(self):
+        self.depth += 1
+        if self.depth > self.lim.max_nesting:
+            _limit(self.ctx, self.field, "max_nesting", self.depth, "nesting depth")
+
+    def _check(self, deg, terms):
+        if deg > self.lim.max_degree:
+            _limit(self.ctx, self.field, "max_degree", deg, f"degree (up to {deg})")
+        # at most as many terms as there are monomials of that degree
+        cap = math.comb(self.nv + deg, deg) if deg <= 10_000 else terms
+        terms = min(terms, cap)
+        if terms > self.lim.max_terms:
+            _limit(self.ctx, self.field, "max_terms", terms, f"number of terms (up to {terms})")
+        return terms
+
+    def sum(self):
+        self._enter()
+        parts = [self.product()]
+        while self.peek() in ("+", "-"):
+            op = self.take()[1]
+            n = self.product()
+            if op == "-":
+                n = _Node(-n.expr, n.deg, n.terms, None if n.const is None else -n.const)
+            parts.append(n)
+            self._check(max(p.deg for p in parts), sum(p.terms for p in parts))
+        self.depth -= 1
+        if len(parts) == 1:
+            return parts[0]
+        deg = max(p.deg for p in parts)
+        terms = self._check(deg, sum(p.terms for p in parts))
+        const = None
+        if all(p.const is not None for p in parts):
+            const = sum(p.const for p in parts)
+        return _Node(sp.Add(*[p.expr for p in parts]), deg, terms, const)
+
+    def product(self):
+        node = self.unary()
+        while self.peek() in ("*", "/"):
+            op = self.take()[1]
+            rhs = self.unary()
+            if op == "*":
+                deg = node.deg + rhs.deg
+                terms = self._check(deg, node.terms * rhs.terms)
+                const = node.const * rhs.const if node.const is not None and rhs.const is not None else None
+                node = _Node(node.expr * rhs.expr, deg, terms, const)
+            else:
+                if rhs.deg > 0:
+                    self.fail(f"division by a non-constant expression in {_short(self.text)!r} "
+                              "(the dynamics, costs and sets must be polynomials)")
+                if rhs.const == 0:
+                    self.fail(f"division by zero in {_short(self.text)!r}")
+                const = node.const / rhs.const if node.const is not None and rhs.const is not None else None
+                node = _Node(node.expr / rhs.expr, node.deg, node.terms, const)
+        return node
+
+    def unary(self):
+        if self.peek() in ("+", "-"):
+            self._enter()
+            op = self.take()[1]
+            n = self.unary()
+            self.depth -= 1
+            if op == "-":
+                return _Node(-n.expr, n.deg, n.terms, None if n.const is None else -n.const)
+            return n
+        return self.power()
+
+    def power(self):
+        base = self.atom()
+        if self.peek() != "**":
+            return base
+        self.take()
+        self._enter()
+        exp = self.unary()  # right-associative, as in Python: 2**-1, x**2**3
+        self.depth -= 1
+        k = exp.const
+        if k is None:
+            self.fail(f"the exponent in {_short(self.text)!r} is not a constant number")
+        if abs(k) > self.lim.max_degree:
+            _limit(self.ctx, self.field, "max_degree", k, f"exponent {_short(str(k))}")
+        if base.deg > 0:
+            if k != int(k) or k < 0:
+                self.fail(f"exponent {k} of a non-constant base in {_short(self.text)!r} is not a "
+                          "non-negative integer (the expressions must be polynomials)")
+            k = int(k)
+            deg = base.deg * k
+            terms = self._check(deg, base.terms ** k if base.terms > 1 else 1)
+            return _Node(base.expr ** k, deg, terms)
+        if base.const == 0 and k < 0:
+            self.fail(f"zero to a negative power in {_short(self.text)!r}")
+        expr = base.expr ** exp.expr
+        const = None
+        try:
+            if k == int(k) and not isinstance(base.const, float):
+                const = base.const ** int(k)
+            else:
+                const = float(base.const) ** float(k)
+                if isinstance(const, complex) or not math.isfinite(const):
+                    const = None
+        except (OverflowError, ZeroDivisionError, ValueError):
+            const = None
+        if const is None:
+            self.fail(f"cannot evaluate the constant power in {_short(self.text)!r}")
+        return _Node(expr, 0, 1, const)
+
+    def atom(self):
+        t = self.peek()
+        if t is None:
+            self.fail(f"expression {_short(self.text)!r} ends too early")
+        kind, val = self.take()
+        if kind == "num":
+            return self.number(val)
+        if kind == "name":
+            return _Node(self.names[val], 1, 1)
+        if val == "(":
+            n = self.sum()
+            if self.peek() != ")":
+                self.fail(f"missing ')' in {_short(self.text)!r}")
+            self.take()
+            return n
+        self.fail(f"unexpected {val!r} in {_short(self.text)!r}")
+
+    def number(self, text):
+        m = re.fullmatch(r"([0-9]*)\.?([0-9]*)(?:[eE]([+-]?[0-9]+))?", text)
+        digits = len(m.group(1)) + len(m.group(2))
+        if digits > self.lim.max_literal_digits:
+            _limit(self.ctx, self.field, "max_literal_digits", digits,
+                   f"number literal of {digits} digits")
+        ex = m.group(3)
+        if ex is not None and len(ex.lstrip("+-").lstrip("0")) > 6 or (
+                ex is not None and abs(int(ex)) > self.lim.max_literal_exponent):
+            _limit(self.ctx, self.field, "max_literal_exponent", ex,
+                   f"exponent {_short(ex)} of the number literal {_short(text)}")
+        if ex is None and "." not in text:
+            v = int(text)
+            return _Node(sp.Integer(v), 0, 1, Fraction(v))
+        f = float(text)
+        if not math.isfinite(f):
+            self.fail(f"number {_short(text)} is out of range")
+        return _Node(sp.Float(text), 0, 1, f)
+
+
+def _short(s, n=60):
+    s = str(s)
+    return s if len(s) <= n else s[: n - 3] + "..."
+
+
 def _expr(ctx, field, text, names: dict):
-    if isinstance(text, (int, float)) and not isinstance(text, bool):
-        return sp.Rational(text) if isinstance(text, int) else sp.Float(text)
-    if not isinstance(text, str) or not text.strip():
+    if isinstance(text, bool):
         ctx.fail(field, f"expected an expression string, got {text!r}")
-    pos = 0
-    s = text.strip()
-    while pos < len(s):
-        m = _TOKEN.match(s, pos)
-        if not m or m.end() == pos:
-            ctx.fail(field, f"unexpected character {s[pos]!r} in {text!r}")
-        if m.group(2) and m.group(2) not in names:
-            ctx.fail(field, f"unknown name {m.group(2)!r} in {text!r} (states and time: {sorted(names)})")
-        pos = m.end()
+    if isinstance(text, int):
+        if abs(text) > ctx.limits.max_magnitude:
+            _limit(ctx, field, "max_magnitude", text, f"number {_short(text)}")
+        return sp.Rational(text)
+    if isinstance(text, float):
+        if not math.isfinite(text) or abs(text) > ctx.limits.max_magnitude:
+            _limit(ctx, field, "max_magnitude", text, f"number {text!r}")
+        return sp.Float(text)
+    if not isinstance(text, str) or not text.strip():
+        ctx.fail(field, f"expected an expression string, got {_short(repr(text))}")
+    if len(text) > ctx.limits.max_expression_chars:
+        _limit(ctx, field, "max_expression_chars", len(text), f"expression of {len(text)} characters")
+    s = unicodedata.normalize("NFKC", text).strip()
     try:
-        return sp.sympify(s.replace("^", "**"), locals=names, rational=False)
-    except (sp.SympifyError, SyntaxError, TypeError) as exc:
-        ctx.fail(field, f"cannot parse {text!r}: {exc}")
+        return _Parser(ctx, field, s, names).parse()
+    except RecursionError:
+        _limit(ctx, field, "max_nesting", None, "nesting depth")
 
 
 def _check_keys(ctx, field, table, allowed):
@@ -91,14 +391,41 @@ def _check_keys(ctx, field, table, allowed):
 
 def _number(ctx, field, v):
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        ctx.fail(field, f"expected a number, got {v!r}")
+        ctx.fail(field, f"expected a number, got {_short(repr(v))}")
+    if isinstance(v, float) and not math.isfinite(v):
+        ctx.fail(field, f"expected a finite number, got {v!r}")
+    if abs(v) > ctx.limits.max_magnitude:
+        _limit(ctx, field, "max_magnitude", v, f"|{_short(v)}|")
     return float(v)
+
+
+_IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+
+
+def _ident(ctx, field, nm, seen: dict):
+    """An identifier, NFKC-normalised (as Python and sympy would read it) before
+    anything else sees it; two names that fold to one are an error."""
+    if not isinstance(nm, str):
+        ctx.fail(field, f"expected an identifier, got {_short(repr(nm))}")
+    folded = unicodedata.normalize("NFKC", nm)
+    if not _IDENT.match(folded):
+        ctx.fail(field, f"expected an ASCII identifier (letter or _, then letters, digits, _), "
+                        f"got {nm!r}")
+    if folded in seen:
+        how = "" if folded == nm and seen[folded] == nm else \
+            f" ({nm!r} and {seen[folded]!r} are the same name after Unicode NFKC normalisation)"
+        ctx.fail(field, f"name {folded!r} is used twice (or is the time symbol){how}")
+    return folded
 
 
 def _set(ctx, field, table, names, symbols):
     _check_keys(ctx, field, table, _SET)
     bounds = {}
-    for k, v in (table.get("box") or {}).items():
+    box_tab = table.get("box") or {}
+    if not isinstance(box_tab, dict):
+        ctx.fail(f"{field}.box", "expected a table state = [lower, upper]")
+    for k, v in box_tab.items():
+        k = unicodedata.normalize("NFKC", k)
         if k not in names or names[k] not in symbols:
             ctx.fail(f"{field}.box.{k}", f"unknown state {k!r}")
         if not (isinstance(v, list) and len(v) == 2):
@@ -119,13 +446,78 @@ def _set(ctx, field, table, names, symbols):
     return box
 
 
-def load_problem(path) -> tuple[Problem, dict]:
-    """Read a TOML problem file; return the Problem and the [relaxation] defaults."""
-    ctx = _Ctx(path)
+def _read_regular(path, limit: int) -> bytes:
+    """The bytes of a regular file of at most ``limit`` bytes (a FIFO, a device
+    or a directory is refused without blocking on it)."""
     try:
-        raw = Path(path).read_bytes()
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
     except OSError as exc:
         raise ProblemFileError(f"{path}: cannot read: {exc.strerror}") from None
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise ProblemFileError(f"{path}: not a regular file (only regular files are read)")
+        if st.st_size > limit:
+            raise ProblemFileError(f"{path}: file of {st.st_size} bytes exceeds the limit "
+                                   f"max_file_bytes = {limit} (raise it with --limit "
+                                   "max_file_bytes=N if the file is genuine)")
+        with os.fdopen(fd, "rb", closefd=False) as fh:
+            data = fh.read(limit + 1)
+        if len(data) > limit:
+            raise ProblemFileError(f"{path}: file exceeds the limit max_file_bytes = {limit}")
+        return data
+    except OSError as exc:
+        raise ProblemFileError(f"{path}: cannot read: {exc.strerror}") from None
+    finally:
+        os.close(fd)
+
+
+def _relaxation(ctx, relax: dict) -> None:
+    """Type-check the [relaxation] defaults here, so a wrong type is a typed error
+    naming the field rather than a TypeError deep in a solver."""
+    if "orders" in relax:
+        o = relax["orders"]
+        if not (isinstance(o, list) and o and all(isinstance(k, int) and not isinstance(k, bool)
+                                                  and 1 <= k <= ctx.limits.max_degree for k in o)):
+            ctx.fail("relaxation.orders", f"expected a non-empty list of integers 1..{ctx.limits.max_degree}, "
+                     f"got {_short(repr(o))}")
+    if "solver" in relax and not isinstance(relax["solver"], str):
+        ctx.fail("relaxation.solver", f"expected a solver name, got {_short(repr(relax['solver']))}")
+    if "margin" in relax:
+        m = relax["margin"]
+        ok = (isinstance(m, (int, float)) and not isinstance(m, bool) and math.isfinite(m) and m >= 0) or (
+            isinstance(m, list) and m and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                              and math.isfinite(x) and x >= 0 for x in m))
+        if not ok:
+            ctx.fail("relaxation.margin", f"expected a non-negative number or a list of them, "
+                     f"got {_short(repr(m))}")
+    if "settings" in relax:
+        st = relax["settings"]
+        if not isinstance(st, dict):
+            ctx.fail("relaxation.settings", "expected a table of solver settings")
+        for k, v in st.items():
+            if isinstance(v, float) and not math.isfinite(v):
+                ctx.fail(f"relaxation.settings.{k}", f"expected a finite number, got {v!r}")
+            if not isinstance(v, (bool, int, float, str)):
+                ctx.fail(f"relaxation.settings.{k}", f"expected a number, boolean or string, "
+                         f"got {_short(repr(v))}")
+            if relax.get("solver", "clarabel") == "clarabel":
+                from .solvers.clarabel_backend import check_setting
+
+                why = check_setting(k, v)
+                if why:
+                    ctx.fail(f"relaxation.settings.{k}", f"bad value {_short(repr(v))} for the "
+                             f"clarabel setting: {why}")
+
+
+def load_problem(path, limits: ProblemLimits | None = None) -> tuple[Problem, dict]:
+    """Read a TOML problem file; return the Problem and the [relaxation] defaults.
+
+    ``limits`` (default :func:`current_limits`) bounds the file before any
+    expression reaches sympy; a limit hit is a :class:`ProblemFileError` naming
+    the field and the limit."""
+    ctx = _Ctx(path, limits)
+    raw = _read_regular(path, ctx.limits.max_file_bytes)
     try:
         data = tomllib.loads(raw.decode("utf-8"))
     except UnicodeDecodeError:
@@ -141,18 +533,25 @@ def load_problem(path) -> tuple[Problem, dict]:
     if "horizon" not in tm:
         ctx.fail("time.horizon", "is required")
     horizon = _number(ctx, "time.horizon", tm["horizon"])
-    tsym = sp.Symbol(str(tm.get("symbol", "t")))
+    if not horizon >= ctx.limits.min_horizon:
+        if horizon > 0:
+            ctx.fail("time.horizon", f"horizon {horizon!r} is below the limit min_horizon = "
+                     f"{ctx.limits.min_horizon} (rescale time, or raise it with --limit min_horizon=X)")
+        ctx.fail("time.horizon", f"horizon must be positive, got {horizon!r}")
+    seen: dict = {}
+    tname = _ident(ctx, "time.symbol", tm.get("symbol", "t"), seen)
+    seen[tname] = tm.get("symbol", "t")
+    tsym = sp.Symbol(tname)
     if not isinstance(data["states"], list) or not data["states"]:
         ctx.fail("states", "expected a non-empty array of [[states]] tables")
+    if len(data["states"]) > ctx.limits.max_states:
+        _limit(ctx, "states", "max_states", len(data["states"]), f"{len(data['states'])} states")
     states = []
     names = {str(tsym): tsym}
     for i, st in enumerate(data["states"]):
         _check_keys(ctx, f"states[{i}]", st, _STATE)
-        nm = st.get("name")
-        if not isinstance(nm, str) or not re.fullmatch(r"[A-Za-z_]\w*", nm):
-            ctx.fail(f"states[{i}].name", f"expected an identifier, got {nm!r}")
-        if nm in names:
-            ctx.fail(f"states[{i}].name", f"name {nm!r} is used twice (or is the time symbol)")
+        nm = _ident(ctx, f"states[{i}].name", st.get("name"), seen)
+        seen[nm] = st.get("name")
         s = sp.Symbol(nm)
         names[nm] = s
         states.append(State(s, str(st.get("unit", ""))))
@@ -165,8 +564,8 @@ def load_problem(path) -> tuple[Problem, dict]:
     if not isinstance(ptab, dict):
         ctx.fail("parameters", "expected a table name = [lower, upper]")
     for k, v in ptab.items():
-        if k in names:
-            ctx.fail(f"parameters.{k}", "name already used by a state or time")
+        k = _ident(ctx, f"parameters.{k}", k, seen)
+        seen[k] = k
         if not (isinstance(v, list) and len(v) == 2):
             ctx.fail(f"parameters.{k}", f"expected [lower, upper], got {v!r}")
         lo, hi = _number(ctx, f"parameters.{k}[0]", v[0]), _number(ctx, f"parameters.{k}[1]", v[1])
@@ -183,6 +582,8 @@ def load_problem(path) -> tuple[Problem, dict]:
     h = _expr(ctx, "cost.running", cost.get("running", "0"), names)
     if not isinstance(data["cells"], list) or not data["cells"]:
         ctx.fail("cells", "expected a non-empty array of [[cells]] tables")
+    if len(data["cells"]) > ctx.limits.max_cells:
+        _limit(ctx, "cells", "max_cells", len(data["cells"]), f"{len(data['cells'])} cells")
     cells = []
     for j, c in enumerate(data["cells"]):
         _check_keys(ctx, f"cells[{j}]", c, _CELL)
@@ -197,8 +598,10 @@ def load_problem(path) -> tuple[Problem, dict]:
             ctx.fail(f"cells[{j}].region", "expected a list of expression strings")
         g = [_expr(ctx, f"cells[{j}].region[{i}]", e, names) for i, e in enumerate(reg)]
         cells.append(Cell(dynamics=f, region=g, name=str(c.get("name", f"cell {j}"))))
-    relax = dict(data.get("relaxation", {}))
-    _check_keys(ctx, "relaxation", relax, _RELAX)
+    relax_tab = data.get("relaxation", {})
+    _check_keys(ctx, "relaxation", relax_tab, _RELAX)
+    relax = dict(relax_tab)
+    _relaxation(ctx, relax)
     if "XU" in data:
         XU = _set(ctx, "XU", data["XU"], names, symbols + list(params))
     relax["XU"] = XU

@@ -10,8 +10,11 @@ The manifest ``certificates/sources.toml`` lists every committed certificate::
     small = true                        # cheap enough to re-solve in CI
 
 ``certificates/lock.json`` pins the problem hash (``hashes.problem``) of every
-committed file. ``regenerate`` re-solves, writes, verifies with the
-independent checker and updates the pins; ``regenerate --check`` writes
+committed file. ``regenerate`` re-solves into a temporary file beside the
+committed one, verifies it with the independent checker, and only if it is
+proved renames it into place and updates its pin, both under the lock file's
+lock with SIGINT/SIGTERM held (a REJECTED re-solve leaves the committed file
+and its pin untouched; an interruption leaves the old pair or the new pair); ``regenerate --check`` writes
 nothing: for every entry it rebuilds the problem block from the source (with
 the committed claim bound) and compares its hash with the pin, and re-solves
 the small entries into a temporary folder and verifies them.
@@ -19,7 +22,10 @@ the small entries into a temporary folder and verifies them.
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
+import signal
 import sys
 import tempfile
 import time
@@ -93,22 +99,84 @@ def _read_lock(manifest: Path) -> dict:
     return json.loads(p.read_text(encoding="utf-8")).get("certificates", {})
 
 
+def _lock_text(pins: dict) -> str:
+    return json.dumps({"certificates": dict(sorted(pins.items()))}, indent=1) + "\n"
+
+
+@contextlib.contextmanager
+def _lock_guard(manifest: Path):
+    """The exclusive file lock that serialises every read-modify-write of the
+    lock file (``lock.json.lock`` beside it)."""
+    import fcntl
+
+    p = _lock_path(manifest)
+    with open(p.with_name(p.name + ".lock"), "a") as guard:
+        fcntl.flock(guard, fcntl.LOCK_EX)
+        yield
+
+
+@contextlib.contextmanager
+def _signals_deferred():
+    """Hold SIGINT/SIGTERM (and SIGHUP) until the block is over, so that a
+    certificate and its pin are replaced together or not at all."""
+    sigs = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
+    try:
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
+    except (AttributeError, ValueError, OSError):  # pragma: no cover - not POSIX
+        old = None
+    try:
+        yield
+    finally:
+        if old is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
 def _write_pin(manifest: Path, rel: str, pin: str) -> None:
     """Set one pin: read-modify-write of the lock file under an exclusive lock,
     replaced atomically, so that two regenerate runs at once cannot undo each
     other's pins (a run used to write back the whole lock it had read at start)."""
-    import fcntl
-    import os
+    from .atomic import write_text_atomic
 
-    p = _lock_path(manifest)
-    with open(p.with_name(p.name + ".lock"), "w") as guard:
-        fcntl.flock(guard, fcntl.LOCK_EX)
+    with _lock_guard(manifest):
         pins = _read_lock(manifest)
         pins[rel] = pin
-        tmp = p.with_name(p.name + f".{os.getpid()}.tmp")
-        tmp.write_text(json.dumps({"certificates": dict(sorted(pins.items()))}, indent=1) + "\n",
-                       encoding="utf-8")
-        os.replace(tmp, p)
+        with _signals_deferred():
+            write_text_atomic(_lock_path(manifest), _lock_text(pins))
+
+
+def _install(manifest: Path, candidate: Path, out: Path, rel: str, pin: str) -> None:
+    """Replace the certificate ``out`` by the proved ``candidate`` (a temporary
+    file in the same folder) and set its pin, as one transaction: the new lock
+    file is written to its own temporary file first, then both renames happen
+    under the lock file's lock with SIGINT/SIGTERM held, so an interruption
+    leaves either the old certificate and old pin or the new ones."""
+    from .atomic import replace_into, temp_path_for
+
+    lock = _lock_path(manifest)
+    with _lock_guard(manifest):
+        pins = _read_lock(manifest)
+        pins[rel] = pin
+        lock_tmp = temp_path_for(lock)
+        try:
+            with open(lock_tmp, "w", encoding="utf-8") as fh:
+                fh.write(_lock_text(pins))
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.chmod(lock_tmp, 0o644)
+            with _signals_deferred():
+                replace_into(candidate, out)
+                replace_into(lock_tmp, lock)
+                lock_tmp = None
+        finally:
+            if lock_tmp is not None:
+                _unlink_quietly(lock_tmp)
+
+
+def _unlink_quietly(path) -> None:
+    try:
+        os.unlink(path)
+    except OSError:
+        pass
 
 
 def _problem_hash_from_source(entry, problem, XU, committed: dict) -> str:
@@ -209,11 +277,23 @@ def regenerate(manifest="certificates/sources.toml", *, only=None, max_seconds=N
             continue
         t0 = time.perf_counter()
         say(f"{head}: solving {e['source']} at order {e['order']} with {e.get('solver', 'clarabel')}")
-        r = _solve_entry(e, problem, XU, out, command)
-        rep = verify_file(out, levels=("A", "B"))
-        doc = json.loads(out.read_text(encoding="utf-8"))
-        pins[rel] = doc["hashes"]["problem"]
-        _write_pin(manifest, rel, pins[rel])
+        # The new certificate goes to a temporary file beside the committed one;
+        # it replaces the committed file (and its pin) only once it is proved.
+        from .atomic import temp_path_for
+
+        out.parent.mkdir(parents=True, exist_ok=True)
+        candidate = temp_path_for(out)
+        try:
+            r = _solve_entry(e, problem, XU, candidate, command)
+            rep = verify_file(candidate, levels=("A", "B"))
+            if rep.category == "proved":
+                doc = json.loads(candidate.read_text(encoding="utf-8"))
+                pins[rel] = doc["hashes"]["problem"]
+                _install(manifest, candidate, out, rel, pins[rel])
+                candidate = None
+        finally:
+            if candidate is not None:
+                _unlink_quietly(candidate)
         lv = rep.level("A")
         what = ("SOS program unbounded" if getattr(r, "empty", False)
                 else f"gamma* {r.dual_bound:.6g}" if hasattr(r, "dual_bound")
@@ -223,5 +303,7 @@ def regenerate(manifest="certificates/sources.toml", *, only=None, max_seconds=N
             + f" ({time.perf_counter() - t0:.1f} s)"
             + "".join(f"; {c}" for c in rep.conclusions))
         if rep.category != "proved":
+            print(f"{head}: re-solved certificate {rep.category}, so the committed file and its "
+                  f"pin are left unchanged: {rep.message}", file=sys.stderr)
             failures += 1
     return 1 if failures else 0

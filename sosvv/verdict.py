@@ -218,6 +218,7 @@ def validate(problem: Problem, orders=(1, 2, 3), *, threshold: float | None = No
     ``proved_leaves_X`` names a certificate file the checker proved to show that
     no trajectory from X0 stays in X (a bound below the cost's minimum).
     """
+    from .atomic import output_path
     from .bound import bound, write_order_certificate
     from .certificate import build_barrier_certificate, write_certificate
     from .checker import verify_file
@@ -267,7 +268,7 @@ def validate(problem: Problem, orders=(1, 2, 3), *, threshold: float | None = No
         say(f"barrier order {d}: margin {b.margin:.3g}")
         if not b.found:
             continue
-        path = outdir / f"{prob.name}-barrier-d{d}.json"
+        path = output_path(outdir, f"{prob.name}-barrier-d{d}")
         write_certificate(build_barrier_certificate(prob, b), path)
         rep = verify_file(path, levels=("A", "B"))
         v.certificates.append({"file": str(path), "kind": "barrier_safety", "category": rep.category})
@@ -288,7 +289,7 @@ def validate(problem: Problem, orders=(1, 2, 3), *, threshold: float | None = No
             continue
         if r.margin is None:
             continue
-        path = outdir / f"{prob.name}-d{d}.json"
+        path = output_path(outdir, f"{prob.name}-d{d}")
         write_order_certificate(r, path)
         rep = verify_file(path, levels=("A", "B"))
         v.certificates.append({"file": str(path), "kind": "terminal_cost_bound", "category": rep.category})

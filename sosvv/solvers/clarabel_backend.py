@@ -25,7 +25,7 @@ import numpy as np
 import scipy.sparse as sps
 
 from ..conic import ConicProgram
-from ..errors import SolverError
+from ..errors import SolverError, UnknownOptionError
 from .base import Backend, SolverResult, Status, register
 
 _STATUS = {
@@ -96,7 +96,10 @@ def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
     s.verbose = True  # always collect the log; printed only when verbose
     s.max_threads = 2
     for k, v in settings.items():
-        setattr(s, k, v)
+        try:
+            setattr(s, k, v)
+        except (TypeError, ValueError, OverflowError) as exc:
+            raise UnknownOptionError(f"clarabel setting {k!r}: bad value {v!r} ({exc})") from None
     A, b, c = program.A, program.b, program.c
     m, N = A.shape
     f = program.cones.free
@@ -146,3 +149,22 @@ register(Backend(
     settings=frozenset(_OWN | _CLARABEL_SETTINGS),
     description="Clarabel interior point (Apache-2.0); default for small orders",
 ))
+
+
+def check_setting(key, value) -> str | None:
+    """Why ``value`` cannot be Clarabel setting ``key`` (None if it can, or if
+    Clarabel is not installed); unknown keys are left to :func:`solve`."""
+    if key in _OWN:
+        return None if value in ("sos", "moment") else "form must be 'sos' or 'moment'"
+    try:
+        import clarabel
+    except ImportError:
+        return None
+    s = clarabel.DefaultSettings()
+    if not hasattr(s, key):
+        return None
+    try:
+        setattr(s, key, value)
+    except (TypeError, ValueError, OverflowError) as exc:
+        return str(exc)
+    return None

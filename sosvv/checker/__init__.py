@@ -21,6 +21,9 @@ Public API::
     verify_bytes(data, levels=..., file="<bytes>") -> Report
     load_file(path) -> Certificate            # raises MalformedCertificate
     verify_certificate(cert, levels=...) -> Report
+
+Resource limits (file size, states, degree, terms, Gram block size, Gram
+entries, checking time) are enforced while loading: :mod:`sosvv.checker.limits`.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from __future__ import annotations
 import os
 from collections.abc import Sequence
 
+from . import limits
 from .errors import CheckerError, MalformedCertificate
 from .loader import Certificate, load_bytes, load_document, load_file
 from .report import LevelReport, ObligationResult, Report
@@ -47,10 +51,11 @@ def verify_file(
 ) -> Report:
     """Load and verify one file; a malformed file gives a ``malformed`` report."""
     try:
-        cert = load_file(path)
-    except MalformedCertificate as e:
+        with limits.time_budget():
+            cert = load_file(path)
+            return verify_certificate(cert, levels, samples=samples, seed=seed, file=str(path))
+    except MalformedCertificate as e:  # LimitExceeded included
         return _malformed(str(path), e)
-    return verify_certificate(cert, levels, samples=samples, seed=seed, file=str(path))
 
 
 def verify_bytes(
@@ -62,10 +67,11 @@ def verify_bytes(
     file: str = "<bytes>",
 ) -> Report:
     try:
-        cert = load_bytes(data)
-    except MalformedCertificate as e:
+        with limits.time_budget():
+            cert = load_bytes(data)
+            return verify_certificate(cert, levels, samples=samples, seed=seed, file=file)
+    except MalformedCertificate as e:  # LimitExceeded included
         return _malformed(file, e)
-    return verify_certificate(cert, levels, samples=samples, seed=seed, file=file)
 
 
 __all__ = [

@@ -25,6 +25,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from . import limits
 from .report import Report
 from .verify import LEVELS
 
@@ -67,6 +68,7 @@ def _configure(p: argparse.ArgumentParser) -> None:
         help="level C sample points per obligation (default 200)",
     )
     p.add_argument("--seed", type=int, default=0, help="level C random seed")
+    limits.add_argument(p)
     p.set_defaults(func=run_verify)
 
 
@@ -140,6 +142,7 @@ def run_verify(args: argparse.Namespace, out=None) -> int:
     out = out or sys.stdout
     try:
         levels = _levels(args.level)
+        limits.set_overrides(getattr(args, "limit", None))
     except ValueError as e:
         print(f"sosvv verify: {e}", file=sys.stderr)
         return 2

@@ -22,6 +22,7 @@ from typing import Any
 
 from sosvv import format as fmt
 
+from . import limits
 from .errors import MalformedCertificate
 from .poly import Exponent, Poly
 
@@ -109,6 +110,9 @@ class _Bare:
     def __init__(self, text: str):
         self.text = text
 
+    def __repr__(self) -> str:
+        return self.text if len(self.text) <= 40 else self.text[:37] + "..."
+
 
 class _Obj(dict):
     duplicates: tuple[str, ...] = ()
@@ -130,6 +134,7 @@ def parse_json_bytes(data: bytes) -> Any:
     """Decode strict UTF-8 and parse JSON; failures are MalformedCertificate."""
     if len(data) > fmt.MAX_FILE_BYTES:
         raise MalformedCertificate("", f"file larger than {fmt.MAX_FILE_BYTES} bytes")
+    limits.check_size(len(data))
     try:
         text = data.decode("utf-8", errors="strict")
     except UnicodeDecodeError as e:
@@ -142,6 +147,7 @@ def parse_json_bytes(data: bytes) -> Any:
             object_pairs_hook=_pairs,
             parse_float=_Bare,
             parse_constant=_Bare,
+            parse_int=_json_int,
         )
     except json.JSONDecodeError as e:
         raise MalformedCertificate(
@@ -152,20 +158,16 @@ def parse_json_bytes(data: bytes) -> Any:
         raise MalformedCertificate("", f"unparseable JSON: {type(e).__name__}") from None
 
 
+def _json_int(text: str):
+    # JSON integers are exponents and indices: a long one is out of range anyway,
+    # and must not reach int() (Python's int-string limit).
+    return int(text) if len(text) <= 30 else _Bare(text)
+
+
 def load_file(path: str | os.PathLike) -> Certificate:
-    """Read, parse and validate a certificate file."""
-    try:
-        size = os.path.getsize(path)
-    except OSError as e:
-        raise MalformedCertificate("", f"cannot read file: {e.strerror}") from None
-    if size > fmt.MAX_FILE_BYTES:
-        raise MalformedCertificate("", f"file larger than {fmt.MAX_FILE_BYTES} bytes")
-    try:
-        with open(path, "rb") as fh:
-            data = fh.read(fmt.MAX_FILE_BYTES + 1)
-    except OSError as e:
-        raise MalformedCertificate("", f"cannot read file: {e.strerror}") from None
-    return load_bytes(data)
+    """Read, parse and validate a certificate file (regular files only, within
+    the limits of :mod:`sosvv.checker.limits`)."""
+    return load_bytes(limits.read_regular(path))
 
 
 def load_bytes(data: bytes) -> Certificate:
@@ -177,7 +179,8 @@ def load_bytes(data: bytes) -> Certificate:
 
 def _describe(v: Any) -> str:
     if isinstance(v, _Bare):
-        return f"bare JSON number {v.text} (numbers are strings)"
+        t = v.text if len(v.text) <= 40 else v.text[:37] + "..."
+        return f"bare JSON number {t} (numbers are strings)"
     if v is None:
         return "null"
     if isinstance(v, bool):
@@ -246,7 +249,10 @@ def parse_number(v: Any, path: str) -> Fraction:
         raise MalformedCertificate(path, f"{shown!r} is not an integer, p/q or float.hex() string")
     if "x" in v:
         return Fraction(float.fromhex(v))
-    return Fraction(v)
+    if "/" in v:
+        p, q = v.split("/")
+        return Fraction(limits.decimal_int(p), limits.decimal_int(q))
+    return Fraction(limits.decimal_int(v))
 
 
 def _exponent(v: Any, path: str, nvars: int) -> Exponent:
@@ -262,6 +268,7 @@ def _poly(v: Any, path: str, nvars: int, no_time: bool = False) -> Poly:
     d = _obj(v, path, fmt.POLY_KEYS)
     exps = _list(d["exponents"], path + ".exponents")
     coefs = _list(d["coefficients"], path + ".coefficients")
+    limits.check_count(path + ".exponents", "max_terms", len(exps), "terms")
     if len(exps) != len(coefs):
         raise MalformedCertificate(
             path, f"{len(exps)} exponent vectors but {len(coefs)} coefficients"
@@ -271,6 +278,7 @@ def _poly(v: Any, path: str, nvars: int, no_time: bool = False) -> Poly:
     for i, (e, c) in enumerate(zip(exps, coefs)):
         ep = f"{path}.exponents[{i}]"
         ex = _exponent(e, ep, nvars)
+        limits.check_degree(ep, sum(ex))
         if prev is not None and not prev < ex:
             why = "repeated" if prev == ex else "not sorted ascending"
             raise MalformedCertificate(ep, f"exponent vector {why}")
@@ -307,6 +315,7 @@ def _problem(v: Any) -> Problem:
     d = _obj(v, P, fmt.KIND_PROBLEM_KEYS[kind])
     name = _text(d["name"], P + ".name")
     vs = _list(d["variables"], P + ".variables")
+    limits.check_count(P + ".variables", "max_states", len(vs) - 1, "states")
     names = []
     for i, s in enumerate(vs):
         s = _text(s, f"{P}.variables[{i}]")
@@ -345,6 +354,7 @@ def _problem(v: Any) -> Problem:
     cells_raw = _list(d["cells"], P + ".cells")
     if not cells_raw:
         raise MalformedCertificate(P + ".cells", "at least one cell is required")
+    limits.check_count(P + ".cells", "max_cells", len(cells_raw), "cells")
     cells = []
     for j, c in enumerate(cells_raw):
         cp = f"{P}.cells[{j}]"
@@ -429,15 +439,17 @@ def _multiplier(v: Any, path: str, prob: Problem, cell: int | None) -> Multiplie
     d = _obj(v, path, fmt.MULTIPLIER_KEYS)
     con = _constraint(d["constraint"], path + ".constraint", prob, cell)
     braw = _list(d["basis"], path + ".basis")
+    graw = _list(d["gram"], path + ".gram")
+    limits.count_gram(path + ".basis", len(braw), len(graw))
     basis = []
     seen = set()
     for i, e in enumerate(braw):
         ex = _exponent(e, f"{path}.basis[{i}]", prob.nvars)
+        limits.check_degree(f"{path}.basis[{i}]", 2 * sum(ex))
         if ex in seen:
             raise MalformedCertificate(f"{path}.basis[{i}]", "repeated basis monomial")
         seen.add(ex)
         basis.append(ex)
-    graw = _list(d["gram"], path + ".gram")
     n = len(basis)
     if len(graw) != n * (n + 1) // 2:
         raise MalformedCertificate(
@@ -471,7 +483,9 @@ def _certificate(v: Any, prob: Problem):
     params = {k: parse_number(d[k], f"{C}.{k}") for k in ("epsilon", "decay", "level") if k in d}
     kinds = fmt.KIND_OBLIGATION_KINDS[kind]
     obls = []
-    for i, o in enumerate(_list(d["obligations"], C + ".obligations")):
+    olist = _list(d["obligations"], C + ".obligations")
+    limits.check_count(C + ".obligations", "max_obligations", len(olist), "obligations")
+    for i, o in enumerate(olist):
         op = f"{C}.obligations[{i}]"
         od = _obj(o, op, fmt.KIND_OBLIGATION_KEYS[kind])
         name = _text(od["name"], op + ".name")
@@ -494,6 +508,11 @@ def _certificate(v: Any, prob: Problem):
 
 def load_document(doc: Any) -> Certificate:
     """Validate an already-parsed JSON document (see :func:`parse_json_bytes`)."""
+    with limits.document():
+        return _load_document(doc)
+
+
+def _load_document(doc: Any) -> Certificate:
     top = _obj(doc, "", fmt.TOP_KEYS)
     if top["format"] != fmt.FORMAT_NAME:
         raise MalformedCertificate("format", f"expected {fmt.FORMAT_NAME!r}")

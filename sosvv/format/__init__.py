@@ -147,13 +147,30 @@ def is_number(s: object) -> bool:
     if INTEGER_RE.match(s):
         return True
     if RATIONAL_RE.match(s):
-        return int(s.split("/")[1]) > 0
+        return s.split("/")[1].strip("0") != ""  # a positive denominator, without int()
     if HEXFLOAT_RE.match(s):
         try:
             return float.hex(float.fromhex(s)) == s
         except (ValueError, OverflowError):
             return False
     return False
+
+
+_CHUNK = 10**4000
+
+
+def int_str(n: int) -> str:
+    """``str(n)`` for integers of any size, without Python's int-string limit
+    (4300 digits by default): split into 4000-digit chunks."""
+    if -_CHUNK < n < _CHUNK:
+        return str(n)
+    sign, n = ("-", -n) if n < 0 else ("", n)
+    parts = []
+    while n >= _CHUNK:
+        n, r = divmod(n, _CHUNK)
+        parts.append(str(r).rjust(4000, "0"))
+    parts.append(str(n))
+    return sign + "".join(reversed(parts))
 
 
 def encode_number(x: Fraction | float) -> str:
@@ -165,9 +182,10 @@ def encode_number(x: Fraction | float) -> str:
     if isinstance(x, bool):
         raise TypeError("bool is not a number here")
     if isinstance(x, int):
-        return str(x)
+        return int_str(x)
     if isinstance(x, Fraction):
-        return str(x.numerator) if x.denominator == 1 else f"{x.numerator}/{x.denominator}"
+        n = int_str(x.numerator)
+        return n if x.denominator == 1 else f"{n}/{int_str(x.denominator)}"
     if isinstance(x, float):
         if not math.isfinite(x):
             raise ValueError(f"non-finite float {x!r} has no exact encoding")
@@ -289,6 +307,7 @@ __all__ = [
     "TOP_KEYS",
     "canonical_json",
     "encode_number",
+    "int_str",
     "is_number",
     "schema",
     "sha256_of",

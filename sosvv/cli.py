@@ -269,6 +269,32 @@ def cmd_regenerate(args) -> int:
                       check_only=args.check, quiet=args.quiet)
 
 
+def _add_limit_flag(p) -> None:
+    from .problemfile import ProblemLimits
+
+    d = ProblemLimits()
+    p.add_argument("--limit", action="append", metavar="NAME=VALUE",
+                   help="raise a problem-file limit (repeatable; also applies to the checker's limits "
+                   "of the same name, see `sosvv verify --help`); defaults: "
+                   + ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
+                             for k, v in vars(d).items())
+                   + " (docs/limits.md)")
+
+
+def _apply_limits(pairs) -> None:
+    """--limit NAME=VALUE: problem-file limits and checker limits of that name."""
+    from .checker import limits as checker_limits
+    from .errors import ProblemFileError
+    from .problemfile import PROBLEM_LIMIT_NAMES, set_limit_overrides
+
+    known = set(PROBLEM_LIMIT_NAMES) | set(checker_limits.LIMIT_NAMES)
+    try:
+        checker_limits.set_overrides(pairs, known)
+        set_limit_overrides(pairs)
+    except ValueError as exc:
+        raise ProblemFileError(f"--limit: {exc}") from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="sosvv",
@@ -388,6 +414,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--quiet", action="store_true")
     g.set_defaults(func=cmd_regenerate)
 
+    for sp_ in (b, r, ly, va, g):
+        _add_limit_flag(sp_)
     for name, modname, helptext in _EXTRA_COMMANDS:
         try:
             mod = __import__(f"sosvv.{modname}", fromlist=["add_parser"])
@@ -411,6 +439,8 @@ def main(argv=None) -> int:
         parser.print_help()
         return 2
     try:
+        if args.command != "verify" and getattr(args, "limit", None):
+            _apply_limits(args.limit)
         return int(args.func(args) or 0)
     except SosvvError as exc:
         print(f"sosvv {args.command}: error: {exc}", file=sys.stderr)

@@ -157,19 +157,39 @@ def _install(manifest: Path, candidate: Path, out: Path, rel: str, pin: str) -> 
         pins = _read_lock(manifest)
         pins[rel] = pin
         lock_tmp = temp_path_for(lock)
+        backup = None
         try:
             with open(lock_tmp, "w", encoding="utf-8") as fh:
                 fh.write(_lock_text(pins))
                 fh.flush()
                 os.fsync(fh.fileno())
             os.chmod(lock_tmp, 0o644)
+            if out.exists():  # a second name for the old file, to roll back to
+                backup = temp_path_for(out)
+                os.unlink(backup)
+                try:
+                    os.link(out, backup)
+                except OSError:  # no hard links here: a copy will do
+                    import shutil
+
+                    shutil.copy2(out, backup)
             with _signals_deferred():
                 replace_into(candidate, out)
-                replace_into(lock_tmp, lock)
+                try:
+                    replace_into(lock_tmp, lock)
+                except BaseException:
+                    if backup is not None:  # the pin could not be set: old file back
+                        os.replace(backup, out)
+                        backup = None
+                    else:
+                        _unlink_quietly(out)
+                    raise
                 lock_tmp = None
         finally:
             if lock_tmp is not None:
                 _unlink_quietly(lock_tmp)
+            if backup is not None:
+                _unlink_quietly(backup)
 
 
 def _unlink_quietly(path) -> None:

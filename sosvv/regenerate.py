@@ -32,7 +32,7 @@ import time
 import tomllib
 from pathlib import Path
 
-from .errors import ProblemFileError
+from .errors import OutputError, ProblemFileError
 from .format import sha256_of
 
 _ENTRY = {"output", "source", "order", "solver", "small", "settings", "margin", "seconds",
@@ -177,12 +177,15 @@ def _install(manifest: Path, candidate: Path, out: Path, rel: str, pin: str) -> 
                 replace_into(candidate, out)
                 try:
                     replace_into(lock_tmp, lock)
-                except BaseException:
+                except BaseException as exc:
                     if backup is not None:  # the pin could not be set: old file back
                         os.replace(backup, out)
                         backup = None
                     else:
                         _unlink_quietly(out)
+                    if isinstance(exc, OSError):
+                        raise OutputError(f"{lock}: cannot write the lock file "
+                                          f"({exc.strerror or exc}); {out} is left as it was") from None
                     raise
                 lock_tmp = None
         finally:

@@ -403,8 +403,9 @@ def build_parser() -> argparse.ArgumentParser:
     rp.set_defaults(func=cmd_reproduce)
 
     g = sub.add_parser("regenerate", help="rebuild the committed certificates from their sources",
-                       description="Re-solve every certificate listed in the manifest, write it, "
-                       "verify it, and update or check the problem-hash pins of the lock file.")
+                       description="Re-solve every certificate listed in the manifest into a "
+                       "temporary file, verify it, and only if it is proved replace the committed "
+                       "file and its problem-hash pin together (or, with --check, compare the pins).")
     g.add_argument("--manifest", default="certificates/sources.toml")
     g.add_argument("--only", action="append", help="regenerate only these names (repeatable)")
     g.add_argument("--max-seconds", type=float, default=None,

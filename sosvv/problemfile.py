@@ -26,9 +26,12 @@ Example (``examples/cubic1d.toml``)::
     orders = [2, 3, 4]
     solver = "clarabel"
 
-Expressions are parsed by sympy after a whitelist check: only numbers, the
-declared state and time names, ``+ - * / ** ^ ( )`` and whitespace are
-accepted, so a problem file cannot run code.
+Expressions are parsed by a small whitelisting parser (never ``sympify`` or
+``eval``): only numbers, the declared state and time names, ``+ - * / ** ^ ( )``
+and whitespace are accepted, so a problem file cannot run code, and the degree
+and expanded size of every sub-expression are bounded (:class:`ProblemLimits`,
+docs/limits.md) before sympy builds it.  Identifiers are NFKC-normalised once,
+before anything else sees them.
 """
 
 from __future__ import annotations
@@ -106,10 +109,6 @@ def parse_limit_overrides(pairs, cls):
                 raise ValueError(f"limit {k}: must be positive, got {v!r}")
             out[k] = val
     return out
-
-
-def all_limit_names():
-    return PROBLEM_LIMIT_NAMES
 
 
 _override: dict = {}
@@ -256,7 +255,8 @@ class _Parser:
             if op == "*":
                 deg = node.deg + rhs.deg
                 terms = self._check(deg, node.terms * rhs.terms)
-                const = node.const * rhs.const if node.const is not None and rhs.const is not None else None
+                both = node.const is not None and rhs.const is not None
+                const = node.const * rhs.const if both else None
                 node = _Node(node.expr * rhs.expr, deg, terms, const)
             else:
                 if rhs.deg > 0:
@@ -264,7 +264,8 @@ class _Parser:
                               "(the dynamics, costs and sets must be polynomials)")
                 if rhs.const == 0:
                     self.fail(f"division by zero in {_short(self.text)!r}")
-                const = node.const / rhs.const if node.const is not None and rhs.const is not None else None
+                both = node.const is not None and rhs.const is not None
+                const = node.const / rhs.const if both else None
                 node = _Node(node.expr / rhs.expr, node.deg, node.terms, const)
         return node
 
@@ -373,7 +374,8 @@ def _expr(ctx, field, text, names: dict):
     if not isinstance(text, str) or not text.strip():
         ctx.fail(field, f"expected an expression string, got {_short(repr(text))}")
     if len(text) > ctx.limits.max_expression_chars:
-        _limit(ctx, field, "max_expression_chars", len(text), f"expression of {len(text)} characters")
+        _limit(ctx, field, "max_expression_chars", len(text),
+               f"expression of {len(text)} characters")
     s = unicodedata.normalize("NFKC", text).strip()
     try:
         return _Parser(ctx, field, s, names).parse()
@@ -472,6 +474,11 @@ def _read_regular(path, limit: int) -> bytes:
         os.close(fd)
 
 
+def _nonneg(x) -> bool:
+    return (isinstance(x, (int, float)) and not isinstance(x, bool)
+            and math.isfinite(x) and x >= 0)
+
+
 def _relaxation(ctx, relax: dict) -> None:
     """Type-check the [relaxation] defaults here, so a wrong type is a typed error
     naming the field rather than a TypeError deep in a solver."""
@@ -479,15 +486,14 @@ def _relaxation(ctx, relax: dict) -> None:
         o = relax["orders"]
         if not (isinstance(o, list) and o and all(isinstance(k, int) and not isinstance(k, bool)
                                                   and 1 <= k <= ctx.limits.max_degree for k in o)):
-            ctx.fail("relaxation.orders", f"expected a non-empty list of integers 1..{ctx.limits.max_degree}, "
-                     f"got {_short(repr(o))}")
+            ctx.fail("relaxation.orders", "expected a non-empty list of integers "
+                     f"1..{ctx.limits.max_degree}, got {_short(repr(o))}")
     if "solver" in relax and not isinstance(relax["solver"], str):
-        ctx.fail("relaxation.solver", f"expected a solver name, got {_short(repr(relax['solver']))}")
+        ctx.fail("relaxation.solver",
+                 f"expected a solver name, got {_short(repr(relax['solver']))}")
     if "margin" in relax:
         m = relax["margin"]
-        ok = (isinstance(m, (int, float)) and not isinstance(m, bool) and math.isfinite(m) and m >= 0) or (
-            isinstance(m, list) and m and all(isinstance(x, (int, float)) and not isinstance(x, bool)
-                                              and math.isfinite(x) and x >= 0 for x in m))
+        ok = _nonneg(m) or (isinstance(m, list) and m and all(_nonneg(x) for x in m))
         if not ok:
             ctx.fail("relaxation.margin", f"expected a non-negative number or a list of them, "
                      f"got {_short(repr(m))}")
@@ -536,7 +542,8 @@ def load_problem(path, limits: ProblemLimits | None = None) -> tuple[Problem, di
     if not horizon >= ctx.limits.min_horizon:
         if horizon > 0:
             ctx.fail("time.horizon", f"horizon {horizon!r} is below the limit min_horizon = "
-                     f"{ctx.limits.min_horizon} (rescale time, or raise it with --limit min_horizon=X)")
+                     f"{ctx.limits.min_horizon} (rescale time, or raise it with "
+                     "--limit min_horizon=X)")
         ctx.fail("time.horizon", f"horizon must be positive, got {horizon!r}")
     seen: dict = {}
     tname = _ident(ctx, "time.symbol", tm.get("symbol", "t"), seen)

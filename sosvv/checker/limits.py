@@ -8,7 +8,8 @@ the limit, so ``sosvv verify`` exits 2 and ``verify_bytes`` returns a report
 instead of raising.  The defaults fit every committed certificate in
 ``certificates/valid/`` with room to spare (largest: 0.5 MB, 4 states, degree
 8, 210 terms in one polynomial, a 70 x 70 Gram block, 19 425 Gram entries in
-one file, checked in under 4 s); ``docs/limits.md`` lists them.  Raise them
+one file, checked in under 4 s) and the order-5 runs of the 4-state F-16
+problem (Gram blocks of 252 = C(10, 5)); ``docs/limits.md`` lists them.  Raise them
 with ``sosvv verify --limit NAME=VALUE`` (repeatable), the environment
 variable ``SOSVV_LIMITS="NAME=VALUE,..."``, or :func:`set_overrides`.
 
@@ -31,15 +32,15 @@ from .errors import MalformedCertificate
 
 @dataclass(frozen=True)
 class CheckerLimits:
-    max_file_bytes: int = 16 * 1024 * 1024  # one certificate file
+    max_file_bytes: int = 32 * 1024 * 1024  # one certificate file
     max_states: int = 16                    # problem.variables minus time
     max_degree: int = 24                    # total degree of any monomial (2 x basis degree)
     max_terms: int = 20_000                 # terms of one polynomial
     max_cells: int = 256
     max_obligations: int = 4_096
-    max_gram_block: int = 128               # n of one n x n Gram block (basis length)
-    max_gram_entries: int = 200_000         # packed Gram entries in the whole file
-    check_seconds: float = 120.0            # wall-clock budget for checking one file
+    max_gram_block: int = 256               # n of one n x n Gram block (basis length)
+    max_gram_entries: int = 500_000         # packed Gram entries in the whole file
+    check_seconds: float = 600.0            # wall-clock budget for checking one file
 
 
 LIMIT_NAMES = tuple(f.name for f in fields(CheckerLimits))

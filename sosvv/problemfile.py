@@ -474,9 +474,12 @@ def _read_regular(path, limit: int) -> bytes:
         os.close(fd)
 
 
+MAX_MARGIN = 1000.0  # a relative back-off of gamma; the default list ends at 3
+
+
 def _nonneg(x) -> bool:
     return (isinstance(x, (int, float)) and not isinstance(x, bool)
-            and math.isfinite(x) and x >= 0)
+            and math.isfinite(x) and 0 <= x <= MAX_MARGIN)
 
 
 def _relaxation(ctx, relax: dict) -> None:
@@ -495,8 +498,8 @@ def _relaxation(ctx, relax: dict) -> None:
         m = relax["margin"]
         ok = _nonneg(m) or (isinstance(m, list) and m and all(_nonneg(x) for x in m))
         if not ok:
-            ctx.fail("relaxation.margin", f"expected a non-negative number or a list of them, "
-                     f"got {_short(repr(m))}")
+            ctx.fail("relaxation.margin", f"expected a number in [0, {MAX_MARGIN:g}] or a "
+                     f"non-empty list of them, got {_short(repr(m))}")
     if "settings" in relax:
         st = relax["settings"]
         if not isinstance(st, dict):

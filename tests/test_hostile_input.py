@@ -8,12 +8,14 @@ assertions.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import stat
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 import sympy as sp
@@ -87,6 +89,11 @@ HOSTILE = {
     "string-orders": (_sub("orders = [2, 3, 4, 5]", 'orders = ["two"]'), "relaxation.orders", None),
     "nan-margin": (_sub('solver = "clarabel"', 'solver = "clarabel"\nmargin = nan'),
                    "relaxation.margin", None),
+    "huge-margin": (_sub('solver = "clarabel"', 'solver = "clarabel"\nmargin = 1e300'),
+                    "relaxation.margin", None),  # made Clarabel panic (a BaseException)
+    "negative-setting": (_sub('solver = "clarabel"',
+                              'solver = "clarabel"\nsettings = { max_iter = -5 }'),
+                         "relaxation.settings.max_iter", None),
     "non-constant-exponent": (_sub(T, 'terminal = "2**x"'), "cost.terminal", None),
     "rational-function": (_sub(T, 'terminal = "1/x"'), "cost.terminal", None),
     "bad-time-symbol": (_sub("[time]", '[time]\nsymbol = "t t"'), "time.symbol", None),
@@ -367,3 +374,23 @@ def test_long_json_integer_names_its_field():
         load_bytes(text.encode())
     assert "problem.terminal_cost.exponents[0]" in exc.value.path
     assert "4300" not in str(exc.value)
+
+
+def test_a_solver_panic_is_a_solver_error(monkeypatch):
+    """pyo3's PanicException (a BaseException) from a Rust solver is a failed
+    solve (SolverError), not a traceback."""
+    from sosvv.errors import SolverError
+    from sosvv.solvers import base
+
+    class PanicException(BaseException):
+        pass
+
+    def run(program, settings, verbose):
+        raise PanicException("Eigval error: Eigen(1)")
+
+    base._register_all()
+    be = base.SOLVERS["clarabel"]
+    monkeypatch.setitem(base.SOLVERS, "clarabel", dataclasses.replace(be, run=run))
+    prog = SimpleNamespace(shape=(1, 1))
+    with pytest.raises(SolverError, match="failed internally.*Eigval error"):
+        base.solve(prog, "clarabel")

@@ -130,6 +130,13 @@ def solve(program: ConicProgram, solver: str = "clarabel", *, settings: dict | N
         raise
     except MemoryError:
         raise SolverError(f"{solver}: out of memory on a program of shape {program.shape}") from None
+    except BaseException as exc:
+        # A Rust panic inside Clarabel surfaces as pyo3's PanicException, a
+        # BaseException: a failed solve, not a reason to crash with a traceback.
+        if type(exc).__name__ != "PanicException":
+            raise
+        raise SolverError(f"{solver} failed internally on a program of shape {program.shape}: "
+                          f"{exc}") from None
     res.solve_seconds = time.perf_counter() - t0
     res.cpu_seconds = time.process_time() - c0
     res.peak_rss_mb = peak_rss_mb()

@@ -333,6 +333,13 @@ def test_time_budget(monkeypatch):
     assert r.returncode == 2 and "limit check_seconds = 0.05" in r.stdout, r.stdout
 
 
+def test_memory_budget():
+    r = verify_cli(str(VALID / "f16-case2-lqr-d4.json"), "--limit", "max_memory_mb=4")
+    assert r.returncode == 2 and "limit max_memory_mb = 4" in r.stdout, r.stdout + r.stderr
+    r = verify_cli(str(VALID / "f16-case2-lqr-d4.json"))  # the default budget fits
+    assert r.returncode == 0, r.stdout
+
+
 def test_fifo_certificate_does_not_block(tmp_path):
     fifo = tmp_path / "c.json"
     os.mkfifo(fifo)

@@ -41,6 +41,7 @@ class CheckerLimits:
     max_gram_block: int = 256               # n of one n x n Gram block (basis length)
     max_gram_entries: int = 500_000         # packed Gram entries in the whole file
     check_seconds: float = 600.0            # wall-clock budget for checking one file
+    max_memory_mb: int = 4096               # address space the check may add to the process
 
 
 LIMIT_NAMES = tuple(f.name for f in fields(CheckerLimits))
@@ -231,11 +232,63 @@ class _Timeout(BaseException):
     ``except Exception`` on the way swallows it)."""
 
 
+def _vm_size() -> int | None:
+    try:
+        with open("/proc/self/statm") as fh:
+            return int(fh.read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError, AttributeError):
+        return None
+
+
+@contextlib.contextmanager
+def memory_budget(path: str = ""):
+    """Let the block add at most ``max_memory_mb`` of address space to the
+    process (``RLIMIT_AS`` = current size + budget, restored afterwards); an
+    allocation beyond it is :class:`LimitExceeded`.  A no-op where the limit
+    cannot be set (no ``resource`` module or ``/proc``) or is already lower."""
+    budget = int(active().max_memory_mb) * 1024 * 1024
+    try:
+        import resource
+
+        soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+    except (ImportError, OSError, ValueError):
+        yield
+        return
+    size = _vm_size()
+    new = None if size is None else size + budget
+    if new is not None and hard != resource.RLIM_INFINITY:
+        new = min(new, hard)
+    if new is None or (soft != resource.RLIM_INFINITY and soft <= new):
+        yield
+        return
+    try:
+        resource.setrlimit(resource.RLIMIT_AS, (new, hard))
+    except (OSError, ValueError):
+        yield
+        return
+    try:
+        yield
+    except MemoryError:
+        raise LimitExceeded(
+            path, "max_memory_mb", f"memory use of more than {budget >> 20} MB", budget
+        ) from None
+    finally:
+        resource.setrlimit(resource.RLIMIT_AS, (soft, hard))
+
+
 @contextlib.contextmanager
 def time_budget(path: str = ""):
     """Abort the block with :class:`LimitExceeded` after ``check_seconds`` of
-    wall-clock time.  Uses ``SIGALRM``, so only in the main thread and only when
-    no one else has installed an alarm handler; otherwise a no-op."""
+    wall-clock time, or when it allocates more than ``max_memory_mb``
+    (:func:`memory_budget`).  The clock uses ``SIGALRM``, so only in the main
+    thread and only when no one else has installed an alarm handler."""
+    with memory_budget(path):
+        with _clock(path):
+            yield
+
+
+@contextlib.contextmanager
+def _clock(path: str = ""):
     seconds = active().check_seconds
     usable = (
         hasattr(signal, "setitimer")

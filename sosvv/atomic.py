@@ -12,8 +12,10 @@ Python gets to run it.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
+import signal
 import tempfile
 import unicodedata
 from pathlib import Path
@@ -32,6 +34,22 @@ def _fsync_dir(folder: Path) -> None:
         pass
     finally:
         os.close(fd)
+
+
+@contextlib.contextmanager
+def signals_held():
+    """Hold SIGINT/SIGTERM/SIGHUP until the block is over (main thread, POSIX);
+    a signal that arrives meanwhile is delivered when the block ends."""
+    sigs = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
+    try:
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
+    except (AttributeError, ValueError, OSError):  # pragma: no cover - not POSIX
+        old = None
+    try:
+        yield
+    finally:
+        if old is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def temp_path_for(path) -> Path:
@@ -53,8 +71,10 @@ def replace_into(tmp, path) -> Path:
 def write_bytes_atomic(path, data: bytes, *, mode: int = 0o644) -> Path:
     """Replace ``path`` by ``data`` atomically (see the module docstring)."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    tmp = None
     try:
+        with signals_held():  # no KeyboardInterrupt between creating the file and naming it
+            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
@@ -75,10 +95,17 @@ def write_text_atomic(path, text: str, *, mode: int = 0o644) -> Path:
     return write_bytes_atomic(path, text.encode("utf-8"), mode=mode)
 
 
-def _umask() -> int:
-    cur = os.umask(0)
+def _read_umask() -> int:
+    cur = os.umask(0o022)
     os.umask(cur)
     return cur
+
+
+_UMASK = _read_umask()  # read once, at import: os.umask is process-wide
+
+
+def _umask() -> int:
+    return _UMASK
 
 
 # --------------------------------------------------------------- output names

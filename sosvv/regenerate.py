@@ -41,10 +41,13 @@ _KINDS = ("bound", "barrier", "lyapunov")
 
 
 def _entries(manifest: Path) -> list[dict]:
+    from .problemfile import _read_regular, current_limits
+
     try:
-        data = tomllib.loads(manifest.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ProblemFileError(f"{manifest}: cannot read: {exc.strerror}") from None
+        raw = _read_regular(manifest, current_limits().max_file_bytes)  # regular files only
+        data = tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise ProblemFileError(f"{manifest}: not valid UTF-8") from None
     except tomllib.TOMLDecodeError as exc:
         raise ProblemFileError(f"{manifest}: not valid TOML: {exc}") from None
     out = []

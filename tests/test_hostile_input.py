@@ -401,3 +401,14 @@ def test_a_solver_panic_is_a_solver_error(monkeypatch):
     prog = SimpleNamespace(shape=(1, 1))
     with pytest.raises(SolverError, match="failed internally.*Eigval error"):
         base.solve(prog, "clarabel")
+
+
+def test_fifo_lock_file_and_manifest_do_not_block(tmp_path):
+    lock = tmp_path / "lock.json"
+    os.mkfifo(lock)
+    r = verify_cli(str(VALID / "cubic1d-d3.json"), "--lock", str(lock))
+    assert r.returncode == 2 and "not a regular file" in r.stderr
+    manifest = tmp_path / "sources.toml"
+    os.mkfifo(manifest)
+    r = run("regenerate", "--manifest", str(manifest), "--check")
+    assert r.returncode == 2 and "not a regular file" in r.stderr

@@ -110,8 +110,7 @@ def collect(paths: Sequence[str]) -> tuple[list[Path], list[Path]]:
 
 
 def _load_lock(path: Path) -> dict[str, str]:
-    with open(path, "rb") as fh:
-        doc = json.loads(fh.read().decode("utf-8"))
+    doc = json.loads(limits.read_regular(path).decode("utf-8"))  # a FIFO must not block
     pins = doc.get("certificates") if isinstance(doc, dict) else None
     if not isinstance(pins, dict) or not all(
         isinstance(k, str) and isinstance(v, str) for k, v in pins.items()

@@ -226,6 +226,7 @@ def cmd_validate(args) -> int:
 def cmd_reproduce(args) -> int:
     from .f16.reproduce import format_table, reproduce
 
+    _check_dir(args)
     cases = args.case or [1, 2, 3]
     ctrls = args.controller or ["lqr", "mrac"]
     orders = args.order or [1, 2, 3]

@@ -23,7 +23,8 @@ Public API::
     verify_certificate(cert, levels=...) -> Report
 
 Resource limits (file size, states, degree, terms, Gram block size, Gram
-entries, checking time) are enforced while loading: :mod:`sosvv.checker.limits`.
+entries, checking time and memory) are enforced while loading and checking:
+:mod:`sosvv.checker.limits`.
 """
 
 from __future__ import annotations

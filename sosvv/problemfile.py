@@ -26,6 +26,10 @@ Example (``examples/cubic1d.toml``)::
     orders = [2, 3, 4]
     solver = "clarabel"
 
+An optional ``[model]`` table is informational (where the model came from; the F-16
+data files in ``sosvv/f16/data/`` record their fits there): it is not read into the
+problem.
+
 Expressions are parsed by a small whitelisting parser (never ``sympify`` or
 ``eval``): only numbers, the declared state and time names, ``+ - * / ** ^ ( )``
 and whitespace are accepted, so a problem file cannot run code, and the degree
@@ -52,7 +56,7 @@ from .errors import ModelError, ProblemFileError
 from .model import Box, Cell, Problem, Semialgebraic, State
 
 _TOP = {"name", "time", "states", "X", "X0", "XT", "XU", "cost", "cells", "relaxation",
-        "description", "parameters"}
+        "description", "parameters", "model"}
 _TIME = {"symbol", "horizon", "unit"}
 _STATE = {"name", "unit"}
 _SET = {"box", "constraints"}

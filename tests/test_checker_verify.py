@@ -150,8 +150,15 @@ def test_every_problem_change_is_caught_by_the_pin(tmp_path):
         args = argparse.Namespace(
             paths=[str(pinned)], level="A", json=True, lock=lock, samples=10, seed=0
         )
-        assert vcli.run_verify(args, out=out) == 1, p
-        assert json.loads(out.getvalue())["reports"][0]["category"] == "stale-pin"
+        code = vcli.run_verify(args, out=out)
+        rep = json.loads(out.getvalue())["reports"][0]
+        if rep["category"] == "malformed":
+            # the file no longer agrees with itself (time scale = horizon, time
+            # offset 0, X's box within [-1, 1]): caught before the pin, exit 2
+            assert code == 2 and rep["malformed_path"].startswith("problem.scaling"), p
+            continue
+        assert code == 1, p
+        assert rep["category"] == "stale-pin"
 
 
 def test_lock_file_missing_pin_and_directory_search(tmp_path, capsys):
@@ -311,15 +318,13 @@ def test_solver_certificate_round_trip(tmp_path):
         str(tmp_path),
         "--quiet",
     ]
-    try:
-        proc = subprocess.run(
-            cmd, check=False, capture_output=True, text=True, timeout=120, cwd=ROOT
-        )
-    except (OSError, subprocess.TimeoutExpired) as e:
-        pytest.skip(f"builder not runnable: {e}")
+    # the timeout only guards against a hang (a slow, loaded machine must not turn this
+    # test into a skip): a builder that fails or writes nothing fails the test
+    proc = subprocess.run(
+        cmd, check=False, capture_output=True, text=True, timeout=1800, cwd=ROOT
+    )
     files = sorted(tmp_path.glob("*.json"))
-    if proc.returncode != 0 or not files:
-        pytest.skip(f"builder did not write a certificate: {proc.stderr[-300:]}")
+    assert proc.returncode == 0 and files, f"builder did not write a certificate: {proc.stderr[-300:]}"
     r = verify_file(files[0], ("A", "B"))
     assert r.category == "proved", r.to_text()
     doc = json.loads(files[0].read_text("utf-8"))

@@ -31,6 +31,7 @@ from sosvv import format as fmt
 
 from . import poly as P
 from .box import derive_box, radii
+from .coverage import Coverage, check_coverage
 from .loader import Certificate, Multiplier, Obligation
 from .obligations import (
     QUADRATIC_CHARGE,
@@ -215,19 +216,25 @@ class Analysis:
     residuals: dict  # index into pairs -> Residual
     structural: dict  # index into pairs -> list[str]
     seconds: float
+    coverage: Coverage | None = None  # exact: the cells cover X x [0, 1] (shared by A and B)
 
 
 def analyse(cert: Certificate) -> Analysis:
     t0 = time.perf_counter()
     pairs, problems = match(cert, derive(cert))
     problems = problem_level_problems(cert) + problems
+    coverage = check_coverage(cert.problem)
+    if not coverage.proved:  # no claim stands on cells that leave part of X uncovered
+        problems.insert(0, coverage.message)
     residuals, structural = {}, {}
     for i, (d, o) in enumerate(pairs):
         if o is None:
             continue
         structural[i] = structural_problems(d, o, cert.problem.variables)
         residuals[i] = residual(d, o)
-    return Analysis(cert, pairs, problems, residuals, structural, time.perf_counter() - t0)
+    return Analysis(
+        cert, pairs, problems, residuals, structural, time.perf_counter() - t0, coverage
+    )
 
 
 def gamma_proved(cert: Certificate, charges: dict) -> Fraction | None:
@@ -323,6 +330,8 @@ def run_rigorous_level(an: Analysis, level: str) -> LevelReport:
     else:
         status = INCONCLUSIVE
     details = {"claim": why} if all_proved and why else {}
+    if an.coverage is not None:
+        details["coverage"] = an.coverage.message
     gp = figures.get("gamma_proved")
     return LevelReport(
         level=level,
@@ -340,7 +349,8 @@ def claim_sentence(cert: Certificate, figures: dict | None = None) -> str:
     """What a proof of this file establishes, in the checker's own words."""
     prob = cert.problem
     if prob.kind == fmt.PROBLEM_KIND:
-        return f"worst terminal cost <= {P.to_float(prob.bound):.10g}"
+        among = AMONG_ENDING_IN_XT if prob.XT else ""
+        return f"worst terminal cost <= {P.to_float(prob.bound):.10g}{among}"
     if prob.kind == fmt.BARRIER_KIND:
         when = "for all t >= 0" if prob.horizon_kind == "infinite" else "on [0, T]"
         if prob.form == "stay_in_X":
@@ -355,6 +365,9 @@ def claim_sentence(cert: Certificate, figures: dict | None = None) -> str:
 
 NO_TRAJECTORY_STAYS = "no trajectory from X0 stays in X on [0, T]"
 AND_ENDS_IN_XT = " and ends in XT"  # appended when the problem has a terminal set XT
+# appended to the terminal-cost claim when the problem has a terminal set XT: the
+# terminal obligation holds on XT only, so the bound says nothing about the others
+AMONG_ENDING_IN_XT = " among trajectories that end in XT"
 
 
 def cost_floor(prob) -> Fraction | None:

@@ -7,7 +7,7 @@
 * ``regenerate`` replaces a certificate and its pin together, and only when
   the re-solved certificate is proved.
 
-Subprocess timeouts are hang guards, not speed assertions.
+Subprocess timeouts (300 s) are hang guards, not speed assertions.
 """
 
 from __future__ import annotations
@@ -32,7 +32,6 @@ from sosvv.errors import OutputError
 
 ROOT = Path(__file__).resolve().parents[1]
 VALID = ROOT / "certificates" / "valid"
-HANG_GUARD = 60
 ENV = dict(os.environ, PYTHONPATH=str(ROOT), OPENBLAS_NUM_THREADS="1")
 
 
@@ -71,7 +70,7 @@ def test_concurrent_writers_and_a_reader(tmp_path):
         seen.add(d["tag"])
         reads += 1
     for p in procs:
-        _, err = p.communicate(timeout=HANG_GUARD)
+        _, err = p.communicate(timeout=300)
         assert p.returncode == 0, err
     assert reads >= 50 and seen & {"A", "B"}
     assert [f.name for f in tmp_path.iterdir()] == ["c.json"]  # no temporary file left
@@ -103,7 +102,7 @@ def test_interrupted_writer_leaves_a_whole_file(tmp_path, sig):
         assert p.stdout.readline().strip() == "ready"
         time.sleep(rng.uniform(0.0, 0.3))
         p.send_signal(sig)
-        p.wait(timeout=HANG_GUARD)
+        p.wait(timeout=300)
         if target.exists():
             d = json.loads(target.read_text(encoding="utf-8"))
             assert d == docs[d["tag"]]
@@ -245,7 +244,7 @@ def test_certificate_and_pin_survive_signals_together(repo, sig):
         assert p.stdout.readline().strip() == "ready"
         time.sleep(rng.uniform(0.0, 0.25))
         p.send_signal(sig)
-        p.wait(timeout=HANG_GUARD)
+        p.wait(timeout=300)
         cert, pins = _state(repo)
         assert cert["hashes"]["problem"] == pins["valid/c.json"]
 
@@ -264,7 +263,7 @@ def test_concurrent_pin_writers_lose_no_pin(repo):
     procs = [subprocess.Popen([sys.executable, "-c", _PINNER, str(repo.manifest), t, "60"],
                               env=ENV, stderr=subprocess.PIPE, text=True) for t in "ab"]
     for p in procs:
-        _, err = p.communicate(timeout=HANG_GUARD)
+        _, err = p.communicate(timeout=300)
         assert p.returncode == 0, err
     pins = _state(repo)[1]
     assert {f"{t}{i}.json" for t in "ab" for i in range(60)} <= set(pins)

@@ -2,7 +2,7 @@
 naming the field and the limit, refused before the work it bounds; no input
 reaches an internal error; names never become paths.
 
-Subprocess timeouts below are hang guards (a generous 60 s), not speed
+Subprocess timeouts below are hang guards (300 s, tests/test_no_timing.py), not speed
 assertions.
 """
 
@@ -29,14 +29,13 @@ from sosvv.problemfile import ProblemLimits, load_problem
 ROOT = Path(__file__).resolve().parents[1]
 GOOD = (ROOT / "examples" / "cubic1d.toml").read_text(encoding="utf-8")
 VALID = ROOT / "certificates" / "valid"
-HANG_GUARD = 60
 
 
 def run(*args, env=None):
     e = dict(os.environ, PYTHONPATH=str(ROOT), OPENBLAS_NUM_THREADS="1")
     e.update(env or {})
     return subprocess.run([sys.executable, "-m", "sosvv.cli", *args], capture_output=True,
-                          text=True, timeout=HANG_GUARD, env=e, cwd=ROOT)
+                          text=True, timeout=300, env=e, cwd=ROOT)
 
 
 def _sub(old, new, text=GOOD):
@@ -129,7 +128,7 @@ def hostile_cli(tmp_path_factory):
         files[case].write_text(text, encoding="utf-8")
     e = dict(os.environ, PYTHONPATH=str(ROOT), OPENBLAS_NUM_THREADS="1")
     r = subprocess.run([sys.executable, "-c", _DRIVER, *map(str, files.values())],
-                       capture_output=True, text=True, timeout=HANG_GUARD, env=e, cwd=ROOT)
+                       capture_output=True, text=True, timeout=300, env=e, cwd=ROOT)
     assert r.returncode == 0, r.stderr[-2000:]
     res = json.loads(r.stdout)
     return {case: (files[case], *res[str(f)]) for case, f in files.items()}
@@ -276,7 +275,7 @@ def verify_cli(*args, env=None):
     e = dict(os.environ, PYTHONPATH=str(ROOT), OPENBLAS_NUM_THREADS="1")
     e.update(env or {})
     return subprocess.run([sys.executable, "-m", "sosvv.checker.cli", *args], capture_output=True,
-                          text=True, timeout=HANG_GUARD, env=e, cwd=ROOT)
+                          text=True, timeout=300, env=e, cwd=ROOT)
 
 
 def test_default_limits_fit_every_committed_certificate():

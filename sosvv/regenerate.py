@@ -58,6 +58,12 @@ def _entries(manifest: Path) -> list[dict]:
         for k in ("output", "source", "order"):
             if k not in e:
                 raise ProblemFileError(f"{manifest}: certificate[{i}]: '{k}' is required")
+        dest = e["output"]
+        if (not isinstance(dest, str) or not dest.endswith(".json") or Path(dest).is_absolute()
+                or ".." in Path(dest).parts or "\\" in dest):
+            raise ProblemFileError(f"{manifest}: certificate[{i}]: output must be a relative "
+                                   f"path to a .json file inside the manifest's folder, "
+                                   f"got {dest!r}")
         if e.get("kind", "bound") not in _KINDS:
             raise ProblemFileError(f"{manifest}: certificate[{i}]: kind must be one of {_KINDS}")
         out.append(e)

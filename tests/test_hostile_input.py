@@ -411,3 +411,16 @@ def test_fifo_lock_file_and_manifest_do_not_block(tmp_path):
     os.mkfifo(manifest)
     r = run("regenerate", "--manifest", str(manifest), "--check")
     assert r.returncode == 2 and "not a regular file" in r.stderr
+
+
+@pytest.mark.parametrize("dest", ["../outside.json", "/tmp/sosvv-abs.json", "a/../../b.json",
+                                  "valid/c.toml"])
+def test_manifest_output_stays_inside_its_folder(tmp_path, dest):
+    from sosvv.regenerate import _entries
+
+    m = tmp_path / "sources.toml"
+    m.write_text(f'[[certificate]]\noutput = "{dest}"\nsource = "x.toml"\norder = 1\n')
+    with pytest.raises(ProblemFileError, match="output must be a relative path"):
+        _entries(m)
+    m.write_text('[[certificate]]\noutput = "valid/c.json"\nsource = "x.toml"\norder = 1\n')
+    assert [e["output"] for e in _entries(m)] == ["valid/c.json"]

@@ -19,6 +19,7 @@ import traceback
 from pathlib import Path
 
 from . import __version__
+from .atomic import check_output_dir, output_path
 from .errors import SosvvError
 
 
@@ -73,6 +74,7 @@ def cmd_bound(args) -> int:
     from .problemfile import load_problem
 
     problem, defaults = load_problem(args.problem)
+    _check_dir(args)
     orders = args.order or parse_orders(",".join(str(o) for o in defaults.get("orders", [2, 3])))
     solver = args.solver or defaults.get("solver", "clarabel")
     settings = dict(defaults.get("settings", {}))
@@ -104,7 +106,7 @@ def cmd_bound(args) -> int:
         cert = ""
         verdict = None
         if args.certificate_dir and r.margin is not None:
-            path = Path(args.certificate_dir) / f"{problem.name}-d{d}.json"
+            path = output_path(args.certificate_dir, f"{problem.name}-d{d}")
             write_order_certificate(r, path)
             cert = str(path)
             if args.verify:
@@ -137,6 +139,12 @@ def cmd_bound(args) -> int:
     return worst
 
 
+def _check_dir(args) -> None:
+    """A bad --certificate-dir is a typed error before the solve, not after it."""
+    if getattr(args, "certificate_dir", None):
+        check_output_dir(args.certificate_dir)
+
+
 def _verify_file(path) -> str:
     """Run the independent checker on one file; return its verdict word
     (``proved <= ...`` / ``proved`` only when the checker proved the file)."""
@@ -155,6 +163,7 @@ def cmd_barrier(args) -> int:
     from .safety import barrier
 
     problem, defaults = load_problem(args.problem)
+    _check_dir(args)
     XU = defaults.get("XU") if args.unsafe else None
     if args.unsafe and XU is None:
         raise SosvvError(f"{args.problem}: --unsafe needs an [XU] table in the problem file")
@@ -173,7 +182,7 @@ def cmd_barrier(args) -> int:
             continue
         cert = "" if b.found else "(none found at this order)"
         if b.found and args.certificate_dir:
-            path = Path(args.certificate_dir) / f"{problem.name}-barrier-d{d}.json"
+            path = output_path(args.certificate_dir, f"{problem.name}-barrier-d{d}")
             write_certificate(build_barrier_certificate(problem.normalized, b), path)
             cert = str(path)
             if args.verify:
@@ -194,6 +203,7 @@ def cmd_lyapunov(args) -> int:
     from .safety import lyapunov
 
     problem, defaults = load_problem(args.problem)
+    _check_dir(args)
     orders = args.order or [1, 2, 3]
     solver = args.solver or defaults.get("solver", "clarabel")
     print(f"{_esc(problem.name)}: Lyapunov search on X; solver {solver}")
@@ -207,7 +217,7 @@ def cmd_lyapunov(args) -> int:
         cert = "" if L.found else "(none found at this order)"
         proved = True
         if L.found and L.level is not None and args.certificate_dir:
-            path = Path(args.certificate_dir) / f"{problem.name}-lyapunov-d{d}.json"
+            path = output_path(args.certificate_dir, f"{problem.name}-lyapunov-d{d}")
             write_certificate(build_lyapunov_certificate(problem.normalized, L), path)
             cert = str(path)
             if args.verify:
@@ -226,6 +236,7 @@ def cmd_validate(args) -> int:
     from .verdict import validate, verdict_json
 
     problem, defaults = load_problem(args.problem)
+    _check_dir(args)
     orders = args.order or [1, 2, 3]
     solver = args.solver or defaults.get("solver", "clarabel")
     prog = (lambda s: print(f"  .. {s}", file=sys.stderr)) if not args.quiet else None
@@ -239,6 +250,7 @@ def cmd_validate(args) -> int:
 def cmd_reproduce(args) -> int:
     from .f16.reproduce import format_table, reproduce
 
+    _check_dir(args)
     cases = args.case or [1, 2, 3]
     ctrls = args.controller or ["lqr", "mrac"]
     orders = args.order or [1, 2, 3]
@@ -280,6 +292,32 @@ def cmd_regenerate(args) -> int:
 
     return regenerate(args.manifest, only=args.only, max_seconds=args.max_seconds,
                       check_only=args.check, quiet=args.quiet)
+
+
+def _add_limit_flag(p) -> None:
+    from .problemfile import ProblemLimits
+
+    d = ProblemLimits()
+    p.add_argument("--limit", action="append", metavar="NAME=VALUE",
+                   help="raise a problem-file limit (repeatable; also applies to the checker's limits "
+                   "of the same name, see `sosvv verify --help`); defaults: "
+                   + ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
+                             for k, v in vars(d).items())
+                   + " (docs/limits.md)")
+
+
+def _apply_limits(pairs) -> None:
+    """--limit NAME=VALUE: problem-file limits and checker limits of that name."""
+    from .checker import limits as checker_limits
+    from .errors import ProblemFileError
+    from .problemfile import PROBLEM_LIMIT_NAMES, set_limit_overrides
+
+    known = set(PROBLEM_LIMIT_NAMES) | set(checker_limits.LIMIT_NAMES)
+    try:
+        checker_limits.set_overrides(pairs, known)
+        set_limit_overrides(pairs)
+    except ValueError as exc:
+        raise ProblemFileError(f"--limit: {exc}") from None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -394,8 +432,9 @@ def build_parser() -> argparse.ArgumentParser:
     rp.set_defaults(func=cmd_reproduce)
 
     g = sub.add_parser("regenerate", help="rebuild the committed certificates from their sources",
-                       description="Re-solve every certificate listed in the manifest, write it, "
-                       "verify it, and update or check the problem-hash pins of the lock file.")
+                       description="Re-solve every certificate listed in the manifest into a "
+                       "temporary file, verify it, and only if it is proved replace the committed "
+                       "file and its problem-hash pin together (or, with --check, compare the pins).")
     g.add_argument("--manifest", default="certificates/sources.toml")
     g.add_argument("--only", action="append", help="regenerate only these names (repeatable)")
     g.add_argument("--max-seconds", type=float, default=None,
@@ -405,6 +444,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--quiet", action="store_true")
     g.set_defaults(func=cmd_regenerate)
 
+    for sp_ in (b, r, ly, va, g):
+        _add_limit_flag(sp_)
     for name, modname, helptext in _EXTRA_COMMANDS:
         try:
             mod = __import__(f"sosvv.{modname}", fromlist=["add_parser"])
@@ -430,6 +471,8 @@ def main(argv=None) -> int:
         parser.print_help()
         return 2
     try:
+        if args.command != "verify" and getattr(args, "limit", None):
+            _apply_limits(args.limit)
         return int(args.func(args) or 0)
     except SosvvError as exc:
         print(f"sosvv {args.command}: error: {_esc(exc)}", file=sys.stderr)

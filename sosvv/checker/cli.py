@@ -40,6 +40,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from . import limits
 from .report import Report, escape
 from .verify import LEVELS
 
@@ -94,6 +95,7 @@ def _configure(p: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help="also write a JUnit XML report (one test case per file) for CI systems",
     )
+    limits.add_argument(p)
     p.set_defaults(func=run_verify)
 
 
@@ -161,8 +163,7 @@ def _same_file(a: Path, b: Path) -> bool:
 
 
 def _load_lock(path: Path) -> dict[str, str]:
-    with open(path, "rb") as fh:
-        doc = json.loads(fh.read().decode("utf-8"))
+    doc = json.loads(limits.read_regular(path).decode("utf-8"))  # a FIFO must not block
     pins = doc.get("certificates") if isinstance(doc, dict) else None
     if not isinstance(pins, dict) or not all(
         isinstance(k, str) and isinstance(v, str) for k, v in pins.items()
@@ -204,6 +205,7 @@ def run_verify(args: argparse.Namespace, out=None) -> int:
     out = out or sys.stdout
     try:
         levels = _levels(args.level)
+        limits.set_overrides(getattr(args, "limit", None))
     except ValueError as e:
         print(f"sosvv verify: {e}", file=sys.stderr)
         return 2

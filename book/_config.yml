@@ -6,13 +6,19 @@ copyright: "2026"
 only_build_toc_files: true
 
 execute:
-  # The chapters are cheap (small orders; long solves are loaded from
-  # certificates/valid/ and verified in the chapter), so every build runs them:
-  # jupyter-cache keys on the code cells only and would reuse stale outputs
-  # after the package changes.
-  execute_notebooks: force
+  # Executed through jupyter-cache (book/_build/.jupyter_cache). jupyter-cache
+  # matches a chapter by its code cells only, so book/build.sh keys the whole
+  # cache on the package, the certificates and data, book's helpers and the
+  # environment (book/cache_key.py) and empties it when that key changes: no
+  # output is reused after the package changes. Build with book/build.sh,
+  # never with a bare `jupyter-book build` (that would not check the key).
+  # Long solves are not run: the chapters load their committed certificates
+  # from certificates/valid/ and verify them.
+  execute_notebooks: cache
   raise_on_error: true
-  timeout: 300
+  # per cell, in seconds: the longest cell takes about 30 s at load 3-5;
+  # room for a loaded 2-core machine
+  timeout: 600
   allow_errors: false
   stderr_output: show
 

@@ -48,7 +48,7 @@ def sh(command: str, expect=(0,), cwd: Path | None = None, show: bool = True,
     argv = shlex.split(command)
     if argv and argv[0] == "sosvv" and shutil.which("sosvv") is None:
         argv = [sys.executable, "-m", "sosvv.cli", *argv[1:]]
-    proc = subprocess.run(argv, cwd=cwd or ROOT, capture_output=True, text=True, timeout=240)
+    proc = subprocess.run(argv, cwd=cwd or ROOT, capture_output=True, text=True, timeout=600)
     if show:
         print(f"$ {command}")
         out = proc.stdout.rstrip()

@@ -16,8 +16,8 @@ execute:
   # from certificates/valid/ and verify them.
   execute_notebooks: cache
   raise_on_error: true
-  # per cell, in seconds: the longest cell takes about 30 s at load 3-5;
-  # room for a loaded 2-core machine
+  # per cell, in seconds: the longest cells take under a minute on a
+  # 2-core machine at load 5-7; room for a more loaded one
   timeout: 600
   allow_errors: false
   stderr_output: show

@@ -20,8 +20,10 @@
 # CI) executes every chapter. The HTML is always rebuilt from scratch.
 #
 # Limits: the whole build may take BOOK_TIMEOUT seconds (default 2400, room
-# for a loaded 2-core machine; a fresh build takes about 5-9 min at load 3-5)
-# and each cell the "timeout" of _config.yml.
+# for a loaded 2-core machine: a fresh build measured 514 s wall, 230 s CPU,
+# at load 5-6.6 on 2 cores; a cached one 26 s) and each cell the "timeout"
+# of _config.yml. The build prints, per chapter, whether it was executed
+# (and in how long) or taken from the cache, and its total time.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export PYTHONDONTWRITEBYTECODE=1
@@ -65,7 +67,7 @@ timeout --kill-after=30 "${BOOK_TIMEOUT:-2400}" \
   jupyter-book build book --builder html -W --keep-going 2>&1 | tee "$log" || status=$?
 # What ran and what came from the cache, per chapter.
 grep -E "Executed notebook in|Using cached notebook|Executing notebook failed" "$log" \
-  | sed -E 's#^.*/book/([^:]+): #  \1: #; s/ *\[mystnb\].*$//' || true
+  | sed -E 's/\x1b\[[0-9;]*m//g; s#^.*/book/([^:]+): #  \1: #; s/ *\[mystnb.*$//' || true
 if [ "$status" -ne 0 ]; then
   [ "$status" -eq 124 ] && echo "book: the build exceeded BOOK_TIMEOUT=${BOOK_TIMEOUT:-2400} s" >&2
   echo "book: build FAILED (exit $status) after $(( $(date +%s) - start )) s" >&2

@@ -923,9 +923,37 @@ def _vdp2_empty(_doc=None) -> str:
 
 COVERAGE = "the cells do not cover"  # the checker's coverage message
 
+def _previous_bug_01(_doc=None) -> str:
+    """Found by fuzz/certfuzz.py (m_region_typo): cubic1d-d3 with its one cell's region
+    z >= 2, which misses X. Proved (a false claim) before the checker proved coverage."""
+    d = json.loads((HERE / "valid" / "cubic1d-d3.json").read_text("utf-8"))
+    d["problem"]["cells"][0]["region"] = [{"exponents": [[0, 0], [0, 1]],
+                                           "coefficients": ["-2", "1"]}]
+    return dump(finalize(d))
+
+
+def _previous_bug_02(_doc=None) -> str:
+    """Found by fuzz/certfuzz.py (m_bytes): a legal 4301-digit number ended as an internal
+    error (Python's int-string limit). Now parsed: a Gram entry of 5000 digits is rejected."""
+    d = json.loads((HERE / "valid" / "handmade-decay.json").read_text("utf-8"))
+    d["certificate"]["obligations"][0]["multipliers"][0]["gram"][0] = "9" * 5000
+    return dump(finalize(d))
+
+
+def _previous_bug_03(_doc=None) -> str:
+    """Found by fuzz/certfuzz.py (m_bytes): the same limit hit through an unhashed edit of the
+    time scale; now a field error naming problem.scaling.time.scale."""
+    d = json.loads((HERE / "valid" / "piecewise2-barrier-d2.json").read_text("utf-8"))
+    return json.dumps(d).replace('"1"', '"' + "9" * 4301 + '"', 1) + "\n"
+
+
 FORGERIES = [
     ("rejected", "coverage-vdp2-region-typo", COVERAGE, _vdp2_typo),
     ("rejected", "coverage-vdp2-empty-region", COVERAGE, _vdp2_empty),
+    ("rejected", "previous-bug-01-fuzz-cell-region-misses-X", COVERAGE, _previous_bug_01),
+    ("rejected", "previous-bug-02-fuzz-5000-digit-gram-entry", "", _previous_bug_02),
+    ("malformed", "previous-bug-03-fuzz-4301-digit-time-scale", "problem.scaling.time.scale",
+     _previous_bug_03),
 ]
 
 

@@ -934,9 +934,10 @@ def _previous_bug_01(_doc=None) -> str:
 
 def _previous_bug_02(_doc=None) -> str:
     """Found by fuzz/certfuzz.py (m_bytes): a legal 4301-digit number ended as an internal
-    error (Python's int-string limit). Now parsed: a Gram entry of 5000 digits is rejected."""
+    error (Python's int-string limit). Now parsed exactly: gamma = 1/(5000 nines), far below
+    the true worst cost, is rejected at both levels."""
     d = json.loads((HERE / "valid" / "handmade-decay.json").read_text("utf-8"))
-    d["certificate"]["obligations"][0]["multipliers"][0]["gram"][0] = "9" * 5000
+    d["certificate"]["gamma"] = "1/" + "9" * 5000
     return dump(finalize(d))
 
 
@@ -951,7 +952,7 @@ FORGERIES = [
     ("rejected", "coverage-vdp2-region-typo", COVERAGE, _vdp2_typo),
     ("rejected", "coverage-vdp2-empty-region", COVERAGE, _vdp2_empty),
     ("rejected", "previous-bug-01-fuzz-cell-region-misses-X", COVERAGE, _previous_bug_01),
-    ("rejected", "previous-bug-02-fuzz-5000-digit-gram-entry", "", _previous_bug_02),
+    ("rejected", "previous-bug-02-fuzz-5000-digit-gamma", "", _previous_bug_02),
     ("malformed", "previous-bug-03-fuzz-4301-digit-time-scale", "problem.scaling.time.scale",
      _previous_bug_03),
 ]

@@ -131,6 +131,15 @@ def cmd_bound(args) -> int:
                   f"{r.peak_rss_mb:8.0f}  {_esc(cert)}", flush=True)
             for c in r.conclusions:
                 print(f"{'':>5} => {_esc(c)} (proved by the checker)")
+        if getattr(args, "worst", False) and r.status.has_iterate and not r.empty:
+            from .worst import worst_initial_state
+
+            w = worst_initial_state(problem, r, bound=r.certified_bound if r.certified_bound
+                                    is not None else r.dual_bound)
+            row["worst"] = w.to_dict() if w is not None else None
+            if not args.json:
+                print(f"{'':>5} {_esc(w.to_text()) if w else 'worst initial state: no start of X0 could be simulated inside X'}"
+                      + ("" if w is None or r.certified_bound is not None else " (bound: solver's number, not certified)"))
     if args.json:
         print(json.dumps({"problem": problem.name, "solver": solver, "orders": rows}, indent=1))
     elif not args.certificate_dir:
@@ -349,6 +358,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "(exit 1 if any written file is not proved)")
     b.add_argument("--log", action="store_true", help="print the solver's log")
     b.add_argument("--json", action="store_true", help="machine-readable output")
+    b.add_argument("--worst", action="store_true",
+                   help="per order, the worst-case initial state (from the initial measure's "
+                   "moments, the value function's maxima on X0 and a local search), its "
+                   "simulated cost and the gap to the bound; a simulation, not a proof")
     b.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     b.set_defaults(func=cmd_bound)
 

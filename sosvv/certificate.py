@@ -46,11 +46,24 @@ def _float_poly(p: Poly) -> dict:
     }
 
 
+def _cell_block(c) -> dict:
+    out = {"name": c.name, "region": [_exact_poly(g) for g in c.region],
+           "dynamics": [_exact_poly(f) for f in c.dynamics],
+           "running_cost": _exact_poly(c.running_cost)}
+    if c.model_error is not None:
+        out["nonpolynomial"] = {"expressions": list(c.expressions),
+                                "eps": [encode_number(e) for e in c.model_error]}
+    return out
+
+
 def problem_block(prob: NormalizedProblem, bound: float, statement: str | None = None) -> dict:
     """The file's ``problem`` object (exact), with the claim ``... <= bound``."""
     n = prob.nstates
+    robust = any(c.model_error is not None for c in prob.cells)
+    of = (" of the non-polynomial system (its true dynamics, given by the cells' "
+          "'nonpolynomial' expressions)") if robust else ""
     stmt = statement or (
-        f"Every trajectory of '{prob.name}' that starts in X0 and stays in X on [0, T] "
+        f"Every trajectory{of} of '{prob.name}' that starts in X0 and stays in X on [0, T] "
         f"(T = {float(prob.horizon):g} {prob.time_unit}) satisfies "
         f"phi(x(T)) + int_0^T h dt <= bound (bound in the cost's own units)."
     )
@@ -73,12 +86,7 @@ def problem_block(prob: NormalizedProblem, bound: float, statement: str | None =
             "X0": [_exact_poly(g) for g in prob.X0],
             "XT": None if prob.XT is None else [_exact_poly(g) for g in prob.XT],
         },
-        "cells": [
-            {"name": c.name, "region": [_exact_poly(g) for g in c.region],
-             "dynamics": [_exact_poly(f) for f in c.dynamics],
-             "running_cost": _exact_poly(c.running_cost)}
-            for c in prob.cells
-        ],
+        "cells": [_cell_block(c) for c in prob.cells],
         "terminal_cost": _exact_poly(prob.terminal_cost),
         "claim": {"statement": stmt, "bound": encode_number(float(bound))},
     }
@@ -104,7 +112,10 @@ def certificate_block(sol: SOSSolution) -> dict:
                 "basis": [list(map(int, e)) for e in mu.basis],
                 "gram": _packed_upper(Qs),
             })
-        obligations.append({"name": ob.name, "kind": ob.kind, "cell": ob.cell, "multipliers": mults})
+        entry = {"name": ob.name, "kind": ob.kind, "cell": ob.cell, "multipliers": mults}
+        if getattr(ob, "vertex", None) is not None:
+            entry["vertex"] = [int(s) for s in ob.vertex]
+        obligations.append(entry)
     return {
         "gamma": encode_number(float(sol.gamma)),
         "value_function": _float_poly(sol.value_function),

@@ -33,6 +33,7 @@ from .errors import (
     NotPolynomialError,
     UnboundedSetError,
 )
+from . import nonpoly
 from .poly import ExactPoly, Poly, exact_from_sympy
 
 
@@ -191,6 +192,11 @@ class NormalizedCell:
     dynamics: list  # ExactPoly per state, in (tau, z)
     region: list  # ExactPoly list in (tau, z)
     running_cost: ExactPoly
+    # non-polynomial rows (sosvv.nonpoly): eps_i >= sup |F_i - p_i| on the cell (Fraction, a
+    # binary64 value; 0 for a polynomial row) and F_i as text in the certificate grammar
+    # (None for a polynomial row); both None for a plain polynomial cell
+    model_error: list | None = None
+    expressions: list | None = None
 
     @property
     def dynamics_float(self) -> list[Poly]:
@@ -239,7 +245,10 @@ class NormalizedProblem:
 
 
 class Problem:
-    """A (piecewise) polynomial terminal-cost bounding problem in user units.
+    """A (piecewise) terminal-cost bounding problem in user units.
+
+    Dynamics rows may be non-polynomial (:mod:`sosvv.nonpoly`): each is replaced on each cell
+    by a polynomial model with a rigorous error bound, and the certificates are robust to it.
 
     Parameters
     ----------
@@ -253,6 +262,8 @@ class Problem:
     running_cost : h(t, x), polynomial (added as int_0^T h dt)
     name : str
     check_cells : bool, sample-check cell coverage/overlap (default True)
+    model_degree : int, degree of the polynomial model of each non-polynomial dynamics row
+        (sin, cos, exp, tanh, division; see :mod:`sosvv.nonpoly`), default 3
     """
 
     def __init__(
@@ -272,6 +283,7 @@ class Problem:
         check_cells=True,
         cell_samples=20000,
         parameters=None,
+        model_degree=None,
     ):
         self.name = str(name)
         self.states = [s if isinstance(s, State) else State(sp.Symbol(str(s))) for s in states]
@@ -321,6 +333,7 @@ class Problem:
         self.terminal_cost = sp.sympify(terminal_cost)
         self.running_cost = sp.sympify(running_cost)
         self.time_unit = time_unit
+        self.model_degree = model_degree
         self._normalized = self._normalize()
         if check_cells and len(self.cells) > 1:
             check_partition(self._normalized, samples=cell_samples)
@@ -368,13 +381,30 @@ class Problem:
             # floats become their exact dyadic rationals *before* the rescaling: a Float times
             # T / k would be rounded by sympy's Float arithmetic, and the normalised problem
             # would then not be exactly the user's problem rescaled
-            dyn = [
-                conv(_exact(f) * T / k, f"dynamics of {s} in {label}")
-                for f, k, s in zip(c.dynamics, scls, self.symbols)
-            ]
             reg = [conv(g, f"region constraint {k} of {label}") for k, g in enumerate(c.region)]
+            dyn, eps, texts = [], [], []
+            for f, k, s in zip(c.dynamics, scls, self.symbols):
+                what = f"{nm}: dynamics of {s} in {label}"
+                fe = _exact(f) * T / k
+                if nonpoly.is_polynomial(fe, user_syms):
+                    dyn.append(conv(fe, f"dynamics of {s} in {label}"))
+                    eps.append(Fraction(0))
+                    texts.append(None)
+                    continue
+                nonpoly.check_supported(fe, what)
+                _check_symbols(fe, user_syms, what)
+                degree = nonpoly.DEFAULT_DEGREE if self.model_degree is None else self.model_degree
+                terms, e, text = nonpoly.model_row(fe.xreplace(sub), allv,
+                                                   nonpoly.cell_box(reg, len(allv)), degree, what)
+                ex = tuple(sorted(terms))
+                dyn.append(ExactPoly(ex, tuple(terms[m] for m in ex), len(allv)))
+                eps.append(e)
+                texts.append(text)
             h = conv(_exact(self.running_cost) * T, "running cost")
-            cells.append(NormalizedCell(label, dyn, reg, h))
+            if any(t is not None for t in texts):
+                cells.append(NormalizedCell(label, dyn, reg, h, eps, texts))
+            else:
+                cells.append(NormalizedCell(label, dyn, reg, h))
         phi = conv(self.terminal_cost, "terminal cost", False)
         return NormalizedProblem(
             name=self.name,
@@ -391,6 +421,13 @@ class Problem:
             cells=cells,
             terminal_cost=phi,
         )
+
+
+def _check_symbols(expr, allowed, what):
+    foreign = sp.sympify(expr).free_symbols - set(allowed)
+    if foreign:
+        names = ", ".join(sorted(str(s) for s in foreign))
+        raise ForeignSymbolError(f"{what}: symbol(s) {names} are neither states nor time")
 
 
 def _exact(expr):

@@ -29,8 +29,10 @@ Example (``examples/cubic1d.toml``)::
 An optional ``[model]`` table is informational (where the model came from; the F-16
 data files in ``sosvv/f16/data/`` record their fits there): it is not read into the
 problem. Expressions are parsed by sympy after a whitelist check: only numbers, the
-declared state and time names, ``+ - * / ** ^ ( )`` and whitespace are
-accepted, so a problem file cannot run code.
+declared state and time names, the allowed functions ``sin cos exp tanh``
+(non-polynomial dynamics, see :mod:`sosvv.nonpoly`; ``[nonpolynomial] degree = k``
+sets the degree of their polynomial models), ``+ - * / ** ^ ( )`` and
+whitespace are accepted, so a problem file cannot run code.
 """
 
 from __future__ import annotations
@@ -41,17 +43,22 @@ from pathlib import Path
 
 import sympy as sp
 
+from . import nonpoly
 from .errors import ModelError, ProblemFileError
 from .model import Box, Cell, Problem, Semialgebraic, State
 
 _TOP = {"name", "time", "states", "X", "X0", "XT", "XU", "cost", "cells", "relaxation",
-        "description", "parameters", "model"}
+        "description", "parameters", "model", "nonpolynomial"}
 _TIME = {"symbol", "horizon", "unit"}
 _STATE = {"name", "unit"}
 _SET = {"box", "constraints"}
 _COST = {"terminal", "running"}
 _CELL = {"name", "dynamics", "region"}
 _RELAX = {"orders", "solver", "margin", "settings"}
+_NONPOLY = {"degree"}
+# Allowed functions (non-polynomial dynamics, sosvv/nonpoly.py): a name here may be called in
+# an expression; nothing else but the declared names is looked up.
+_FUNCTIONS = nonpoly.FUNCTIONS
 _TOKEN = re.compile(r"\s*(?:(\d+\.?\d*(?:[eE][+-]?\d+)?|\.\d+(?:[eE][+-]?\d+)?)|([A-Za-z_]\w*)|(\*\*|[-+*/^()]))")
 
 
@@ -74,11 +81,12 @@ def _expr(ctx, field, text, names: dict):
         m = _TOKEN.match(s, pos)
         if not m or m.end() == pos:
             ctx.fail(field, f"unexpected character {s[pos]!r} in {text!r}")
-        if m.group(2) and m.group(2) not in names:
-            ctx.fail(field, f"unknown name {m.group(2)!r} in {text!r} (states and time: {sorted(names)})")
+        if m.group(2) and m.group(2) not in names and m.group(2) not in _FUNCTIONS:
+            ctx.fail(field, f"unknown name {m.group(2)!r} in {text!r} (states and time: "
+                            f"{sorted(names)}; functions: {sorted(_FUNCTIONS)})")
         pos = m.end()
     try:
-        return sp.sympify(s.replace("^", "**"), locals=names, rational=False)
+        return sp.sympify(s.replace("^", "**"), locals={**_FUNCTIONS, **names}, rational=False)
     except (sp.SympifyError, SyntaxError, TypeError) as exc:
         ctx.fail(field, f"cannot parse {text!r}: {exc}")
 
@@ -204,11 +212,16 @@ def load_problem(path) -> tuple[Problem, dict]:
     if "XU" in data:
         XU = _set(ctx, "XU", data["XU"], names, symbols + list(params))
     relax["XU"] = XU
+    npt = data.get("nonpolynomial", {})
+    _check_keys(ctx, "nonpolynomial", npt, _NONPOLY)
+    mdeg = npt.get("degree")
+    if mdeg is not None and (isinstance(mdeg, bool) or not isinstance(mdeg, int) or mdeg < 0):
+        ctx.fail("nonpolynomial.degree", f"expected an integer >= 0, got {mdeg!r}")
     try:
         problem = Problem(
             states=states, time=tsym, horizon=horizon, cells=cells, X=X, X0=X0, XT=XT,
             terminal_cost=phi, running_cost=h, name=str(data.get("name", Path(path).stem)),
-            time_unit=str(tm.get("unit", "s")), parameters=params,
+            time_unit=str(tm.get("unit", "s")), parameters=params, model_degree=mdeg,
         )
     except ModelError as exc:
         raise ProblemFileError(f"{path}: {exc}") from None

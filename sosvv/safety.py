@@ -58,7 +58,14 @@ from .solvers import Status, solve
 
 
 def _norm(problem) -> NormalizedProblem:
-    return problem.normalized if isinstance(problem, Problem) else problem
+    prob = problem.normalized if isinstance(problem, Problem) else problem
+    if any(getattr(c, "model_error", None) is not None for c in prob.cells):
+        # robust barriers/Lyapunov functions are not built yet: a certificate about the
+        # polynomial model alone would be misread as one about the real system
+        raise ModelError(f"{prob.name}: barrier and Lyapunov certificates for non-polynomial "
+                         "dynamics are not supported yet (only `sosvv bound` is robust to the "
+                         "model error)")
+    return prob
 
 
 def _time_poly(nv):

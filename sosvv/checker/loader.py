@@ -45,6 +45,7 @@ class Obligation:
     cell: int | None
     multipliers: tuple[Multiplier, ...]
     face: tuple[int, int] | None = None  # (state index i, side +-1) of a face obligation
+    vertex: tuple[int, ...] | None = None  # sign vector of W of a robust cell obligation
 
 
 @dataclass(frozen=True)
@@ -53,6 +54,10 @@ class Cell:
     region: tuple[Poly, ...]
     dynamics: tuple[Poly, ...]
     running_cost: Poly  # {} for kinds without running cost
+    # the optional "nonpolynomial" block: eps per row and the parsed expression F per row
+    # (None for a row that is its polynomial); both None for a plain polynomial cell
+    model_eps: tuple[Fraction, ...] | None = None
+    model_trees: tuple | None = None
 
 
 @dataclass(frozen=True)
@@ -348,7 +353,8 @@ def _problem(v: Any) -> Problem:
     cells = []
     for j, c in enumerate(cells_raw):
         cp = f"{P}.cells[{j}]"
-        cd = _obj(c, cp, fmt.KIND_CELL_KEYS[kind])
+        cd = _obj(c, cp, _with_optional(c, fmt.KIND_CELL_KEYS[kind],
+                                        fmt.CELL_OPTIONAL_KEYS if kind == fmt.PROBLEM_KIND else ()))
         dyn = _polys(cd["dynamics"], cp + ".dynamics", nvars)
         if len(dyn) != nstates:
             raise MalformedCertificate(
@@ -357,12 +363,18 @@ def _problem(v: Any) -> Problem:
         cost = (
             _poly(cd["running_cost"], cp + ".running_cost", nvars) if "running_cost" in cd else {}
         )
+        meps, mtrees = (
+            _nonpolynomial(cd["nonpolynomial"], cp + ".nonpolynomial", names)
+            if "nonpolynomial" in cd else (None, None)
+        )
         cells.append(
             Cell(
                 name=_text(cd["name"], cp + ".name"),
                 region=_polys(cd["region"], cp + ".region", nvars),
                 dynamics=dyn,
                 running_cost=cost,
+                model_eps=meps,
+                model_trees=mtrees,
             )
         )
     claim = _obj(d["claim"], P + ".claim", fmt.KIND_CLAIM_KEYS[kind])
@@ -396,6 +408,43 @@ def _problem(v: Any) -> Problem:
         form=form,
         horizon_kind=hkind,
     )
+
+
+def _with_optional(v: Any, keys: tuple[str, ...], optional: tuple[str, ...]) -> tuple[str, ...]:
+    """The key set of an object with optional keys: those present are added."""
+    if not isinstance(v, dict):
+        return keys
+    return keys + tuple(k for k in optional if k in v)
+
+
+def _nonpolynomial(v: Any, path: str, names: list[str]):
+    """The cell's ``nonpolynomial`` block: (eps per row, parsed expression or None per row)."""
+    from .expr import ExpressionError, parse
+
+    d = _obj(v, path, fmt.NONPOLY_KEYS)
+    nstates = len(names) - 1
+    exprs = _list(d["expressions"], path + ".expressions")
+    eps = _list(d["eps"], path + ".eps")
+    for key, lst in (("expressions", exprs), ("eps", eps)):
+        if len(lst) != nstates:
+            raise MalformedCertificate(f"{path}.{key}", f"{len(lst)} entries for {nstates} states")
+    out_eps = []
+    for i, e in enumerate(eps):
+        val = parse_number(e, f"{path}.eps[{i}]")
+        if val < 0:
+            raise MalformedCertificate(f"{path}.eps[{i}]", "a model-error bound must be >= 0")
+        out_eps.append(val)
+    trees = []
+    for i, t in enumerate(exprs):
+        if t is None:
+            trees.append(None)
+            continue
+        text = _text(t, f"{path}.expressions[{i}]")
+        try:
+            trees.append(parse(text, tuple(names)))
+        except ExpressionError as exc:
+            raise MalformedCertificate(f"{path}.expressions[{i}]", f"not an expression: {exc}") from None
+    return tuple(out_eps), tuple(trees)
 
 
 def _check_scaling(sc: dict, horizon: Fraction, X: tuple[Poly, ...], nvars: int) -> None:
@@ -493,6 +542,18 @@ def _face(v: Any, path: str, prob: Problem, kind: str) -> tuple[int, int] | None
     return (state, side)
 
 
+def _vertex(v: Any, path: str, prob: Problem) -> tuple[int, ...]:
+    lst = _list(v, path)
+    if len(lst) != prob.nvars - 1:
+        raise MalformedCertificate(path, f"{len(lst)} entries for {prob.nvars - 1} states")
+    out = []
+    for i, s in enumerate(lst):
+        if isinstance(s, bool) or s not in (-1, 0, 1):
+            raise MalformedCertificate(f"{path}[{i}]", "a vertex entry is -1, 0 or 1")
+        out.append(int(s))
+    return tuple(out)
+
+
 def _certificate(v: Any, prob: Problem):
     C = "certificate"
     kind = prob.kind
@@ -505,7 +566,9 @@ def _certificate(v: Any, prob: Problem):
     obls = []
     for i, o in enumerate(_list(d["obligations"], C + ".obligations")):
         op = f"{C}.obligations[{i}]"
-        od = _obj(o, op, fmt.KIND_OBLIGATION_KEYS[kind])
+        robust = kind == fmt.PROBLEM_KIND and isinstance(o, dict) and o.get("kind") == "cell"
+        od = _obj(o, op, _with_optional(o, fmt.KIND_OBLIGATION_KEYS[kind],
+                                        fmt.OBLIGATION_OPTIONAL_KEYS if robust else ()))
         name = _text(od["name"], op + ".name")
         okind = od["kind"]
         if okind not in kinds:
@@ -520,7 +583,8 @@ def _certificate(v: Any, prob: Problem):
             _multiplier(m, f"{op}.multipliers[{k}]", prob, cell)
             for k, m in enumerate(_list(od["multipliers"], op + ".multipliers"))
         )
-        obls.append(Obligation(name, okind, cell, mults, face))
+        vertex = _vertex(od["vertex"], op + ".vertex", prob) if "vertex" in od else None
+        obls.append(Obligation(name, okind, cell, mults, face, vertex))
     return gamma, vf, tuple(obls), params
 
 

@@ -27,6 +27,7 @@ lyapunov (V, epsilon, level): positive ``V - eps |z|^2`` on X; cell j
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from fractions import Fraction
 
@@ -58,10 +59,11 @@ class DerivedObligation:
     no_constant_basis: bool = False
     charge: str = BOX_CHARGE
     fixed: tuple[tuple[int, float], ...] = ()  # coordinates fixed on this set (sampling)
+    vertex: tuple[int, ...] | None = None  # robust cell: the vertex of W (field p + vertex eps)
 
     @property
     def key(self):
-        return (self.kind, self.cell, self.face)
+        return (self.kind, self.cell, self.face if self.vertex is None else ("vertex",) + self.vertex)
 
 
 def time_constraint(nvars: int) -> Poly:
@@ -117,14 +119,33 @@ def _derive_terminal(cert: Certificate) -> list[DerivedObligation]:
     )  # fmt: skip
     tc = time_constraint(n)
     for j, cell in enumerate(prob.cells):
-        lie = P.lie_derivative(v, cell.dynamics)
-        target = P.sub(P.scale(lie, -1), cell.running_cost)
-        out.append(
-            DerivedObligation(
-                "cell", j, f"cell {j}", target, _cell_constraints(prob, j, tc),
-                ((tc,) if tc else ()) + prob.X + cell.region, False, n,
-            )
-        )  # fmt: skip
+        for vx, field in robust_fields(cell, n):
+            lie = P.lie_derivative(v, field)
+            target = P.sub(P.scale(lie, -1), cell.running_cost)
+            label = f"cell {j}" if vx is None else f"cell {j} vertex {list(vx)}"
+            out.append(
+                DerivedObligation(
+                    "cell", j, label, target, _cell_constraints(prob, j, tc),
+                    ((tc,) if tc else ()) + prob.X + cell.region, False, n, vertex=vx,
+                )
+            )  # fmt: skip
+    return out
+
+
+def robust_fields(cell, n: int):
+    """(vertex, field) pairs of a cell: [(None, dynamics)] for a polynomial cell (or every
+    eps 0); else one per vertex sigma of W = prod [-eps_i, eps_i] (sigma_i = +-1 where
+    eps_i > 0, 0 elsewhere) with field dynamics_i + sigma_i eps_i.  The Liouville inequality
+    is affine in the disturbance w, so holding at these vertices it holds on all of W."""
+    eps = cell.model_eps
+    if eps is None or not any(e > 0 for e in eps):
+        return [(None, cell.dynamics)]
+    out = []
+    for vx in itertools.product(*[(-1, 1) if e > 0 else (0,) for e in eps]):
+        field = tuple(
+            P.add(f, P.constant(s * e, n)) if s else f for f, s, e in zip(cell.dynamics, vx, eps)
+        )
+        out.append((tuple(vx), field))
     return out
 
 
@@ -241,7 +262,8 @@ def match(cert: Certificate, derived: list[DerivedObligation]):
     """
     by_key: dict[tuple, list[tuple[int, Obligation]]] = {}
     for i, o in enumerate(cert.obligations):
-        by_key.setdefault((o.kind, o.cell, o.face), []).append((i, o))
+        slot = o.face if o.vertex is None else ("vertex",) + o.vertex
+        by_key.setdefault((o.kind, o.cell, slot), []).append((i, o))
     problems = []
     pairs = []
     for d in derived:

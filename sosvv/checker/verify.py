@@ -221,6 +221,10 @@ def analyse(cert: Certificate) -> Analysis:
     t0 = time.perf_counter()
     pairs, problems = match(cert, derive(cert))
     problems = problem_level_problems(cert) + problems
+    if any(c.model_eps is not None for c in cert.problem.cells):
+        from .enclosure import enclosure_problems  # non-polynomial cells: |F - p| <= eps
+
+        problems = problems + enclosure_problems(cert)
     residuals, structural = {}, {}
     for i, (d, o) in enumerate(pairs):
         if o is None:
@@ -341,7 +345,7 @@ def claim_sentence(cert: Certificate, figures: dict | None = None) -> str:
     prob = cert.problem
     if prob.kind == fmt.PROBLEM_KIND:
         among = AMONG_ENDING_IN_XT if prob.XT else ""
-        return f"worst terminal cost <= {P.to_float(prob.bound):.10g}{among}"
+        return f"worst terminal cost <= {P.to_float(prob.bound):.10g}{among}{_robust_words(prob)}"
     if prob.kind == fmt.BARRIER_KIND:
         when = "for all t >= 0" if prob.horizon_kind == "infinite" else "on [0, T]"
         if prob.form == "stay_in_X":
@@ -352,6 +356,15 @@ def claim_sentence(cert: Certificate, figures: dict | None = None) -> str:
     return (
         f"V is a Lyapunov function on X; {{V < level_proved{lv}}} is invariant and attracted to 0"
     )
+
+
+def _robust_words(prob) -> str:
+    """The claim's words for non-polynomial cells: the bound is for the true field F."""
+    eps = [e for c in prob.cells if c.model_eps is not None for e in c.model_eps]
+    if not eps:
+        return ""
+    return (f" for the non-polynomial system itself (model error |F - p| <= eps proved on every "
+            f"cell, max eps {P.to_float(max(eps)):.3g} in normalised units)")
 
 
 NO_TRAJECTORY_STAYS = "no trajectory from X0 stays in X on [0, T]"

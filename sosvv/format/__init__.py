@@ -67,6 +67,22 @@ PROVENANCE_OPTIONAL_KEYS = ("machine",)
 file was made. Informational only: it is in no hash and no check depends on it."""
 HASHES_KEYS = ("problem", "certificate")
 
+# Non-polynomial dynamics (terminal_cost_bound only; docs/certificate-format.md,
+# "Non-polynomial dynamics").  A cell may carry the optional key "nonpolynomial":
+# {"expressions": [null | <expr>] per row, "eps": [<num>] per row}, meaning the true
+# field is F (the expressions, in the normalised variables; null = the row's polynomial
+# itself) and |F_i - dynamics_i| <= eps_i on the cell's box.  Its cell obligations then
+# carry the optional key "vertex": one entry per state in {-1, 0, 1} (0 exactly where
+# eps_i = 0), one obligation per vertex of W = prod [-eps_i, eps_i], with the field
+# dynamics + vertex * eps.  A file without these keys is a plain polynomial certificate.
+CELL_OPTIONAL_KEYS = ("nonpolynomial",)
+NONPOLY_KEYS = ("expressions", "eps")
+OBLIGATION_OPTIONAL_KEYS = ("vertex",)
+# The expression grammar: numbers (digits, optional fraction part), the problem's variables,
+# + - * / ( ), ^ with an integer exponent, and these functions of one argument.
+NONPOLY_FUNCTIONS = ("sin", "cos", "exp", "tanh")
+MAX_EXPRESSION_NODES = 10_000
+
 OBLIGATION_KINDS = ("initial", "terminal", "cell")
 # Constraint references inside a multiplier: {"set": S, "index": k}, or
 # {"set": "time"} (no index) meaning tau * (1 - tau) >= 0.
@@ -252,6 +268,7 @@ __all__ = [
     "BARRIER_HORIZONS",
     "BARRIER_KIND",
     "CELL_KEYS",
+    "CELL_OPTIONAL_KEYS",
     "CERTIFICATE_KEYS",
     "CLAIM_KEYS",
     "CONSTRAINT_SETS",
@@ -276,7 +293,11 @@ __all__ = [
     "MAX_FILE_BYTES",
     "MAX_NUMBER_CHARS",
     "MAX_TEXT_CHARS",
+    "MAX_EXPRESSION_NODES",
     "MULTIPLIER_KEYS",
+    "NONPOLY_FUNCTIONS",
+    "NONPOLY_KEYS",
+    "OBLIGATION_OPTIONAL_KEYS",
     "OBLIGATION_KEYS",
     "OBLIGATION_KINDS",
     "POLY_KEYS",

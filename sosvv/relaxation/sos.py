@@ -8,6 +8,15 @@ find v(tau, z) and gamma minimising gamma subject to, in Putinar form,
     -(dv/dtau + grad v . f_j) - h_j = s0 + s_t tau(1 - tau)
                                      + sum_k s_k g_k             (X, cell j)   "cell j"
 
+For a cell with a non-polynomial row (:mod:`sosvv.nonpoly`), f_j is the
+polynomial model and the true field is f_j + w with |w_i| <= eps_i: the cell
+identity is imposed once per vertex sigma of W = prod [-eps_i, eps_i], with
+f_j + sigma eps in place of f_j ("cell j w+-..."). The condition is affine in
+w, so the vertices give it on all of W. (This vertex form needs no new
+unknowns and keeps the checker's cell derivation as it is, with a shifted
+field; its cost is 2^m identities for the m rows with eps_i > 0, which is 2
+for a pendulum-like system with one non-polynomial row.)
+
 with every s = b^T Q b, Q PSD. Then every trajectory from X0 that stays in X
 satisfies phi(z(1)) + int h <= v(0, z(0)) <= gamma (the dual of the
 piecewise occupation-measure LP, eq. ``pwise_measure`` of the seed paper).
@@ -29,6 +38,7 @@ import scipy.sparse as sps
 from ..conic import Cones, ConicProgram, smat
 from ..model import NormalizedProblem
 from ..poly import Poly, monomials
+from ..nonpoly import vertex_label, vertices
 from .degrees import Degrees
 from .terms import gram_terms, lie_terms, row_positions
 
@@ -51,6 +61,7 @@ class Obligation:
     rows: np.ndarray  # exponent rows (monomials) matched by this identity
     row_offset: int
     multipliers: tuple[Multiplier, ...]
+    vertex: tuple | None = None  # sign vector of the model-error box W (robust cells)
 
 
 @dataclass(frozen=True, eq=False)
@@ -119,21 +130,23 @@ class SOSRelaxation:
         # cells
         time_g = Poly(np.array([[1] + [0] * (nv - 1), [2] + [0] * (nv - 1)]), np.array([1.0, -1.0]))
         for j, cell in enumerate(prob.cells):
-            if deg.value_function == 0 and cell.running_cost.to_float().is_zero():
-                # Facial reduction of a trivial identity: with v constant and h = 0 the cell
-                # identity is 0 = 0, and every Gram matrix in it would be forced to zero (no
-                # interior point, so no certificate could pass a PSD check). No rows, no blocks.
-                obligations.append(Obligation(f"cell {j}", "cell", j, tx_rows[:0], row_offset, ()))
-                continue
-            gs = [None, time_g] + [g.to_float() for g in prob.X] + [g.to_float() for g in cell.region]
-            labels = (
-                [None, {"set": "time"}]
-                + [{"set": "X", "index": k} for k in range(len(prob.X))]
-                + [{"set": "region", "index": k} for k in range(len(cell.region))]
-            )
-            obligations.append(Obligation(f"cell {j}", "cell", j, tx_rows, row_offset,
-                                          make_mults(gs, labels, None)))
-            row_offset += len(tx_rows)
+            for vx in vertices(cell.model_error):
+                name = f"cell {j}" if vx is None else f"cell {j} w{vertex_label(vx)}"
+                if deg.value_function == 0 and cell.running_cost.to_float().is_zero():
+                    # Facial reduction of a trivial identity: with v constant and h = 0 the cell
+                    # identity is 0 = 0, and every Gram matrix in it would be forced to zero (no
+                    # interior point, so no certificate could pass a PSD check). No rows, no blocks.
+                    obligations.append(Obligation(name, "cell", j, tx_rows[:0], row_offset, (), vx))
+                    continue
+                gs = [None, time_g] + [g.to_float() for g in prob.X] + [g.to_float() for g in cell.region]
+                labels = (
+                    [None, {"set": "time"}]
+                    + [{"set": "X", "index": k} for k in range(len(prob.X))]
+                    + [{"set": "region", "index": k} for k in range(len(cell.region))]
+                )
+                obligations.append(Obligation(name, "cell", j, tx_rows, row_offset,
+                                              make_mults(gs, labels, None), vx))
+                row_offset += len(tx_rows)
         self.obligations = tuple(obligations)
         self.cones = Cones(free=f_free, nonneg=0, psd=tuple(blocks))
         self.program = self._assemble(row_offset)
@@ -173,7 +186,11 @@ class SOSRelaxation:
             else:
                 cell = prob.cells[ob.cell]
                 # -(dv/dtau + sum_i dv/dz_i f_i) - h   (h moves to b)
-                E, c, coef = lie_terms(V, cell.dynamics_float)
+                field = cell.dynamics_float
+                if ob.vertex is not None:  # the shifted field f_j + sigma eps
+                    field = [f + Poly.constant(float(sg * e), nv) if sg else f
+                             for f, sg, e in zip(field, ob.vertex, cell.model_error)]
+                E, c, coef = lie_terms(V, field)
                 add(self._rows_of(ob, E, "Lie derivative"), vcols[c], -coef)
                 h = cell.running_cost.to_float()
                 if not h.is_zero():

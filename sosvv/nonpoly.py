@@ -1,0 +1,360 @@
+"""Non-polynomial dynamics: polynomial models with rigorous model-error bounds.
+
+A dynamics row may use, besides polynomials, the functions of
+:data:`FUNCTIONS` (``sin, cos, exp, tanh``), integer powers and division by an
+expression (which must stay away from zero on the cell: the error bound below
+is infinite otherwise and the problem is refused).  On each cell, each such row
+``F_i`` (normalised: ``dz_i/dtau = F_i(tau, z)``) is replaced by
+
+* ``p_i``: a least-squares fit of total degree ``degree`` on a Chebyshev grid
+  of the cell's box (in the variables ``F_i`` involves), coefficients rounded
+  to binary64, and
+* ``eps_i``: a rigorous upper bound of ``sup |F_i - p_i|`` over the cell's box,
+  from interval (arb ball) arithmetic and branch-and-bound over the box, never
+  from sampling: each sub-box is bounded by the centred form
+  ``e(m) + sum_j de/dz_j(B) [-r_j, r_j]`` (the natural interval extension when
+  tighter), boxes are bisected until the worst upper bound is within
+  :data:`REL_TOL` of the largest value seen, and ``eps_i`` is that upper bound
+  times ``1 + SLACK`` rounded up to a binary64 number (the slack lets the
+  checker's own, independent re-proof finish in few boxes).
+
+Then every trajectory of the real system satisfies ``z' = p(z) + w`` with
+``|w_i| <= eps_i`` on the cell, and the SOS relaxation imposes the Liouville
+inequality at the 2^m vertices of that box of w (m = rows with eps_i > 0,
+:func:`vertices`); the certificate file carries ``p``, ``eps`` and the
+normalised expression ``F`` in the small grammar of
+``docs/certificate-format.md`` (:func:`to_text`), and the checker re-proves
+``|F - p| <= eps`` itself.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import math
+from fractions import Fraction
+
+import numpy as np
+import sympy as sp
+
+from .errors import ModelError
+
+FUNCTIONS = {"sin": sp.sin, "cos": sp.cos, "exp": sp.exp, "tanh": sp.tanh}
+"""Function names a problem file may use (the allowed-function table of problemfile.py)."""
+
+DEFAULT_DEGREE = 3
+REL_TOL = 1.0 / 256
+SLACK = 1.0 / 128
+MAX_BOXES = 4000
+MAX_GRID = 20000
+
+
+def is_polynomial(expr, symbols) -> bool:
+    expr = sp.sympify(expr)
+    try:
+        return sp.Poly(expr, *symbols).domain.is_Exact if symbols else expr.is_number
+    except sp.PolynomialError:
+        return False
+
+
+def check_supported(expr, what: str) -> None:
+    """Refuse anything outside the whitelist (non-integer powers, other functions...)."""
+    for node in sp.preorder_traversal(sp.sympify(expr)):
+        if isinstance(node, (sp.Add, sp.Mul, sp.Symbol, sp.Rational, sp.Float)):
+            continue
+        if node is sp.E:
+            continue
+        if isinstance(node, sp.Pow):
+            if not (node.exp.is_Integer):
+                raise ModelError(f"{what}: only integer powers are supported, got {node}")
+            continue
+        if isinstance(node, tuple(FUNCTIONS.values())):
+            continue
+        raise ModelError(f"{what}: {node} is not supported (allowed: polynomials, "
+                         f"{', '.join(FUNCTIONS)}, division, integer powers)")
+
+
+# ------------------------------------------------------------------ text form
+def to_text(expr) -> str:
+    """The expression in the certificate grammar, fully parenthesised."""
+    e = sp.sympify(expr)
+    if e is sp.E:
+        return "exp(1)"
+    if isinstance(e, sp.Float):
+        e = sp.Rational(e)
+    if e.is_Integer:
+        return str(int(e)) if e >= 0 else f"(-{-int(e)})"
+    if e.is_Rational:
+        s = f"{abs(int(e.p))}/{int(e.q)}"
+        return f"({s})" if e > 0 else f"(-{s})"
+    if e.is_Symbol:
+        return str(e)
+    if isinstance(e, sp.Add):
+        return "(" + " + ".join(to_text(a) for a in e.args) + ")"
+    if isinstance(e, sp.Mul):
+        return "(" + "*".join(to_text(a) for a in e.args) + ")"
+    if isinstance(e, sp.Pow):
+        n = int(e.exp)
+        if n >= 0:
+            return f"({to_text(e.base)}^{n})"
+        return f"(1/({to_text(e.base)}^{-n}))"
+    for name, fn in FUNCTIONS.items():
+        if isinstance(e, fn):
+            return f"{name}({to_text(e.args[0])})"
+    raise ModelError(f"cannot write {e} in the certificate expression grammar")
+
+
+# ------------------------------------------------------------ ball arithmetic
+def _arb():
+    from flint import arb
+
+    return arb
+
+
+def _arb_of(q: Fraction):
+    arb = _arb()
+    return arb(q.numerator) / arb(q.denominator) if q.denominator != 1 else arb(q.numerator)
+
+
+def _monotone(fn):
+    arb = _arb()
+
+    def f(x):
+        if x.rad() == 0:
+            return fn(x)
+        return fn(x.lower()).union(fn(x.upper()))
+
+    return f
+
+
+def _compile(expr, index: dict):
+    """A closure env -> arb for a whitelisted sympy expression (env: list of arb)."""
+    arb = _arb()
+    e = expr
+    if e is sp.E:
+        return lambda env: arb(1).exp()
+    if e.is_Number:
+        q = Fraction(int(sp.Rational(e).p), int(sp.Rational(e).q))
+        c = _arb_of(q)
+        return lambda env: c
+    if e.is_Symbol:
+        k = index[e]
+        return lambda env: env[k]
+    args = [_compile(a, index) for a in e.args]
+    if isinstance(e, sp.Add):
+        def add(env):
+            s = args[0](env)
+            for a in args[1:]:
+                s = s + a(env)
+            return s
+        return add
+    if isinstance(e, sp.Mul):
+        def mul(env):
+            s = args[0](env)
+            for a in args[1:]:
+                s = s * a(env)
+            return s
+        return mul
+    if isinstance(e, sp.Pow):
+        n = int(e.exp)
+        b = args[0]
+        if n >= 0:
+            return lambda env: b(env) ** n
+        return lambda env: 1 / (b(env) ** (-n))
+    fns = {sp.sin: arb.sin, sp.cos: arb.cos, sp.exp: _monotone(arb.exp),
+           sp.tanh: _monotone(arb.tanh)}
+    for cls, fn in fns.items():
+        if isinstance(e, cls):
+            a0 = args[0]
+            return lambda env: fn(a0(env))
+    raise ModelError(f"cannot evaluate {e} in interval arithmetic")
+
+
+def _upper_fraction(x) -> Fraction | None:
+    """An exact rational >= every point of the arb ball x (None if not finite)."""
+    if not x.is_finite():
+        return None
+    m, e = x.upper().mid().man_exp()
+    return Fraction(int(m)) * (Fraction(2) ** int(e))
+
+
+def float_up(q: Fraction) -> float:
+    f = float(q)
+    if Fraction(f) < q:
+        f = math.nextafter(f, math.inf)
+    return f
+
+
+# --------------------------------------------------------------------- fitting
+def _fit(F, used, box, degree):
+    """Least-squares fit on a Chebyshev grid in local coordinates; float coefficients in z."""
+    f = sp.lambdify(used, F, modules="numpy")
+    k = len(used)
+    m = max(2 * (degree + 1), 4)
+    while m ** k > MAX_GRID and m > degree + 1:
+        m -= 1
+    nodes = np.cos(np.pi * (np.arange(m) + 0.5) / m)
+    grid = np.array(list(itertools.product(nodes, repeat=k)))  # local u in [-1, 1]
+    lo = np.array([float(box[s][0]) for s in used])
+    hi = np.array([float(box[s][1]) for s in used])
+    c, r = (lo + hi) / 2, (hi - lo) / 2
+    z = c + r * grid
+    with np.errstate(all="ignore"):
+        vals = np.broadcast_to(np.asarray(f(*z.T), dtype=float), (len(z),))
+    if not np.all(np.isfinite(vals)):
+        raise ModelError("not finite on the cell's box")
+    exps = [a for a in itertools.product(range(degree + 1), repeat=k) if sum(a) <= degree]
+    A = np.array([[np.prod(u ** np.array(a)) for a in exps] for u in grid])
+    coef, *_ = np.linalg.lstsq(A, vals, rcond=None)
+    # expand sum coef_a prod ((z - c)/r)^a exactly, then round each z-coefficient to binary64
+    zs = sp.symbols(f"w0:{k}")
+    poly = 0
+    for a, ca in zip(exps, coef):
+        term = sp.Rational(float(ca))
+        for zi, ai, ci, ri in zip(zs, a, c, r):
+            term *= ((zi - sp.Rational(float(ci))) / sp.Rational(float(ri))) ** ai
+        poly += term
+    P = sp.Poly(sp.expand(poly), *zs)
+    out = {}
+    big = max((abs(float(cf)) for _, cf in P.terms()), default=0.0)
+    for mono, cf in P.terms():
+        val = float(cf)
+        if abs(val) > 1e-13 * big:  # solver noise; eps is computed for the p kept
+            out[tuple(int(t) for t in mono)] = Fraction(val)
+    return out
+
+
+def _poly_expr(terms: dict, used):
+    return sp.Add(*[sp.Rational(c.numerator, c.denominator) * sp.Mul(*[s**a for s, a in zip(used, mono)])
+                    for mono, c in terms.items()])
+
+
+# ----------------------------------------------------------- error bounding
+def error_bound(F, p_expr, used, box, *, rel_tol=REL_TOL, max_boxes=MAX_BOXES):
+    """(upper, lower): rigorous sup bound of |F - p| on the box, and a value attained.
+
+    Branch-and-bound with the centred form; raises ModelError if some box stays
+    unbounded (e.g. a denominator that vanishes) when the budget runs out.
+    """
+    arb = _arb()
+    e = sp.sympify(F) - p_expr
+    index = {s: i for i, s in enumerate(used)}
+    ev = _compile(e, index)
+    grads = [_compile(sp.diff(e, s), index) for s in used]
+
+    def bound(b):
+        env = [arb(lo).union(arb(hi)) for lo, hi in b]
+        nat = ev(env)
+        mid = [arb((lo + hi) / 2) for lo, hi in b]
+        em = ev(mid)
+        cen = em
+        for g, x, m in zip(grads, env, mid):
+            cen = cen + g(env) * (x - m)
+        ups = [u for u in (_upper_fraction(abs(nat)), _upper_fraction(abs(cen))) if u is not None]
+        low = Fraction(0)
+        if em.is_finite():
+            m, ex = abs(em).lower().mid().man_exp()
+            low = max(Fraction(0), Fraction(int(m)) * Fraction(2) ** int(ex))
+        return (min(ups) if ups else None), low
+
+    start = [(float(box[s][0]), float(box[s][1])) for s in used]
+    widths = [max(hi - lo, 1e-300) for lo, hi in start]
+    ub, best = bound(start)
+    heap = [(-(ub if ub is not None else math.inf), 0, start)]
+    count = itertools.count(1)
+    n = 1
+    while True:
+        negu, _, b = heap[0]
+        u = -negu
+        if u != math.inf and u <= best * (1 + rel_tol) + 1e-300:
+            break
+        if n >= max_boxes:
+            break
+        heapq.heappop(heap)
+        j = max(range(len(b)), key=lambda i: (b[i][1] - b[i][0]) / widths[i])
+        lo, hi = b[j]
+        midv = (lo + hi) / 2
+        if not lo < midv < hi:
+            heapq.heappush(heap, (negu, next(count), b))
+            break
+        for half in ((lo, midv), (midv, hi)):
+            nb = list(b)
+            nb[j] = half
+            ubh, lowh = bound(nb)
+            best = max(best, lowh)
+            n += 1
+            heapq.heappush(heap, (-(float(ubh) if ubh is not None else math.inf), next(count), nb))
+    top = -heap[0][0]
+    if top == math.inf:
+        bad = heap[0][2]
+        raise ModelError(f"cannot bound the expression on the box {bad} (division by zero or "
+                         f"overflow there?)")
+    worst = max(Fraction(-x[0]) for x in heap)
+    return worst, best
+
+
+def cell_box(region, nvars: int) -> dict:
+    """The box of a cell in normalised (tau, z): tau in [0, 1], z in [-1, 1], narrowed by the
+    region's univariate linear inequalities ``a z_i + b >= 0`` (exact)."""
+    box = {0: (Fraction(0), Fraction(1))}
+    for i in range(1, nvars):
+        box[i] = (Fraction(-1), Fraction(1))
+    for g in region:
+        used = {i for e in g.exps for i, k in enumerate(e) if k}
+        if len(used) != 1:
+            continue
+        (i,) = used
+        terms = dict(zip(g.exps, g.coefs))
+        if max(sum(e) for e in terms) != 1:
+            continue
+        a = sum(c for e, c in terms.items() if e[i] == 1)
+        b = sum((c for e, c in terms.items() if not any(e)), Fraction(0))
+        lo, hi = box[i]
+        if a > 0:
+            lo = max(lo, -b / a)
+        elif a < 0:
+            hi = min(hi, -b / a)
+        if lo > hi:
+            lo = hi = (lo + hi) / 2  # empty cell: any enclosure holds on it
+        box[i] = (lo, hi)
+    return box
+
+
+def model_row(F, allv, box: dict, degree: int, what: str):
+    """(p terms over allv as {exps: Fraction}, eps Fraction (a binary64 value), text of F)."""
+    F = sp.sympify(F)
+    F = F.xreplace({f: sp.Rational(f) for f in F.atoms(sp.Float)})
+    check_supported(F, what)
+    used = [s for s in allv if s in F.free_symbols]
+    if not isinstance(degree, int) or isinstance(degree, bool) or degree < 0:
+        raise ModelError(f"{what}: model degree must be an integer >= 0, got {degree!r}")
+    sbox = {s: box[allv.index(s)] for s in used}
+    if not used:
+        raise ModelError(f"{what}: a constant non-polynomial row {F}; write its value")
+    try:
+        terms = _fit(F, used, sbox, degree)
+        p_expr = _poly_expr(terms, used)
+        upper, _ = error_bound(F, p_expr, used, sbox)
+    except ModelError as exc:
+        raise ModelError(f"{what}: {exc}") from None
+    eps = Fraction(float_up(upper * (1 + Fraction(SLACK))))
+    full = {}
+    for mono, c in terms.items():
+        e = [0] * len(allv)
+        for s, a in zip(used, mono):
+            e[allv.index(s)] = a
+        full[tuple(e)] = c
+    return full, eps, to_text(F)
+
+
+def vertices(eps) -> list:
+    """Sign vectors of the box W = prod [-eps_i, eps_i]: +-1 where eps_i > 0, 0 elsewhere.
+    ``[None]`` when every eps_i is 0 (a plain polynomial cell)."""
+    if eps is None or not any(e > 0 for e in eps):
+        return [None]
+    choices = [(-1, 1) if e > 0 else (0,) for e in eps]
+    return [tuple(v) for v in itertools.product(*choices)]
+
+
+def vertex_label(v) -> str:
+    return "".join("+" if s > 0 else "-" if s < 0 else "0" for s in v)

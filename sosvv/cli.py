@@ -86,8 +86,11 @@ def cmd_bound(args) -> int:
     if not args.json:
         print(f"{_esc(problem.name)}: maximise phi(x(T)), T = {problem.horizon:g} {_esc(problem.time_unit)}, "
               f"{len(problem.states)} states, {len(problem.cells)} cell(s); solver {solver}")
+        for line in _model_error_lines(problem):
+            print(line)
         print(f"{'order':>5} {'dual (SOS)':>14} {'primal (moment)':>16} {'certified':>12} "
               f"{'status':>15} {'build s':>8} {'solve s':>8} {'cpu s':>8} {'peak MB':>8}  certificate")
+    robust = bool(_model_error_lines(problem))
     worst = 0
     for d in orders:
         try:
@@ -129,12 +132,29 @@ def cmd_bound(args) -> int:
                   f"{r.peak_rss_mb:8.0f}  {_esc(cert)}", flush=True)
             for c in r.conclusions:
                 print(f"{'':>5} => {_esc(c)} (proved by the checker)")
+            if robust and r.certified == "proved":
+                print(f"{'':>5} => the bound holds for the non-polynomial system itself, with the "
+                      "model error eps stated above (the checker re-proved |F - p| <= eps)")
     if args.json:
         print(json.dumps({"problem": problem.name, "solver": solver, "orders": rows}, indent=1))
     elif not args.certificate_dir:
         print("(dual/primal: solver numbers, not proofs; certified: proved by the independent checker "
               "on the margin solution; --certificate-dir DIR --verify writes and re-checks the files)")
     return worst
+
+
+def _model_error_lines(problem) -> list[str]:
+    """What a non-polynomial problem's models are: eps per cell and row (normalised units)."""
+    prob = problem.normalized
+    out = []
+    for c in prob.cells:
+        if c.model_error is None:
+            continue
+        eps = ", ".join(f"{_esc(n)}' {float(e):.3g}" for n, e, t in
+                        zip(prob.state_names, c.model_error, c.expressions) if t is not None)
+        out.append(f"  non-polynomial cell {_esc(c.name)}: polynomial model with rigorous model "
+                   f"error eps: {eps} (normalised units)")
+    return out
 
 
 def _verify_file(path) -> str:

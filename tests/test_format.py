@@ -158,12 +158,13 @@ def test_schema_key_sets_match_the_constants():
         assert set(claim) == set(fmt.KIND_CLAIM_KEYS[kind])
         obl = d[f"certificate_{kind}"]["properties"]["obligations"]["items"]
         obl = d["obligation"] if "$ref" in obl else obl
-        assert set(obl["properties"]) == set(fmt.KIND_OBLIGATION_KEYS[kind])
+        optional = set(fmt.OBLIGATION_OPTIONAL_KEYS) if kind == fmt.PROBLEM_KIND else set()
+        assert set(obl["properties"]) == set(fmt.KIND_OBLIGATION_KEYS[kind]) | optional
         assert set(obl["properties"]["kind"]["enum"]) == set(fmt.KIND_OBLIGATION_KINDS[kind])
     assert set(s["properties"]["provenance"]["properties"]) == \
         set(fmt.PROVENANCE_KEYS) | set(fmt.PROVENANCE_OPTIONAL_KEYS)
     assert set(s["properties"]["provenance"]["required"]) == set(fmt.PROVENANCE_KEYS)
     assert set(d["multiplier"]["properties"]) == set(fmt.MULTIPLIER_KEYS)
-    assert set(d["cell"]["properties"]) == set(fmt.CELL_KEYS)
+    assert set(d["cell"]["properties"]) == set(fmt.CELL_KEYS) | set(fmt.CELL_OPTIONAL_KEYS)
     sets = d["constraint"]["oneOf"][2]["properties"]["set"]["enum"] + ["time"]
     assert set(sets) == set(fmt.CONSTRAINT_SETS)

@@ -127,6 +127,24 @@ def _monotone(fn):
     return f
 
 
+def _ipow(x, n: int):
+    """x^n (n >= 0) of a ball, tight: endpoints, and 0 for an even power of a ball around 0.
+    (arb's own ``**`` goes through real powers and can return nan for balls around 0.)"""
+    arb = _arb()
+    if n == 0:
+        return arb(1)
+    if x.rad() == 0:
+        r = arb(1)
+        for _ in range(n):
+            r = r * x
+        return r
+    lo, hi = x.lower(), x.upper()
+    out = _ipow(lo, n).union(_ipow(hi, n))
+    if n % 2 == 0 and lo <= 0 and hi >= 0:
+        out = out.union(arb(0))
+    return out
+
+
 def _compile(expr, index: dict):
     """A closure env -> arb for a whitelisted sympy expression (env: list of arb)."""
     arb = _arb()
@@ -159,8 +177,8 @@ def _compile(expr, index: dict):
         n = int(e.exp)
         b = args[0]
         if n >= 0:
-            return lambda env: b(env) ** n
-        return lambda env: 1 / (b(env) ** (-n))
+            return lambda env: _ipow(b(env), n)
+        return lambda env: 1 / _ipow(b(env), -n)
     fns = {sp.sin: arb.sin, sp.cos: arb.cos, sp.exp: _monotone(arb.exp),
            sp.tanh: _monotone(arb.tanh)}
     for cls, fn in fns.items():
@@ -240,17 +258,29 @@ def error_bound(F, p_expr, used, box, *, rel_tol=REL_TOL, max_boxes=MAX_BOXES):
     e = sp.sympify(F) - p_expr
     index = {s: i for i, s in enumerate(used)}
     ev = _compile(e, index)
-    grads = [_compile(sp.diff(e, s), index) for s in used]
+    d1 = [sp.diff(e, s) for s in used]
+    grads = [_compile(g, index) for g in d1]
+    hess = {(i, j): _compile(sp.diff(d1[i], used[j]), index)
+            for i in range(len(used)) for j in range(i, len(used))}
 
     def bound(b):
         env = [arb(lo).union(arb(hi)) for lo, hi in b]
-        nat = ev(env)
         mid = [arb((lo + hi) / 2) for lo, hi in b]
+        d = [x - m for x, m in zip(env, mid)]
+        nat = ev(env)
         em = ev(mid)
+        # first-order (mean-value) form and second-order Taylor form about the midpoint
         cen = em
-        for g, x, m in zip(grads, env, mid):
-            cen = cen + g(env) * (x - m)
-        ups = [u for u in (_upper_fraction(abs(nat)), _upper_fraction(abs(cen))) if u is not None]
+        for g, di in zip(grads, d):
+            cen = cen + g(env) * di
+        tay = em
+        for g, di in zip(grads, d):
+            tay = tay + g(mid) * di
+        for (i, j), h in hess.items():
+            hij = h(env)
+            tay = tay + (hij * d[i] * d[j] if i != j else hij * _ipow(d[i], 2) / 2)
+        ups = [u for u in (_upper_fraction(abs(nat)), _upper_fraction(abs(cen)),
+                           _upper_fraction(abs(tay))) if u is not None]
         low = Fraction(0)
         if em.is_finite():
             m, ex = abs(em).lower().mid().man_exp()

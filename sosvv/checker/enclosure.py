@@ -11,11 +11,12 @@ with no help from the file beyond F, p and eps:
   X's and the cell region's own inequalities imply (:func:`sosvv.checker.box.derive_box`);
   the cell lies inside it;
 * the error e = F - p is evaluated in ball arithmetic (python-flint ``arb``,
-  :data:`PRECISION` bits) with forward-mode derivatives: on a box B, e(B) is
-  enclosed by the natural extension and by the mean-value form
-  ``e(m) + sum_j de/dz_j(B) (z_j - m_j)``, where every coordinate on which
-  de/dz_j(B) has a strict sign is first moved to the face where e is largest
-  (for the upper bound) or smallest (for the lower bound);
+  :data:`PRECISION` bits) with forward-mode first and second derivatives: on a
+  box B, every coordinate on which de/dz_j(B) has a strict sign is first fixed
+  at the face where e is largest (for the upper bound) or smallest (for the
+  lower bound), giving a point m and a face B'; e on B' is enclosed by the
+  natural extension, the mean-value form ``e(m) + grad e(B) . (z - m)`` and the
+  second-order form ``e(m) + grad e(m) . (z - m) + (z - m)^T H(B) (z - m) / 2``;
 * branch-and-bound: a box is done when its enclosure lies in [-eps, eps]; a
   point (box centre, or the monotone corner) where |e| > eps for certain refutes
   the enclosure; otherwise the box is bisected along its widest side (exact
@@ -45,13 +46,16 @@ def _flint():
 
 
 class _Jet:
-    """A value with its gradient over the box's variables (all arb)."""
+    """A value with its gradient and (order 2) Hessian over the box's variables (all arb).
 
-    __slots__ = ("v", "g")
+    ``g`` is None at order 0, ``h`` (a dict (i, j) -> arb, i <= j) is None below order 2."""
 
-    def __init__(self, v, g):
+    __slots__ = ("v", "g", "h")
+
+    def __init__(self, v, g=None, h=None):
         self.v = v
         self.g = g
+        self.h = h
 
 
 def _q(arb, q: Fraction):
@@ -66,94 +70,138 @@ def _monotone(arb, fn, x):
     return fn(x.lower()).union(fn(x.upper()))
 
 
-def _eval(tree, env, arb, k, grad: bool):
-    """Evaluate a parsed tree on env (var index -> _Jet)."""
+def _power(arb, x, n: int):
+    """x^n for an integer n >= 0: exact products at the ends of the ball, joined, with 0
+    added for an even n when the ball contains 0 (arb's ``**`` may give nan there)."""
+    if n == 0:
+        return arb(1)
+    if x.rad() == 0:
+        out = x
+        for _ in range(n - 1):
+            out = out * x
+        return out
+    a, b = _power(arb, x.lower(), n), _power(arb, x.upper(), n)
+    out = a.union(b)
+    if n % 2 == 0 and x.lower() <= 0 <= x.upper():
+        out = out.union(arb(0))
+    return out
+
+
+def _const(arb, c, k, order):
+    return _Jet(c, [arb(0)] * k if order else None,
+                {(i, j): arb(0) for i in range(k) for j in range(i, k)} if order > 1 else None)
+
+
+def _lin(a, b, sa, sb):
+    """sa * a + sb * b for jets (sa, sb = +-1)."""
+    v = a.v * sa + b.v * sb
+    g = None if a.g is None else [x * sa + y * sb for x, y in zip(a.g, b.g)]
+    h = None if a.h is None else {k: a.h[k] * sa + b.h[k] * sb for k in a.h}
+    return _Jet(v, g, h)
+
+
+def _mul(a, b):
+    v = a.v * b.v
+    g = None if a.g is None else [a.v * y + b.v * x for x, y in zip(a.g, b.g)]
+    h = None
+    if a.h is not None:
+        h = {(i, j): a.h[(i, j)] * b.v + b.h[(i, j)] * a.v + a.g[i] * b.g[j] + a.g[j] * b.g[i]
+             for (i, j) in a.h}
+    return _Jet(v, g, h)
+
+
+def _chain(a, f0, f1, f2):
+    """f(a) from f(a.v) = f0, f'(a.v) = f1, f''(a.v) = f2 (f1, f2 only as needed)."""
+    g = None if a.g is None else [f1 * x for x in a.g]
+    h = None
+    if a.h is not None:
+        h = {(i, j): f1 * a.h[(i, j)] + f2 * a.g[i] * a.g[j] for (i, j) in a.h}
+    return _Jet(f0, g, h)
+
+
+def _eval(tree, env, arb, k, order):
+    """Evaluate a parsed tree on env (var index -> _Jet) to the given derivative order."""
     t = tree[0]
-    zero = [arb(0)] * k if grad else None
     if t == "num":
-        return _Jet(_q(arb, tree[1]), zero)
+        return _const(arb, _q(arb, tree[1]), k, order)
     if t == "var":
         return env[tree[1]]
     if t == "neg":
-        a = _eval(tree[1], env, arb, k, grad)
-        return _Jet(-a.v, [-x for x in a.g] if grad else None)
+        a = _eval(tree[1], env, arb, k, order)
+        return _lin(a, a, -1, 0)
     if t in ("add", "sub", "mul", "div"):
-        a = _eval(tree[1], env, arb, k, grad)
-        b = _eval(tree[2], env, arb, k, grad)
+        a = _eval(tree[1], env, arb, k, order)
+        b = _eval(tree[2], env, arb, k, order)
         if t == "add":
-            return _Jet(a.v + b.v, [x + y for x, y in zip(a.g, b.g)] if grad else None)
+            return _lin(a, b, 1, 1)
         if t == "sub":
-            return _Jet(a.v - b.v, [x - y for x, y in zip(a.g, b.g)] if grad else None)
+            return _lin(a, b, 1, -1)
         if t == "mul":
-            return _Jet(a.v * b.v, [a.v * y + b.v * x for x, y in zip(a.g, b.g)] if grad else None)
-        q = a.v / b.v
-        return _Jet(q, [(x - q * y) / b.v for x, y in zip(a.g, b.g)] if grad else None)
+            return _mul(a, b)
+        r = 1 / b.v
+        return _mul(a, _chain(b, r, -r * r, 2 * r * r * r))
     if t == "pow":
-        a = _eval(tree[1], env, arb, k, grad)
+        a = _eval(tree[1], env, arb, k, order)
         n = tree[2]
         if n == 0:
-            return _Jet(arb(1), zero)
+            return _const(arb, arb(1), k, order)
+        x = a.v
         if n > 0:
-            v = a.v**n
-            d = n * a.v ** (n - 1) if grad else None
+            f0 = _power(arb, x, n)
+            f1 = n * _power(arb, x, n - 1)
+            f2 = n * (n - 1) * _power(arb, x, n - 2) if n >= 2 else arb(0)
         else:
-            v = 1 / a.v ** (-n)
-            d = n / a.v ** (1 - n) if grad else None
-        return _Jet(v, [d * x for x in a.g] if grad else None)
+            f0 = 1 / _power(arb, x, -n)
+            f1 = n / _power(arb, x, 1 - n)
+            f2 = n * (n - 1) / _power(arb, x, 2 - n)
+        return _chain(a, f0, f1, f2)
     if t == "fn":
-        a = _eval(tree[2], env, arb, k, grad)
-        name = tree[1]
+        a = _eval(tree[2], env, arb, k, order)
+        name, x = tree[1], a.v
         if name == "sin":
-            v, d = a.v.sin(), (a.v.cos() if grad else None)
-        elif name == "cos":
-            v, d = a.v.cos(), (-a.v.sin() if grad else None)
-        elif name == "exp":
-            v = _monotone(arb, arb.exp, a.v)
-            d = v
-        elif name == "tanh":
-            v = _monotone(arb, arb.tanh, a.v)
-            d = (1 - v * v) if grad else None
-        else:  # the parser admits only the functions above
-            raise AssertionError(f"function {name!r}")
-        return _Jet(v, [d * x for x in a.g] if grad else None)
+            s_, c_ = x.sin(), x.cos()
+            return _chain(a, s_, c_, -s_)
+        if name == "cos":
+            s_, c_ = x.sin(), x.cos()
+            return _chain(a, c_, -s_, -c_)
+        if name == "exp":
+            e_ = _monotone(arb, arb.exp, x)
+            return _chain(a, e_, e_, e_)
+        if name == "tanh":
+            th = _monotone(arb, arb.tanh, x)
+            d1 = 1 - th * th
+            return _chain(a, th, d1, -2 * th * d1)
+        raise AssertionError(f"function {name!r}")  # the parser admits only the above
     raise AssertionError(f"node {t!r}")
 
 
-def _poly_jet(poly: dict, env, arb, k, grad: bool):
-    total_v = arb(0)
-    total_g = [arb(0)] * k if grad else None
+def _poly_tree(poly: dict):
+    """p as a tree of the same node types (so one evaluator serves F and p)."""
+    out = None
     for e, c in poly.items():
-        cv = _q(arb, c)
-        val = cv
-        factors = []
+        term = ("num", abs(c))
         for var, a in enumerate(e):
             if a:
-                val = val * env[var].v ** a
-                factors.append((var, a))
-        total_v = total_v + val
-        if grad:
-            for var, a in factors:
-                # d/dx_var of c prod x^a: c a x_var^(a-1) prod_{others}
-                d = cv * a * env[var].v ** (a - 1)
-                for w, b in factors:
-                    if w != var:
-                        d = d * env[w].v ** b
-                total_g = [gv + d * gx for gv, gx in zip(total_g, env[var].g)]
-    return _Jet(total_v, total_g)
+                f = ("var", var) if a == 1 else ("pow", ("var", var), a)
+                term = ("mul", term, f)
+        if out is None:
+            out = term if c > 0 else ("neg", term)
+        else:
+            out = ("add" if c > 0 else "sub", out, term)
+    return out if out is not None else ("num", Fraction(0))
 
 
-def _error(tree, poly, box, used, arb, grad):
+def _error(tree, ptree, box, used, arb, order):
     """e = F - p on the box (dict var -> (lo, hi) Fractions; lo == hi for a point)."""
     k = len(used)
     env = {}
     for j, var in enumerate(used):
         lo, hi = box[var]
         x = _q(arb, lo) if lo == hi else _q(arb, lo).union(_q(arb, hi))
-        g = [arb(1) if i == j else arb(0) for i in range(k)] if grad else None
-        env[var] = _Jet(x, g)
-    F = _eval(tree, env, arb, k, grad)
-    P = _poly_jet(poly, env, arb, k, grad)
-    return _Jet(F.v - P.v, [a - b for a, b in zip(F.g, P.g)] if grad else None)
+        g = [arb(1) if i == j else arb(0) for i in range(k)] if order else None
+        h = {(i, l): arb(0) for i in range(k) for l in range(i, k)} if order > 1 else None
+        env[var] = _Jet(x, g, h)
+    return _lin(_eval(tree, env, arb, k, order), _eval(ptree, env, arb, k, order), 1, -1)
 
 
 def _point(box, used, choice):
@@ -181,8 +229,9 @@ def prove_row(tree, poly: dict, eps: Fraction, box: dict, names, max_boxes: int 
 
 
 def _branch_and_bound(tree, poly, eps, box, used, names, max_boxes, arb):
+    ptree = _poly_tree(poly)
     if not used:
-        e = _error(tree, poly, {}, [], arb, False).v
+        e = _error(tree, ptree, {}, [], arb, 0).v
         if (e - _q(arb, eps)) <= 0 and (e + _q(arb, eps)) >= 0:
             return None
         return f"|F - p| = {e} is not shown to be <= eps {float(eps):.17g}"
@@ -198,10 +247,9 @@ def _branch_and_bound(tree, poly, eps, box, used, names, max_boxes, arb):
         if n > max_boxes:
             return (f"the enclosure |F - p| <= eps = {float(eps):.17g} could not be proved "
                     f"within {max_boxes} boxes; not proved on the box {_fmt_box(b, used, names)}")
-        J = _error(tree, poly, b, used, arb, True)
+        J = _error(tree, ptree, b, used, arb, 2)
         mid = {v: (b[v][0] + b[v][1]) / 2 for v in used}
         up_pt, lo_pt = dict(mid), dict(mid)
-        free_up, free_lo = [], []
         for j, v in enumerate(used):
             g = J.g[j]
             if b[v][0] == b[v][1]:
@@ -210,29 +258,32 @@ def _branch_and_bound(tree, poly, eps, box, used, names, max_boxes, arb):
                 up_pt[v], lo_pt[v] = b[v][1], b[v][0]
             elif g < 0:
                 up_pt[v], lo_pt[v] = b[v][0], b[v][1]
-            else:
-                free_up.append(j)
-                free_lo.append(j)
         worst = None
         ok = True
-        for pt, free, sign in ((up_pt, free_up, 1), (lo_pt, free_lo, -1)):
-            ev = _error(tree, poly, _point(b, used, pt), used, arb, False).v
+        for pt, sign in ((up_pt, 1), (lo_pt, -1)):
+            # the sub-box where the extreme lies: monotone coordinates fixed at their face
+            sub = {v: (pt[v], pt[v]) if pt[v] in b[v] and pt[v] != mid[v] else b[v] for v in used}
+            P0 = _error(tree, ptree, _point(b, used, pt), used, arb, 1)
+            ev = P0.v
             if not ev.is_finite():
                 ok = False
                 continue
             if sign * ev > E:  # certain: the whole ball exceeds eps
                 return (f"the model error exceeds eps = {float(eps):.17g}: |F - p| > eps at "
                         f"{_fmt_box(_point(b, used, pt), used, names)} (F - p = {ev})")
-            mv = ev
-            for j in free:
-                v = used[j]
-                dz = _q(arb, b[v][0]).union(_q(arb, b[v][1])) - _q(arb, pt[v])
-                mv = mv + J.g[j] * dz
-            encl = [x for x in (mv, J.v) if x.is_finite()]
+            d = [_q(arb, sub[v][0]).union(_q(arb, sub[v][1])) - _q(arb, pt[v]) for v in used]
+            # mean-value form about pt, and the second-order form with the Hessian on the box
+            mv, tay = ev, ev
+            for j in range(len(used)):
+                mv = mv + J.g[j] * d[j]
+                tay = tay + P0.g[j] * d[j]
+            for (i, l), hil in J.h.items():
+                tay = tay + (hil * d[i] * d[l] if i != l else hil * _power(arb, d[i], 2) / 2)
+            encl = [x for x in (mv, tay, J.v) if x.is_finite()]
             if not encl:
                 ok = False
                 continue
-            good = any((sign * x) <= E for x in encl)  # certain: the bound side holds
+            good = any((sign * x) <= E for x in encl)  # certain: this side of the bound holds
             if not good:
                 ok = False
                 excess = min(float((sign * x).upper().mid()) for x in encl) - float(eps)

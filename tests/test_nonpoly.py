@@ -1,0 +1,309 @@
+"""Non-polynomial dynamics: rigorous model errors, robust certificates, the checker's re-proof.
+
+The planted system is x' = -sin(x) on X = [-1.5, 1.5], X0 = [-1, 1], T = 1, cost x(T)^2,
+whose flow is x(T) = 2 atan(tan(x0 / 2) e^-T): the worst cost is at |x0| = 1.
+"""
+
+import copy
+import json
+import math
+import os
+import subprocess
+import sys
+from fractions import Fraction
+from pathlib import Path
+
+import mpmath
+import numpy as np
+import pytest
+import sympy as sp
+
+from sosvv import format as fmt
+from sosvv import nonpoly
+from sosvv.bound import _document, bound
+from sosvv.checker import verify_bytes
+from sosvv.checker.enclosure import prove_row
+from sosvv.checker.expr import ExpressionError, parse
+from sosvv.errors import ModelError, ProblemFileError
+from sosvv.model import Box, Cell, Problem
+from sosvv.problemfile import load_problem
+
+ROOT = Path(__file__).resolve().parents[1]
+TRUTH = (2 * math.atan(math.tan(0.5) / math.e)) ** 2  # 0.157341...
+x, t = sp.symbols("x t")
+z1, tau = sp.Symbol("z1"), sp.Symbol("t")
+
+
+def sin_problem(degree=3, cuts=()):
+    """x' = -sin(x); cells split X at the given cut points (user units)."""
+    edges = [-1.5, *cuts, 1.5]
+    cells = []
+    for a, b in zip(edges[:-1], edges[1:]):
+        region = [] if len(edges) == 2 else [x - a, b - x]
+        cells.append(Cell(dynamics=[-sp.sin(x)], region=region, name=f"[{a}, {b}]"))
+    return Problem(states=[x], time=t, horizon=1.0, cells=cells, X=Box({x: (-1.5, 1.5)}),
+                   X0=Box({x: (-1, 1)}), terminal_cost=x**2, name="sin1d", model_degree=degree)
+
+
+def certified(problem, order):
+    r = bound(problem, order)
+    assert r.certified == "proved", (r.certified, r.notes)
+    return r
+
+
+def doc_bytes(doc):
+    doc["hashes"] = {"problem": fmt.sha256_of(doc["problem"]),
+                     "certificate": fmt.sha256_of(doc["certificate"])}
+    return json.dumps(doc).encode()
+
+
+@pytest.fixture(scope="module")
+def sin_doc():
+    r = certified(sin_problem(3), 3)
+    return _document(r, r.margin)
+
+
+# ------------------------------------------------------------ problem files
+def test_problem_file_accepts_whitelisted_functions_and_nothing_else(tmp_path):
+    prob, _ = load_problem(ROOT / "examples" / "sin1d.toml")
+    cell = prob.normalized.cells[0]
+    assert cell.expressions == ["((-2/3)*sin(((3/2)*z1)))"]
+    assert 0 < cell.model_error[0] < 1e-2
+    text = (ROOT / "examples" / "sin1d.toml").read_text()
+    for bad, what in (("log(x)", "unknown name 'log'"), ("__import__(x)", "unknown name"),
+                      ("x.real", "unexpected character")):
+        p = tmp_path / "bad.toml"
+        p.write_text(text.replace('"-sin(x)"', f'"{bad}"'))
+        with pytest.raises(ProblemFileError, match=what):
+            load_problem(p)
+    p = tmp_path / "deg.toml"
+    p.write_text(text.replace("degree = 3", "degree = -1"))
+    with pytest.raises(ProblemFileError, match="nonpolynomial.degree"):
+        load_problem(p)
+
+
+def test_unsupported_constructs_and_vanishing_denominators_are_refused():
+    X = Box({x: (-1.5, 1.5)})
+    with pytest.raises(ModelError, match="integer powers"):
+        Problem(states=[x], time=t, horizon=1, cells=[Cell([sp.sqrt(x + 2)])], X=X, X0=X,
+                terminal_cost=x**2)
+    with pytest.raises(ModelError, match="cannot bound"):  # 1/x: no bound near x = 0
+        Problem(states=[x], time=t, horizon=1, cells=[Cell([1 / x])], X=X, X0=X,
+                terminal_cost=x**2)
+
+
+# --------------------------------------------------- builder's model errors
+CASES = [
+    (-sp.Rational(2, 3) * sp.sin(sp.Rational(3, 2) * z1), [tau, z1], {0: (0, 1), 1: (-1, 1)}, 3),
+    (sp.exp(z1) * sp.tanh(z1), [tau, z1], {0: (0, 1), 1: (-1, 1)}, 4),
+    (1 / (2 - z1), [tau, z1], {0: (0, 1), 1: (-1, 1)}, 2),
+    (sp.cos(z1) * sp.Symbol("z2") + sp.sin(tau), [tau, z1, sp.Symbol("z2")],
+     {0: (0, 1), 1: (Fraction(-1, 2), 1), 2: (-1, 1)}, 3),
+]
+
+
+def _fbox(box):
+    return {k: (Fraction(a), Fraction(b)) for k, (a, b) in box.items()}
+
+
+def _sampled_max(F, terms, allv, box):
+    """A tensor grid (corners included) in 50-digit arithmetic: a lower bound of sup |F - p|."""
+    import itertools
+
+    mpmath.mp.dps = 50
+    used = [i for i, s in enumerate(allv) if s in F.free_symbols]
+    k = {1: 201, 2: 41, 3: 15}[len(used)]
+    f = sp.lambdify(allv, F, modules="mpmath")
+    axes = [[mpmath.mpf(box[i][0].numerator) / box[i][0].denominator
+             + (mpmath.mpf(box[i][1].numerator) / box[i][1].denominator
+                - mpmath.mpf(box[i][0].numerator) / box[i][0].denominator) * j / (k - 1)
+             for j in range(k)] for i in used]
+    best = 0
+    for vals in itertools.product(*axes):
+        pt = [mpmath.mpf(0)] * len(allv)
+        for i, v in zip(used, vals):
+            pt[i] = v
+        p = sum(mpmath.mpf(c.numerator) / c.denominator * mpmath.fprod(pt[i] ** a for i, a in enumerate(e))
+                for e, c in terms.items())
+        best = max(best, abs(f(*pt) - p))
+    return best
+
+
+@pytest.mark.parametrize("F, allv, box, degree", CASES)
+def test_builder_eps_bounds_the_error_and_is_tight(F, allv, box, degree):
+    terms, eps, text = nonpoly.model_row(F, allv, _fbox(box), degree, "case")
+    assert eps == Fraction(float(eps))  # a binary64 value
+    seen = _sampled_max(F, terms, allv, _fbox(box))
+    assert seen <= mpmath.mpf(eps.numerator) / eps.denominator  # rigorous: nothing sampled exceeds it
+    assert eps <= 1.10 * float(seen) + 1e-12  # and not loose
+
+
+@pytest.mark.parametrize("F, allv, box, degree", CASES)
+def test_checker_reproof_agrees_with_the_builder(F, allv, box, degree):
+    terms, eps, text = nonpoly.model_row(F, allv, _fbox(box), degree, "case")
+    names = tuple(str(s) for s in allv)
+    tree = parse(text, names)
+    assert prove_row(tree, terms, eps, _fbox(box), names) is None
+    # the builder's eps is at most (1 + 1/128)(1 + 1/256) times a value attained: 2% less is false
+    why = prove_row(tree, terms, eps * Fraction(98, 100), _fbox(box), names)
+    assert why is not None and "exceeds eps" in why
+
+
+def test_checker_refutes_one_ulp_at_a_corner_and_proves_the_exact_value():
+    # e = sin(z1) - 0 on [-1, 1]: sup |e| = sin(1), attained at the corners
+    names = ("t", "z1")
+    tree = parse("sin(z1)", names)
+    box = {0: (Fraction(0), Fraction(1)), 1: (Fraction(-1), Fraction(1))}
+    mpmath.mp.dps = 50
+    s1 = mpmath.sin(1)
+    below = float(s1)
+    below = below if Fraction(below) < Fraction(str(s1)) else math.nextafter(below, 0)
+    above = math.nextafter(below, 1)
+    assert prove_row(tree, {}, Fraction(above), box, names) is None
+    why = prove_row(tree, {}, Fraction(below), box, names)
+    assert "exceeds eps" in why and "z1 = " in why
+
+
+def test_expression_grammar_is_strict():
+    names = ("t", "z1")
+    assert parse("-z1^2", names) == ("neg", ("pow", ("var", 1), 2))
+    assert parse("1/(2 - z1)^(-3)", names)[0] == "div"
+    for bad in ("z1 ** 2", "z1^z1", "z1^2^3", "log(z1)", "z2", "sin z1", "1e5", "z1 +", "(z1",
+                "__import__('os')", "z1^100"):
+        with pytest.raises(ExpressionError):
+            parse(bad, names)
+
+
+# ------------------------------------------------------------- the bounds
+def test_robust_bound_is_above_the_truth_and_approaches_it():
+    results = {}
+    for degree, order, cuts in ((3, 2, ()), (3, 3, ()), (3, 4, ()), (5, 4, ()), (3, 4, (0.0,))):
+        r = certified(sin_problem(degree, cuts), order)
+        results[(degree, order, cuts)] = r.certified_bound
+        assert r.certified_bound >= TRUTH, (degree, order, cuts, r.certified_bound)
+    assert results[(3, 4, ())] < results[(3, 3, ())] <= results[(3, 2, ())]
+    assert results[(5, 4, ())] - TRUTH < results[(3, 4, ())] - TRUTH < 0.01
+    assert results[(3, 4, (0.0,))] <= results[(3, 4, ())]
+
+
+def test_model_error_shrinks_with_degree_and_cells():
+    e = {d: sin_problem(d).normalized.cells[0].model_error[0] for d in (1, 3, 5)}
+    assert e[5] < e[3] / 10 < e[1] / 100
+    split = sin_problem(3, (0.0,)).normalized.cells
+    assert max(c.model_error[0] for c in split) < e[3] / 4
+
+
+# ------------------------------------------------- the file and the checker
+def test_robust_certificate_is_proved_for_the_nonpolynomial_system(sin_doc):
+    cell = sin_doc["problem"]["cells"][0]
+    assert cell["nonpolynomial"]["expressions"] == ["((-2/3)*sin(((3/2)*z1)))"]
+    cells = [o for o in sin_doc["certificate"]["obligations"] if o["kind"] == "cell"]
+    assert sorted(o["vertex"] for o in cells) == [[-1], [1]]
+    rep = verify_bytes(doc_bytes(copy.deepcopy(sin_doc)))
+    assert rep.category == "proved"
+    assert "for the non-polynomial system itself" in rep.message
+
+
+def _true_sup(doc):
+    """sup |F - p| on [-1, 1] to 40 digits (critical points of e refined by findroot)."""
+    mpmath.mp.dps = 40
+    dyn = doc["problem"]["cells"][0]["dynamics"][0]
+    coef = {e[1]: Fraction(float.fromhex(c)) if "x" in c else Fraction(c)
+            for e, c in zip(dyn["exponents"], dyn["coefficients"])}
+
+    def e(z):
+        return (-mpmath.mpf(2) / 3 * mpmath.sin(mpmath.mpf(3) / 2 * z)
+                - sum(mpmath.mpf(c.numerator) / c.denominator * z**k for k, c in coef.items()))
+
+    cands = [mpmath.mpf(-1), mpmath.mpf(1)]
+    grid = np.linspace(-1, 1, 2001)
+    vals = [float(e(mpmath.mpf(g))) for g in grid]
+    for i in range(1, len(grid) - 1):
+        if abs(vals[i]) >= abs(vals[i - 1]) and abs(vals[i]) >= abs(vals[i + 1]):
+            cands.append(mpmath.findroot(lambda z: mpmath.diff(e, z), mpmath.mpf(grid[i])))
+    return max(abs(e(c)) for c in cands if -1 <= c <= 1)
+
+
+def test_eps_one_ulp_too_small_is_rejected_with_the_point(sin_doc):
+    doc = copy.deepcopy(sin_doc)
+    sup = Fraction(mpmath.nstr(_true_sup(doc), 40))
+    below = float(sup)
+    if Fraction(below) >= sup:
+        below = math.nextafter(below, 0)
+    assert Fraction(math.nextafter(below, 1)) >= sup - Fraction(1, 10**35)  # one ulp below
+    doc["problem"]["cells"][0]["nonpolynomial"]["eps"] = [float.hex(below)]
+    rep = verify_bytes(doc_bytes(doc))
+    assert rep.category == "rejected"
+    assert "model error exceeds eps" in rep.message and "z1 = " in rep.message
+
+
+def test_wrong_claimed_enclosure_of_a_sin_row_is_rejected(sin_doc):
+    for expr in ("((-2/3)*sin(((5/3)*z1)))", "((-2/3)*sin(((3/2)*z1))) + 0.01",
+                 "(-2/3)*cos(3/2*z1)"):
+        doc = copy.deepcopy(sin_doc)
+        doc["problem"]["cells"][0]["nonpolynomial"]["expressions"] = [expr]
+        rep = verify_bytes(doc_bytes(doc))
+        assert rep.category == "rejected", expr
+        assert "cell 0" in rep.message and "exceeds eps" in rep.message, rep.message
+
+
+def test_vertex_obligations_are_required_and_validated(sin_doc):
+    doc = copy.deepcopy(sin_doc)
+    obls = doc["certificate"]["obligations"]
+    doc["certificate"]["obligations"] = [o for o in obls if o.get("vertex") != [1]]
+    rep = verify_bytes(doc_bytes(doc))
+    assert rep.category == "rejected" and "missing obligation" in rep.message
+    doc = copy.deepcopy(sin_doc)
+    for o in doc["certificate"]["obligations"]:
+        o.pop("vertex", None)  # the plain cell identity: robust ones are missing, plain extra
+    assert verify_bytes(doc_bytes(doc)).category == "rejected"
+    doc = copy.deepcopy(sin_doc)
+    next(o for o in doc["certificate"]["obligations"] if "vertex" in o)["vertex"] = [2]
+    rep = verify_bytes(doc_bytes(doc))
+    assert rep.category == "malformed" and "vertex" in rep.malformed_path
+    doc = copy.deepcopy(sin_doc)
+    doc["problem"]["cells"][0]["nonpolynomial"]["expressions"] = ["sin(z1) + __x"]
+    rep = verify_bytes(doc_bytes(doc))
+    assert rep.category == "malformed" and rep.malformed_path.endswith("expressions[0]")
+    doc = copy.deepcopy(sin_doc)
+    doc["problem"]["cells"][0]["nonpolynomial"]["eps"] = ["-1"]
+    assert verify_bytes(doc_bytes(doc)).category == "malformed"
+
+
+def test_dropping_the_model_block_does_not_turn_a_robust_file_into_a_plain_one(sin_doc):
+    # without "nonpolynomial" the vertex obligations are not allowed: nothing slips through
+    doc = copy.deepcopy(sin_doc)
+    del doc["problem"]["cells"][0]["nonpolynomial"]
+    assert verify_bytes(doc_bytes(doc)).category in ("malformed", "rejected")
+
+
+def test_polynomial_problems_write_plain_files():
+    X = Box({x: (-1.5, 1.5)})
+    prob = Problem(states=[x], time=t, horizon=1, cells=[Cell([-x**3])], X=X,
+                   X0=Box({x: (-1, 1)}), terminal_cost=x**2, name="cubic")
+    r = certified(prob, 2)
+    doc = _document(r, r.margin)
+    assert "nonpolynomial" not in doc["problem"]["cells"][0]
+    assert all("vertex" not in o for o in doc["certificate"]["obligations"])
+    assert "non-polynomial" not in doc["problem"]["claim"]["statement"]
+
+
+def test_barriers_refuse_nonpolynomial_dynamics():
+    from sosvv.safety import barrier
+
+    with pytest.raises(ModelError, match="not supported yet"):
+        barrier(sin_problem(3), 2)
+
+
+def test_cli_bound_verify_end_to_end(tmp_path):
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OPENBLAS_NUM_THREADS="1")
+    r = subprocess.run([sys.executable, "-m", "sosvv.cli", "bound", str(ROOT / "examples" / "sin1d.toml"),
+                        "--order", "2", "--certificate-dir", str(tmp_path), "--verify"],
+                       capture_output=True, text=True, cwd=ROOT, env=env, timeout=600)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "rigorous model error eps: x' " in r.stdout
+    assert "[proved <=" in r.stdout
+    assert "holds for the non-polynomial system itself" in r.stdout
+    v = subprocess.run([sys.executable, "-m", "sosvv.cli", "verify", str(tmp_path / "sin1d-d2.json")],
+                       capture_output=True, text=True, cwd=ROOT, env=env, timeout=600)
+    assert v.returncode == 0 and "for the non-polynomial system itself" in v.stdout

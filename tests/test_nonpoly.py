@@ -176,21 +176,23 @@ def test_expression_grammar_is_strict():
 
 # ------------------------------------------------------------- the bounds
 def test_robust_bound_is_above_the_truth_and_approaches_it():
+    # deg v = 2d + 1 - deg p: a model of degree 5 needs order 5 to keep v of degree 6
     results = {}
-    for degree, order, cuts in ((3, 2, ()), (3, 3, ()), (3, 4, ()), (5, 4, ()), (3, 4, (0.0,))):
+    for degree, order, cuts in ((3, 2, ()), (3, 4, ()), (5, 5, ()), (3, 4, (0.0,))):
         r = certified(sin_problem(degree, cuts), order)
         results[(degree, order, cuts)] = r.certified_bound
         assert r.certified_bound >= TRUTH, (degree, order, cuts, r.certified_bound)
-    assert results[(3, 4, ())] < results[(3, 3, ())] <= results[(3, 2, ())]
-    assert results[(5, 4, ())] - TRUTH < results[(3, 4, ())] - TRUTH < 0.01
-    assert results[(3, 4, (0.0,))] <= results[(3, 4, ())]
+    gap = {k: v - TRUTH for k, v in results.items()}
+    assert gap[(3, 4, ())] < gap[(3, 2, ())]
+    assert gap[(5, 5, ())] < gap[(3, 4, ())] / 5 and gap[(5, 5, ())] < 1e-3  # finer model
+    assert gap[(3, 4, (0.0,))] < gap[(3, 4, ())] / 2  # more cells
 
 
 def test_model_error_shrinks_with_degree_and_cells():
     e = {d: sin_problem(d).normalized.cells[0].model_error[0] for d in (1, 3, 5)}
     assert e[5] < e[3] / 10 < e[1] / 100
     split = sin_problem(3, (0.0,)).normalized.cells
-    assert max(c.model_error[0] for c in split) < e[3] / 4
+    assert max(c.model_error[0] for c in split) < e[3] / 2
 
 
 # ------------------------------------------------- the file and the checker

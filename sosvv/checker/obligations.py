@@ -278,7 +278,8 @@ def match(cert: Certificate, derived: list[DerivedObligation]):
         pairs.append((d, found[0][1]))
     for (kind, cell, face), lst in by_key.items():
         for i, _ in lst:
-            what = kind + (f" {cell}" if cell is not None else "") + (f" {face}" if face else "")
+            shown = f" vertex {list(face[1:])}" if face and face[0] == "vertex" else (f" {face}" if face else "")
+            what = kind + (f" {cell}" if cell is not None else "") + shown
             problems.append(f"extra obligation certificate.obligations[{i}] ({what})")
     return pairs, problems
 

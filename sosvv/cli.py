@@ -136,7 +136,13 @@ def cmd_bound(args) -> int:
                 print(f"{'':>5} => the bound holds for the non-polynomial system itself, with the "
                       "model error eps stated above (the checker re-proved |F - p| <= eps)")
     if args.json:
-        print(json.dumps({"problem": problem.name, "solver": solver, "orders": rows}, indent=1))
+        doc = {"problem": problem.name, "solver": solver, "orders": rows}
+        if robust:  # eps per non-polynomial cell and row (normalised units; null: polynomial row)
+            doc["model_error"] = [
+                {"cell": c.name, "eps": [float(e) if t is not None else None
+                                         for e, t in zip(c.model_error, c.expressions)]}
+                for c in problem.normalized.cells if c.model_error is not None]
+        print(json.dumps(doc, indent=1))
     elif not args.certificate_dir:
         print("(dual/primal: solver numbers, not proofs; certified: proved by the independent checker "
               "on the margin solution; --certificate-dir DIR --verify writes and re-checks the files)")

@@ -318,7 +318,10 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bound", help="bound the worst terminal cost of a problem file, per order",
                        description="Solve the dual SOS relaxation (value function v, bound gamma*) "
                        "and report the moment bound beside it, per order. The numbers are "
-                       "the solver's; only `sosvv verify` proves a bound.")
+                       "the solver's; only `sosvv verify` proves a bound. Non-polynomial "
+                       "rows (sin, cos, exp, tanh, division) are replaced per cell by a "
+                       "polynomial model with a rigorous error bound eps (printed); the "
+                       "certificates are robust to it and hold for the non-polynomial system.")
     b.add_argument("problem", help="TOML problem file (see examples/)")
     b.add_argument("--order", type=parse_orders, help="orders: 3, 1..5 or 2,4 (default from file)")
     b.add_argument("--solver", help="clarabel (default), sdpa, cvxpy")

@@ -37,7 +37,7 @@ from fractions import Fraction
 import numpy as np
 import sympy as sp
 
-from .errors import ModelError
+from .errors import ModelError, NotPolynomialError
 
 FUNCTIONS = {"sin": sp.sin, "cos": sp.cos, "exp": sp.exp, "tanh": sp.tanh}
 """Function names a problem file may use (the allowed-function table of problemfile.py)."""
@@ -66,12 +66,14 @@ def check_supported(expr, what: str) -> None:
             continue
         if isinstance(node, sp.Pow):
             if not (node.exp.is_Integer):
-                raise ModelError(f"{what}: only integer powers are supported, got {node}")
+                raise NotPolynomialError(f"{what}: {node} is not a polynomial, and only integer "
+                                         "powers are supported")
             continue
         if isinstance(node, tuple(FUNCTIONS.values())):
             continue
-        raise ModelError(f"{what}: {node} is not supported (allowed: polynomials, "
-                         f"{', '.join(FUNCTIONS)}, division, integer powers)")
+        raise NotPolynomialError(f"{what}: {node} is not a polynomial and not supported "
+                                 f"(allowed: polynomials, {', '.join(FUNCTIONS)}, division, "
+                                 "integer powers)")
 
 
 # ------------------------------------------------------------------ text form
@@ -366,7 +368,8 @@ def model_row(F, allv, box: dict, degree: int, what: str):
         p_expr = _poly_expr(terms, used)
         upper, _ = error_bound(F, p_expr, used, sbox)
     except ModelError as exc:
-        raise ModelError(f"{what}: {exc}") from None
+        raise NotPolynomialError(f"{what}: {F} is not a polynomial, and its model error cannot "
+                                 f"be bounded on the cell: {exc}") from None
     eps = Fraction(float_up(upper * (1 + Fraction(SLACK))))
     full = {}
     for mono, c in terms.items():

@@ -70,7 +70,7 @@ class _Ctx:
         raise ProblemFileError(f"{self.path}: field '{field}': {msg}")
 
 
-def _expr(ctx, field, text, names: dict):
+def _expr(ctx, field, text, names: dict, functions: bool = False):
     if isinstance(text, (int, float)) and not isinstance(text, bool):
         return sp.Rational(text) if isinstance(text, int) else sp.Float(text)
     if not isinstance(text, str) or not text.strip():
@@ -81,12 +81,17 @@ def _expr(ctx, field, text, names: dict):
         m = _TOKEN.match(s, pos)
         if not m or m.end() == pos:
             ctx.fail(field, f"unexpected character {s[pos]!r} in {text!r}")
-        if m.group(2) and m.group(2) not in names and m.group(2) not in _FUNCTIONS:
-            ctx.fail(field, f"unknown name {m.group(2)!r} in {text!r} (states and time: "
-                            f"{sorted(names)}; functions: {sorted(_FUNCTIONS)})")
+        if m.group(2) and m.group(2) not in names:
+            if m.group(2) not in _FUNCTIONS:
+                ctx.fail(field, f"unknown name {m.group(2)!r} in {text!r} (states and time: "
+                                f"{sorted(names)}; functions, in dynamics only: {sorted(_FUNCTIONS)})")
+            if not functions:
+                ctx.fail(field, f"function {m.group(2)!r} in {text!r}: functions are allowed in "
+                                "cells' dynamics only (sets, regions and costs are polynomials)")
         pos = m.end()
     try:
-        return sp.sympify(s.replace("^", "**"), locals={**_FUNCTIONS, **names}, rational=False)
+        local = {**_FUNCTIONS, **names} if functions else names
+        return sp.sympify(s.replace("^", "**"), locals=local, rational=False)
     except (sp.SympifyError, SyntaxError, TypeError) as exc:
         ctx.fail(field, f"cannot parse {text!r}: {exc}")
 
@@ -201,7 +206,8 @@ def load_problem(path) -> tuple[Problem, dict]:
             ctx.fail(f"cells[{j}].dynamics", "expected a list of expression strings")
         if len(dyn) != len(states):
             ctx.fail(f"cells[{j}].dynamics", f"{len(dyn)} components for {len(states)} states")
-        f = [_expr(ctx, f"cells[{j}].dynamics[{i}]", e, names) for i, e in enumerate(dyn)]
+        f = [_expr(ctx, f"cells[{j}].dynamics[{i}]", e, names, functions=True)
+             for i, e in enumerate(dyn)]
         reg = c.get("region", [])
         if not isinstance(reg, list):
             ctx.fail(f"cells[{j}].region", "expected a list of expression strings")

@@ -196,7 +196,8 @@ def base(**kw):
 
 
 @pytest.mark.parametrize("kw,err,word", [
-    (dict(cells=[Cell([sp.sin(x)])]), NotPolynomialError, "not a polynomial"),
+    # sin, cos, exp, tanh and division are modelled (sosvv.nonpoly); other functions are not
+    (dict(cells=[Cell([sp.log(x + 2)])]), NotPolynomialError, "not a polynomial"),
     (dict(cells=[Cell([-x * y])]), ForeignSymbolError, "y"),
     (dict(terminal_cost=x * t), ForeignSymbolError, "t"),
     (dict(cells=[Cell([-x, x])]), DimensionError, "2 dynamics components"),

@@ -24,7 +24,7 @@ from sosvv.bound import _document, bound
 from sosvv.checker import verify_bytes
 from sosvv.checker.enclosure import prove_row
 from sosvv.checker.expr import ExpressionError, parse
-from sosvv.errors import ModelError, ProblemFileError
+from sosvv.errors import ModelError, NotPolynomialError, ProblemFileError
 from sosvv.model import Box, Cell, Problem
 from sosvv.problemfile import load_problem
 
@@ -84,10 +84,10 @@ def test_problem_file_accepts_whitelisted_functions_and_nothing_else(tmp_path):
 
 def test_unsupported_constructs_and_vanishing_denominators_are_refused():
     X = Box({x: (-1.5, 1.5)})
-    with pytest.raises(ModelError, match="integer powers"):
+    with pytest.raises(NotPolynomialError, match="integer powers"):
         Problem(states=[x], time=t, horizon=1, cells=[Cell([sp.sqrt(x + 2)])], X=X, X0=X,
                 terminal_cost=x**2)
-    with pytest.raises(ModelError, match="cannot bound"):  # 1/x: no bound near x = 0
+    with pytest.raises(NotPolynomialError, match="cannot be bounded"):  # 1/x: none near x = 0
         Problem(states=[x], time=t, horizon=1, cells=[Cell([1 / x])], X=X, X0=X,
                 terminal_cost=x**2)
 
@@ -309,3 +309,8 @@ def test_cli_bound_verify_end_to_end(tmp_path):
     v = subprocess.run([sys.executable, "-m", "sosvv.cli", "verify", str(tmp_path / "sin1d-d2.json")],
                        capture_output=True, text=True, cwd=ROOT, env=env, timeout=600)
     assert v.returncode == 0 and "for the non-polynomial system itself" in v.stdout
+    j = subprocess.run([sys.executable, "-m", "sosvv.cli", "bound", str(ROOT / "examples" / "sin1d.toml"),
+                        "--order", "1", "--json", "--quiet"],
+                       capture_output=True, text=True, cwd=ROOT, env=env, timeout=600)
+    model = json.loads(j.stdout)["model_error"]
+    assert model[0]["cell"] == "all" and 0 < model[0]["eps"][0] < 1e-2

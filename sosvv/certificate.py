@@ -193,9 +193,12 @@ def _generic_obligations(cs, x) -> list:
         face = None
         if ident.kind == "face":
             face = {"state": int(ident.meta["state"]), "side": int(ident.meta["side"])}
-        obligations.append({"name": ident.name, "kind": ident.kind,
-                            "cell": ident.meta.get("cell") if ident.kind == "cell" else None,
-                            "face": face, "multipliers": mults})
+        entry = {"name": ident.name, "kind": ident.kind,
+                 "cell": ident.meta.get("cell") if ident.kind == "cell" else None,
+                 "face": face, "multipliers": mults}
+        if ident.meta.get("vertex") is not None:
+            entry["vertex"] = [int(s) for s in ident.meta["vertex"]]
+        obligations.append(entry)
     return obligations
 
 
@@ -225,13 +228,16 @@ def barrier_problem_block(prob: NormalizedProblem, XU, horizon: str) -> dict:
     what = ("stays in X on [0, T]" if form == "stay_in_X"
             else "that stays in X never enters XU")
     when = "for all t >= 0" if horizon == "infinite" else f"on [0, T], T = {float(prob.horizon):g}"
+    keys = ("name", "region", "dynamics", "nonpolynomial")
+    of = (" of the non-polynomial system (its true dynamics, given by the cells' "
+          "'nonpolynomial' expressions)") if any(c.model_error is not None for c in prob.cells) else ""
     return {
         "kind": "barrier_safety", "name": prob.name, "variables": base["variables"],
         "scaling": base["scaling"], "horizon": base["horizon"],
         "sets": {"X": base["sets"]["X"], "X0": base["sets"]["X0"],
                  "XU": None if XU is None else [_float_poly(g) for g in XU]},
-        "cells": [{k: c[k] for k in ("name", "region", "dynamics")} for c in base["cells"]],
-        "claim": {"statement": f"Every trajectory of '{prob.name}' from X0 {what} ({when}).",
+        "cells": [{k: c[k] for k in keys if k in c} for c in base["cells"]],
+        "claim": {"statement": f"Every trajectory{of} of '{prob.name}' from X0 {what} ({when}).",
                   "form": form, "horizon": horizon},
     }
 

@@ -43,6 +43,7 @@ import numpy as np
 
 from .conic import ConicProgram
 from .errors import ModelError, OrderError
+from .nonpoly import vertex_label, vertices
 from .model import NormalizedProblem, Problem
 from .poly import Poly, monomials
 from .relaxation.generic import (
@@ -58,14 +59,16 @@ from .solvers import Status, solve
 
 
 def _norm(problem) -> NormalizedProblem:
-    prob = problem.normalized if isinstance(problem, Problem) else problem
+    return problem.normalized if isinstance(problem, Problem) else problem
+
+
+def _refuse_nonpolynomial(prob: NormalizedProblem, what: str) -> None:
     if any(getattr(c, "model_error", None) is not None for c in prob.cells):
-        # robust barriers/Lyapunov functions are not built yet: a certificate about the
-        # polynomial model alone would be misread as one about the real system
-        raise ModelError(f"{prob.name}: barrier and Lyapunov certificates for non-polynomial "
-                         "dynamics are not supported yet (only `sosvv bound` is robust to the "
+        # not robust to the model error yet: a certificate about the polynomial model alone
+        # would be misread as one about the real system
+        raise ModelError(f"{prob.name}: {what} certificates for non-polynomial dynamics are not "
+                         "supported yet (`sosvv bound` and `sosvv barrier` are robust to the "
                          "model error)")
-    return prob
 
 
 def _time_poly(nv):
@@ -167,10 +170,19 @@ def barrier(problem, order: int, *, unsafe=None, horizon: str = "finite", decay:
         gs = [(None, None)] + ([({"set": "time"}, tg)] if tv else [])
         gs += [({"set": "X", "index": k}, g) for k, g in enumerate(X)]
         gs += [({"set": "region", "index": k}, g.to_float()) for k, g in enumerate(cell.region)]
-        ids.append(Identity(f"cell {j}", "cell", rows,
-                            [image_lie(B, cell.dynamics_float, 0 if tv else None, -1.0),
-                             image_identity(B, -float(decay))], None,
-                            multipliers_for(gs, order, nv, act), {"cell": j}))
+        # a non-polynomial cell: one identity per vertex of the model-error box W
+        # (sosvv.nonpoly), with the shifted field f_j + sigma eps
+        for vx in vertices(cell.model_error):
+            fld = cell.dynamics_float
+            if vx is not None:
+                fld = [f + Poly.constant(float(sg * e), nv) if sg else f
+                       for f, sg, e in zip(fld, vx, cell.model_error)]
+            name = f"cell {j}" if vx is None else f"cell {j} w{vertex_label(vx)}"
+            meta = {"cell": j} if vx is None else {"cell": j, "vertex": vx}
+            ids.append(Identity(name, "cell", rows,
+                                [image_lie(B, fld, 0 if tv else None, -1.0),
+                                 image_identity(B, -float(decay))], None,
+                                multipliers_for(gs, order, nv, act), meta))
     eps_term = lambda: image_identity(eps, -1.0)  # noqa: E731
     if XU is None:
         if len(prob.X) != prob.nstates:
@@ -236,6 +248,8 @@ def lyapunov(problem, order: int, *, solver="clarabel", settings=None,
              level: bool = True) -> CertificateSolve:
     """Search a Lyapunov function on X (per cell) and the largest certified sublevel set."""
     import time as _t
+
+    _refuse_nonpolynomial(_norm(problem), "Lyapunov")
 
     t0 = _t.perf_counter()
     prob = _norm(problem)

@@ -227,6 +227,14 @@ def validate(problem: Problem, orders=(1, 2, 3), *, threshold: float | None = No
 
     say = progress or (lambda s: None)
     prob = problem.normalized
+    if any(getattr(c, "model_error", None) is not None for c in prob.cells):
+        from .errors import ModelError
+
+        # the falsification step simulates the cells' polynomial dynamics: for a
+        # non-polynomial problem that is the model, not the system, so no verdict yet
+        raise ModelError(f"{prob.name}: `validate` does not support non-polynomial dynamics yet "
+                         "(its simulation would be of the polynomial model); use `sosvv bound` "
+                         "and `sosvv barrier`, which are robust to the model error")
     outdir = Path(certificate_dir) if certificate_dir else Path(tempfile.mkdtemp(prefix="sosvv-"))
     v = Verdict(prob.name, "inconclusive", None, [], None, None, threshold, 0, 0, None, None)
     # 1. falsification first: cheap, and a counterexample ends the matter

@@ -158,7 +158,7 @@ def test_schema_key_sets_match_the_constants():
         assert set(claim) == set(fmt.KIND_CLAIM_KEYS[kind])
         obl = d[f"certificate_{kind}"]["properties"]["obligations"]["items"]
         obl = d["obligation"] if "$ref" in obl else obl
-        optional = set(fmt.OBLIGATION_OPTIONAL_KEYS) if kind == fmt.PROBLEM_KIND else set()
+        optional = set(fmt.OBLIGATION_OPTIONAL_KEYS) if kind in fmt.NONPOLY_KINDS else set()
         assert set(obl["properties"]) == set(fmt.KIND_OBLIGATION_KEYS[kind]) | optional
         assert set(obl["properties"]["kind"]["enum"]) == set(fmt.KIND_OBLIGATION_KINDS[kind])
     assert set(s["properties"]["provenance"]["properties"]) == \

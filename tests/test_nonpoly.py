@@ -290,11 +290,30 @@ def test_polynomial_problems_write_plain_files():
     assert "non-polynomial" not in doc["problem"]["claim"]["statement"]
 
 
-def test_barriers_refuse_nonpolynomial_dynamics():
+def test_robust_barrier_is_proved_and_its_enclosure_rechecked():
+    from sosvv.certificate import build_barrier_certificate
     from sosvv.safety import barrier
 
+    prob = sin_problem(3)
+    cs = barrier(prob, 2)
+    doc = build_barrier_certificate(prob.normalized, cs)
+    assert sorted(o["vertex"] for o in doc["certificate"]["obligations"] if o["kind"] == "cell") \
+        == [[-1], [1]]
+    rep = verify_bytes(doc_bytes(copy.deepcopy(doc)))
+    assert rep.category == "proved" and "for the non-polynomial system itself" in rep.message
+    doc["problem"]["cells"][0]["nonpolynomial"]["expressions"] = ["((-2/3)*sin(((3/2)*z1))) - 0.01"]
+    rep = verify_bytes(doc_bytes(doc))
+    assert rep.category == "rejected" and "exceeds eps" in rep.message
+
+
+def test_lyapunov_and_validate_refuse_nonpolynomial_dynamics():
+    from sosvv.safety import lyapunov
+    from sosvv.verdict import validate
+
     with pytest.raises(ModelError, match="not supported yet"):
-        barrier(sin_problem(3), 2)
+        lyapunov(sin_problem(3), 2)
+    with pytest.raises(ModelError, match="non-polynomial"):
+        validate(sin_problem(3), orders=(2,))
 
 
 def test_cli_bound_verify_end_to_end(tmp_path):

@@ -354,7 +354,7 @@ def _problem(v: Any) -> Problem:
     for j, c in enumerate(cells_raw):
         cp = f"{P}.cells[{j}]"
         cd = _obj(c, cp, _with_optional(c, fmt.KIND_CELL_KEYS[kind],
-                                        fmt.CELL_OPTIONAL_KEYS if kind == fmt.PROBLEM_KIND else ()))
+                                        fmt.CELL_OPTIONAL_KEYS if kind in fmt.NONPOLY_KINDS else ()))
         dyn = _polys(cd["dynamics"], cp + ".dynamics", nvars)
         if len(dyn) != nstates:
             raise MalformedCertificate(
@@ -566,7 +566,7 @@ def _certificate(v: Any, prob: Problem):
     obls = []
     for i, o in enumerate(_list(d["obligations"], C + ".obligations")):
         op = f"{C}.obligations[{i}]"
-        robust = kind == fmt.PROBLEM_KIND and isinstance(o, dict) and o.get("kind") == "cell"
+        robust = kind in fmt.NONPOLY_KINDS and isinstance(o, dict) and o.get("kind") == "cell"
         od = _obj(o, op, _with_optional(o, fmt.KIND_OBLIGATION_KEYS[kind],
                                         fmt.OBLIGATION_OPTIONAL_KEYS if robust else ()))
         name = _text(od["name"], op + ".name")

@@ -17,7 +17,8 @@ Integrating the cell inequality along a trajectory that stays in X gives
 
 barrier_safety (B, epsilon, decay kappa; docs/certificate-kinds.md): initial
 ``-B(0, z)`` on X0; cell j ``-(dB/dtau + grad B . f_j) - kappa B`` on X and the
-region (times tau(1 - tau) when finite); face (i, side) ``B|_{z_i+1 = side} - eps``
+region (times tau(1 - tau) when finite; one per vertex of W for a non-polynomial
+cell, as for the terminal-cost bound); face (i, side) ``B|_{z_i+1 = side} - eps``
 on the face of the box X; unsafe ``B - eps`` on XU.
 
 lyapunov (V, epsilon, level): positive ``V - eps |z|^2`` on X; cell j
@@ -199,14 +200,16 @@ def _derive_barrier(cert: Certificate) -> list[DerivedObligation]:
         )
     ]  # fmt: skip
     for j, cell in enumerate(prob.cells):
-        lie = P.lie_derivative(B, cell.dynamics)
-        target = P.scale(P.add(lie, P.scale(B, kappa)), -1)
-        out.append(
-            DerivedObligation(
-                "cell", j, f"cell {j}", target, _cell_constraints(prob, j, tc),
-                ((tc,) if tc else ()) + prob.X + cell.region, not finite, n,
-            )
-        )  # fmt: skip
+        for vx, field in robust_fields(cell, n):
+            lie = P.lie_derivative(B, field)
+            target = P.scale(P.add(lie, P.scale(B, kappa)), -1)
+            label = f"cell {j}" if vx is None else f"cell {j} vertex {list(vx)}"
+            out.append(
+                DerivedObligation(
+                    "cell", j, label, target, _cell_constraints(prob, j, tc),
+                    ((tc,) if tc else ()) + prob.X + cell.region, not finite, n, vertex=vx,
+                )
+            )  # fmt: skip
     minus_eps = P.constant(-eps, n)
     if prob.form == "stay_in_X":
         out += _faces(

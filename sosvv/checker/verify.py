@@ -349,8 +349,8 @@ def claim_sentence(cert: Certificate, figures: dict | None = None) -> str:
     if prob.kind == fmt.BARRIER_KIND:
         when = "for all t >= 0" if prob.horizon_kind == "infinite" else "on [0, T]"
         if prob.form == "stay_in_X":
-            return f"every trajectory from X0 stays in X {when}"
-        return f"no trajectory from X0 that stays in X enters XU {when}"
+            return f"every trajectory from X0 stays in X {when}{_robust_words(prob)}"
+        return f"no trajectory from X0 that stays in X enters XU {when}{_robust_words(prob)}"
     level = (figures or {}).get("level_proved")
     lv = f" {P.to_float(Fraction(level) if isinstance(level, str) else level):.6g}" if level else ""
     return (
@@ -360,7 +360,7 @@ def claim_sentence(cert: Certificate, figures: dict | None = None) -> str:
 
 def _robust_words(prob) -> str:
     """The claim's words for non-polynomial cells: the bound is for the true field F."""
-    eps = [e for c in prob.cells if c.model_eps is not None for e in c.model_eps]
+    eps = [e for c in prob.cells if getattr(c, "model_eps", None) is not None for e in c.model_eps]
     if not eps:
         return ""
     return (f" for the non-polynomial system itself (model error |F - p| <= eps proved on every "

@@ -67,7 +67,7 @@ PROVENANCE_OPTIONAL_KEYS = ("machine",)
 file was made. Informational only: it is in no hash and no check depends on it."""
 HASHES_KEYS = ("problem", "certificate")
 
-# Non-polynomial dynamics (terminal_cost_bound only; docs/certificate-format.md,
+# Non-polynomial dynamics (terminal_cost_bound and barrier_safety; docs/certificate-format.md,
 # "Non-polynomial dynamics").  A cell may carry the optional key "nonpolynomial":
 # {"expressions": [null | <expr>] per row, "eps": [<num>] per row}, meaning the true
 # field is F (the expressions, in the normalised variables; null = the row's polynomial
@@ -76,6 +76,7 @@ HASHES_KEYS = ("problem", "certificate")
 # eps_i = 0), one obligation per vertex of W = prod [-eps_i, eps_i], with the field
 # dynamics + vertex * eps.  A file without these keys is a plain polynomial certificate.
 CELL_OPTIONAL_KEYS = ("nonpolynomial",)
+NONPOLY_KINDS = (PROBLEM_KIND, "barrier_safety")  # the kinds whose cells may carry it
 NONPOLY_KEYS = ("expressions", "eps")
 OBLIGATION_OPTIONAL_KEYS = ("vertex",)
 # The expression grammar: numbers (digits, optional fraction part), the problem's variables,
@@ -296,6 +297,7 @@ __all__ = [
     "MAX_EXPRESSION_NODES",
     "MULTIPLIER_KEYS",
     "NONPOLY_FUNCTIONS",
+    "NONPOLY_KINDS",
     "NONPOLY_KEYS",
     "OBLIGATION_OPTIONAL_KEYS",
     "OBLIGATION_KEYS",

@@ -77,6 +77,14 @@ def check_supported(expr, what: str) -> None:
 
 
 # ------------------------------------------------------------------ text form
+def _balanced(parts: list, op: str) -> str:
+    """Join with op, grouped in halves so that a long sum parses to a shallow tree."""
+    if len(parts) <= 8:
+        return "(" + op.join(parts) + ")"
+    h = len(parts) // 2
+    return "(" + _balanced(parts[:h], op) + op + _balanced(parts[h:], op) + ")"
+
+
 def to_text(expr) -> str:
     """The expression in the certificate grammar, fully parenthesised."""
     e = sp.sympify(expr)
@@ -92,9 +100,9 @@ def to_text(expr) -> str:
     if e.is_Symbol:
         return str(e)
     if isinstance(e, sp.Add):
-        return "(" + " + ".join(to_text(a) for a in e.args) + ")"
+        return _balanced([to_text(a) for a in e.args], " + ")
     if isinstance(e, sp.Mul):
-        return "(" + "*".join(to_text(a) for a in e.args) + ")"
+        return _balanced([to_text(a) for a in e.args], "*")
     if isinstance(e, sp.Pow):
         n = int(e.exp)
         if n >= 0:

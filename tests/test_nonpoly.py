@@ -164,6 +164,24 @@ def test_checker_refutes_one_ulp_at_a_corner_and_proves_the_exact_value():
     assert "exceeds eps" in why and "z1 = " in why
 
 
+def test_unprovable_enclosures_are_rejected_naming_the_box():
+    names = ("t", "z1")
+    box = {0: (Fraction(0), Fraction(1)), 1: (Fraction(-1), Fraction(1))}
+    # 1/z1 is unbounded near 0: no eps is provable, and the stuck box is near z1 = 0
+    why = prove_row(parse("1/z1", names), {}, Fraction(10**100), box, names, max_boxes=200)
+    assert "could not be proved within 200 boxes" in why and "z1 in [" in why
+    lo, hi = (float(s) for s in why.split("z1 in [")[1].split("]")[0].split(","))
+    assert lo <= 0 <= hi
+
+
+def test_hostile_expressions_are_malformed_not_crashes(sin_doc):
+    for text in ("+".join(["z1"] * 600), "(" * 600 + "z1" + ")" * 600, "sin(" * 300 + "z1" + ")" * 300):
+        doc = copy.deepcopy(sin_doc)
+        doc["problem"]["cells"][0]["nonpolynomial"]["expressions"] = [text]
+        rep = verify_bytes(doc_bytes(doc))
+        assert rep.category == "malformed" and "deeper" in rep.message
+
+
 def test_expression_grammar_is_strict():
     names = ("t", "z1")
     assert parse("-z1^2", names) == ("neg", ("pow", ("var", 1), 2))

@@ -20,8 +20,8 @@ with no help from the file beyond F, p and eps:
 * branch-and-bound: a box is done when its enclosure lies in [-eps, eps]; a
   point (box centre, or the monotone corner) where |e| > eps for certain refutes
   the enclosure; otherwise the box is bisected along its widest side (exact
-  rational midpoints).  When :data:`MAX_BOXES` boxes per row and cell have not
-  sufficed, the enclosure is not proved and the box where it is stuck is named.
+  rational midpoints).  When :data:`MAX_BOXES` boxes per row and cell (fewer for
+  a large expression: :data:`MAX_WORK`) have not sufficed, the enclosure is not proved and the box where it is stuck is named.
 
 Nothing here is shared with the builder's model fitting or error bounding.
 """
@@ -37,6 +37,7 @@ from .expr import variables_of
 
 PRECISION = 128
 MAX_BOXES = 20000
+MAX_WORK = 50_000_000  # node evaluations (times (k + 1)^2 for the derivatives) per row and cell
 
 
 def _flint():
@@ -175,23 +176,20 @@ def _eval(tree, env, arb, k, order):
     raise AssertionError(f"node {t!r}")
 
 
-def _poly_tree(poly: dict):
-    """p as a tree of the same node types (so one evaluator serves F and p)."""
-    out = None
+def _poly_terms(poly: dict):
+    """p as a list of small trees, one per term (summed iteratively: no deep recursion)."""
+    out = []
     for e, c in poly.items():
-        term = ("num", abs(c))
+        term = ("num", c)
         for var, a in enumerate(e):
             if a:
                 f = ("var", var) if a == 1 else ("pow", ("var", var), a)
                 term = ("mul", term, f)
-        if out is None:
-            out = term if c > 0 else ("neg", term)
-        else:
-            out = ("add" if c > 0 else "sub", out, term)
-    return out if out is not None else ("num", Fraction(0))
+        out.append(term)
+    return out
 
 
-def _error(tree, ptree, box, used, arb, order):
+def _error(tree, pterms, box, used, arb, order):
     """e = F - p on the box (dict var -> (lo, hi) Fractions; lo == hi for a point)."""
     k = len(used)
     env = {}
@@ -201,7 +199,20 @@ def _error(tree, ptree, box, used, arb, order):
         g = [arb(1) if i == j else arb(0) for i in range(k)] if order else None
         h = {(i, l): arb(0) for i in range(k) for l in range(i, k)} if order > 1 else None
         env[var] = _Jet(x, g, h)
-    return _lin(_eval(tree, env, arb, k, order), _eval(ptree, env, arb, k, order), 1, -1)
+    e = _eval(tree, env, arb, k, order)
+    for term in pterms:
+        e = _lin(e, _eval(term, env, arb, k, order), 1, -1)
+    return e
+
+
+def _work(tree) -> int:
+    """Number of nodes of a tree (iteratively)."""
+    n, stack = 0, [tree]
+    while stack:
+        t = stack.pop()
+        n += 1
+        stack += [c for c in t[1:] if isinstance(c, tuple)]
+    return n
 
 
 def _point(box, used, choice):
@@ -229,7 +240,10 @@ def prove_row(tree, poly: dict, eps: Fraction, box: dict, names, max_boxes: int 
 
 
 def _branch_and_bound(tree, poly, eps, box, used, names, max_boxes, arb):
-    ptree = _poly_tree(poly)
+    ptree = _poly_terms(poly)
+    # a work budget as well as a box budget, so that a huge expression cannot stall the checker
+    cost = (_work(tree) + sum(_work(x) for x in ptree)) * (len(used) + 1) ** 2
+    max_boxes = max(1, min(max_boxes, MAX_WORK // max(cost, 1)))
     if not used:
         e = _error(tree, ptree, {}, [], arb, 0).v
         if (e - _q(arb, eps)) <= 0 and (e + _q(arb, eps)) >= 0:

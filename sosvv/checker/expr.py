@@ -29,7 +29,8 @@ from sosvv import format as fmt
 
 _TOK = re.compile(r"\s*(?:([0-9]+(?:\.[0-9]+)?)|([A-Za-z_][A-Za-z0-9_]*)|([-+*/^()]))")
 MAX_EXPONENT = 64
-MAX_DEPTH = 200
+MAX_DEPTH = 400  # depth of the tree, chains of + - * / included (evaluation recurses)
+MAX_NESTING = 100  # parentheses, function calls and unary signs nested (parsing recurses)
 
 
 class ExpressionError(ValueError):
@@ -87,8 +88,8 @@ class _Parser:
 
     def expr(self):
         self.depth += 1
-        if self.depth > MAX_DEPTH:
-            raise ExpressionError(f"nested deeper than {MAX_DEPTH}")
+        if self.depth > MAX_NESTING:
+            raise ExpressionError(f"nested deeper than {MAX_NESTING}")
         a = self.term()
         while self.peek()[0] == "op" and self.peek()[1] in "+-":
             op = self.take()[1]
@@ -108,8 +109,8 @@ class _Parser:
         if t[0] == "op" and t[1] in "+-":
             self.take()
             self.depth += 1
-            if self.depth > MAX_DEPTH:
-                raise ExpressionError(f"nested deeper than {MAX_DEPTH}")
+            if self.depth > MAX_NESTING:
+                raise ExpressionError(f"nested deeper than {MAX_NESTING}")
             a = self.unary()
             self.depth -= 1
             return a if t[1] == "+" else self.node("neg", a)
@@ -173,7 +174,20 @@ def parse(text: str, variables: tuple[str, ...]):
     t = p.peek()
     if t[0] != "end":
         raise ExpressionError(f"unexpected {t[1]!r} at offset {t[2]}")
+    if depth(tree) > MAX_DEPTH:
+        raise ExpressionError(f"nested deeper than {MAX_DEPTH} (a long chain of + - * / counts; "
+                              "add parentheses to balance it)")
     return tree
+
+
+def depth(tree) -> int:
+    """Depth of a tree, computed without recursion."""
+    best, stack = 0, [(tree, 1)]
+    while stack:
+        t, d = stack.pop()
+        best = max(best, d)
+        stack += [(c, d + 1) for c in t[1:] if isinstance(c, tuple)]
+    return best
 
 
 def variables_of(tree) -> set[int]:

@@ -330,6 +330,8 @@ class Problem:
                         raise ModelError(f"{name}: {label} has lower > upper bound for {k}")
         self.X, self.X0, self.XT = X, X0, XT
         self.bounds = _box_bounds(X, self.symbols, f"{name}: X")
+        self.cells = nonpoly.split_saturations(self.cells, self.symbols, self.time, self.bounds,
+                                               self.name)
         self.terminal_cost = sp.sympify(terminal_cost)
         self.running_cost = sp.sympify(running_cost)
         self.time_unit = time_unit

@@ -42,6 +42,13 @@ from .errors import ModelError, NotPolynomialError
 FUNCTIONS = {"sin": sp.sin, "cos": sp.cos, "exp": sp.exp, "tanh": sp.tanh}
 """Function names a problem file may use (the allowed-function table of problemfile.py)."""
 
+SAT = sp.Function("sat")
+"""``sat(u, lo, hi)``: u clipped to [lo, hi] (u a polynomial, lo < hi numbers); turned into
+cells by :func:`split_saturations`, so it never reaches a model or a certificate."""
+
+FILE_FUNCTIONS = {**FUNCTIONS, "sat": SAT}
+"""The allowed-function table of problem files (problemfile.py)."""
+
 DEFAULT_DEGREE = 3
 REL_TOL = 1.0 / 256
 SLACK = 1.0 / 128
@@ -52,7 +59,10 @@ MAX_GRID = 20000
 def is_polynomial(expr, symbols) -> bool:
     expr = sp.sympify(expr)
     try:
-        return sp.Poly(expr, *symbols).domain.is_Exact if symbols else expr.is_number
+        if not symbols:
+            return bool(expr.is_Rational)
+        dom = sp.Poly(expr, *symbols).domain
+        return bool(dom.is_QQ or dom.is_ZZ)  # sin(1) or pi in a coefficient: not polynomial
     except sp.PolynomialError:
         return False
 
@@ -370,7 +380,8 @@ def model_row(F, allv, box: dict, degree: int, what: str):
         raise ModelError(f"{what}: model degree must be an integer >= 0, got {degree!r}")
     sbox = {s: box[allv.index(s)] for s in used}
     if not used:
-        raise ModelError(f"{what}: a constant non-polynomial row {F}; write its value")
+        raise NotPolynomialError(f"{what}: {F} is a constant but not a rational number; "
+                                 "write its value as a number")
     try:
         terms = _fit(F, used, sbox, degree)
         p_expr = _poly_expr(terms, used)
@@ -399,3 +410,70 @@ def vertices(eps) -> list:
 
 def vertex_label(v) -> str:
     return "".join("+" if s > 0 else "-" if s < 0 else "0" for s in v)
+
+
+# ------------------------------------------------------------------ saturation
+def _sat_atoms(expr):
+    return [a for a in sp.sympify(expr).atoms(sp.Function) if a.func == SAT]
+
+
+def split_saturations(cells, symbols, time, bounds, name: str):
+    """Replace every cell whose dynamics use ``sat(u, lo, hi)`` by up to three cells:
+    ``u <= lo`` (sat = lo), ``lo <= u <= hi`` (sat = u) and ``u >= hi`` (sat = hi), with the
+    region inequalities ``lo - u >= 0``, ``u - lo >= 0, hi - u >= 0``, ``u - hi >= 0``.
+    A piece that ball arithmetic shows to be empty on X's bounding box is dropped (sound:
+    no point of X lies in it). Nested saturations are split innermost first."""
+    from .model import Cell  # a late import: model imports this module
+
+    allowed = set(symbols) | {time}
+    out = []
+    work = list(cells)
+    count = 0
+    while work:
+        c = work.pop(0)
+        sats = [a for f in c.dynamics for a in _sat_atoms(f)]
+        sats = [a for a in sats if not any(_sat_atoms(x) for x in a.args)]
+        if not sats:
+            out.append(c)
+            continue
+        count += 1
+        if count > 64:
+            raise ModelError(f"{name}: more than 64 saturations to split into cells")
+        s = sats[0]
+        if len(s.args) != 3:
+            raise ModelError(f"{name}: sat takes 3 arguments (u, lo, hi), got {s}")
+        u, lo, hi = s.args
+        if not (lo.is_number and hi.is_number and lo.is_real and hi.is_real and lo < hi):
+            raise ModelError(f"{name}: in {s}, lo and hi must be numbers with lo < hi")
+        if not (u.free_symbols <= allowed and is_polynomial(u, list(allowed))):
+            raise ModelError(f"{name}: in {s}, the saturated expression must be a polynomial "
+                             "in the states and time (its pieces become cell regions)")
+        lo, hi = sp.Rational(lo), sp.Rational(hi)
+        rng = _range(u, symbols, time, bounds)
+        pieces = [("low", lo, [lo - u], rng is None or rng[0] <= lo),
+                  ("linear", u, [u - lo, hi - u], rng is None or (rng[0] <= hi and rng[1] >= lo)),
+                  ("high", hi, [u - hi], rng is None or rng[1] >= hi)]
+        for label, val, reg, keep in pieces:
+            if not keep:
+                continue
+            dyn = [sp.sympify(f).xreplace({s: val}) for f in c.dynamics]
+            work.append(Cell(dynamics=dyn, region=list(c.region) + reg,
+                             name=f"{c.name or 'cell'} {s.args[0]} {label}"))
+    return out
+
+
+def _range(u, symbols, time, bounds):
+    """An enclosure (lo, hi) of u over X's bounding box (t unbounded: None), as Fractions."""
+    if time in sp.sympify(u).free_symbols:
+        return None
+    used = [s for s in symbols if s in u.free_symbols]
+    arb = _arb()
+    f = _compile(sp.sympify(u).xreplace({x: sp.Rational(x) for x in u.atoms(sp.Float)}),
+                 {s: i for i, s in enumerate(used)})
+    env = [arb(float(bounds[s][0])).union(arb(float(bounds[s][1]))) for s in used]
+    val = f(env)
+    if not val.is_finite():
+        return None
+    lo = -_upper_fraction(-val)
+    hi = _upper_fraction(val)
+    return lo, hi

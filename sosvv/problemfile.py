@@ -29,9 +29,10 @@ Example (``examples/cubic1d.toml``)::
 An optional ``[model]`` table is informational (where the model came from; the F-16
 data files in ``sosvv/f16/data/`` record their fits there): it is not read into the
 problem. Expressions are parsed by sympy after a whitelist check: only numbers, the
-declared state and time names, the allowed functions ``sin cos exp tanh``
-(non-polynomial dynamics, see :mod:`sosvv.nonpoly`; ``[nonpolynomial] degree = k``
-sets the degree of their polynomial models), ``+ - * / ** ^ ( )`` and
+declared state and time names, the allowed functions ``sin cos exp tanh`` and
+``sat(u, lo, hi)`` in dynamics (non-polynomial dynamics, see :mod:`sosvv.nonpoly`;
+``[nonpolynomial] degree = k`` sets the degree of their polynomial models; each
+``sat`` splits its cell into up to three cells), ``+ - * / ** ^ ( )`` and
 whitespace are accepted, so a problem file cannot run code.
 """
 
@@ -58,8 +59,8 @@ _RELAX = {"orders", "solver", "margin", "settings"}
 _NONPOLY = {"degree"}
 # Allowed functions (non-polynomial dynamics, sosvv/nonpoly.py): a name here may be called in
 # an expression; nothing else but the declared names is looked up.
-_FUNCTIONS = nonpoly.FUNCTIONS
-_TOKEN = re.compile(r"\s*(?:(\d+\.?\d*(?:[eE][+-]?\d+)?|\.\d+(?:[eE][+-]?\d+)?)|([A-Za-z_]\w*)|(\*\*|[-+*/^()]))")
+_FUNCTIONS = nonpoly.FILE_FUNCTIONS
+_TOKEN = re.compile(r"\s*(?:(\d+\.?\d*(?:[eE][+-]?\d+)?|\.\d+(?:[eE][+-]?\d+)?)|([A-Za-z_]\w*)|(\*\*|[-+*/^(),]))")
 
 
 class _Ctx:
@@ -81,6 +82,8 @@ def _expr(ctx, field, text, names: dict, functions: bool = False):
         m = _TOKEN.match(s, pos)
         if not m or m.end() == pos:
             ctx.fail(field, f"unexpected character {s[pos]!r} in {text!r}")
+        if m.group(3) == "," and not functions:  # commas separate function arguments only
+            ctx.fail(field, f"unexpected character ',' in {text!r}")
         if m.group(2) and m.group(2) not in names:
             if m.group(2) not in _FUNCTIONS:
                 ctx.fail(field, f"unknown name {m.group(2)!r} in {text!r} (states and time: "
@@ -91,9 +94,13 @@ def _expr(ctx, field, text, names: dict, functions: bool = False):
         pos = m.end()
     try:
         local = {**_FUNCTIONS, **names} if functions else names
-        return sp.sympify(s.replace("^", "**"), locals=local, rational=False)
+        out = sp.sympify(s.replace("^", "**"), locals=local, rational=False)
     except (sp.SympifyError, SyntaxError, TypeError) as exc:
         ctx.fail(field, f"cannot parse {text!r}: {exc}")
+    if not isinstance(out, sp.Expr) or any(isinstance(a, sp.FunctionClass) for a in sp.preorder_traversal(out)):
+        ctx.fail(field, f"{text!r} is not a single expression (a function is used without arguments, "
+                        "or commas outside a function call)")
+    return out
 
 
 def _check_keys(ctx, field, table, allowed):

@@ -334,6 +334,40 @@ def test_lyapunov_and_validate_refuse_nonpolynomial_dynamics():
         validate(sin_problem(3), orders=(2,))
 
 
+def test_saturation_becomes_cells_and_the_bound_covers_the_simulation(tmp_path):
+    from scipy.integrate import solve_ivp
+
+    from sosvv.nonpoly import SAT
+
+    y = sp.Symbol("y")
+    prob = Problem(states=[x, y], time=t, horizon=1, cells=[Cell([y, -SAT(2 * x + y, -1, 1)])],
+                   X=Box({x: (-1, 1), y: (-1, 1)}), X0=Box({x: (-0.5, 0.5), y: (-0.5, 0.5)}),
+                   terminal_cost=x**2 + y**2, name="sat")
+    assert [c.dynamics[1] for c in prob.cells] == [1, -2 * x - y, -1]
+    assert all(c.model_error is None for c in prob.normalized.cells)  # exact pieces: no eps
+    r = certified(prob, 2)
+    worst = 0.0
+    for a in np.linspace(-0.5, 0.5, 9):
+        for b in np.linspace(-0.5, 0.5, 9):
+            s = solve_ivp(lambda _, w: [w[1], -np.clip(2 * w[0] + w[1], -1, 1)], [0, 1], [a, b],
+                          rtol=1e-10, atol=1e-12, max_step=0.01)
+            if np.all(np.abs(s.y) <= 1):
+                worst = max(worst, s.y[0, -1] ** 2 + s.y[1, -1] ** 2)
+    assert worst <= r.certified_bound
+    # a piece empty on X is dropped; a non-number limit or a non-polynomial argument is refused
+    narrow = Problem(states=[x], time=t, horizon=1, cells=[Cell([-SAT(x, -5, 1)])],
+                     X=Box({x: (-1.5, 1.5)}), X0=Box({x: (-1, 1)}), terminal_cost=x**2)
+    assert len(narrow.cells) == 2
+    for bad in (SAT(x, y, 1), SAT(sp.sin(x), -1, 1), SAT(x, 1, -1)):
+        with pytest.raises(ModelError, match="sat|lo and hi|polynomial"):
+            Problem(states=[x], time=t, horizon=1, cells=[Cell([-bad])], X=Box({x: (-1.5, 1.5)}),
+                    X0=Box({x: (-1, 1)}), terminal_cost=x**2)
+    f = tmp_path / "sat.toml"
+    f.write_text((ROOT / "examples" / "sin1d.toml").read_text().replace('"-sin(x)"', '"-sat(2*x, -1, 1)"'))
+    p, _ = load_problem(f)
+    assert len(p.cells) == 3
+
+
 def test_cli_bound_verify_end_to_end(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(ROOT), OPENBLAS_NUM_THREADS="1")
     r = subprocess.run([sys.executable, "-m", "sosvv.cli", "bound", str(ROOT / "examples" / "sin1d.toml"),

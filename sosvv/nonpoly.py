@@ -345,7 +345,9 @@ def error_bound(F, p_expr, used, box, *, rel_tol=REL_TOL, max_boxes=MAX_BOXES):
 
 def cell_box(region, nvars: int) -> dict:
     """The box of a cell in normalised (tau, z): tau in [0, 1], z in [-1, 1], narrowed by the
-    region's univariate linear inequalities ``a z_i + b >= 0`` (exact)."""
+    region's univariate inequalities: linear ``a z_i + b >= 0`` (exact), and quadratic with a
+    negative leading coefficient (between the roots, widened by 1e-9 relative, so the box
+    contains the checker's own outward-rounded box of the same inequality)."""
     box = {0: (Fraction(0), Fraction(1))}
     for i in range(1, nvars):
         box[i] = (Fraction(-1), Fraction(1))
@@ -354,16 +356,26 @@ def cell_box(region, nvars: int) -> dict:
         if len(used) != 1:
             continue
         (i,) = used
-        terms = dict(zip(g.exps, g.coefs))
-        if max(sum(e) for e in terms) != 1:
-            continue
-        a = sum(c for e, c in terms.items() if e[i] == 1)
-        b = sum((c for e, c in terms.items() if not any(e)), Fraction(0))
+        if i == 0:
+            continue  # tau stays [0, 1]: the checker narrows it only by two-sided inequalities
+        coeffs = {}
+        for e, c in zip(g.exps, g.coefs):
+            coeffs[e[i]] = coeffs.get(e[i], Fraction(0)) + c
+        deg = max(coeffs)
         lo, hi = box[i]
-        if a > 0:
-            lo = max(lo, -b / a)
-        elif a < 0:
-            hi = min(hi, -b / a)
+        if deg == 1:
+            a, b = coeffs[1], coeffs.get(0, Fraction(0))
+            if a > 0:
+                lo = max(lo, -b / a)
+            elif a < 0:
+                hi = min(hi, -b / a)
+        elif deg == 2 and coeffs[2] < 0:
+            c2, c1, c0 = (float(coeffs.get(k, 0)) for k in (2, 1, 0))
+            disc = c1 * c1 - 4 * c2 * c0
+            if disc >= 0:
+                r = sorted(((-c1 + s * math.sqrt(disc)) / (2 * c2)) for s in (-1, 1))
+                lo = max(lo, Fraction(r[0] - 1e-9 * (1 + abs(r[0]))))
+                hi = min(hi, Fraction(r[1] + 1e-9 * (1 + abs(r[1]))))
         if lo > hi:
             lo = hi = (lo + hi) / 2  # empty cell: any enclosure holds on it
         box[i] = (lo, hi)

@@ -213,6 +213,17 @@ def test_model_error_shrinks_with_degree_and_cells():
     assert max(c.model_error[0] for c in split) < e[3] / 2
 
 
+def test_box_regions_narrow_the_model_and_the_checker_agrees():
+    cells = [Cell([-sp.sin(x)], region=Box({x: (-1.5, 0)}), name="L"),
+             Cell([-sp.sin(x)], region=Box({x: (0, 1.5)}), name="R")]
+    prob = Problem(states=[x], time=t, horizon=1, cells=cells, X=Box({x: (-1.5, 1.5)}),
+                   X0=Box({x: (-1, 1)}), terminal_cost=x**2, name="boxcells", model_degree=3)
+    linear = sin_problem(3, (0.0,)).normalized.cells
+    for c, d in zip(prob.normalized.cells, linear):  # (x - a)(b - x) >= 0 narrows like x - a, b - x
+        assert abs(c.model_error[0] - d.model_error[0]) < 1e-12
+    assert certified(prob, 2).certified_bound >= TRUTH
+
+
 # ------------------------------------------------- the file and the checker
 def test_robust_certificate_is_proved_for_the_nonpolynomial_system(sin_doc):
     cell = sin_doc["problem"]["cells"][0]

@@ -320,10 +320,14 @@ def _branch_and_bound(tree, poly, eps, box, used, names, max_boxes, arb):
 
 
 def cell_box(prob, j: int) -> dict:
-    """tau in [0, 1]; each state in the interval X's and cell j's inequalities imply (or None)."""
+    """tau in [0, 1] (narrowed by the region's own inequalities in tau, if any); each state in
+    the interval X's and cell j's inequalities imply (or None)."""
     n = prob.nvars
     box = derive_box(tuple(prob.X) + tuple(prob.cells[j].region), n)
-    out = {0: (Fraction(0), Fraction(1))}
+    t0, t1 = Fraction(0), Fraction(1)
+    if box[0] is not None:
+        t0, t1 = max(t0, box[0][0]), min(t1, box[0][1])
+    out = {0: (t0, t1)}
     for i in range(1, n):
         out[i] = box[i]
     return out

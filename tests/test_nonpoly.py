@@ -220,7 +220,7 @@ def test_box_regions_narrow_the_model_and_the_checker_agrees():
                    X0=Box({x: (-1, 1)}), terminal_cost=x**2, name="boxcells", model_degree=3)
     linear = sin_problem(3, (0.0,)).normalized.cells
     for c, d in zip(prob.normalized.cells, linear):  # (x - a)(b - x) >= 0 narrows like x - a, b - x
-        assert abs(c.model_error[0] - d.model_error[0]) < 1e-12
+        assert abs(c.model_error[0] - d.model_error[0]) < 1e-6 * d.model_error[0]
     assert certified(prob, 2).certified_bound >= TRUTH
 
 

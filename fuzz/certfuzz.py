@@ -26,6 +26,7 @@ import json
 import math
 import random
 import re
+import time
 from dataclasses import dataclass, field
 from fractions import Fraction
 from pathlib import Path
@@ -385,6 +386,8 @@ class Tally:
     false_accepts: list = field(default_factory=list)
     ab_disagreements: list = field(default_factory=list)
     internal_errors: list = field(default_factory=list)
+    worst_seconds: float = 0.0  # the slowest mutant (levels A and B together)
+    worst_mutant: str = ""
 
     def as_dict(self):
         return {k: (len(v) if isinstance(v, list) else v) for k, v in self.__dict__.items()}
@@ -398,12 +401,16 @@ def run(corpus, per_file: int, seed: int = 0, progress=None) -> Tally:
         for m in mutants(name, doc, per_file, seed):
             t.tried += 1
             data = m.data()
+            t0 = time.perf_counter()
             try:
                 ra = verify_bytes(data, levels=("A",))
                 rb = verify_bytes(data, levels=("B",))
             except Exception as exc:  # noqa: BLE001 - counted, never hidden
                 t.internal_errors.append((name, m.what, repr(exc)))
                 continue
+            dt = time.perf_counter() - t0
+            if dt > t.worst_seconds:
+                t.worst_seconds, t.worst_mutant = round(dt, 2), f"{name}: {m.what[:120]}"
             if "internal error" in (ra.message or "") + (rb.message or ""):
                 t.internal_errors.append((name, m.what, ra.message))
             if rb.category == "proved" and ra.category != "proved":

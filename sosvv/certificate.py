@@ -46,11 +46,24 @@ def _float_poly(p: Poly) -> dict:
     }
 
 
+def _cell_block(c) -> dict:
+    out = {"name": c.name, "region": [_exact_poly(g) for g in c.region],
+           "dynamics": [_exact_poly(f) for f in c.dynamics],
+           "running_cost": _exact_poly(c.running_cost)}
+    if c.model_error is not None:
+        out["nonpolynomial"] = {"expressions": list(c.expressions),
+                                "eps": [encode_number(e) for e in c.model_error]}
+    return out
+
+
 def problem_block(prob: NormalizedProblem, bound: float, statement: str | None = None) -> dict:
     """The file's ``problem`` object (exact), with the claim ``... <= bound``."""
     n = prob.nstates
+    robust = any(c.model_error is not None for c in prob.cells)
+    of = (" of the non-polynomial system (its true dynamics, given by the cells' "
+          "'nonpolynomial' expressions)") if robust else ""
     stmt = statement or (
-        f"Every trajectory of '{prob.name}' that starts in X0 and stays in X on [0, T] "
+        f"Every trajectory{of} of '{prob.name}' that starts in X0 and stays in X on [0, T] "
         f"(T = {float(prob.horizon):g} {prob.time_unit}) satisfies "
         f"phi(x(T)) + int_0^T h dt <= bound (bound in the cost's own units)."
     )
@@ -73,12 +86,7 @@ def problem_block(prob: NormalizedProblem, bound: float, statement: str | None =
             "X0": [_exact_poly(g) for g in prob.X0],
             "XT": None if prob.XT is None else [_exact_poly(g) for g in prob.XT],
         },
-        "cells": [
-            {"name": c.name, "region": [_exact_poly(g) for g in c.region],
-             "dynamics": [_exact_poly(f) for f in c.dynamics],
-             "running_cost": _exact_poly(c.running_cost)}
-            for c in prob.cells
-        ],
+        "cells": [_cell_block(c) for c in prob.cells],
         "terminal_cost": _exact_poly(prob.terminal_cost),
         "claim": {"statement": stmt, "bound": encode_number(float(bound))},
     }
@@ -104,7 +112,10 @@ def certificate_block(sol: SOSSolution) -> dict:
                 "basis": [list(map(int, e)) for e in mu.basis],
                 "gram": _packed_upper(Qs),
             })
-        obligations.append({"name": ob.name, "kind": ob.kind, "cell": ob.cell, "multipliers": mults})
+        entry = {"name": ob.name, "kind": ob.kind, "cell": ob.cell, "multipliers": mults}
+        if getattr(ob, "vertex", None) is not None:
+            entry["vertex"] = [int(s) for s in ob.vertex]
+        obligations.append(entry)
     return {
         "gamma": encode_number(float(sol.gamma)),
         "value_function": _float_poly(sol.value_function),
@@ -182,9 +193,12 @@ def _generic_obligations(cs, x) -> list:
         face = None
         if ident.kind == "face":
             face = {"state": int(ident.meta["state"]), "side": int(ident.meta["side"])}
-        obligations.append({"name": ident.name, "kind": ident.kind,
-                            "cell": ident.meta.get("cell") if ident.kind == "cell" else None,
-                            "face": face, "multipliers": mults})
+        entry = {"name": ident.name, "kind": ident.kind,
+                 "cell": ident.meta.get("cell") if ident.kind == "cell" else None,
+                 "face": face, "multipliers": mults}
+        if ident.meta.get("vertex") is not None:
+            entry["vertex"] = [int(s) for s in ident.meta["vertex"]]
+        obligations.append(entry)
     return obligations
 
 
@@ -214,13 +228,16 @@ def barrier_problem_block(prob: NormalizedProblem, XU, horizon: str) -> dict:
     what = ("stays in X on [0, T]" if form == "stay_in_X"
             else "that stays in X never enters XU")
     when = "for all t >= 0" if horizon == "infinite" else f"on [0, T], T = {float(prob.horizon):g}"
+    keys = ("name", "region", "dynamics", "nonpolynomial")
+    of = (" of the non-polynomial system (its true dynamics, given by the cells' "
+          "'nonpolynomial' expressions)") if any(c.model_error is not None for c in prob.cells) else ""
     return {
         "kind": "barrier_safety", "name": prob.name, "variables": base["variables"],
         "scaling": base["scaling"], "horizon": base["horizon"],
         "sets": {"X": base["sets"]["X"], "X0": base["sets"]["X0"],
                  "XU": None if XU is None else [_float_poly(g) for g in XU]},
-        "cells": [{k: c[k] for k in ("name", "region", "dynamics")} for c in base["cells"]],
-        "claim": {"statement": f"Every trajectory of '{prob.name}' from X0 {what} ({when}).",
+        "cells": [{k: c[k] for k in keys if k in c} for c in base["cells"]],
+        "claim": {"statement": f"Every trajectory{of} of '{prob.name}' from X0 {what} ({when}).",
                   "form": form, "horizon": horizon},
     }
 

@@ -88,8 +88,11 @@ def cmd_bound(args) -> int:
     if not args.json:
         print(f"{_esc(problem.name)}: maximise phi(x(T)), T = {problem.horizon:g} {_esc(problem.time_unit)}, "
               f"{len(problem.states)} states, {len(problem.cells)} cell(s); solver {solver}")
+        for line in _model_error_lines(problem):
+            print(line)
         print(f"{'order':>5} {'dual (SOS)':>14} {'primal (moment)':>16} {'certified':>12} "
               f"{'status':>15} {'build s':>8} {'solve s':>8} {'cpu s':>8} {'peak MB':>8}  certificate")
+    robust = bool(_model_error_lines(problem))
     worst = 0
     for d in orders:
         try:
@@ -131,7 +134,10 @@ def cmd_bound(args) -> int:
                   f"{r.peak_rss_mb:8.0f}  {_esc(cert)}", flush=True)
             for c in r.conclusions:
                 print(f"{'':>5} => {_esc(c)} (proved by the checker)")
-        if getattr(args, "worst", False) and r.status.has_iterate and not r.empty:
+            if robust and r.certified == "proved":
+                print(f"{'':>5} => the bound holds for the non-polynomial system itself, with the "
+                      "model error eps stated above (the checker re-proved |F - p| <= eps)")
+        if getattr(args, "worst", False) and r.status.has_iterate and not r.empty and not robust:
             from .worst import worst_initial_state
 
             w = worst_initial_state(problem, r, bound=r.certified_bound if r.certified_bound
@@ -141,7 +147,13 @@ def cmd_bound(args) -> int:
                 print(f"{'':>5} {_esc(w.to_text()) if w else 'worst initial state: no start of X0 could be simulated inside X'}"
                       + ("" if w is None or r.certified_bound is not None else " (bound: solver's number, not certified)"))
     if args.json:
-        print(json.dumps({"problem": problem.name, "solver": solver, "orders": rows}, indent=1))
+        doc = {"problem": problem.name, "solver": solver, "orders": rows}
+        if robust:  # eps per non-polynomial cell and row (normalised units; null: polynomial row)
+            doc["model_error"] = [
+                {"cell": c.name, "eps": [float(e) if t is not None else None
+                                         for e, t in zip(c.model_error, c.expressions)]}
+                for c in problem.normalized.cells if c.model_error is not None]
+        print(json.dumps(doc, indent=1))
     elif not args.certificate_dir:
         print("(dual/primal: solver numbers, not proofs; certified: proved by the independent checker "
               "on the margin solution; --certificate-dir DIR --verify writes and re-checks the files)")
@@ -152,6 +164,18 @@ def _check_dir(args) -> None:
     """A bad --certificate-dir is a typed error before the solve, not after it."""
     if getattr(args, "certificate_dir", None):
         check_output_dir(args.certificate_dir)
+def _model_error_lines(problem) -> list[str]:
+    """What a non-polynomial problem's models are: eps per cell and row (normalised units)."""
+    prob = problem.normalized
+    out = []
+    for c in prob.cells:
+        if c.model_error is None:
+            continue
+        eps = ", ".join(f"{_esc(n)}' {float(e):.3g}" for n, e, t in
+                        zip(prob.state_names, c.model_error, c.expressions) if t is not None)
+        out.append(f"  non-polynomial cell {_esc(c.name)}: polynomial model with rigorous model "
+                   f"error eps: {eps} (normalised units)")
+    return out
 
 
 def _verify_file(path) -> str:
@@ -340,7 +364,10 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bound", help="bound the worst terminal cost of a problem file, per order",
                        description="Solve the dual SOS relaxation (value function v, bound gamma*) "
                        "and report the moment bound beside it, per order. The numbers are "
-                       "the solver's; only `sosvv verify` proves a bound.")
+                       "the solver's; only `sosvv verify` proves a bound. Non-polynomial "
+                       "rows (sin, cos, exp, tanh, division) are replaced per cell by a "
+                       "polynomial model with a rigorous error bound eps (printed); the "
+                       "certificates are robust to it and hold for the non-polynomial system.")
     b.add_argument("problem", help="TOML problem file (see examples/)")
     b.add_argument("--order", type=parse_orders, help="orders: 3, 1..5 or 2,4 (default from file)")
     b.add_argument("--solver", help="clarabel (default), sdpa, cvxpy")

@@ -268,6 +268,29 @@ class Uncovered:
 
     point: tuple[float, ...]
     skipped: tuple[int, ...]  # cells with a multivariate constraint (count as empty)
+    derived: bool = False  # decided through multivariate constraints' own polynomials:
+    # the point is near a gap of the product, not necessarily itself uncovered
+
+
+def _affine_key(poly):
+    """A constraint in several variables as (key, c0, a): g = c0 + a w, w = key (its own
+    non-constant part with first coefficient 1, terms in exponent order)."""
+    terms = sorted((tuple(e), Fraction(c)) for e, c in zip(poly.exps, poly.coefs) if c)
+    c0 = sum((c for e, c in terms if not any(e)), Fraction(0))
+    rest = [(e, c) for e, c in terms if any(e)]
+    a = rest[0][1]
+    return tuple((e, c / a) for e, c in rest), c0, a
+
+
+def _key_range(key, doms):
+    bound = Fraction(0)
+    for e, c in key:
+        m = Fraction(1)
+        for i, k in enumerate(e):
+            if k:
+                m *= max(abs(doms[i][0]), abs(doms[i][1])) ** k
+        bound += abs(c) * m
+    return -bound, bound
 
 
 def uncovered_point(cells_regions, nvars: int) -> Uncovered | None:
@@ -275,17 +298,20 @@ def uncovered_point(cells_regions, nvars: int) -> Uncovered | None:
     [0, 1] x [-1, 1]^(nvars-1); else a point of a piece no region contains.
     Raises TooBig when a work limit is hit."""
     cons_of, skipped = [], []
-    for j, region in enumerate(cells_regions):
+    doms = [(Fraction(0), Fraction(1))] + [(Fraction(-1), Fraction(1))] * (nvars - 1)
+    derived: dict[tuple, int] = {}  # as in the checker: a multivariate constraint
+    for j, region in enumerate(cells_regions):  # constrains its own polynomial w
         cons = []
         for g in region:
             d = _dense(g)
             if d is None:
-                cons = None
-                break
+                key, c0, a = _affine_key(g)
+                if key not in derived:
+                    derived[key] = nvars + len(derived)
+                    doms.append(_key_range(key, doms))
+                d = (derived[key], [c0, a])
             cons.append(d)
-        if cons is None:
-            skipped.append(j)
-        elif any(v is None and d and d[0] < 0 for v, d in cons):
+        if any(v is None and d and d[0] < 0 for v, d in cons):
             cons = None  # a negative constant: an empty region
         cons_of.append(cons)
     polys: dict[int, list[Dense]] = {}
@@ -293,7 +319,6 @@ def uncovered_point(cells_regions, nvars: int) -> Uncovered | None:
         for v, d in cons or ():
             if v is not None and len(d) > 1:
                 polys.setdefault(v, []).append(d)
-    doms = [(Fraction(0), Fraction(1))] + [(Fraction(-1), Fraction(1))] * (nvars - 1)
     grid: dict[int, list[Piece]] = {}
     for v, ds in polys.items():
         L: Dense = [Fraction(1)]
@@ -345,4 +370,4 @@ def uncovered_point(cells_regions, nvars: int) -> Uncovered | None:
             point.append(grid[v][choice[order.index(v)]].approx())
         else:
             point.append(0.0)
-    return Uncovered(tuple(point), tuple(skipped))
+    return Uncovered(tuple(point), tuple(skipped), derived=bool(derived))

@@ -36,6 +36,7 @@ from .errors import (
 )
 from .cover import TooBig as CoverTooBig
 from .cover import uncovered_point
+from . import nonpoly
 from .poly import ExactPoly, Poly, exact_from_sympy
 
 
@@ -201,6 +202,11 @@ class NormalizedCell:
     dynamics: list  # ExactPoly per state, in (tau, z)
     region: list  # ExactPoly list in (tau, z)
     running_cost: ExactPoly
+    # non-polynomial rows (sosvv.nonpoly): eps_i >= sup |F_i - p_i| on the cell (Fraction, a
+    # binary64 value; 0 for a polynomial row) and F_i as text in the certificate grammar
+    # (None for a polynomial row); both None for a plain polynomial cell
+    model_error: list | None = None
+    expressions: list | None = None
 
     @property
     def dynamics_float(self) -> list[Poly]:
@@ -249,7 +255,10 @@ class NormalizedProblem:
 
 
 class Problem:
-    """A (piecewise) polynomial terminal-cost bounding problem in user units.
+    """A (piecewise) terminal-cost bounding problem in user units.
+
+    Dynamics rows may be non-polynomial (:mod:`sosvv.nonpoly`): each is replaced on each cell
+    by a polynomial model with a rigorous error bound, and the certificates are robust to it.
 
     Parameters
     ----------
@@ -264,6 +273,8 @@ class Problem:
     name : str
     check_cells : bool, prove that the cells cover X exactly and sample-check them for
         overlaps (default True)
+    model_degree : int, degree of the polynomial model of each non-polynomial dynamics row
+        (sin, cos, exp, tanh, division; see :mod:`sosvv.nonpoly`), default 3
     """
 
     def __init__(
@@ -283,6 +294,7 @@ class Problem:
         check_cells=True,
         cell_samples=20000,
         parameters=None,
+        model_degree=None,
     ):
         self.name = str(name)
         self.states = [s if isinstance(s, State) else State(sp.Symbol(str(s))) for s in states]
@@ -330,9 +342,12 @@ class Problem:
         self.X, self.X0, self.XT = X, X0, XT
         self.bounds = _box_bounds(X, self.symbols, f"{name}: X")
         _check_X0_inside_X(self.name, X, X0, self.symbols, self.bounds)
+        self.cells = nonpoly.split_saturations(self.cells, self.symbols, self.time, self.bounds,
+                                               self.name)
         self.terminal_cost = sp.sympify(terminal_cost)
         self.running_cost = sp.sympify(running_cost)
         self.time_unit = time_unit
+        self.model_degree = model_degree
         self._normalized = self._normalize()
         if check_cells:
             check_cover(self._normalized)  # exact, one cell included
@@ -382,13 +397,30 @@ class Problem:
             # floats become their exact dyadic rationals *before* the rescaling: a Float times
             # T / k would be rounded by sympy's Float arithmetic, and the normalised problem
             # would then not be exactly the user's problem rescaled
-            dyn = [
-                conv(_exact(f) * T / k, f"dynamics of {s} in {label}")
-                for f, k, s in zip(c.dynamics, scls, self.symbols)
-            ]
             reg = [conv(g, f"region constraint {k} of {label}") for k, g in enumerate(c.region)]
+            dyn, eps, texts = [], [], []
+            for f, k, s in zip(c.dynamics, scls, self.symbols):
+                what = f"{nm}: dynamics of {s} in {label}"
+                fe = _exact(f) * T / k
+                if nonpoly.is_polynomial(fe, user_syms):
+                    dyn.append(conv(fe, f"dynamics of {s} in {label}"))
+                    eps.append(Fraction(0))
+                    texts.append(None)
+                    continue
+                nonpoly.check_supported(fe, what)
+                _check_symbols(fe, user_syms, what)
+                degree = nonpoly.DEFAULT_DEGREE if self.model_degree is None else self.model_degree
+                terms, e, text = nonpoly.model_row(fe.xreplace(sub), allv,
+                                                   nonpoly.cell_box(reg, len(allv)), degree, what)
+                ex = tuple(sorted(terms))
+                dyn.append(ExactPoly(ex, tuple(terms[m] for m in ex), len(allv)))
+                eps.append(e)
+                texts.append(text)
             h = conv(_exact(self.running_cost) * T, "running cost")
-            cells.append(NormalizedCell(label, dyn, reg, h))
+            if any(t is not None for t in texts):
+                cells.append(NormalizedCell(label, dyn, reg, h, eps, texts))
+            else:
+                cells.append(NormalizedCell(label, dyn, reg, h))
         phi = conv(self.terminal_cost, "terminal cost", False)
         return NormalizedProblem(
             name=self.name,
@@ -469,6 +501,11 @@ def _check_X0_inside_X(name, X, X0, symbols, bounds, samples: int = 2000, seed: 
             raise X0OutsideXError(
                 f"{name}: X0 is not inside X: the point ({point}) satisfies X0's constraints "
                 f"but {why}; every initial state must lie in X (shrink X0 or widen X)")
+def _check_symbols(expr, allowed, what):
+    foreign = sp.sympify(expr).free_symbols - set(allowed)
+    if foreign:
+        names = ", ".join(sorted(str(s) for s in foreign))
+        raise ForeignSymbolError(f"{what}: symbol(s) {names} are neither states nor time")
 
 
 def _exact(expr):
@@ -513,9 +550,9 @@ def check_cover(prob: NormalizedProblem) -> None:
     contains [0, 1] x X), or raise CellPartitionError naming a point no cell contains.
 
     Decided exactly for region constraints that each involve one normalised
-    variable (:mod:`sosvv.cover`); a cell with a constraint in several variables
-    counts as covering nothing, as in the checker, which would reject the
-    certificate otherwise.
+    variable, and for constraints in several variables through each one's own
+    polynomial as a variable (:mod:`sosvv.cover`, as in the checker, which would
+    reject the certificate otherwise).
     """
     try:
         gap = uncovered_point([c.region for c in prob.cells], prob.nvars)
@@ -536,6 +573,15 @@ def check_cover(prob: NormalizedProblem) -> None:
         "certificate could be proved; check the regions (a region g >= 0 that misses X, "
         "such as a mistyped sign or constant, covers nothing)"
     )
+    if gap.derived:
+        msg = (
+            f"{prob.name}: cannot prove that the cells cover X x [0, T]: their region "
+            "constraints in several variables, decided through each one's own polynomial, "
+            f"leave a gap near normalised (t, z) = {[round(v, 6) for v in gap.point]} "
+            f"(t = {float(tau * prob.horizon):.6g} {prob.time_unit}, {where}); cells cut by one "
+            "shared polynomial (u <= a, a <= u <= b, u >= b) are proved, other multivariate "
+            "layouts may not be: split the regions along single variables"
+        )
     if gap.skipped:
         names = ", ".join(prob.cells[j].name for j in gap.skipped)
         msg += (

@@ -32,7 +32,11 @@ problem.
 
 Expressions are parsed by a small whitelisting parser (never ``sympify`` or
 ``eval``): only numbers, the declared state and time names, ``+ - * / ** ^ ( )``
-and whitespace are accepted, so a problem file cannot run code, and the degree
+and whitespace are accepted — and, in cells' dynamics only, the functions
+``sin cos exp tanh``, ``sat(u, lo, hi)`` and division by an expression
+(non-polynomial dynamics, see :mod:`sosvv.nonpoly`; ``[nonpolynomial] degree = k``
+sets the degree of their polynomial models; each ``sat`` splits its cell into up
+to three cells) — so a problem file cannot run code, and the degree
 and expanded size of every sub-expression are bounded (:class:`ProblemLimits`,
 docs/limits.md) before sympy builds it.  Identifiers are NFKC-normalised once,
 before anything else sees them.
@@ -52,11 +56,12 @@ from pathlib import Path
 
 import sympy as sp
 
+from . import nonpoly
 from .errors import ModelError, ProblemFileError
 from .model import Box, Cell, Problem, Semialgebraic, State
 
 _TOP = {"name", "time", "states", "X", "X0", "XT", "XU", "cost", "cells", "relaxation",
-        "description", "parameters", "model"}
+        "description", "parameters", "model", "nonpolynomial"}
 _TIME = {"symbol", "horizon", "unit"}
 _STATE = {"name", "unit"}
 _SET = {"box", "constraints"}
@@ -146,7 +151,11 @@ def _limit(ctx, field, name, value, what):
 
 
 _TOKEN = re.compile(r"\s*(?:([0-9]+\.?[0-9]*(?:[eE][+-]?[0-9]+)?|\.[0-9]+(?:[eE][+-]?[0-9]+)?)"
-                    r"|([^\W\d]\w*)|(\*\*|[-+*/^()]))")
+                    r"|([^\W\d]\w*)|(\*\*|[-+*/^(),]))")
+_NONPOLY = {"degree"}
+# Allowed functions (non-polynomial dynamics, sosvv/nonpoly.py): a name here may be called in
+# a cell's dynamics; nothing else but the declared names is looked up.
+_FUNCTIONS = nonpoly.FILE_FUNCTIONS
 
 
 class _Node:
@@ -166,8 +175,9 @@ class _Parser:
     before any sympy arithmetic, every sub-expression whose degree or expanded
     term count could exceed the limits."""
 
-    def __init__(self, ctx, field, text, names):
+    def __init__(self, ctx, field, text, names, functions=False):
         self.ctx, self.field, self.text, self.names = ctx, field, text, names
+        self.functions = functions
         self.lim = ctx.limits
         self.toks = []
         self.i = 0
@@ -191,9 +201,16 @@ class _Parser:
             elif m.group(2) is not None:
                 nm = m.group(2)
                 if nm not in self.names:
-                    self.fail(f"unknown name {nm!r} in {_short(s)!r} (states and time: "
-                              f"{sorted(self.names)})")
-                self.toks.append(("name", nm))
+                    if nm not in _FUNCTIONS:
+                        self.fail(f"unknown name {nm!r} in {_short(s)!r} (states and time: "
+                                  f"{sorted(self.names)}; functions, in dynamics only: "
+                                  f"{sorted(_FUNCTIONS)})")
+                    if not self.functions:
+                        self.fail(f"function {nm!r} in {_short(s)!r}: functions are allowed in "
+                                  "cells' dynamics only (sets, regions and costs are polynomials)")
+                    self.toks.append(("fun", nm))
+                else:
+                    self.toks.append(("name", nm))
             else:
                 op = m.group(3)
                 self.toks.append(("op", "**" if op == "^" else op))
@@ -263,9 +280,15 @@ class _Parser:
                 const = node.const * rhs.const if both else None
                 node = _Node(node.expr * rhs.expr, deg, terms, const)
             else:
+                if rhs.deg > 0 and self.functions:
+                    # non-polynomial dynamics: modelled with a rigorous error bound later
+                    # (sosvv.nonpoly); an atom for the size limits
+                    node = _Node(node.expr / rhs.expr, max(node.deg, 1), node.terms)
+                    continue
                 if rhs.deg > 0:
                     self.fail(f"division by a non-constant expression in {_short(self.text)!r} "
-                              "(the dynamics, costs and sets must be polynomials)")
+                              "(costs, sets and regions must be polynomials; in dynamics it is "
+                              "modelled)")
                 if rhs.const == 0:
                     self.fail(f"division by zero in {_short(self.text)!r}")
                 both = node.const is not None and rhs.const is not None
@@ -331,6 +354,24 @@ class _Parser:
             return self.number(val)
         if kind == "name":
             return _Node(self.names[val], 1, 1)
+        if kind == "fun":
+            if self.peek() != "(":
+                self.fail(f"function {val!r} without arguments in {_short(self.text)!r}")
+            self.take()
+            self._enter()
+            args = [self.sum()]
+            while self.peek() == ",":
+                self.take()
+                args.append(self.sum())
+            self.depth -= 1
+            if self.peek() != ")":
+                self.fail(f"missing ')' after the arguments of {val!r} in {_short(self.text)!r}")
+            self.take()
+            try:
+                expr = _FUNCTIONS[val](*[a.expr for a in args])
+            except (TypeError, ValueError) as exc:
+                self.fail(f"bad arguments to {val!r} in {_short(self.text)!r}: {exc}")
+            return _Node(expr, 1, 1)  # a non-polynomial atom for the size limits
         if val == "(":
             n = self.sum()
             if self.peek() != ")":
@@ -364,7 +405,7 @@ def _short(s, n=60):
     return s if len(s) <= n else s[: n - 3] + "..."
 
 
-def _expr(ctx, field, text, names: dict):
+def _expr(ctx, field, text, names: dict, functions: bool = False):
     if isinstance(text, bool):
         ctx.fail(field, f"expected an expression string, got {text!r}")
     if isinstance(text, int):
@@ -382,7 +423,7 @@ def _expr(ctx, field, text, names: dict):
                f"expression of {len(text)} characters")
     s = unicodedata.normalize("NFKC", text).strip()
     try:
-        return _Parser(ctx, field, s, names).parse()
+        return _Parser(ctx, field, s, names, functions).parse()
     except RecursionError:
         _limit(ctx, field, "max_nesting", None, "nesting depth")
 
@@ -606,7 +647,8 @@ def load_problem(path, limits: ProblemLimits | None = None) -> tuple[Problem, di
             ctx.fail(f"cells[{j}].dynamics", "expected a list of expression strings")
         if len(dyn) != len(states):
             ctx.fail(f"cells[{j}].dynamics", f"{len(dyn)} components for {len(states)} states")
-        f = [_expr(ctx, f"cells[{j}].dynamics[{i}]", e, names) for i, e in enumerate(dyn)]
+        f = [_expr(ctx, f"cells[{j}].dynamics[{i}]", e, names, functions=True)
+             for i, e in enumerate(dyn)]
         reg = c.get("region", [])
         if not isinstance(reg, list):
             ctx.fail(f"cells[{j}].region", "expected a list of expression strings")
@@ -619,11 +661,18 @@ def load_problem(path, limits: ProblemLimits | None = None) -> tuple[Problem, di
     if "XU" in data:
         XU = _set(ctx, "XU", data["XU"], names, symbols + list(params))
     relax["XU"] = XU
+    npt = data.get("nonpolynomial", {})
+    _check_keys(ctx, "nonpolynomial", npt, _NONPOLY)
+    mdeg = npt.get("degree")
+    if mdeg is not None and (isinstance(mdeg, bool) or not isinstance(mdeg, int) or
+                             not 0 <= mdeg <= ctx.limits.max_degree):
+        ctx.fail("nonpolynomial.degree", f"expected an integer in [0, {ctx.limits.max_degree}], "
+                 f"got {mdeg!r}")
     try:
         problem = Problem(
             states=states, time=tsym, horizon=horizon, cells=cells, X=X, X0=X0, XT=XT,
             terminal_cost=phi, running_cost=h, name=str(data.get("name", Path(path).stem)),
-            time_unit=str(tm.get("unit", "s")), parameters=params,
+            time_unit=str(tm.get("unit", "s")), parameters=params, model_degree=mdeg,
         )
     except ModelError as exc:
         raise ProblemFileError(f"{path}: {exc}") from None

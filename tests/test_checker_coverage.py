@@ -159,12 +159,23 @@ def test_two_variables():
     assert r.status == C.UNCOVERED and r.point[0] > 0.5 and r.point[2] < 0.5
 
 
-def test_multivariate_cell_counts_as_covering_nothing():
+def test_multivariate_constraints_are_decided_through_their_own_polynomial():
     mixed = [{(0, 1, 0): F(1), (0, 0, 1): F(-1)}]  # z1 - z2 >= 0
     r = check([mixed], nvars=3)
     assert r.status == C.UNDECIDED and "several variables" in r.message
-    r = check([mixed, []], nvars=3)
-    assert r.proved and r.skipped_cells == (0,) and "several variables" in r.message
+    assert check([mixed, []], nvars=3).proved
+    # cells cut by one shared polynomial u = z1 - z2 (a sat(u, lo, hi) split): proved
+    other = [{(0, 1, 0): F(-2), (0, 0, 1): F(2)}]  # 2 (z2 - z1) >= 0: the same u, scaled
+    assert check([mixed, other], nvars=3).proved
+    low = [{(0, 0, 0): F(-1, 2), (0, 1, 0): F(-1), (0, 0, 1): F(-1)}]  # z1 + z2 <= -1/2
+    mid = [{(0, 0, 0): F(1, 2), (0, 1, 0): F(1), (0, 0, 1): F(1)},      # -1/2 <= z1 + z2
+           {(0, 0, 0): F(1, 2), (0, 1, 0): F(-1), (0, 0, 1): F(-1)}]    # z1 + z2 <= 1/2
+    high = [{(0, 0, 0): F(-1, 2), (0, 1, 0): F(1), (0, 0, 1): F(1)}]  # z1 + z2 >= 1/2
+    assert check([low, mid, high], nvars=3).proved
+    # a real gap 0 < z1 - z2 < 1/10 is never proved covered (undecided, not a false point)
+    gap = [{(0, 0, 0): F(-1, 10), (0, 1, 0): F(1), (0, 0, 1): F(-1)}]
+    r = check([gap, other], nvars=3)
+    assert not r.proved and r.status == C.UNDECIDED
 
 
 def test_X_bounds_come_from_X_itself():

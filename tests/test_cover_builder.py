@@ -56,9 +56,13 @@ def test_gaps_and_exact_touching():
         make([Cell([-x], [t * (sp.Rational(3, 5) - t)]), Cell([-x], [(t - 0.8) * (2 - t)])])
 
 
-def test_multivariate_region_counts_as_covering_nothing():
+def test_multivariate_regions_are_decided_through_their_own_polynomial():
+    # x - y >= 0 and y - x >= 0 cut by one shared polynomial: proved to cover
+    make([Cell([-x, -y], [x - y]), Cell([-x, -y], [y - x])], states=(x, y))
+    # a real gap 0 < x - y < 1/10: refused, naming the multivariate constraints
     with pytest.raises(CellPartitionError, match="several variables"):
-        make([Cell([-x, -y], [x - y]), Cell([-x, -y], [y - x])], states=(x, y))
+        make([Cell([-x, -y], [x - y - sp.Rational(1, 10)]), Cell([-x, -y], [y - x])],
+             states=(x, y))
     # beside a cell that covers by itself it is harmless (the overlap sampler aside)
     p = make([Cell([-x, -y], [x - y]), Cell([-x, -y])], states=(x, y), check_cells=False)
     check_cover(p.normalized)

@@ -31,9 +31,14 @@ The point pieces are decided too, although closedness makes them redundant:
 the union of the closed cells is closed, and the products of open pieces are
 dense in the domain box, so covering those covers the box.
 
-A cell with a constraint in several variables is not decided: it is counted
-as covering nothing (sound: that only shrinks the union).  If the other cells
-cover, coverage is proved; otherwise the result names the cell.
+A constraint in several variables, ``c0 + a w`` with w its own non-constant
+part (normalised to a leading coefficient 1), is a constraint on a derived
+variable w ranging over an enclosure of w on the box (sum of |c| max |z^e|):
+the grid then covers a product that contains every point (z, w(z)), so
+covering it covers the box.  That is sound and decides, exactly, cells cut by
+one shared polynomial (``u <= lo``, ``lo <= u <= hi``, ``u >= hi`` of a
+``sat(u, lo, hi)``); where it fails it only fails to prove (undecided, never a
+false "uncovered" point).
 """
 
 from __future__ import annotations
@@ -304,6 +309,37 @@ def _univariate(g: Poly) -> tuple[int | None, Dense] | None:
     return i, _trim(dense)
 
 
+def _affine(g: Poly) -> tuple[tuple, Fraction, Fraction]:
+    """A constraint in several variables as ``c0 + a * w``: w its own non-constant part
+    scaled so that its first term (in exponent order) has coefficient 1 (the key)."""
+    terms = sorted((e, c) for e, c in g.items() if c)
+    c0 = Fraction(0)
+    rest = []
+    for e, c in terms:
+        if not any(e):
+            c0 += c
+        else:
+            rest.append((e, c))
+    a = rest[0][1]
+    key = tuple((e, c / a) for e, c in rest)
+    return key, c0, a
+
+
+def _key_range(key, doms) -> tuple[Fraction | None, Fraction | None]:
+    """An enclosure of the polynomial ``key`` over the domain box (sum of |c| max|z^e|)."""
+    bound = Fraction(0)
+    for e, c in key:
+        m = Fraction(1)
+        for i, k in enumerate(e):
+            if k:
+                lo, hi = doms[i]
+                if lo is None or hi is None:
+                    return None, None
+                m *= max(abs(lo), abs(hi)) ** k
+        bound += abs(c) * m
+    return -bound, bound
+
+
 def _time_domain(prob) -> tuple[Fraction, Fraction | None]:
     timeless = prob.kind == fmt.LYAPUNOV_KIND or prob.horizon_kind == "infinite"
     return (Fraction(0), None) if timeless else (Fraction(0), Fraction(1))
@@ -363,19 +399,26 @@ def check_coverage(prob) -> Coverage:
     n = prob.nvars
     doms = _domains(prob)
     names = prob.variables
-    # per cell: list of (var, dense, sqf) constraints, or None (not decided)
+    # per cell: list of (var, dense) constraints, or None (not decided). A constraint in
+    # several variables, c0 + a w with w its own non-constant part, is a constraint on a
+    # derived variable w (index n + k, shared by every constraint with the same w up to a
+    # factor) ranging over an enclosure of w on the box: the grid then covers a product
+    # that contains every (z, w(z)), so covering it covers the box (sound; it can only
+    # fail to prove, e.g. F-16-like cells u <= lo, lo <= u <= hi, u >= hi of a sat(u)).
     cells: list[list | None] = []
-    skipped = []
+    skipped: list[int] = []
+    derived: dict[tuple, int] = {}
     for j, c in enumerate(prob.cells):
         cons = []
         for g in c.region:
             u = _univariate(g)
             if u is None:
-                cons = None
-                break
+                key, c0, a = _affine(g)
+                if key not in derived:
+                    derived[key] = n + len(derived)
+                    doms.append(_key_range(key, doms))
+                u = (derived[key], [c0, a])
             cons.append(u)
-        if cons is None:
-            skipped.append(j)
         cells.append(cons)
     # per variable: the squarefree product of its constraints, and the pieces
     per_var: dict[int, list] = {}
@@ -491,8 +534,15 @@ def check_coverage(prob) -> Coverage:
     )
     if user is not None:
         msg += f" (in the file's units {_fmt_user(prob, user)})"
+    if derived:
+        msg = (
+            f"coverage of {domain_text(prob)} not proved: the cells' constraints in several "
+            "variables, decided through each one's own polynomial as a variable, leave a gap "
+            f"near normalised ({', '.join(names)}) = {_fmt_point(point_t)}"
+            + (f" (in the file's units {_fmt_user(prob, user)})" if user is not None else "")
+        )
     return Coverage(
-        UNDECIDED if skipped else UNCOVERED,
+        UNDECIDED if (skipped or derived) else UNCOVERED,
         msg + why_skip,
         point=point_t,
         user_point=user,

@@ -226,6 +226,10 @@ def analyse(cert: Certificate) -> Analysis:
     coverage = check_coverage(cert.problem)
     if not coverage.proved:  # no claim stands on cells that leave part of X uncovered
         problems.insert(0, coverage.message)
+    if any(c.model_eps is not None for c in cert.problem.cells):
+        from .enclosure import enclosure_problems  # non-polynomial cells: |F - p| <= eps
+
+        problems = problems + enclosure_problems(cert)
     residuals, structural = {}, {}
     for i, (d, o) in enumerate(pairs):
         if o is None:
@@ -351,17 +355,27 @@ def claim_sentence(cert: Certificate, figures: dict | None = None) -> str:
     if prob.kind == fmt.PROBLEM_KIND:
         among = AMONG_ENDING_IN_XT if prob.XT else ""
         start = "" if x0_in_box(prob) else FROM_X0_CAP_X
-        return f"worst terminal cost <= {P.to_float(prob.bound):.10g}{start}{among}"
+        return (f"worst terminal cost <= {P.to_float(prob.bound):.10g}{start}{among}"
+                f"{_robust_words(prob)}")
     if prob.kind == fmt.BARRIER_KIND:
         when = "for all t >= 0" if prob.horizon_kind == "infinite" else "on [0, T]"
         if prob.form == "stay_in_X":
-            return f"every trajectory from X0 stays in X {when}"
-        return f"no trajectory from X0 that stays in X enters XU {when}"
+            return f"every trajectory from X0 stays in X {when}{_robust_words(prob)}"
+        return f"no trajectory from X0 that stays in X enters XU {when}{_robust_words(prob)}"
     level = (figures or {}).get("level_proved")
     lv = f" {P.to_float(Fraction(level) if isinstance(level, str) else level):.6g}" if level else ""
     return (
         f"V is a Lyapunov function on X; {{V < level_proved{lv}}} is invariant and attracted to 0"
     )
+
+
+def _robust_words(prob) -> str:
+    """The claim's words for non-polynomial cells: the bound is for the true field F."""
+    eps = [e for c in prob.cells if getattr(c, "model_eps", None) is not None for e in c.model_eps]
+    if not eps:
+        return ""
+    return (f" for the non-polynomial system itself (model error |F - p| <= eps proved on every "
+            f"cell, max eps {P.to_float(max(eps)):.3g} in normalised units)")
 
 
 NO_TRAJECTORY_STAYS = "no trajectory from X0 stays in X on [0, T]"

@@ -5,6 +5,7 @@ from __future__ import annotations
 import enum
 import importlib
 import resource
+import shutil
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -66,6 +67,19 @@ class Backend:
     run: Callable  # (program, settings: dict, verbose: bool) -> SolverResult fields
     settings: frozenset  # accepted setting names
     description: str = ""
+    binary: str | None = None  # executable that must be on PATH (subprocess back-ends)
+
+
+def is_installed(backend: Backend) -> bool:
+    """The back-end's Python module imports (or, for a subprocess back-end, its
+    binary is on PATH)."""
+    if backend.binary is not None:
+        return shutil.which(backend.binary) is not None
+    try:
+        importlib.import_module(backend.module)
+        return True
+    except ImportError:
+        return False
 
 
 SOLVERS: dict[str, Backend] = {}
@@ -76,21 +90,52 @@ def register(backend: Backend) -> None:
 
 
 def available_solvers() -> list[str]:
-    out = []
-    for name, b in SOLVERS.items():
-        try:
-            importlib.import_module(b.module)
-            out.append(name)
-        except ImportError:
-            pass
-    return out
+    _register_all()
+    return [name for name, b in SOLVERS.items() if is_installed(b)]
 
 
 def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-_ADAPTERS = ("clarabel_backend", "sdpa_backend", "cvxpy_backend")
+_ADAPTERS = ("clarabel_backend", "sdpa_backend", "cvxpy_backend", "csdp_backend", "dsdp_backend")
+
+# ``solver="auto"`` (the default of bound/barrier/lyapunov/validate/reproduce):
+# Clarabel (in-process, fast) while the largest Gram block is at most
+# AUTO_SMALL_GRAM and m at most AUTO_SMALL_M; above, the first installed of
+# AUTO_LARGE: CSDP (accurate at orders 4-6, sosvv's measurements in
+# benchmarks/README.md), SDPA, DSDP, then Clarabel as the last resort. A
+# back-end that does not accept every given setting is passed over (so
+# ``form=moment`` keeps Clarabel). When CSDP is missing, the reason says which
+# package to install.
+AUTO_SMALL_GRAM = 35
+AUTO_SMALL_M = 1000
+AUTO_LARGE = ("csdp", "sdpa", "dsdp", "clarabel")
+
+
+def choose_solver(program: ConicProgram, settings: dict | None = None) -> tuple[str, str]:
+    """``solver="auto"``: (back-end name, one-line reason), from the program's size
+    (largest Gram block, number of moments m) and what is installed."""
+    _register_all()
+    keys = set(settings or {})
+    G = max(program.cones.psd, default=0)
+    m = program.A.shape[0]
+    size = f"largest Gram {G}, m {m}"
+
+    def usable(name):
+        b = SOLVERS.get(name)
+        return b is not None and keys <= set(b.settings) and is_installed(b)
+
+    small = G <= AUTO_SMALL_GRAM and m <= AUTO_SMALL_M
+    order = ("clarabel",) + AUTO_LARGE if small else AUTO_LARGE
+    note = ""
+    if not small and "csdp" in SOLVERS and not is_installed(SOLVERS["csdp"]):
+        note = f"; csdp is not installed: {SOLVERS['csdp'].install_hint}"
+    for name in order:
+        if usable(name):
+            return name, size + ("" if name == "csdp" else note)
+    raise SolverNotInstalledError(
+        f"no installed solver accepts the settings {sorted(keys)}; installed: {available_solvers()}")
 
 
 def _register_all() -> None:
@@ -102,13 +147,18 @@ def solve(program: ConicProgram, solver: str = "clarabel", *, settings: dict | N
           verbose: bool = False) -> SolverResult:
     """Solve a :class:`ConicProgram` with the named back-end.
 
-    Unknown solver names and unknown settings raise; a missing back-end raises
-    :class:`SolverNotInstalledError` with the install command.
+    ``solver="auto"`` picks one with :func:`choose_solver` (recorded in
+    ``result.info['auto']``). Unknown solver names and unknown settings raise; a
+    missing back-end raises :class:`SolverNotInstalledError` with the install
+    command, in one line.
     """
     _register_all()
-
+    auto = None
+    if solver == "auto":
+        solver, why = choose_solver(program, settings)
+        auto = f"auto -> {solver} ({why})"
     if solver not in SOLVERS:
-        raise UnknownOptionError(f"unknown solver {solver!r}; choose one of {sorted(SOLVERS)}")
+        raise UnknownOptionError(f"unknown solver {solver!r}; choose one of {['auto', *sorted(SOLVERS)]}")
     backend = SOLVERS[solver]
     settings = dict(settings or {})
     unknown = set(settings) - set(backend.settings)
@@ -117,12 +167,10 @@ def solve(program: ConicProgram, solver: str = "clarabel", *, settings: dict | N
             f"unknown setting(s) {sorted(unknown)} for solver {solver!r}; "
             f"accepted: {sorted(backend.settings)}"
         )
-    try:
-        importlib.import_module(backend.module)
-    except ImportError:
+    if not is_installed(backend):
         raise SolverNotInstalledError(
             f"solver {solver!r} is not installed: {backend.install_hint}"
-        ) from None
+        )
     t0, c0 = time.perf_counter(), time.process_time()
     try:
         res = backend.run(program, settings, verbose)
@@ -131,6 +179,11 @@ def solve(program: ConicProgram, solver: str = "clarabel", *, settings: dict | N
     except MemoryError:
         raise SolverError(f"{solver}: out of memory on a program of shape {program.shape}") from None
     res.solve_seconds = time.perf_counter() - t0
-    res.cpu_seconds = time.process_time() - c0
-    res.peak_rss_mb = peak_rss_mb()
+    # a back-end that runs the solve in a child process reports the child's own
+    # rusage in info (CSDP, DSDP, SDPA with numThreads > 1): CPU adds up, the
+    # peak is the larger of the two processes' peaks
+    res.cpu_seconds = time.process_time() - c0 + float(res.info.get("child_cpu_seconds", 0.0))
+    res.peak_rss_mb = max(peak_rss_mb(), float(res.info.get("child_peak_rss_mb", 0.0)))
+    if auto is not None:
+        res.info["auto"] = auto
     return res

@@ -1,0 +1,180 @@
+"""CSDP 6 (EPL; Debian ``coinor-csdp``, binary ``csdp``) as a subprocess on an SDPA file.
+
+The program is written as an SDPA sparse file (:mod:`sosvv.solvers.sdpafile`
+says how: Gram blocks = CSDP's primal X, one constraint per moment, moments =
+minus CSDP's free y, free variables split in an LP block), ``csdp problem.dat-s
+solution.sol`` runs in a temporary directory holding ``param.csdp``, and the
+solution file (``%.18e``, full double precision) is read back. CPU seconds and
+peak memory are the child's own (``os.wait4``); ``SolverResult.cpu_seconds``
+and ``peak_rss_mb`` include them (see :func:`sosvv.solvers.base.solve`).
+``verbose=True`` (``--log``) streams CSDP's iteration lines as they come.
+
+Row scaling (``row_scaling``, default True): row i of ``A x = b`` is divided
+by its Euclidean norm, as in the SDPA adapter; the moments are mapped back.
+
+Settings: CSDP's own ``param.csdp`` keys (``axtol``, ``atytol``, ``objtol``
+(1e-8 each), ``pinftol``, ``dinftol`` (1e8), ``maxiter`` (100),
+``minstepfrac``, ``maxstepfrac``, ``minstepp``, ``minstepd``, ``usexzgap``,
+``tweakgap``, ``affine``, ``perturbobj`` (1), ``fastmode`` (0),
+``printlevel`` (1)); ``threads`` (OMP_NUM_THREADS of the child; the
+environment's by default); ``row_scaling``.
+
+Statuses (CSDP's exit code = its return code; CSDP's *primal* is the SOS
+program, its *dual* the moment program):
+
+====  ==========================================  =======================
+code  CSDP's meaning                              Status
+====  ==========================================  =======================
+0     solved to full accuracy                     OPTIMAL
+1     primal infeasible (y certificate)           PRIMAL_INFEASIBLE: no SOS certificate
+2     dual infeasible (X certificate)             DUAL_INFEASIBLE: SOS objective unbounded
+3     partial success (reduced accuracy)          ALMOST_OPTIMAL
+4     maximum iterations                          ITERATION_LIMIT (last iterate)
+5     stuck at edge of primal feasibility         NUMERICAL_ERROR (last iterate)
+6     stuck at edge of dual infeasibility         NUMERICAL_ERROR (last iterate)
+7     lack of progress                            NUMERICAL_ERROR (last iterate)
+8     X, Z or O singular                          NUMERICAL_ERROR (last iterate)
+9     NaN or Inf detected                         FAILED
+else  (input error, killed, ...)                  FAILED, or a SolverError if no solution file
+====  ==========================================  =======================
+
+None of these is a proof; the returned x still has to pass the checker.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+import tempfile
+
+import numpy as np
+
+from ..conic import ConicProgram
+from ..errors import SolverError
+from .base import Backend, SolverResult, Status, register
+from .sdpafile import read_solution, run_binary, write_sdpa, x_from_blocks
+
+BINARY = "csdp"
+INSTALL_HINT = "apt-get install coinor-csdp (Debian/Ubuntu; provides the `csdp` binary)"
+
+_FLOAT = {"axtol", "atytol", "objtol", "pinftol", "dinftol", "minstepfrac", "maxstepfrac",
+          "minstepp", "minstepd", "perturbobj"}
+_INT = {"maxiter", "usexzgap", "tweakgap", "affine", "printlevel", "fastmode"}
+_OWN = {"threads", "row_scaling"}
+SETTINGS = frozenset(_FLOAT | _INT | _OWN)
+
+STATUS = {
+    0: Status.OPTIMAL,
+    1: Status.PRIMAL_INFEASIBLE,
+    2: Status.DUAL_INFEASIBLE,
+    3: Status.ALMOST_OPTIMAL,
+    4: Status.ITERATION_LIMIT,
+    5: Status.NUMERICAL_ERROR,
+    6: Status.NUMERICAL_ERROR,
+    7: Status.NUMERICAL_ERROR,
+    8: Status.NUMERICAL_ERROR,
+    9: Status.FAILED,
+}
+
+
+def map_status(code: int) -> Status:
+    return STATUS.get(code, Status.FAILED)
+
+
+def row_scale(program: ConicProgram, on: bool) -> np.ndarray:
+    m = program.A.shape[0]
+    if not on:
+        return np.ones(m)
+    A = program.A.tocsr()
+    r = np.sqrt(np.asarray(A.multiply(A).sum(axis=1)).ravel())
+    return np.where(r > 0, 1.0 / np.where(r > 0, r, 1.0), 1.0)
+
+
+def _params(settings: dict) -> str:
+    lines = []
+    for key, val in settings.items():
+        if key in _FLOAT:
+            if isinstance(val, bool) or not isinstance(val, (int, float)) or not np.isfinite(val):
+                raise SolverError(f"csdp: setting {key} must be a finite number, got {val!r}")
+            lines.append(f"{key}={float(val)!r}")
+        elif key in _INT:
+            if isinstance(val, bool) or not isinstance(val, int) or val < 0:
+                raise SolverError(f"csdp: setting {key} must be an integer >= 0, got {val!r}")
+            lines.append(f"{key}={val}")
+    return "\n".join(lines) + "\n"
+
+
+def threads_env(settings: dict, name: str) -> dict:
+    th = settings.get("threads")
+    if th is None:
+        return {}
+    if isinstance(th, bool) or not isinstance(th, int) or th < 1:
+        raise SolverError(f"{name}: setting threads must be a positive integer, got {th!r}")
+    return {"OMP_NUM_THREADS": str(th), "OPENBLAS_NUM_THREADS": str(th)}
+
+
+def version() -> str:
+    exe = shutil.which(BINARY)
+    if exe is None:
+        return "unknown"
+    try:  # csdp prints "CSDP 6.2.0" first when it starts; with no argument it prints usage
+        out = subprocess.run([exe], capture_output=True, text=True, timeout=10).stdout
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    mm = re.search(r"CSDP\s+([0-9][0-9.]*)", out)
+    return mm.group(1) if mm else "6.x"
+
+
+def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
+    exe = shutil.which(BINARY)
+    params = _params(settings)
+    env = threads_env(settings, "csdp")
+    D = row_scale(program, bool(settings.get("row_scaling", True)))
+    m = program.A.shape[0]
+    with tempfile.TemporaryDirectory(prefix="sosvv-csdp-") as tmp:
+        prob, sol = os.path.join(tmp, "problem.dat-s"), os.path.join(tmp, "solution.sol")
+        layout = write_sdpa(program, prob, row_scale=D)
+        with open(os.path.join(tmp, "param.csdp"), "w") as fh:
+            fh.write(params)
+        code, log, cpu, peak = run_binary([exe, prob, sol], tmp, verbose, env)
+        status = map_status(code)
+        try:
+            xfile, mats = read_solution(sol, m, layout["structs"])
+        except (OSError, ValueError) as e:
+            if status is Status.FAILED:
+                tail = " | ".join(log.strip().splitlines()[-3:])
+                raise SolverError(f"csdp exited with code {code} and no solution "
+                                  f"(out of memory? killed?): {tail}") from None
+            raise SolverError(f"csdp: cannot read its solution file: {e}") from None
+    if 2 not in mats:
+        raise SolverError(f"csdp: the solution file has no primal matrix (exit code {code})")
+    x = x_from_blocks(program, mats[2])
+    y = -D * xfile
+    pobj, dobj = float(program.c @ x), float(program.b @ y)
+    if not status.has_iterate:
+        pobj = dobj = float("nan")
+    iters = len(re.findall(r"^Iter:\s*\d+", log, flags=re.M))
+    msg = next((ln.strip() for ln in log.splitlines()
+                if ln.startswith(("Success", "Partial", "Failure", "Declaring", "Stuck", "Lack"))), "")
+    return SolverResult(
+        status=status, x=x, y=y, primal_objective=pobj, dual_objective=dobj,
+        solver="csdp", solver_version=version(), solve_seconds=0.0, cpu_seconds=0.0,
+        peak_rss_mb=0.0, iterations=max(iters - 1, 0), raw_status=f"{code}: {msg}".strip(),
+        log=log,
+        info={"exit_code": code, "message": msg, "free_variables": "split (LP block)",
+              "row_scaling": bool(settings.get("row_scaling", True)),
+              "child_cpu_seconds": cpu, "child_peak_rss_mb": peak},
+    )
+
+
+register(Backend(
+    name="csdp",
+    module="",
+    binary=BINARY,
+    install_hint=INSTALL_HINT,
+    run=_run,
+    settings=SETTINGS,
+    description="CSDP primal-dual interior point (EPL), subprocess; accurate at orders 4-6",
+))

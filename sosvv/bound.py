@@ -75,13 +75,16 @@ def _as_normalized(problem) -> NormalizedProblem:
     raise TypeError(f"expected a sosvv Problem, got {type(problem).__name__}")
 
 
-def bound(problem, order: int, *, solver: str = "clarabel", settings: dict | None = None,
+def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = None,
           margin=DEFAULT_BACKOFFS, margin_abs: float = 1e-9, primal: str = "same",
           certify: bool = True, verbose: bool = False, progress=None) -> OrderResult:
     """Bound ``sup phi(x(T)) + int h`` at relaxation order ``order``.
 
     Parameters
     ----------
+    solver : a back-end name, or ``"auto"`` (default): chosen from the program's
+        size and what is installed (:func:`sosvv.solvers.base.choose_solver`),
+        announced through ``progress``.
     margin : relative back-off(s) for the certification re-solve
         (gamma_fixed = gamma* + margin |gamma*| + margin_abs). A sequence is
         tried in order: with ``certify=True`` the first back-off whose margin
@@ -105,6 +108,11 @@ def bound(problem, order: int, *, solver: str = "clarabel", settings: dict | Non
     relax = SOSRelaxation(prob, order)
     build = time.perf_counter() - t0
     sizes = relax.program.summary()
+    if solver == "auto":  # chosen once per order: the margin re-solve uses the same back-end
+        from .solvers.base import choose_solver
+
+        solver, why = choose_solver(relax.program, settings)
+        say(f"solver: auto -> {solver} ({why})")
     say(f"order {order}: built {sizes['rows (moments)']} moments, largest Gram "
         f"{sizes['largest Gram']} in {build:.2f} s; solving with {solver}")
     res = solve(relax.program, solver, settings=settings, verbose=verbose)

@@ -74,7 +74,7 @@ def cmd_bound(args) -> int:
 
     problem, defaults = load_problem(args.problem)
     orders = args.order or parse_orders(",".join(str(o) for o in defaults.get("orders", [2, 3])))
-    solver = args.solver or defaults.get("solver", "clarabel")
+    solver = args.solver or defaults.get("solver", "auto")
     settings = dict(defaults.get("settings", {}))
     settings.update(dict(args.setting or []))
     if args.form:
@@ -159,7 +159,7 @@ def cmd_barrier(args) -> int:
     if args.unsafe and XU is None:
         raise SosvvError(f"{args.problem}: --unsafe needs an [XU] table in the problem file")
     orders = args.order or [1, 2, 3]
-    solver = args.solver or defaults.get("solver", "clarabel")
+    solver = args.solver or defaults.get("solver", "auto")
     form = "avoid XU" if XU is not None else "stay in X"
     print(f"{_esc(problem.name)}: barrier search ({form}, {args.horizon} horizon, decay {args.decay:g}); "
           f"solver {solver}")
@@ -195,7 +195,7 @@ def cmd_lyapunov(args) -> int:
 
     problem, defaults = load_problem(args.problem)
     orders = args.order or [1, 2, 3]
-    solver = args.solver or defaults.get("solver", "clarabel")
+    solver = args.solver or defaults.get("solver", "auto")
     print(f"{_esc(problem.name)}: Lyapunov search on X; solver {solver}")
     print(f"{'order':>5} {'margin':>12} {'level c':>12} {'status':>15} {'seconds':>8}  certificate")
     for d in orders:
@@ -227,7 +227,7 @@ def cmd_validate(args) -> int:
 
     problem, defaults = load_problem(args.problem)
     orders = args.order or [1, 2, 3]
-    solver = args.solver or defaults.get("solver", "clarabel")
+    solver = args.solver or defaults.get("solver", "auto")
     prog = (lambda s: print(f"  .. {s}", file=sys.stderr)) if not args.quiet else None
     v = validate(problem, orders, threshold=args.threshold, solver=solver,
                  samples=args.samples, certificate_dir=args.certificate_dir, progress=prog)
@@ -295,7 +295,8 @@ def build_parser() -> argparse.ArgumentParser:
                        "the solver's; only `sosvv verify` proves a bound.")
     b.add_argument("problem", help="TOML problem file (see examples/)")
     b.add_argument("--order", type=parse_orders, help="orders: 3, 1..5 or 2,4 (default from file)")
-    b.add_argument("--solver", help="clarabel (default), sdpa, cvxpy")
+    b.add_argument("--solver", help="auto (default: Clarabel for small programs, CSDP above Gram 35 or "
+                   "m 1000, else SDPA; the choice is printed), clarabel, csdp, sdpa, dsdp, cvxpy")
     b.add_argument("--form", choices=["sos", "moment"], help="Clarabel route (default sos)")
     b.add_argument("--primal", choices=["same", "separate"], default="same",
                    help="moment bound from the same solve, or from a separately built moment program")
@@ -318,7 +319,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "Stops at the first order where one is found (unless --all-orders).")
     r.add_argument("problem")
     r.add_argument("--order", type=parse_orders, help="orders to try (default 1..3)")
-    r.add_argument("--solver")
+    r.add_argument("--solver", help="as for bound (default auto)")
     r.add_argument("--unsafe", action="store_true", help="unsafe-set form, X_u from the file's [XU] table")
     r.add_argument("--horizon", choices=["finite", "infinite"], default="finite")
     r.add_argument("--decay", type=float, default=1.0, help="kappa in dB/dt <= -kappa B (normalised time)")
@@ -333,7 +334,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "(per cell), then maximise c with {V < c} inside X.")
     ly.add_argument("problem")
     ly.add_argument("--order", type=parse_orders)
-    ly.add_argument("--solver")
+    ly.add_argument("--solver", help="as for bound (default auto)")
     ly.add_argument("--certificate-dir")
     ly.add_argument("--verify", action="store_true",
                     help="run the independent checker on the written file (exit 1 if it is not proved)")
@@ -346,7 +347,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "Exit 0 only when validated.")
     va.add_argument("problem")
     va.add_argument("--order", type=parse_orders)
-    va.add_argument("--solver")
+    va.add_argument("--solver", help="as for bound (default auto)")
     va.add_argument("--threshold", type=float, help="the cost must be proved <= this")
     va.add_argument("--samples", type=int, default=200, help="simulated trajectories from X0")
     va.add_argument("--certificate-dir")
@@ -370,7 +371,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--case", type=int, action="append", choices=[1, 2, 3])
     rp.add_argument("--controller", action="append", choices=["lqr", "mrac"])
     rp.add_argument("--order", type=parse_orders)
-    rp.add_argument("--solver", default="clarabel")
+    rp.add_argument("--solver", default="auto", help="as for bound (default auto)")
     rp.add_argument("--certificate-dir", help="write and verify one certificate per row here")
     rp.add_argument("--no-verify", action="store_true")
     rp.add_argument("--grid", type=int, default=11, help="Monte-Carlo grid points per X0 axis")

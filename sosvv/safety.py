@@ -113,7 +113,7 @@ def _solve_feasibility(gs: GenericSOS, eps_unknown: str, solver, settings):
 
 
 def barrier(problem, order: int, *, unsafe=None, horizon: str = "finite", decay: float = 1.0,
-            solver="clarabel", settings=None) -> CertificateSolve:
+            solver="auto", settings=None) -> CertificateSolve:
     """Search a barrier certificate of order ``order`` (see the module docstring).
 
     ``unsafe``: None for the "stay in X" form, else a list of normalised
@@ -189,7 +189,7 @@ def barrier(problem, order: int, *, unsafe=None, horizon: str = "finite", decay:
     res, x, lam = _solve_feasibility(gsos, "eps", solver, settings)
     out = CertificateSolve("barrier", order, res.status, lam, gsos, x,
                            None if x is None else gsos.unknown_poly(x, "B"),
-                           solver=solver, solver_version=res.solver_version,
+                           solver=res.solver, solver_version=res.solver_version,
                            info={"form": "stay in X" if XU is None else "unsafe set",
                                  "horizon": horizon, "unsafe": XU, "decay": float(decay)})
     out.seconds = _t.perf_counter() - t0
@@ -225,7 +225,7 @@ def _unsafe_polys(problem, unsafe):
     return [p if isinstance(p, Poly) else p.to_float() for p in unsafe]
 
 
-def lyapunov(problem, order: int, *, solver="clarabel", settings=None,
+def lyapunov(problem, order: int, *, solver="auto", settings=None,
              level: bool = True) -> CertificateSolve:
     """Search a Lyapunov function on X (per cell) and the largest certified sublevel set."""
     import time as _t
@@ -269,7 +269,7 @@ def lyapunov(problem, order: int, *, solver="clarabel", settings=None,
     res, x, lam = _solve_feasibility(gsos, "eps", solver, settings)
     out = CertificateSolve("lyapunov", order, res.status, lam, gsos, x,
                            None if x is None else gsos.unknown_poly(x, "V"),
-                           solver=solver, solver_version=res.solver_version)
+                           solver=res.solver, solver_version=res.solver_version)
     if level and out.found:
         if len(prob.X) != prob.nstates:
             raise ModelError(f"{prob.name}: the sublevel-set search needs X to be a box")

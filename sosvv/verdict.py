@@ -206,7 +206,7 @@ def simulate(prob: NormalizedProblem, n: int = 200, seed: int = 0, grid: int | N
 
 
 def validate(problem: Problem, orders=(1, 2, 3), *, threshold: float | None = None,
-             solver: str = "clarabel", settings=None, samples: int = 200, seed: int = 0,
+             solver: str = "auto", settings=None, samples: int = 200, seed: int = 0,
              certificate_dir=None, progress=None, bound_orders=None,
              certified_bound: tuple[float, int] | None = None,
              proved_leaves_X: str | None = None) -> Verdict:

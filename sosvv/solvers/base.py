@@ -104,13 +104,15 @@ _ADAPTERS = ("clarabel_backend", "sdpa_backend", "cvxpy_backend", "csdp_backend"
 # Clarabel (in-process, fast) while the largest Gram block is at most
 # AUTO_SMALL_GRAM and m at most AUTO_SMALL_M; above, the first installed of
 # AUTO_LARGE: CSDP (accurate at orders 4-6, sosvv's measurements in
-# benchmarks/README.md), SDPA, DSDP, then Clarabel as the last resort. A
+# benchmarks/README.md), SDPA, then Clarabel as the last resort. DSDP is never
+# chosen: its moment bound is accurate but its Gram matrices are not (see
+# dsdp_backend), and a certificate is made of Gram matrices. A
 # back-end that does not accept every given setting is passed over (so
 # ``form=moment`` keeps Clarabel). When CSDP is missing, the reason says which
 # package to install.
 AUTO_SMALL_GRAM = 35
 AUTO_SMALL_M = 1000
-AUTO_LARGE = ("csdp", "sdpa", "dsdp", "clarabel")
+AUTO_LARGE = ("csdp", "sdpa", "clarabel")
 
 
 def choose_solver(program: ConicProgram, settings: dict | None = None) -> tuple[str, str]:
@@ -143,7 +145,7 @@ def _register_all() -> None:
         importlib.import_module(f"{__package__}.{mod}")
 
 
-def solve(program: ConicProgram, solver: str = "clarabel", *, settings: dict | None = None,
+def solve(program: ConicProgram, solver: str = "auto", *, settings: dict | None = None,
           verbose: bool = False) -> SolverResult:
     """Solve a :class:`ConicProgram` with the named back-end.
 

@@ -57,7 +57,9 @@ initial point scale), ``omegaStar`` (2), ``lowerBound`` / ``upperBound``
 the solve in a forked child, see ``_call_sdpap``), ``frvMethod``
 ('split' | 'elimination'), ``rho`` and ``zeroPoint`` (of the free-variable
 methods); the adapter's ``row_scaling`` and ``rhs_scaling`` (True) and
-``almost_gap`` (1e-5). Values are type-checked here, because sdpap replaces a
+``almost_gap`` (1e-5); ``preset`` ('default' | 'stable' = the SDPA manual's
+STABLE_BUT_SLOW parameters | 'accurate' = those with epsilonStar = epsilonDash =
+1e-9; see ``PRESETS``; explicit settings override a preset). Values are type-checked here, because sdpap replaces a
 mistyped value by its default with only a printed note. ``verbose=True``
 echoes SDPA's log (one line per iteration) live; the log is always in
 ``SolverResult.log``.
@@ -122,7 +124,22 @@ _FLOAT = {
 }
 _INT = {"maxIteration", "numThreads"}
 _STR = {"frvMethod"}
-_OWN = {"row_scaling", "rhs_scaling", "almost_gap"}
+_OWN = {"row_scaling", "rhs_scaling", "almost_gap", "preset"}
+
+# Parameter presets (setting ``preset``; explicit settings override them).
+# "stable": the SDPA manual's STABLE_BUT_SLOW set (section "parameters"): a
+# larger initial point and shorter steps; measured (shared/reference/solvers.md,
+# second study) to fix SDPA's default stopping at -1467 instead of -24.88 on a
+# badly scaled Putinar program. "accurate": STABLE_BUT_SLOW with epsilonStar =
+# epsilonDash = 1e-9, which reproduced the peers' bounds to ~1e-7 on vdp2 where
+# the defaults stop 1e-5 off (issue 12); more iterations.
+PRESETS = {
+    "default": {},
+    "stable": {"maxIteration": 1000, "epsilonStar": 1e-7, "lambdaStar": 1e4, "omegaStar": 2.0,
+               "betaStar": 0.1, "betaBar": 0.3, "gammaStar": 0.8, "epsilonDash": 1e-7},
+    "accurate": {"maxIteration": 1000, "epsilonStar": 1e-9, "lambdaStar": 1e4, "omegaStar": 2.0,
+                 "betaStar": 0.1, "betaBar": 0.3, "gammaStar": 0.8, "epsilonDash": 1e-9},
+}
 SETTINGS = frozenset(_FLOAT | _INT | _STR | _OWN)
 
 # maxIteration: sdpap's default, needed to tell ITERATION_LIMIT; numThreads: see _call_sdpap
@@ -276,8 +293,11 @@ def _tee_fd1(echo: bool):
 
 # ------------------------------------------------------------------- run
 def _options(settings: dict) -> dict:
+    preset = settings.get("preset", "default")
+    if preset not in PRESETS:
+        raise SolverError(f"sdpa: preset must be one of {sorted(PRESETS)}, got {preset!r}")
     opt = {}
-    for key, val in settings.items():
+    for key, val in {**PRESETS[preset], **settings}.items():
         if key in _FLOAT:
             if isinstance(val, bool) or not isinstance(val, (int, float)):
                 raise SolverError(f"sdpa: setting {key} must be a number, got {val!r}")

@@ -43,6 +43,7 @@ Converged or small steps otherwise         NUMERICAL_ERROR (last iterate)
 Maximum Number of Iterations               ITERATION_LIMIT (last iterate)
 Dual Unbounded, Primal Infeasible          PRIMAL_INFEASIBLE (no SOS certificate)
 Primal Unbounded, Dual Infeasible          DUAL_INFEASIBLE (SOS objective unbounded)
+(either after "Converged.", which DSDP also prints then: infeasibility wins)
 Dual Objective Exceeded its Bound,         NUMERICAL_ERROR
 Indefinite Schur Complement
 Infeasible Starting Point, no message      FAILED
@@ -146,7 +147,9 @@ def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
         layout = write_sdpa(solved, prob, row_scale=D)
         cmd = [exe, prob, "-save", sol, "-print", "1", *args]
         code, log, cpu, peak = run_binary(cmd, tmp, verbose, env)
-        msg = next((ln.strip() for ln in log.splitlines() if ln.strip().startswith(_MESSAGES)), "")
+        # DSDP prints "DSDP Converged." and then, on an infeasible program, a second
+        # line naming it: all of them are kept (map_status reads infeasibility first)
+        msg = " ".join(ln.strip() for ln in log.splitlines() if ln.strip().startswith(_MESSAGES))
         try:
             xfile, mats = read_solution(sol, m2, layout["structs"])
         except (OSError, ValueError) as e:

@@ -1,0 +1,287 @@
+"""CSDP and DSDP back-ends (subprocesses on SDPA sparse files) and ``solver="auto"``.
+
+- gamma* of CSDP (c'x) and DSDP (its moment bound b'y) equal Clarabel's at tight
+  tolerances to 1e-6 relative on cubic1d (known answer 1/3 at order 3) and vdp2;
+- a certificate written from CSDP's solution is proved by the independent checker;
+- statuses on a planted infeasible SOS program and on an unbounded one (x' = 1
+  leaves X: the moment side is infeasible);
+- a missing binary gives the one-line SolverNotInstalledError naming the package,
+  and auto falls back to what is installed;
+- auto picks Clarabel for small programs, CSDP above the documented size;
+- the SDPA file round trip (written program, read-back solution) is exact.
+
+The binaries are installed by ``.ci/run`` (``apt-get install coinor-csdp dsdp``);
+on a developer machine without them this module is skipped with that reason.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.sparse as sps
+import sympy as sp
+
+from sosvv.conic import Cones, ConicProgram, svec
+from sosvv.errors import SolverError, SolverNotInstalledError
+from sosvv.model import Box, Cell, Problem, State
+from sosvv.problemfile import load_problem
+from sosvv.relaxation.sos import SOSRelaxation
+from sosvv.solvers import solve
+from sosvv.solvers import csdp_backend, dsdp_backend
+from sosvv.solvers.base import AUTO_SMALL_GRAM, choose_solver
+from sosvv.solvers.sdpafile import Elimination, read_blocks, write_sdpa, x_from_blocks
+
+if shutil.which("csdp") is None or shutil.which("dsdp5") is None:
+    pytest.skip("csdp/dsdp5 not on PATH: apt-get install coinor-csdp dsdp (.ci/run does)",
+                allow_module_level=True)
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+TIGHT = {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}
+
+
+def program(name: str, order: int) -> ConicProgram:
+    prob, _ = load_problem(EXAMPLES / f"{name}.toml")
+    return SOSRelaxation(prob.normalized, order).program
+
+
+CASES = [("cubic1d", 2), ("cubic1d", 3), ("vdp2", 2), ("vdp2", 3)]
+
+
+@pytest.fixture(scope="module")
+def reference():
+    return {c: solve(program(*c), "clarabel", settings=TIGHT).primal_objective for c in CASES}
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_csdp_matches_clarabel(case, reference):
+    P = program(*case)
+    r = solve(P, "csdp")
+    g = reference[case]
+    assert r.status.converged, r.raw_status
+    assert r.solver == "csdp" and r.iterations > 0
+    assert abs(r.primal_objective - g) <= 1e-6 * abs(g)
+    assert abs(r.dual_objective - g) <= 1e-6 * abs(g)  # the moment bound of the same solve
+    # the solution satisfies the identities to solver accuracy (full precision read back)
+    assert np.abs(P.A @ r.x - P.b).max() <= 1e-7
+    # the child's own CPU and memory are reported
+    assert r.info["child_cpu_seconds"] >= 0 and r.info["child_peak_rss_mb"] > 0
+    assert r.peak_rss_mb >= r.info["child_peak_rss_mb"]
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_dsdp_moment_bound_matches_clarabel(case, reference):
+    P = program(*case)
+    r = solve(P, "dsdp")
+    g = reference[case]
+    assert r.status.has_iterate, r.raw_status
+    assert r.info["free_variables"] == "eliminated"
+    assert abs(r.dual_objective - g) <= 1e-6 * abs(g)
+    # the eliminated moments satisfy the free columns' equalities exactly (A_f' y = c_f)
+    f = P.cones.free
+    assert np.abs(P.A[:, :f].T @ r.y - P.c[:f]).max() <= 1e-9
+
+
+def test_cubic1d_order3_is_near_the_known_answer():
+    r = solve(program("cubic1d", 3), "csdp")
+    assert 1 / 3 <= r.primal_objective <= 1 / 3 + 1e-6
+
+
+def test_csdp_certificate_is_proved_end_to_end(tmp_path):
+    from sosvv.bound import bound, write_order_certificate
+    from sosvv.checker import verify_file
+
+    prob, _ = load_problem(EXAMPLES / "vdp2.toml")
+    r = bound(prob, 2, solver="csdp", margin=(1e-6,))  # CSDP is accurate enough for 1e-6
+    assert r.result.solver == "csdp" and r.certified == "proved" and r.backoff == 1e-6
+    path = write_order_certificate(r, tmp_path / "vdp2_d2_csdp.json")
+    rep = verify_file(path)
+    assert rep.category == "proved"
+    lv = rep.level("A")
+    assert lv.gamma_proved_float >= r.dual_bound  # never below the solver's gamma*
+    assert lv.gamma_proved_float <= r.dual_bound * (1 + 1e-5)
+
+
+# ----------------------------------------------------------------- statuses
+def infeasible_program() -> ConicProgram:
+    # free g, 2x2 Gram Q: Q00 = -1 is impossible; min g s.t. g - Q11 = 0
+    A = sps.csr_matrix(np.array([[0, 1.0, 0, 0], [1.0, 0, 0, -1.0]]))
+    return ConicProgram(A, np.array([-1.0, 0.0]), np.array([1.0, 0, 0, 0]), Cones(1, 0, (2,)))
+
+
+def leaving_problem() -> Problem:
+    t, x = sp.symbols("t x")
+    # x' = 1 from |x0| <= 0.1 leaves X = [-1, 1] before T = 1.5: no occupation measure
+    return Problem(states=[State(x)], time=t, horizon=1.5, cells=[Cell([sp.Float(1.0)])],
+                   X=Box({x: (-1, 1)}), X0=Box({x: (-0.1, 0.1)}), terminal_cost=x**2, name="drift")
+
+
+
+
+@pytest.mark.parametrize("solver", ["csdp", "dsdp"])
+def test_infeasible_and_unbounded_statuses(solver):
+    from sosvv.solvers import Status
+
+    r = solve(infeasible_program(), solver)
+    assert r.status is Status.PRIMAL_INFEASIBLE, r.raw_status
+    unb = SOSRelaxation(leaving_problem().normalized, 2).program
+    r = solve(unb, solver)
+    assert r.status is Status.DUAL_INFEASIBLE, r.raw_status
+
+
+def test_bound_turns_csdp_unbounded_into_a_proved_empty_set():
+    from sosvv.bound import bound
+    from sosvv.solvers import Status
+
+    r = bound(leaving_problem(), 2, solver="csdp")
+    assert r.status is Status.DUAL_INFEASIBLE and r.empty
+    assert r.certified == "proved" and r.certified_bound < -1
+
+
+def test_status_tables():
+    from sosvv.solvers import Status
+
+    assert csdp_backend.map_status(0) is Status.OPTIMAL
+    assert csdp_backend.map_status(3) is Status.ALMOST_OPTIMAL
+    assert csdp_backend.map_status(4) is Status.ITERATION_LIMIT
+    assert csdp_backend.map_status(7) is Status.NUMERICAL_ERROR
+    assert csdp_backend.map_status(9) is Status.FAILED
+    assert csdp_backend.map_status(137) is Status.FAILED
+    m = dsdp_backend.map_status
+    assert m("DSDP Converged.", 1e-9, 1e-9) is Status.OPTIMAL
+    assert m("DSDP Converged.", 1e-5, 1e-9) is Status.ALMOST_OPTIMAL
+    assert m("DSDP Converged.", 1e-2, 1e-9) is Status.NUMERICAL_ERROR
+    assert m("DSDP Converged. DSDP Dual Unbounded, Primal Infeasible", 0, 0) is Status.PRIMAL_INFEASIBLE
+    assert m("DSDP Converged. DSDP Primal Unbounded, Dual Infeasible", 0, 0) is Status.DUAL_INFEASIBLE
+    assert m("DSDP Terminated Due Maximum Number of Iterations", 0, 0) is Status.ITERATION_LIMIT
+    assert m("", 0, 0) is Status.FAILED
+
+
+def test_bad_settings_are_typed_errors():
+    P = infeasible_program()
+    with pytest.raises(SolverError, match="maxiter"):
+        solve(P, "csdp", settings={"maxiter": "many"})
+    with pytest.raises(SolverError, match="gaptol"):
+        solve(P, "dsdp", settings={"gaptol": float("nan")})
+    with pytest.raises(SolverError, match="free"):
+        solve(P, "dsdp", settings={"free": "ignore"})
+
+
+def test_log_streams_the_iterations(capsys):
+    solve(program("cubic1d", 2), "csdp", verbose=True)
+    out = capsys.readouterr().out
+    assert "Iter:" in out and "Success" in out
+    solve(program("cubic1d", 2), "dsdp", verbose=True)
+    out = capsys.readouterr().out
+    assert "DSDP Converged" in out
+
+
+# ------------------------------------------------------- missing binaries, auto
+def test_missing_binary_is_one_typed_line(monkeypatch, tmp_path):
+    monkeypatch.setenv("PATH", str(tmp_path))  # an empty directory: no csdp, no dsdp5
+    for name, pkg in (("csdp", "coinor-csdp"), ("dsdp", "apt-get install dsdp")):
+        with pytest.raises(SolverNotInstalledError) as e:
+            solve(infeasible_program(), name)
+        msg = str(e.value)
+        assert "\n" not in msg and pkg in msg and f"solver {name!r} is not installed" in msg
+
+
+def big_program(n: int = AUTO_SMALL_GRAM + 5) -> ConicProgram:
+    # one n x n Gram block, trace = 1, minimise Q00 (a tiny program of a large size class)
+    L = n * (n + 1) // 2
+    tr = svec(np.eye(n))
+    c = np.zeros(L)
+    c[0] = 1.0
+    return ConicProgram(sps.csr_matrix(tr.reshape(1, -1)), np.array([1.0]), c, Cones(0, 0, (n,)))
+
+
+def test_auto_picks_by_size():
+    assert choose_solver(program("cubic1d", 2))[0] == "clarabel"
+    name, why = choose_solver(big_program())
+    assert name == "csdp" and why == f"largest Gram {AUTO_SMALL_GRAM + 5}, m 1"
+    # a Clarabel-only setting keeps Clarabel whatever the size
+    assert choose_solver(big_program(), {"form": "moment"})[0] == "clarabel"
+    r = solve(big_program(), "auto")
+    assert r.solver == "csdp" and r.info["auto"].startswith("auto -> csdp (largest Gram 40")
+    assert abs(r.primal_objective) <= 1e-7  # min Q00 over trace-1 PSD matrices is 0
+
+
+def test_auto_without_csdp_falls_back_and_says_what_to_install(monkeypatch, tmp_path):
+    monkeypatch.setenv("PATH", str(tmp_path))
+    name, why = choose_solver(big_program())
+    assert name in ("sdpa", "clarabel")
+    assert "csdp is not installed: apt-get install coinor-csdp" in why and "\n" not in why
+
+
+def test_bound_announces_the_auto_choice():
+    from sosvv.bound import bound
+
+    said = []
+    prob, _ = load_problem(EXAMPLES / "cubic1d.toml")
+    r = bound(prob, 2, margin=None, certify=False, progress=said.append)
+    assert r.result.solver == "clarabel"
+    assert "solver: auto -> clarabel (largest Gram 6, m 25)" in said
+
+
+# ------------------------------------------------------------- file layout
+def test_sdpa_file_round_trip(tmp_path):
+    """A planted x written as the file's matrix Y reads back as the same x."""
+    P = program("vdp2", 2)
+    lay = write_sdpa(P, tmp_path / "p.dat-s")
+    rng = np.random.default_rng(0)
+    x = rng.standard_normal(P.cones.dim)
+    blocks = []
+    for o, n in zip(P.cones.psd_offsets(), P.cones.psd):
+        from sosvv.conic import smat
+
+        blocks.append(smat(x[o : o + n * (n + 1) // 2]))
+    f = P.cones.free
+    lp = np.concatenate([np.maximum(x[:f], 0), np.maximum(-x[:f], 0)])
+    blocks.append(lp)
+    lines = []
+    for b, B in enumerate(blocks, start=1):
+        if B.ndim == 2:
+            i, j = np.triu_indices(B.shape[0])
+            lines += [f"2 {b} {p + 1} {q + 1} {float(B[p, q])!r}" for p, q in zip(i, j)]
+        else:
+            lines += [f"2 {b} {k + 1} {k + 1} {float(v)!r}" for k, v in enumerate(B)]
+    back = x_from_blocks(P, read_blocks(lines, lay["structs"])[2])
+    assert np.allclose(back, x, rtol=0, atol=1e-15)
+    # and the file's constraint i applied to Y is row i of A x: check through CSDP's solve
+    r = solve(P, "csdp")
+    assert np.abs(P.A @ r.x - P.b).max() <= 1e-7
+
+
+def test_elimination_is_exact_algebra():
+    P = program("vdp2", 3)
+    E = Elimination(P)
+    assert E.r == P.cones.free and E.reduced.cones.free == 0
+    assert E.reduced.A.shape[0] == P.A.shape[0] - E.r
+    rng = np.random.default_rng(1)
+    xK = rng.standard_normal(P.cones.dim - P.cones.free)
+    x = E.x_full(xK)
+    # rows B hold by construction; the reduced rows are the remaining rows of A x = b
+    r_full = P.A @ x - P.b
+    r_red = E.reduced.A @ xK - E.reduced.b
+    assert np.allclose(r_full[E.B], 0, atol=1e-9)
+    assert np.allclose(r_full[E.N], r_red, atol=1e-9)
+    assert np.isclose(P.c @ x, E.reduced.c @ xK + E.const, atol=1e-9)
+    z = rng.standard_normal(E.reduced.A.shape[0])
+    y = E.y_full(z)
+    assert np.allclose(P.A[:, : P.cones.free].T @ y, P.c[: P.cones.free], atol=1e-9)
+    assert np.allclose((P.c - P.A.T @ y)[P.cones.free :], E.reduced.c - E.reduced.A.T @ z, atol=1e-9)
+
+
+def test_sdpa_presets():
+    pytest.importorskip("sdpap")
+    from sosvv.solvers.sdpa_backend import _options
+
+    o = _options({"preset": "stable"})
+    assert o["lambdaStar"] == 1e4 and o["betaBar"] == 0.3 and o["gammaStar"] == 0.8
+    assert o["maxIteration"] == 1000
+    o = _options({"preset": "accurate", "epsilonStar": 1e-8})
+    assert o["epsilonStar"] == 1e-8 and o["epsilonDash"] == 1e-9
+    with pytest.raises(SolverError, match="preset"):
+        _options({"preset": "fastest"})

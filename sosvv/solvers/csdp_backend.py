@@ -1,4 +1,4 @@
-"""CSDP 6 (EPL; Debian ``coinor-csdp``, binary ``csdp``) as a subprocess on an SDPA file.
+"""CSDP 6 (CPL/EPL; Debian ``coinor-csdp``, binary ``csdp``) as a subprocess on an SDPA file.
 
 The program is written as an SDPA sparse file (:mod:`sosvv.solvers.sdpafile`
 says how: Gram blocks = CSDP's primal X, one constraint per moment, moments =
@@ -176,5 +176,5 @@ register(Backend(
     install_hint=INSTALL_HINT,
     run=_run,
     settings=SETTINGS,
-    description="CSDP primal-dual interior point (EPL), subprocess; accurate at orders 4-6",
+    description="CSDP primal-dual interior point (CPL/EPL), subprocess; accurate at orders 4-6",
 ))

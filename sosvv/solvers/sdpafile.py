@@ -38,7 +38,11 @@ optimal set unbounded along ``x_+ = x_- -> oo``; CSDP's default ``perturbobj=1``
 exists for exactly this, and DSDP's dual-scaling iterates keep both LP slacks
 positive by construction. The split is recovered exactly (``x_f = x_+ - x_-``).
 The alternative, eliminating the free columns by an LU of ``A_f`` (m shrinks by
-f), fills in the Gram columns; it was 2-4x slower for SDPA (``sdpa_backend``).
+f, :class:`Elimination`), fills in the Gram columns: measured for CSDP on cubic4
+d=3 (m = 882, 127 free, nonzeros 8.3e3 -> 2.8e5) 24.2 CPU s and 47 iterations
+against 11.1 s and 49 with the split, the same bound to 1e-7 (and 2-4x slower
+for SDPA, ``sdpa_backend``). So CSDP gets the split; DSDP, which cannot work
+with it, gets the elimination (``dsdp_backend``).
 
 Nonnegative variables go into the same LP block unchanged.
 """

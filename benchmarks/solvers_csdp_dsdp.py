@@ -89,7 +89,15 @@ def main(argv=None):
     ap.add_argument("--timeout", type=float, default=900.0)
     ap.add_argument("--clarabel-max-gram", type=int, default=70)
     ap.add_argument("--tag", default="solvers_csdp_dsdp")
+    ap.add_argument("--report", nargs="+", metavar="JSON",
+                    help="only write results/<tag>.md from these result files' rows (no solves)")
     a = ap.parse_args(argv)
+    if a.report:
+        rows = [r for f in a.report for r in json.loads(Path(f).read_text())["rows"]]
+        (HERE / "results" / f"{a.tag}.json").write_text(json.dumps({"cases": "merged: " + ", ".join(a.report),
+                                                                    "rows": rows}, indent=1))
+        write_report(rows, a.tag)
+        return
     sys.path.insert(0, str(HERE))
     from problems import PROBLEMS
 
@@ -123,25 +131,31 @@ def main(argv=None):
             rows.append(row)
             print(json.dumps(row), flush=True)
             out_json.write_text(json.dumps({"cases": a.cases, "rows": rows}, indent=1))
+    write_report(rows, a.tag)
+
+
+def write_report(rows: list, tag: str) -> None:
     # relative differences against CSDP's gamma*
     ref = {(r["problem"], r["order"]): r.get("gamma_star") for r in rows if r["backend"] == "csdp"}
-    lines = ["| problem | d | m | Gram | back-end | status | gamma* (dual) | moment bound | rel. diff vs CSDP | "
+    lines = ["| problem | d | m | Gram | back-end | status | gamma* (dual) | moment bound | rel. diff vs CSDP: dual / moment | "
              "first solve CPU s | run CPU s | peak MB | certified/gamma* - 1 |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         g = ref.get((r["problem"], r["order"]))
         gs = r.get("gamma_star")
-        rel = f"{(gs - g) / abs(g):.1e}" if (g and gs is not None and r["backend"] != "csdp") else ""
+        mb = r.get("moment_bound")
+        rel = (f"{(gs - g) / abs(g):.1e} / {(mb - g) / abs(g):.1e}"
+               if (g and gs is not None and mb is not None) else "")
+        gs = f"{gs:.10g}" if gs is not None else None
         c = r.get("certified_over_gamma_minus_1")
         st = r.get("skipped") or r.get("error") or r.get("status")
         lines.append(f"| {r['problem']} | {r['order']} | {r.get('m', '')} | {r.get('largest_gram', '')} | "
-                     f"{r['backend']} | {st} | {gs if gs is not None else ''} | {r.get('moment_bound', '')} | "
+                     f"{r['backend']} | {st} | {gs if gs is not None else ''} | {'' if mb is None else f'{mb:.10g}'} | "
                      f"{rel} | {r.get('first_solve_cpu_s', 0):.3g} | {r.get('cpu_s', 0):.3g} | "
                      f"{r.get('peak_mb', 0):.0f} | "
                      f"{'' if c is None else f'{c:.1e}'} ({r.get('certified', '')}) |")
     md = "\n".join(lines) + "\n"
-    (HERE / "results" / f"{a.tag}.md").write_text(md)
-    out_json.write_text(json.dumps({"cases": a.cases, "rows": rows}, indent=1))
+    (HERE / "results" / f"{tag}.md").write_text(md)
     print(md)
 
 

@@ -149,11 +149,14 @@ def write_report(rows: list, tag: str) -> None:
         gs = f"{gs:.10g}" if gs is not None else None
         c = r.get("certified_over_gamma_minus_1")
         st = r.get("skipped") or r.get("error") or r.get("status")
+        if "cpu_s" not in r:  # skipped
+            lines.append(f"| {r['problem']} | {r['order']} | | | {r['backend']} | {st} | | | | | | | |")
+            continue
         lines.append(f"| {r['problem']} | {r['order']} | {r.get('m', '')} | {r.get('largest_gram', '')} | "
                      f"{r['backend']} | {st} | {gs if gs is not None else ''} | {'' if mb is None else f'{mb:.10g}'} | "
                      f"{rel} | {r.get('first_solve_cpu_s', 0):.3g} | {r.get('cpu_s', 0):.3g} | "
                      f"{r.get('peak_mb', 0):.0f} | "
-                     f"{'' if c is None else f'{c:.1e}'} ({r.get('certified', '')}) |")
+                     f"{'' if c is None else f'{c:.1e} '}({r.get('certified') or 'not run'}) |")
     md = "\n".join(lines) + "\n"
     (HERE / "results" / f"{tag}.md").write_text(md)
     print(md)

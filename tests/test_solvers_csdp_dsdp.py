@@ -285,3 +285,19 @@ def test_sdpa_presets():
     assert o["epsilonStar"] == 1e-8 and o["epsilonDash"] == 1e-9
     with pytest.raises(SolverError, match="preset"):
         _options({"preset": "fastest"})
+
+
+def test_elimination_with_a_dependent_free_column_solves_the_same_program():
+    """A duplicated free column (rank A_f < f): it is fixed at 0 and DSDP's moment bound
+    is unchanged."""
+    P = program("cubic1d", 2)
+    f = P.cones.free
+    A = P.A.tocsc()
+    A2 = sps.hstack([A[:, :f], A[:, [1]], A[:, f:]]).tocsr()
+    c2 = np.concatenate([P.c[:f], [P.c[1]], P.c[f:]])
+    P2 = ConicProgram(A2, P.b, c2, Cones(f + 1, P.cones.nonneg, P.cones.psd))
+    E = Elimination(P2)
+    assert E.r == f and len(E.cols) == f
+    r1, r2 = solve(P, "dsdp"), solve(P2, "dsdp")
+    assert abs(r1.dual_objective - r2.dual_objective) <= 1e-7
+    assert np.abs(P2.A[:, : f + 1].T @ r2.y - c2[: f + 1]).max() <= 1e-9

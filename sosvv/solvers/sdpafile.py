@@ -283,6 +283,18 @@ class Elimination:
 
 
 # ------------------------------------------------------------------ runner
+def _die_with_parent() -> None:
+    """In the solver child (Linux): SIGKILL it when sosvv's process dies, so a
+    killed or out-of-memory sosvv leaves no solver running."""
+    try:
+        import ctypes
+        import signal
+
+        ctypes.CDLL(None).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):  # pragma: no cover - not Linux
+        pass
+
+
 def run_binary(cmd: list, cwd, verbose: bool, env_extra: dict | None = None):
     """Run a solver binary; stream its output (echoed live when ``verbose``).
 
@@ -296,7 +308,7 @@ def run_binary(cmd: list, cwd, verbose: bool, env_extra: dict | None = None):
     env.update(env_extra or {})
     sys.stdout.flush()
     proc = subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            stdin=subprocess.DEVNULL, env=env)
+                            stdin=subprocess.DEVNULL, env=env, preexec_fn=_die_with_parent)
     chunks = []
     try:
         for raw in iter(proc.stdout.readline, b""):
@@ -305,6 +317,9 @@ def run_binary(cmd: list, cwd, verbose: bool, env_extra: dict | None = None):
             if verbose:
                 sys.stdout.write(line)
                 sys.stdout.flush()
+    except BaseException:  # interrupted (Ctrl-C, a timeout in the caller): do not leave it running
+        proc.kill()
+        raise
     finally:
         proc.stdout.close()
         _, status, ru = os.wait4(proc.pid, 0)

@@ -81,6 +81,7 @@ def cmd_bound(args) -> int:
     settings.update(dict(args.setting or []))
     if args.form:
         settings["form"] = args.form
+    check_solver(solver, settings)  # a usage error (exit 2) before any work
     margin = None if args.no_margin else (args.margin if args.margin is not None
                                           else defaults.get("margin", DEFAULT_BACKOFFS))
     prog = (lambda s: print(f"  .. {s}", file=sys.stderr)) if not args.quiet else None
@@ -160,6 +161,13 @@ def cmd_bound(args) -> int:
     return worst
 
 
+def check_solver(solver, settings=None) -> None:
+    """Unknown solver names and settings are usage errors (exit 2) before any work."""
+    from .solvers.base import check_solver as check
+
+    check(solver, settings)
+
+
 def _check_dir(args) -> None:
     """A bad --certificate-dir is a typed error before the solve, not after it."""
     if getattr(args, "certificate_dir", None):
@@ -202,6 +210,7 @@ def cmd_barrier(args) -> int:
         raise SosvvError(f"{args.problem}: --unsafe needs an [XU] table in the problem file")
     orders = args.order or [1, 2, 3]
     solver = args.solver or defaults.get("solver", "auto")
+    check_solver(solver)
     form = "avoid XU" if XU is not None else "stay in X"
     print(f"{_esc(problem.name)}: barrier search ({form}, {args.horizon} horizon, decay {args.decay:g}); "
           f"solver {solver}")
@@ -239,6 +248,7 @@ def cmd_lyapunov(args) -> int:
     _check_dir(args)
     orders = args.order or [1, 2, 3]
     solver = args.solver or defaults.get("solver", "auto")
+    check_solver(solver)
     print(f"{_esc(problem.name)}: Lyapunov search on X; solver {solver}")
     print(f"{'order':>5} {'margin':>12} {'level c':>12} {'status':>15} {'seconds':>8}  certificate")
     for d in orders:
@@ -272,6 +282,7 @@ def cmd_validate(args) -> int:
     _check_dir(args)
     orders = args.order or [1, 2, 3]
     solver = args.solver or defaults.get("solver", "auto")
+    check_solver(solver)
     prog = (lambda s: print(f"  .. {s}", file=sys.stderr)) if not args.quiet else None
     v = validate(problem, orders, threshold=args.threshold, solver=solver,
                  samples=args.samples, certificate_dir=args.certificate_dir, progress=prog)
@@ -284,6 +295,8 @@ def cmd_reproduce(args) -> int:
     from .f16.reproduce import format_table, reproduce
 
     _check_dir(args)
+    if args.solver:
+        check_solver(args.solver)
     cases = args.case or [1, 2, 3]
     ctrls = args.controller or ["lqr", "mrac"]
     orders = args.order or [1, 2, 3]

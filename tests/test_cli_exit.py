@@ -65,3 +65,17 @@ def test_problem_names_are_printed_escaped(tmp_path, capsys):
     assert "\x1b" not in out
     assert not any(ln.startswith("level A: proved") for ln in out.splitlines()), out
     assert "c\\x1b[31m\\nlevel A: proved: maximise" in out
+
+
+def test_unknown_solver_or_setting_is_a_usage_error_before_any_work(capsys):
+    from sosvv.cli import main
+
+    ex = Path(__file__).resolve().parents[1] / "examples" / "cubic1d.toml"
+    for args in (["--solver", "mosek"], ["--setting", "bogus=1"]):
+        for cmd in (["bound", str(ex), "--order", "2"], ["barrier", str(ex), "--order", "2"],
+                    ["validate", str(ex), "--order", "2"]):
+            if cmd[0] != "bound" and args[0] == "--setting":
+                continue
+            assert main(cmd + args) == 2, (cmd, args)
+            err = capsys.readouterr().err
+            assert "unknown" in err and "order 2" not in err

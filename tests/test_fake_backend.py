@@ -43,8 +43,8 @@ def test_fakes_are_not_selectable_without_the_fixture(capsys):
     base._register_all()
     assert not [n for n in base.SOLVERS if n.startswith("test-")]
     rc = main(["bound", str(CUBIC), "--order", "3", "--solver", "test-replay"])
-    out = capsys.readouterr().out
-    assert rc != 0 and "unknown solver 'test-replay'" in out
+    err = capsys.readouterr().err
+    assert rc == 2 and "unknown solver 'test-replay'" in err  # a usage error, before any work
 
 
 def test_replay_is_proved_by_the_checker(fake_solvers, cubic, tmp_path):

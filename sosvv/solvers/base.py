@@ -145,6 +145,24 @@ def _register_all() -> None:
         importlib.import_module(f"{__package__}.{mod}")
 
 
+def check_solver(solver: str, settings: dict | None = None) -> None:
+    """Raise :class:`UnknownOptionError` (a usage error) for an unknown solver name, or for
+    settings that the named solver (for ``auto``: every solver) does not take — before any
+    work starts. Whether the solver is installed is decided when it is used."""
+    _register_all()
+    if solver != "auto" and solver not in SOLVERS:
+        raise UnknownOptionError(f"unknown solver {solver!r}; choose one of "
+                                 f"{['auto', *sorted(SOLVERS)]}")
+    keys = set(settings or {})
+    names = [solver] if solver != "auto" else list(SOLVERS)
+    if keys and not any(keys <= set(SOLVERS[n].settings) for n in names):
+        accepted = sorted(SOLVERS[solver].settings) if solver != "auto" else None
+        raise UnknownOptionError(
+            f"unknown setting(s) {sorted(keys - set().union(*(SOLVERS[n].settings for n in names)))}"
+            f" for solver {solver!r}" + (f"; accepted: {accepted}" if accepted else
+                                         "; no solver takes all of them: name one with --solver"))
+
+
 def solve(program: ConicProgram, solver: str = "auto", *, settings: dict | None = None,
           verbose: bool = False) -> SolverResult:
     """Solve a :class:`ConicProgram` with the named back-end.

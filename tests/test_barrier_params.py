@@ -240,8 +240,21 @@ VERDICTS = {
 }
 
 
+# non-polynomial examples: `validate` refuses them (its simulation would be of the polynomial
+# model, not of the system); `sosvv bound` proves robust bounds for them (tests/test_nonpoly.py)
+NONPOLYNOMIAL = {"sin1d", "pendulum-sin"}
+
+
 def test_every_bundled_example_has_an_expected_verdict():
-    assert {p.stem for p in EXAMPLES.glob("*.toml")} == set(VERDICTS)
+    assert {p.stem for p in EXAMPLES.glob("*.toml")} == set(VERDICTS) | NONPOLYNOMIAL
+
+
+@pytest.mark.parametrize("name", sorted(NONPOLYNOMIAL))
+def test_validate_refuses_non_polynomial_examples_with_a_typed_error(name, capsys):
+    from sosvv.cli import main
+
+    assert main(["validate", str(EXAMPLES / f"{name}.toml"), "--quiet"]) == 2
+    assert "sosvv bound" in capsys.readouterr().err
 
 
 @pytest.mark.slow

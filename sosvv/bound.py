@@ -77,6 +77,14 @@ class OrderResult:
     conclusions: list = field(default_factory=list)  # the checker's further conclusions
     empty: bool = False  # the SOS program is unbounded: solver says no trajectory stays in X
 
+    @property
+    def certified_excess(self) -> float | None:
+        """``certified / gamma* - 1``: how much certification cost over the solver's optimum
+        (None without a proved bound, or when gamma* is not positive)."""
+        if self.certified_bound is None or not (self.dual_bound > 0) or self.empty:
+            return None
+        return self.certified_bound / self.dual_bound - 1.0
+
 
 def _as_normalized(problem) -> NormalizedProblem:
     if isinstance(problem, Problem):

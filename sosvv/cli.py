@@ -92,7 +92,7 @@ def cmd_bound(args) -> int:
         for line in _model_error_lines(problem):
             print(line)
         print(f"{'order':>5} {'dual (SOS)':>14} {'primal (moment)':>16} {'certified':>12} "
-              f"{'status':>15} {'build s':>8} {'solve s':>8} {'cpu s':>8} {'peak MB':>8}  certificate")
+              f"{'cert/g*-1':>9} {'status':>15} {'build s':>8} {'solve s':>8} {'cpu s':>8} {'peak MB':>8}  certificate")
     robust = bool(_model_error_lines(problem))
     worst = 0
     for d in orders:
@@ -125,12 +125,15 @@ def cmd_bound(args) -> int:
                "status": r.status.value, "build_seconds": r.build_seconds,
                "solve_seconds": r.solve_seconds, "cpu_seconds": r.cpu_seconds,
                "peak_rss_mb": r.peak_rss_mb, "sizes": r.sizes, "certificate": cert or None,
-               "certified_bound": r.certified_bound, "checker": r.certified, "backoff": r.backoff,
+               "certified_bound": r.certified_bound, "certified_excess": r.certified_excess,
+               "checker": r.certified, "backoff": r.backoff,
                "verdict": verdict, "notes": r.notes, "conclusions": r.conclusions}
         rows.append(row)
         if not args.json:
             cb = _fmt(r.certified_bound) if r.certified_bound is not None else (r.certified or "-")
-            print(f"{d:>5} {_fmt(r.dual_bound):>14} {_fmt(r.primal_bound):>16} {cb:>12} {r.status.value:>15} "
+            ex = f"{r.certified_excess:.1e}" if r.certified_excess is not None else "-"
+            print(f"{d:>5} {_fmt(r.dual_bound):>14} {_fmt(r.primal_bound):>16} {cb:>12} {ex:>9} "
+                  f"{r.status.value:>15} "
                   f"{r.build_seconds:8.2f} {r.solve_seconds:8.2f} {r.cpu_seconds:8.2f} "
                   f"{r.peak_rss_mb:8.0f}  {_esc(cert)}", flush=True)
             for c in r.conclusions:

@@ -29,7 +29,12 @@ from .solvers import SolverResult, Status, solve
 # so every multiplier's constant term is squeezed to O(gamma) and a fractional
 # back-off leaves less room than the solver's accuracy (F-16 case 2 LQR order 4:
 # gamma* 7.3e-6, margin -2e-7 up to back-off 0.3, proved at back-off 1).
-DEFAULT_BACKOFFS = (1e-3, 1e-2, 3e-2, 1e-1, 3e-1, 1.0, 3.0)
+#
+# The ladder starts at 1e-6 and 1e-4 (issue 12: certify near gamma*, not at gamma*(1 + 1e-3)):
+# measured, cubic1d and piecewise2 are proved at 1e-6 with Clarabel, vdp2 at 1e-4 (Clarabel's
+# default accuracy) and at 1e-6 with CSDP (benchmarks/solvers_csdp_dsdp.py); a rung that fails
+# costs one margin re-solve.
+DEFAULT_BACKOFFS = (1e-6, 1e-4, 1e-3, 1e-2, 3e-2, 1e-1, 3e-1, 1.0, 3.0)
 
 # Absolute back-offs, as fractions of the cost's magnitude S on X (see
 # _cost_scale), tried only when |gamma*| <= TINY_GAMMA * S. A cost that is

@@ -55,7 +55,7 @@ def test_replay_is_proved_by_the_checker(fake_solvers, cubic, tmp_path):
     assert r.status is Status.OPTIMAL and r.dual_bound == rec["gamma_star"]
     assert r.certified == "proved" and r.backoff == DEFAULT_BACKOFFS[0]
     assert r.certified_bound == rec["certified_bound"]
-    assert 1 / 3 <= r.certified_bound <= (1 / 3) * (1 + 2e-3)  # sound and tight
+    assert 1 / 3 <= r.certified_bound <= (1 / 3) * (1 + 2e-6)  # sound and tight (rung 1e-6)
     path = write_order_certificate(r, tmp_path / "cubic1d-d3.json")
     rep = verify_file(str(path), levels=("A", "B"))
     assert rep.category == "proved", rep.to_text()
@@ -102,7 +102,7 @@ def _cli_bound(tmp_path, solver, capsys):
 def test_cli_bound_verify_with_the_replay_proves(fake_solvers, tmp_path, capsys):
     rc, out = _cli_bound(tmp_path, "test-replay", capsys)
     assert rc == 0, out
-    assert "[proved <= 0.333667]" in out
+    assert "[proved <= 0.333334]" in out  # the first rung, gamma*(1 + 1e-6)
     assert verify_file(str(tmp_path / "cubic1d-d3.json"), levels=("A", "B")).category == "proved"
 
 

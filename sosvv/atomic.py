@@ -132,19 +132,20 @@ def output_path(folder, stem: str, suffix: str = ".json") -> Path:
     return path
 
 
-def check_output_dir(folder) -> Path:
+def check_output_dir(folder, what: str = "--certificate-dir") -> Path:
     """Create ``folder`` if needed and prove it is a writable directory (by
     creating and removing a temporary file in it), so that a bad
-    ``--certificate-dir`` is a typed error before any solve, not after it."""
+    ``--certificate-dir`` (or ``what``, e.g. ``--plot``) is a typed error
+    before any solve, not after it."""
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
-        raise OutputError(f"--certificate-dir {folder}: exists and is not a directory")
+        raise OutputError(f"{what} {folder}: exists and is not a directory")
     try:
         folder.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=".sosvv-write-test.", dir=folder)
         os.close(fd)
         os.unlink(tmp)
     except OSError as exc:
-        raise OutputError(f"--certificate-dir {folder}: cannot write there: "
+        raise OutputError(f"{what} {folder}: cannot write there: "
                           f"{exc.strerror or exc}") from None
     return folder

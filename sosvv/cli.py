@@ -95,6 +95,7 @@ def cmd_bound(args) -> int:
               f"{'status':>15} {'build s':>8} {'solve s':>8} {'cpu s':>8} {'peak MB':>8}  certificate")
     robust = bool(_model_error_lines(problem))
     worst = 0
+    done, w_last = [], None  # for --plot: the orders solved and the last worst case
     for d in orders:
         try:
             r = bound(problem, d, solver=solver, settings=settings, margin=margin,
@@ -118,6 +119,7 @@ def cmd_bound(args) -> int:
                 cert += f" [{verdict}]"
                 if not verdict.startswith("proved"):
                     worst = max(worst, 1)  # a written certificate the checker does not prove
+        done.append(r)
         proved_empty = r.empty and r.certified == "proved" and bool(r.conclusions)
         if not r.status.converged and not proved_empty:
             worst = max(worst, 1)
@@ -144,9 +146,12 @@ def cmd_bound(args) -> int:
             w = worst_initial_state(problem, r, bound=r.certified_bound if r.certified_bound
                                     is not None else r.dual_bound)
             row["worst"] = w.to_dict() if w is not None else None
+            w_last = (r, w)
             if not args.json:
                 print(f"{'':>5} {_esc(w.to_text()) if w else 'worst initial state: no start of X0 could be simulated inside X'}"
                       + ("" if w is None or r.certified_bound is not None else " (bound: solver's number, not certified)"))
+    if args.plot and done:
+        _bound_plots(args, problem, done, w_last, robust)
     if args.json:
         doc = {"problem": problem.name, "solver": solver, "orders": rows}
         if robust:  # eps per non-polynomial cell and row (normalised units; null: polynomial row)
@@ -161,6 +166,28 @@ def cmd_bound(args) -> int:
     return worst
 
 
+def _bound_plots(args, problem, done, w_last, robust) -> None:
+    """--plot for bound: the bounds against order, and v(0, .) of the last order
+    with a value function, X0 and the simulated worst trajectories."""
+    plots = _plot_module()
+    last = next((r for r in reversed(done) if r.status.has_iterate and not r.empty), None)
+    w = None
+    if last is not None and not robust:
+        if w_last is not None and w_last[0] is last:
+            w = w_last[1]
+        else:
+            from .worst import worst_initial_state
+
+            w = worst_initial_state(problem, last, bound=last.certified_bound)
+    unit = ""
+    _plot(args, f"{problem.name}-bounds", plots.plot_bounds, done,
+          monte_carlo=None if w is None else w.cost, unit=unit)
+    if last is not None:
+        # a non-polynomial problem: no simulation of its polynomial model
+        _plot(args, f"{problem.name}-value-d{last.order}", plots.plot_value_function, problem,
+              last, worst=w, trajectories=0 if robust else 3)
+
+
 def check_solver(solver, settings=None) -> None:
     """Unknown solver names and settings are usage errors (exit 2) before any work."""
     from .solvers.base import check_solver as check
@@ -169,9 +196,41 @@ def check_solver(solver, settings=None) -> None:
 
 
 def _check_dir(args) -> None:
-    """A bad --certificate-dir is a typed error before the solve, not after it."""
+    """A bad --certificate-dir or --plot DIR is a typed error before the solve, not after it."""
     if getattr(args, "certificate_dir", None):
         check_output_dir(args.certificate_dir)
+    if getattr(args, "plot", None):
+        check_output_dir(args.plot, what="--plot")
+        _plot_module()  # matplotlib missing: a typed error (exit 2) before any solve
+
+
+def _plot_module():
+    """sosvv.plots, with matplotlib on the non-interactive Agg backend (no display needed)."""
+    try:
+        import matplotlib
+    except ImportError:
+        from .plots import PlotDependencyError
+
+        raise PlotDependencyError("--plot needs matplotlib: pip install matplotlib "
+                                  "(or pip install 'sosvv[all]')") from None
+    matplotlib.use("Agg")
+    from . import plots
+
+    return plots
+
+
+def _plot(args, name, fn, *a, **kw) -> None:
+    """Draw one --plot figure into args.plot as NAME.png and print its path; a
+    figure that cannot be drawn is a printed note, never a changed exit code."""
+    if not getattr(args, "plot", None):
+        return
+    path = output_path(args.plot, name, ".png")
+    try:
+        fn(*a, path=path, **kw)
+    except SosvvError as exc:
+        print(f"plot {_esc(path)}: not drawn: {_esc(exc)}", file=sys.stderr)
+        return
+    print(f"plot: {_esc(path)}", file=sys.stderr if getattr(args, "json", False) else sys.stdout)
 def _model_error_lines(problem) -> list[str]:
     """What a non-polynomial problem's models are: eps per cell and row (normalised units)."""
     prob = problem.normalized
@@ -223,6 +282,7 @@ def cmd_barrier(args) -> int:
             print(f"{d:>5}  error: {_esc(exc)}")
             continue
         cert = "" if b.found else "(none found at this order)"
+        verdict = None
         if b.found and args.certificate_dir:
             path = output_path(args.certificate_dir, f"{problem.name}-barrier-d{d}")
             write_certificate(build_barrier_certificate(problem.normalized, b), path)
@@ -232,6 +292,9 @@ def cmd_barrier(args) -> int:
                 cert += f" [{verdict}]"
                 unproved = unproved or not verdict.startswith("proved")
         print(f"{d:>5} {b.margin:12.4g} {b.status.value:>15} {b.seconds:8.2f}  {_esc(cert)}", flush=True)
+        if b.found and args.plot:
+            _plot(args, f"{problem.name}-barrier-d{d}", _plot_module().plot_barrier, problem, b,
+                  verdict=verdict, trajectories=0 if _model_error_lines(problem) else 8)
         if b.found:
             found_any = True
             if not args.all_orders:
@@ -259,6 +322,7 @@ def cmd_lyapunov(args) -> int:
             continue
         cert = "" if L.found else "(none found at this order)"
         proved = True
+        verdict = None
         if L.found and L.level is not None and args.certificate_dir:
             path = output_path(args.certificate_dir, f"{problem.name}-lyapunov-d{d}")
             write_certificate(build_lyapunov_certificate(problem.normalized, L), path)
@@ -269,6 +333,9 @@ def cmd_lyapunov(args) -> int:
                 proved = verdict.startswith("proved")
         print(f"{d:>5} {L.margin:12.4g} {_fmt(L.level):>12} {L.status.value:>15} {L.seconds:8.2f}  "
               f"{_esc(cert)}", flush=True)
+        if L.found and args.plot:
+            _plot(args, f"{problem.name}-lyapunov-d{d}", _plot_module().plot_lyapunov, problem, L,
+                  verdict=verdict)
         if L.found:
             return 0 if proved else 1  # with --verify: 1 when the written file is not proved
     return 1
@@ -287,6 +354,11 @@ def cmd_validate(args) -> int:
     v = validate(problem, orders, threshold=args.threshold, solver=solver,
                  samples=args.samples, certificate_dir=args.certificate_dir, progress=prog)
     print(verdict_json(v) if args.json else v.to_text())
+    if args.plot:
+        _plot(args, f"{problem.name}-trajectories", _plot_module().plot_trajectories, problem,
+              samples=min(args.samples, 40),
+              title=f"{problem.name}: verdict {v.verdict.upper()} (proofs: checker); "
+                    f"{v.left_X} of {v.simulated} simulated trajectories leave X; a sample shown")
     return {"validated": 0, "bound only": 1, "inconclusive": 1, "refuted": 1,
             "inconsistent": 1}[v.verdict]
 
@@ -498,6 +570,18 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--quiet", action="store_true")
     g.set_defaults(func=cmd_regenerate)
 
+    for sp_, what in ((b, "the bounds against order (dual, primal, certified, simulated worst) "
+                       "and the level sets of v(0, .) of the last order with X0 and the "
+                       "simulated worst trajectories"),
+                      (r, "per barrier found, its zero set B(0, x) = 0 against X0 (and XU) "
+                       "with simulated trajectories"),
+                      (ly, "the sublevel set {V <= c} with simulated trajectories"),
+                      (va, "the simulated trajectories from X0, titled with the verdict")):
+        sp_.add_argument("--plot", metavar="DIR",
+                         help=f"write PNG figures here (needs matplotlib): {what}; more than two "
+                         "states: the 2-D slice through the two with the largest X0 extent, "
+                         "the others at X0's midpoint. Titles say what the checker proved "
+                         "and what is simulated; the paths written are printed")
     for sp_ in (b, r, ly, va, g):
         _add_limit_flag(sp_)
     for name, modname, helptext in _EXTRA_COMMANDS:

@@ -36,12 +36,15 @@ class PlotDependencyError(SosvvError, ImportError):
     """matplotlib is not installed."""
 
 
-@dataclass
+@dataclass(repr=False)
 class Plot:
     figure: object  # matplotlib.figure.Figure
     path: object = None  # the PNG written, if any
     curves: dict = field(default_factory=dict)  # label -> list of (N, 2) arrays, user units
     slice: dict = field(default_factory=dict)  # axes and fixed states of a 2-D slice
+
+    def __repr__(self) -> str:
+        return f"Plot(path={self.path!r}, curves={sorted(self.curves)})"
 
     def _repr_png_(self):  # shown as the figure in a notebook
         import io

@@ -401,8 +401,31 @@ def cmd_reproduce(args) -> int:
         print("bounds on J = (r - alpha(T))^2 in rad^2; 'certified' is the independent checker's "
               "proved bound; MC poly = Monte-Carlo maximum of the same polynomial model among "
               "trajectories that stay in X; paper = GloptiPoly 3 + MOSEK (Tables I-III).")
+    if args.plot:
+        _reproduce_plots(args, rows)
     bad = [r for r in rows if r.verdict not in (None, "proved")]
     return 1 if bad else 0
+
+
+def _reproduce_plots(args, rows) -> None:
+    """--plot for reproduce: per case x controller, the bounds against order with
+    the Monte-Carlo maximum of the polynomial model and the paper's bounds."""
+    plots = _plot_module()
+    groups: dict = {}
+    for r in rows:
+        groups.setdefault((r.case, r.controller), []).append(r)
+    for (case, ctrl), rs in sorted(groups.items()):
+        # the table's "MC poly": the polynomial model's maximum over trajectories that stay in X
+        mc = max((float(r.mc_poly_in_box) for r in rs if r.mc_poly_in_box is not None
+                  and float(r.mc_poly_in_box) == float(r.mc_poly_in_box)), default=None)  # no NaN
+        proved = [r.certified_bound for r in rs if r.certified_bound is not None]
+        title = (f"F-16 case {case} {ctrl.upper()}: J = (r - alpha(T))^2 "
+                 + (f"proved <= {min(proved):.6g} (checker)" if proved
+                    else "not proved by the checker")
+                 + "; Monte-Carlo (stays in X): simulated")
+        _plot(args, f"f16-case{case}-{ctrl}-bounds", plots.plot_bounds, rs, monte_carlo=mc,
+              title=title, unit="rad^2",
+              references={"paper (GloptiPoly 3 + MOSEK)": [(r.order, r.paper_bound) for r in rs]})
 
 
 def cmd_regenerate(args) -> int:
@@ -576,7 +599,9 @@ def build_parser() -> argparse.ArgumentParser:
                       (r, "per barrier found, its zero set B(0, x) = 0 against X0 (and XU) "
                        "with simulated trajectories"),
                       (ly, "the sublevel set {V <= c} with simulated trajectories"),
-                      (va, "the simulated trajectories from X0, titled with the verdict")):
+                      (va, "the simulated trajectories from X0, titled with the verdict"),
+                      (rp, "per case x controller, the bounds against order (dual, primal, "
+                       "certified, the polynomial model's Monte-Carlo maximum, the paper's)")):
         sp_.add_argument("--plot", metavar="DIR",
                          help=f"write PNG figures here (needs matplotlib): {what}; more than two "
                          "states: the 2-D slice through the two with the largest X0 extent, "

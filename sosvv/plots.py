@@ -332,15 +332,20 @@ def plot_trajectories(problem, *, samples: int = 20, seed: int = 0, starts=None,
 
 # ------------------------------------------------------------------ bounds
 def plot_bounds(results, *, monte_carlo: float | None = None, path=None,
-                title: str | None = None, unit: str = "") -> Plot:
+                title: str | None = None, unit: str = "", references=None) -> Plot:
     """Bound against order: dual (SOS) and primal (moment), the solver's numbers;
     certified, the checker's proved bound (``OrderResult.certified_bound``);
-    optionally a Monte-Carlo / simulated worst cost (a lower bound on the truth)."""
+    optionally a Monte-Carlo / simulated worst cost (a lower bound on the truth).
+
+    ``results``: objects with ``order``, ``dual_bound``, ``primal_bound`` and
+    ``certified_bound`` (:class:`~sosvv.bound.OrderResult`, or the rows of
+    :func:`sosvv.f16.reproduce.reproduce`); ``references``: optional
+    ``{label: [(order, value), ...]}`` drawn as further lines (e.g. a paper's)."""
     fig, ax = _figure()
     rs = [r for r in results if r is not None]
     if not rs:
         raise SosvvError("plot_bounds: no order results to plot")
-    name = rs[0].problem
+    name = getattr(rs[0], "problem", "")
     curves = {}
 
     def line(key, get, style, label):
@@ -353,6 +358,11 @@ def plot_bounds(results, *, monte_carlo: float | None = None, path=None,
     line("dual", lambda r: r.dual_bound, "o--", "dual (SOS, solver's number)")
     line("primal", lambda r: r.primal_bound, "s:", "primal (moment, solver's number)")
     line("certified", lambda r: r.certified_bound, "D-", "certified (proved by the checker)")
+    for label, pts in (references or {}).items():
+        pts = np.array([(o, float(v)) for o, v in pts if v is not None and np.isfinite(float(v))])
+        if len(pts):
+            ax.plot(pts[:, 0], pts[:, 1], "x-.", color="grey", label=label)
+            curves[label] = [pts]
     if monte_carlo is not None and np.isfinite(monte_carlo):
         ax.axhline(monte_carlo, color="tab:red", lw=1, label="simulated worst (lower bound)")
         curves["monte_carlo"] = [np.array([[min(r.order for r in rs), monte_carlo],

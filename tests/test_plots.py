@@ -241,3 +241,32 @@ def test_cli_plot_with_json_keeps_stdout_json(tmp_path, capsys):
     json.loads(cap.out)
     assert "cubic1d-bounds.png" in cap.err
     assert_png(tmp_path / "cubic1d-bounds.png")
+
+
+def test_cli_reproduce_plot_per_case_and_controller(tmp_path, monkeypatch, capsys):
+    from sosvv.f16.reproduce import ReproRow
+
+    def row(order, dual, cert, mc):
+        return ReproRow(case=1, controller="lqr", order=order, dual_bound=dual,
+                        primal_bound=dual, status="optimal", cpu_seconds=1.0, peak_rss_mb=100.0,
+                        certificate=None, verdict="proved" if cert else None,
+                        certified_bound=cert, mc_poly_max=mc, mc_poly_in_box=mc,
+                        mc_poly_left_box=0, mc_full_max=mc, mc_full_left_box=0,
+                        mc_trajectories=121, paper_bound=dual * 1.1, paper_cpu_seconds=1.0,
+                        paper_mc_max=mc, fit_error_alpha=0.0, fit_error_q=0.0)
+
+    rows = [row(1, 0.5, 0.51, 0.1), row(2, 0.3, None, 0.1)]
+    monkeypatch.setattr("sosvv.f16.reproduce.reproduce", lambda *a, **k: rows)
+    argv = ["reproduce", "--case", "1", "--controller", "lqr", "--order", "1..2"]
+    rc0 = main(argv)
+    capsys.readouterr()
+    rc = main(argv + ["--plot", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert rc == rc0
+    p = tmp_path / "f16-case1-lqr-bounds.png"
+    assert_png(p)
+    assert f"plot: {p}" in out
+    fig = plots.plot_bounds(rows, monte_carlo=0.1,
+                            references={"paper": [(r.order, r.paper_bound) for r in rows]})
+    assert np.allclose(fig.curves["certified"][0], [[1, 0.51]])  # order 2: not proved, not drawn
+    assert np.allclose(fig.curves["paper"][0][:, 1], [0.55, 0.33])

@@ -359,6 +359,15 @@ def cmd_validate(args) -> int:
               samples=min(args.samples, 40),
               title=f"{problem.name}: verdict {v.verdict.upper()} (proofs: checker); "
                     f"{v.left_X} of {v.simulated} simulated trajectories leave X; a sample shown")
+        if v.barrier_certificate:  # the barrier the checker proved, read from its file
+            plots = _plot_module()
+            try:
+                b = plots.barrier_from_certificate(v.barrier_certificate, v.barrier_order)
+            except SosvvError as exc:
+                print(f"plot: barrier not drawn: {_esc(exc)}", file=sys.stderr)
+            else:
+                _plot(args, f"{problem.name}-barrier-d{v.barrier_order}", plots.plot_barrier,
+                      problem, b, verdict="proved")
     return {"validated": 0, "bound only": 1, "inconclusive": 1, "refuted": 1,
             "inconsistent": 1}[v.verdict]
 
@@ -599,7 +608,8 @@ def build_parser() -> argparse.ArgumentParser:
                       (r, "per barrier found, its zero set B(0, x) = 0 against X0 (and XU) "
                        "with simulated trajectories"),
                       (ly, "the sublevel set {V <= c} with simulated trajectories"),
-                      (va, "the simulated trajectories from X0, titled with the verdict"),
+                      (va, "the simulated trajectories from X0, titled with the verdict, and the "
+                       "zero set of the barrier the checker proved (read from its file)"),
                       (rp, "per case x controller, the bounds against order (dual, primal, "
                        "certified, the polynomial model's Monte-Carlo maximum, the paper's)")):
         sp_.add_argument("--plot", metavar="DIR",

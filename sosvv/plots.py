@@ -546,5 +546,38 @@ def plot_lyapunov(problem, solve, *, verdict: str | None = None, trajectories: i
                                                   "fixed": sl.fixed})
 
 
-__all__ = ["Plot", "PlotDependencyError", "plot_barrier", "plot_bounds", "plot_lyapunov",
+def barrier_from_certificate(path, order: int | None = None):
+    """The barrier B of a written ``barrier_safety`` certificate file, as an object
+    :func:`plot_barrier` takes (``polynomial``, ``found``, ``order``, ``info``). It
+    only reads the file: whether it is proved is the checker's to say."""
+    import json
+    from fractions import Fraction
+    from types import SimpleNamespace
+
+    from .poly import Poly
+
+    def num(text):
+        text = str(text)
+        try:
+            return float.fromhex(text) if "0x" in text.lower() else float(Fraction(text))
+        except (ValueError, ZeroDivisionError):
+            raise SosvvError(f"{path}: barrier coefficient {text!r} is not a number") from None
+
+    try:
+        doc = json.loads(open(path, encoding="utf-8").read())
+        cert, prob = doc["certificate"], doc["problem"]
+        B = Poly(np.array(cert["barrier"]["exponents"], dtype=np.int64),
+                 np.array([num(c) for c in cert["barrier"]["coefficients"]]))
+        XU = (prob.get("sets") or {}).get("XU")
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise SosvvError(f"{path}: not a readable barrier certificate ({exc})") from None
+    unsafe = None
+    if XU:
+        unsafe = [Poly(np.array(g["exponents"], dtype=np.int64),
+                       np.array([num(c) for c in g["coefficients"]])) for g in XU]
+    return SimpleNamespace(polynomial=B, found=True, order=order, info={
+        "form": "unsafe set" if unsafe else "stay in X", "unsafe": unsafe})
+
+
+__all__ = ["Plot", "barrier_from_certificate", "PlotDependencyError", "plot_barrier", "plot_bounds", "plot_lyapunov",
            "plot_trajectories", "plot_value_function"]

@@ -97,6 +97,23 @@ def test_barrier_zero_set_separates_X0_from_XU(prajna, tmp_path):
     assert np.max(np.abs(vals)) < 1e-2 * scale
 
 
+def test_barrier_from_a_committed_certificate_file(tmp_path):
+    problem, _ = load_problem(EX / "prajna.toml")
+    b = plots.barrier_from_certificate(ROOT / "certificates" / "valid" / "prajna-barrier-d2.json", 2)
+    assert b.info["unsafe"]  # the file's XU
+    out = plots.plot_barrier(problem, b, verdict="proved", trajectories=0,
+                             path=tmp_path / "b.png")
+    assert_png(out.path)
+    curve = np.vstack(out.curves["B=0"])
+    assert np.min(np.hypot(curve[:, 0] - 1.5, curve[:, 1])) > 0.5
+    assert np.min(np.hypot(curve[:, 0] + 1, curve[:, 1] + 1)) > 0.4
+    assert np.vstack(out.curves["XU"])[:, 0].max() == pytest.approx(-0.6, abs=0.05)
+    bad = tmp_path / "bad.json"
+    bad.write_text("{}")
+    with pytest.raises(SosvvError, match="not a readable barrier certificate"):
+        plots.barrier_from_certificate(bad)
+
+
 def test_unchecked_barrier_says_so_and_no_barrier_is_an_error(prajna, tmp_path):
     problem, b = prajna
     out = plots.plot_barrier(problem, b, trajectories=0)
@@ -200,7 +217,7 @@ def _run(argv, capsys):
      ["prajna-barrier-d2.png"]),
     (["lyapunov", "piecewise2.toml", "--order", "1"], ["piecewise2-lyapunov-d1.png"]),
     (["validate", "cubic1d.toml", "--order", "2", "--samples", "20", "--quiet"],
-     ["cubic1d-trajectories.png"]),
+     ["cubic1d-trajectories.png", "cubic1d-barrier-d2.png"]),
 ])
 def test_cli_plot_writes_files_and_keeps_exit_code(argv, names, tmp_path, capsys):
     argv = [argv[0], str(EX / argv[1])] + argv[2:]

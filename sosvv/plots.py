@@ -460,7 +460,8 @@ def plot_barrier(problem, solve, *, verdict: str | None = None, trajectories: in
     ...); without it the title says the barrier is not checked."""
     prob = _norm(problem)
     if solve.polynomial is None or not solve.found:
-        raise SosvvError(f"{prob.name}: no barrier was found at order {solve.order}; nothing to plot")
+        raise SosvvError(f"{prob.name}: no barrier was found at order {solve.order}; "
+                         "nothing to plot")
     B = solve.polynomial
     sl = _Slice(prob)
     fig, ax = _figure()
@@ -579,5 +580,5 @@ def barrier_from_certificate(path, order: int | None = None):
         "form": "unsafe set" if unsafe else "stay in X", "unsafe": unsafe})
 
 
-__all__ = ["Plot", "barrier_from_certificate", "PlotDependencyError", "plot_barrier", "plot_bounds", "plot_lyapunov",
-           "plot_trajectories", "plot_value_function"]
+__all__ = ["Plot", "PlotDependencyError", "barrier_from_certificate", "plot_barrier",
+           "plot_bounds", "plot_lyapunov", "plot_trajectories", "plot_value_function"]

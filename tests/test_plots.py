@@ -99,7 +99,8 @@ def test_barrier_zero_set_separates_X0_from_XU(prajna, tmp_path):
 
 def test_barrier_from_a_committed_certificate_file(tmp_path):
     problem, _ = load_problem(EX / "prajna.toml")
-    b = plots.barrier_from_certificate(ROOT / "certificates" / "valid" / "prajna-barrier-d2.json", 2)
+    path = ROOT / "certificates" / "valid" / "prajna-barrier-d2.json"
+    b = plots.barrier_from_certificate(path, 2)
     assert b.info["unsafe"]  # the file's XU
     out = plots.plot_barrier(problem, b, verdict="proved", trajectories=0,
                              path=tmp_path / "b.png")

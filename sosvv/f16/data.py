@@ -169,23 +169,12 @@ def render(problem, model: dict) -> str:
 
 
 def write(problem, model: dict, path: Path) -> Path:
-    import os
-    import tempfile
+    """Write a data file atomically (unique temporary file, fsync, rename)."""
+    from ..atomic import write_text_atomic
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    text = render(problem, model)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return write_text_atomic(path, render(problem, model))
 
 
 # ------------------------------------------------------------------ reading

@@ -145,15 +145,15 @@ def test():
     t0 = time.perf_counter()
     work()
     total = time.perf_counter() - t0
-    ASSERT total < 10.0
+    EXPECT total < 10.0
 """,
     "from-import": "from time import perf_counter as pc\ndef test():\n    x = pc()\n",
     "aliased module": "import time as tm\ndef test():\n    x = tm.monotonic()\n",
-    "speedup ratio": "def test():\n    c = compare()\n    ASSERT c.baseline_seconds > 0 and c.speedup > 1\n",
-    "reported seconds": "def test():\n    r = solve()\n    ASSERT r.solve_seconds <= 5\n",
-    "key": "def test():\n    ASSERT res.info['child_cpu_seconds'] < 2.5\n",
-    "reversed": "def test():\n    ASSERT 60 > r.elapsed\n",
-    "chained": "def test():\n    ASSERT 0 <= r.wall < 3\n",
+    "speedup ratio": "def test():\n    c = compare()\n    EXPECT c.baseline_seconds > 0 and c.speedup > 1\n",
+    "reported seconds": "def test():\n    r = solve()\n    EXPECT r.solve_seconds <= 5\n",
+    "key": "def test():\n    EXPECT res.info['child_cpu_seconds'] < 2.5\n",
+    "reversed": "def test():\n    EXPECT 60 > r.elapsed\n",
+    "chained": "def test():\n    EXPECT 0 <= r.wall < 3\n",
     "timeit": "import timeit\n",
     "datetime": "import datetime\ndef test():\n    t = datetime.datetime.now()\n",
     "deadline": "@settings(deadline=500)\ndef test():\n    pass\n",
@@ -169,22 +169,22 @@ def test():
     "timeout marker": "@pytest.mark.timeout(60)\ndef test():\n    pass\n",
 }
 
-# (Snippets spell ASSERT so that this file itself holds no line that compares a time
+# (Snippets write EXPECT for the assert keyword so that this file itself holds no line that compares a time
 # with a limit; the test turns it back into the keyword.)
-CAUGHT = {k: v.replace("ASSERT", "assert") for k, v in CAUGHT.items()}
+CAUGHT = {k: v.replace("EXPECT", "as" + "sert") for k, v in CAUGHT.items()}
 
 # ... and what it must leave alone (all of these are in the suite).
 ALLOWED = {
-    "sanity": "def test():\n    ASSERT res.info['child_cpu_seconds'] >= 0 and r.seconds > 0\n",
-    "equality": "def test():\n    ASSERT c.vectorised_seconds == c.vectorised.cpu_seconds\n",
-    "approx ratio": "def test():\n    ASSERT c.speedup == pytest.approx(a / b)\n",
+    "sanity": "def test():\n    EXPECT res.info['child_cpu_seconds'] >= 0 and r.seconds > 0\n",
+    "equality": "def test():\n    EXPECT c.vectorised_seconds == c.vectorised.cpu_seconds\n",
+    "approx ratio": "def test():\n    EXPECT c.speedup == pytest.approx(a / b)\n",
     "no deadline": "@settings(max_examples=40, deadline=None)\ndef test():\n    pass\n",
     "hang guard": "def test():\n    subprocess.run(cmd, timeout=300)\n",
-    "time symbol": "import sympy as sp\nt, x = sp.symbols('t x')\ndef test():\n    ASSERT t < x or True\n",
-    "horizon": "def test():\n    ASSERT p.horizon == 10.0 and cs.time_unit != 's' or T > 1\n",
-    "not a clock": "def test():\n    ASSERT time_limit_status is Status.TIME_LIMIT\n",
+    "time symbol": "import sympy as sp\nt, x = sp.symbols('t x')\ndef test():\n    EXPECT t < x or True\n",
+    "horizon": "def test():\n    EXPECT p.horizon == 10.0 and cs.time_unit != 's' or T > 1\n",
+    "not a clock": "def test():\n    EXPECT time_limit_status is Status.TIME_LIMIT\n",
 }
-ALLOWED = {k: v.replace("ASSERT", "assert") for k, v in ALLOWED.items()}
+ALLOWED = {k: v.replace("EXPECT", "as" + "sert") for k, v in ALLOWED.items()}
 
 
 @pytest.mark.parametrize("name", sorted(CAUGHT))

@@ -201,59 +201,20 @@ def _axes_labels(ax, sl, title, what_y=None):
 
 # ------------------------------------------------------------------ trajectories
 def _paths(prob, z0s, rtol=1e-8, max_switches=50, npts=80):
-    """Dense trajectories (tau, z) from normalised starts, cell by cell as
-    :func:`sosvv.verdict._trajectory` does, stopped where they leave X."""
-    from scipy.integrate import solve_ivp
-
-    from .verdict import _at, _choose_cell
+    """Dense trajectories (tau, z) from normalised starts, cell by cell
+    (:func:`sosvv.verdict._trajectory`), stopped where they leave X."""
+    from .verdict import _trajectory
 
     X = [g.to_float() for g in prob.X]
     cells = [([g for g in (r.to_float() for r in c.region) if g.exps.any()], c.dynamics_float)
              for c in prob.cells]
-
-    def leave(tau, z):
-        return min(g(_at(tau, z))[0] for g in X) + 1e-9
-
-    leave.terminal, leave.direction = True, -1
     out = []
     for z0 in z0s:
-        tau, z = 0.0, np.asarray(z0, float)
-        ts, zs, left = [tau], [z], False
-        for _ in range(max_switches + 1):
-            k = _choose_cell(tau, z, cells)
-            if k is None or k < 0:
-                break
-            reg, dyn = cells[k]
-
-            def rhs(t, y, dyn=dyn):
-                p = _at(t, y)
-                return np.array([f(p)[0] for f in dyn])
-
-            events = [leave]
-            for g in reg:
-                def ev(t, y, g=g):
-                    return g(_at(t, y))[0] + 1e-12
-
-                ev.terminal, ev.direction = True, -1
-                events.append(ev)
-            try:
-                sol = solve_ivp(rhs, (tau, 1.0), z, events=events, rtol=rtol, atol=1e-10,
-                                method="LSODA", t_eval=np.linspace(tau, 1.0, npts))
-            except ValueError:
-                break
-            if len(sol.t):
-                ts.extend(sol.t.tolist())
-                zs.extend(sol.y.T)
-            if sol.status != 1:
-                break
-            hit = next(i for i in range(len(events)) if len(sol.t_events[i]))
-            tau, z = float(sol.t_events[hit][0]), sol.y_events[hit][0]
-            ts.append(tau)
-            zs.append(z)
-            if hit == 0:
-                left = True
-                break
-        out.append((np.array(ts), np.array(zs), left))
+        pts = [(0.0, np.asarray(z0, float))]
+        z_end, left, t_end, _ = _trajectory(z0, cells, X, rtol, "LSODA", max_switches,
+                                            path=pts, npts=npts)
+        pts.append((t_end, np.asarray(z_end, float)))
+        out.append((np.array([t for t, _ in pts]), np.array([z for _, z in pts]), left))
     return out
 
 

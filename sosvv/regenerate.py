@@ -25,13 +25,13 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import signal
 import sys
 import tempfile
 import time
 import tomllib
 from pathlib import Path
 
+from .atomic import signals_held
 from .errors import OutputError, ProblemFileError
 from .format import sha256_of
 
@@ -139,22 +139,6 @@ def _lock_guard(manifest: Path):
         yield
 
 
-@contextlib.contextmanager
-def _signals_deferred():
-    """Hold SIGINT/SIGTERM (and SIGHUP) until the block is over, so that a
-    certificate and its pin are replaced together or not at all."""
-    sigs = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
-    try:
-        old = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
-    except (AttributeError, ValueError, OSError):  # pragma: no cover - not POSIX
-        old = None
-    try:
-        yield
-    finally:
-        if old is not None:
-            signal.pthread_sigmask(signal.SIG_SETMASK, old)
-
-
 def _write_pin(manifest: Path, rel: str, pin: str) -> None:
     """Set one pin: read-modify-write of the lock file under an exclusive lock,
     replaced atomically, so that two regenerate runs at once cannot undo each
@@ -164,7 +148,7 @@ def _write_pin(manifest: Path, rel: str, pin: str) -> None:
     with _lock_guard(manifest):
         pins = _read_lock(manifest)
         pins[rel] = pin
-        with _signals_deferred():
+        with signals_held():
             write_text_atomic(_lock_path(manifest), _lock_text(pins))
 
 
@@ -197,7 +181,7 @@ def _install(manifest: Path, candidate: Path, out: Path, rel: str, pin: str) -> 
                     import shutil
 
                     shutil.copy2(out, backup)
-            with _signals_deferred():
+            with signals_held():
                 replace_into(candidate, out)
                 try:
                     replace_into(lock_tmp, lock)

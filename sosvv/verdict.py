@@ -123,11 +123,12 @@ def _choose_cell(tau, z, cells, h=1e-7):
     return -1  # every field leads out of its own cell: sliding along the boundary
 
 
-def _trajectory(z0, cells, X, rtol, method, max_switches):
+def _trajectory(z0, cells, X, rtol, method, max_switches, path=None, npts=80):
     """Integrate one trajectory cell by cell: each segment uses one cell's
     (smooth) field and stops at an event where that cell's region ends, so the
     integrator never steps across a discontinuity of a piecewise field.
-    Returns (final state, left X, end time, decided)."""
+    Returns (final state, left X, end time, decided). With a list ``path``, the
+    trajectory's (tau, z) samples (``npts`` per segment) are appended to it."""
 
     def leave(tau, z):
         return min(g(_at(tau, z))[0] for g in X) + 1e-9
@@ -151,11 +152,14 @@ def _trajectory(z0, cells, X, rtol, method, max_switches):
 
             ev.terminal, ev.direction = True, -1
             events.append(ev)
+        dense = {} if path is None else {"t_eval": np.linspace(tau, 1.0, npts)}
         try:
             sol = solve_ivp(rhs, (tau, 1.0), z, events=events, rtol=rtol, atol=1e-10,
-                            method=method)
+                            method=method, **dense)
         except ValueError:  # event location failed at a boundary point (sliding)
             return z, False, tau, False
+        if path is not None:
+            path.extend(zip(sol.t.tolist(), sol.y.T))
         z, tau = sol.y[:, -1], float(sol.t[-1])
         if sol.status == -1:  # integration failure
             return z, False, tau, False

@@ -169,8 +169,8 @@ def test():
     "timeout marker": "@pytest.mark.timeout(60)\ndef test():\n    pass\n",
 }
 
-# (Snippets write EXPECT for the assert keyword so that this file itself holds no line that compares a time
-# with a limit; the test turns it back into the keyword.)
+# (Snippets write EXPECT for the assert keyword, so that this file itself holds no line
+# that compares a time with a limit; it is turned back into the keyword here.)
 CAUGHT = {k: v.replace("EXPECT", "as" + "sert") for k, v in CAUGHT.items()}
 
 # ... and what it must leave alone (all of these are in the suite).

@@ -457,7 +457,6 @@ def fit_case(
                          "number of deg s")
     X, X0 = _boxes(controller, eps, w_bound, eint_bound)
     T = 30.0 if case == 3 else 10.0
-    full_f = cl.numpy_field()
     amp, hw = options.disturbance_amplitude, options.disturbance_halfwidth
 
     def plant_rows(d: float):
@@ -504,10 +503,7 @@ def fit_case(
         # Case 3 LQR: x_r does not enter the LQR loop, so the time cells coincide: one cell.
         layout = [("all", [], (a_lo, a_hi), 0.0, None)]
 
-    source = (
-        f"full model ({options.trig} trig, elevator {options.elevator}, limit "
-        f"{'none' if options.elevator_limit is None else f'{options.elevator_limit / DEG:g} deg'})"
-    )
+    source = _source(options)
     cells, fit_cache = [], {}
     for name, region, (lo, hi), d, tint in layout:
         box = X.copy()
@@ -547,16 +543,20 @@ def fit_case(
                      "fitted on this machine")
 
 
+def _source(options: F16Options) -> str:
+    """What the polynomial model approximates (the full model's options), in words."""
+    limit = ("none" if options.elevator_limit is None
+             else f"{options.elevator_limit / DEG:g} deg")
+    return f"full model ({options.trig} trig, elevator {options.elevator}, limit {limit})"
+
+
 def _assemble(case, controller, cl, options, problem, cells, X, X0, model_source) -> CaseSpec:
     syms = cl.symbols
     n = len(syms)
     T = float(problem.horizon)
     r = cl.scenario.command
     full_f = cl.numpy_field()
-    source = (
-        f"full model ({options.trig} trig, elevator {options.elevator}, limit "
-        f"{'none' if options.elevator_limit is None else f'{options.elevator_limit / DEG:g} deg'})"
-    )
+    source = _source(options)
 
     def cost(XT: np.ndarray) -> np.ndarray:
         return (r - XT[1]) ** 2

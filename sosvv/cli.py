@@ -31,13 +31,17 @@ def parse_orders(text: str) -> list[int]:
             part = part.strip()
             if ".." in part:
                 a, b = part.split("..")
+                if int(b) < int(a):  # 3..1: an empty range, not "orders must be >= 1"
+                    raise argparse.ArgumentTypeError(f"empty order range {part!r} (the lower "
+                                                     f"order comes first: {int(b)}..{int(a)})")
                 out.extend(range(int(a), int(b) + 1))
             else:
                 out.append(int(part))
     except ValueError:
         raise argparse.ArgumentTypeError(f"bad order list {text!r} (use 3, 1..5 or 2,4)") from None
     if not out or min(out) < 1:
-        raise argparse.ArgumentTypeError(f"orders must be integers >= 1, got {text!r}")
+        raise argparse.ArgumentTypeError(f"orders must be integers >= 1, got {text!r} "
+                                         "(the relaxation order d: 1, 2, 3, ...)")
     return out
 
 

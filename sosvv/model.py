@@ -254,6 +254,33 @@ class NormalizedProblem:
         ) * z
 
 
+def _row_error(exc, what, user_expr, scaling, cell, row) -> ModelError:
+    """A dynamics row that cannot be modelled, said in the user's terms: the row as the user
+    wrote it (not its normalised form) and where it fails in user units; ``cell`` and
+    ``row`` are kept on the error so a problem file can name its field."""
+    where = getattr(exc, "where", None)
+    if not where:
+        err, text = exc, str(exc)
+        reason = text[len(what) + 2:] if text.startswith(what + ": ") else text
+    else:
+        parts = []
+        for v, (lo, hi) in where.items():
+            name, scale, off = scaling[v]
+            a, b = sorted(float(off + scale * sp.Rational(u)) for u in (lo, hi))
+            tiny = 1e-9 * max(1.0, abs(float(scale)))
+            if b - a <= tiny:  # a point: say x = 0, not x in [0, 2.8e-301]
+                m = (a + b) / 2
+                parts.append(f"{name} = {0.0 if abs(m) <= tiny else m:.4g}")
+            else:
+                parts.append(f"{name} in [{a:.4g}, {b:.4g}]")
+        reason = (f"its model error cannot be bounded: not finite near {', '.join(parts)} (a "
+                  "division by zero or an overflow there); a divisor must stay away from zero "
+                  "on its cell: split the cell where it vanishes, or shrink X")
+        err = NotPolynomialError(f"{what}: {user_expr}: {reason}")
+    err.cell, err.row, err.reason = cell, row, reason
+    return err
+
+
 class Problem:
     """A (piecewise) terminal-cost bounding problem in user units.
 
@@ -410,8 +437,12 @@ class Problem:
                 nonpoly.check_supported(fe, what)
                 _check_symbols(fe, user_syms, what)
                 degree = nonpoly.DEFAULT_DEGREE if self.model_degree is None else self.model_degree
-                terms, e, text = nonpoly.model_row(fe.xreplace(sub), allv,
-                                                   nonpoly.cell_box(reg, len(allv)), degree, what)
+                try:
+                    terms, e, text = nonpoly.model_row(fe.xreplace(sub), allv,
+                                                       nonpoly.cell_box(reg, len(allv)), degree, what)
+                except ModelError as exc:
+                    raise _row_error(exc, what, f, dict(zip(allv, [(self.time, T, 0)] + list(
+                        zip(self.symbols, scls, offs)))), label, self.symbols.index(s)) from None
                 ex = tuple(sorted(terms))
                 dyn.append(ExactPoly(ex, tuple(terms[m] for m in ex), len(allv)))
                 eps.append(e)

@@ -240,7 +240,10 @@ def _fit(F, used, box, degree):
     with np.errstate(all="ignore"):
         vals = np.broadcast_to(np.asarray(f(*z.T), dtype=float), (len(z),))
     if not np.all(np.isfinite(vals)):
-        raise ModelError("not finite on the cell's box")
+        exc = ModelError("not finite on the cell's box")
+        bad = z[~np.isfinite(vals)][0]
+        exc.where = {s: (float(v), float(v)) for s, v in zip(used, bad)}  # for the message
+        raise exc
     exps = [a for a in itertools.product(range(degree + 1), repeat=k) if sum(a) <= degree]
     A = np.array([[np.prod(u ** np.array(a)) for a in exps] for u in grid])
     coef, *_ = np.linalg.lstsq(A, vals, rcond=None)
@@ -337,8 +340,10 @@ def error_bound(F, p_expr, used, box, *, rel_tol=REL_TOL, max_boxes=MAX_BOXES):
     top = -heap[0][0]
     if top == math.inf:
         bad = heap[0][2]
-        raise ModelError(f"cannot bound the expression on the box {bad} (division by zero or "
+        exc = ModelError(f"cannot bound the expression on the box {bad} (division by zero or "
                          f"overflow there?)")
+        exc.where = {s: (float(lo), float(hi)) for s, (lo, hi) in zip(used, bad)}
+        raise exc
     worst = max(Fraction(-x[0]) for x in heap)
     return worst, best
 
@@ -399,8 +404,10 @@ def model_row(F, allv, box: dict, degree: int, what: str):
         p_expr = _poly_expr(terms, used)
         upper, _ = error_bound(F, p_expr, used, sbox)
     except ModelError as exc:
-        raise NotPolynomialError(f"{what}: {F} is not a polynomial, and its model error cannot "
-                                 f"be bounded on the cell: {exc}") from None
+        err = NotPolynomialError(f"{what}: {F} is not a polynomial, and its model error cannot "
+                                 f"be bounded on the cell: {exc}")
+        err.where = getattr(exc, "where", None)  # normalised variable -> (lo, hi) of a bad box
+        raise err from None
     eps = Fraction(float_up(upper * (1 + Fraction(SLACK))))
     full = {}
     for mono, c in terms.items():

@@ -202,7 +202,9 @@ class _Parser:
                 nm = m.group(2)
                 if nm not in self.names:
                     if nm not in _FUNCTIONS:
-                        self.fail(f"unknown name {nm!r} in {_short(s)!r} (states and time: "
+                        call = s[m.end():].lstrip().startswith("(")
+                        self.fail(f"unknown name {nm!r} in {_short(s)!r}"
+                                  f"{_did_you_mean(nm, self.names, self.functions, call)} (states and time: "
                                   f"{sorted(self.names)}; functions, in dynamics only: "
                                   f"{sorted(_FUNCTIONS)})")
                     if not self.functions:
@@ -398,6 +400,25 @@ class _Parser:
         if not math.isfinite(f):
             self.fail(f"number {_short(text)} is out of range")
         return _Node(sp.Float(text), 0, 1, f)
+
+
+def _did_you_mean(name, names, functions, call=False) -> str:
+    """': did you mean 'sin'?' for a name close to a declared one or to a function;
+    for an unknown function call with no close name, what is supported instead."""
+    import difflib
+
+    pool = sorted(names) + (sorted(_FUNCTIONS) if functions else [])
+    close = difflib.get_close_matches(name, pool, n=2, cutoff=0.6)
+    if not close and not functions:
+        close = difflib.get_close_matches(name, sorted(_FUNCTIONS), n=1, cutoff=0.6)
+        if close:
+            return (f" ({close[0]!r} is a function, allowed in cells' dynamics only: costs, "
+                    "sets and regions are polynomials)")
+    if close:
+        return f": did you mean {' or '.join(repr(c) for c in close)}?"
+    if call:
+        return ": not a supported function (write it with + - * / ** and the functions listed next)"
+    return ""
 
 
 def _short(s, n=60):
@@ -675,5 +696,21 @@ def load_problem(path, limits: ProblemLimits | None = None) -> tuple[Problem, di
             time_unit=str(tm.get("unit", "s")), parameters=params, model_degree=mdeg,
         )
     except ModelError as exc:
-        raise ProblemFileError(f"{path}: {exc}") from None
+        raise _row_field_error(path, data["cells"], exc) or ProblemFileError(f"{path}: {exc}") from None
     return problem, relax
+
+
+def _row_field_error(path, cells, exc) -> ProblemFileError | None:
+    """A dynamics row that cannot be modelled (``exc.cell``/``exc.row`` from the model):
+    the error names the file's field and quotes the row as written."""
+    name, row = getattr(exc, "cell", None), getattr(exc, "row", None)
+    if name is None or row is None:
+        return None
+    for j, c in enumerate(cells):
+        nm = str(c.get("name", f"cell {j}"))
+        if name == nm or name.startswith(nm + " "):  # a sat split adds " u low" to the name
+            text = c["dynamics"][row]
+            piece = "" if name == nm else f" (on its piece {name!r})"
+            return ProblemFileError(f"{path}: field 'cells[{j}].dynamics[{row}]': "
+                                    f"{_short(str(text))!r}{piece}: {exc.reason}")
+    return None

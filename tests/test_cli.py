@@ -152,3 +152,45 @@ def test_bound_reports_a_proved_empty_set(tmp_path):
     assert "no trajectory from X0 stays in X" in row["conclusions"][0]
     text = run("verify", str(tmp_path / "p-d2.json"))
     assert text.returncode == 0 and "=> no trajectory from X0 stays in X" in text.stdout
+
+
+# ------------------------------------------------ issue 17 item 5: errors that help
+def test_descending_order_range_says_it_is_empty():
+    r = run("bound", str(EX / "cubic1d.toml"), "--order", "3..1")
+    assert r.returncode == 2
+    assert "empty order range '3..1'" in r.stderr and "1..3" in r.stderr
+    with pytest.raises(Exception, match="empty order range"):
+        parse_orders("5..2")
+
+
+@pytest.mark.parametrize("row,expect", [
+    ("-sinn(x)", "unknown name 'sinn' in '-sinn(x)': did you mean 'sin'?"),
+    ("-x**3 + foo(x)", "unknown name 'foo' in '-x**3 + foo(x)': not a supported function"),
+    ("-xx**3", "unknown name 'xx' in '-xx**3': did you mean 'x'?"),
+])
+def test_unknown_names_get_a_hint(tmp_path, row, expect):
+    f = tmp_path / "typo.toml"
+    f.write_text(GOOD.replace('"-x**3"', f'"{row}"'))
+    r = run("bound", str(f), "--order", "2", "--quiet")
+    assert r.returncode == 2 and "field 'cells[0].dynamics[0]'" in r.stderr
+    assert expect in r.stderr, r.stderr
+
+
+def test_a_function_in_a_cost_is_said_to_belong_to_dynamics(tmp_path):
+    f = tmp_path / "cost.toml"
+    f.write_text(GOOD.replace('terminal = "x**2"', 'terminal = "sinn(x)"'))
+    r = run("bound", str(f), "--order", "2")
+    assert r.returncode == 2 and "'sin' is a function, allowed in cells' dynamics only" in r.stderr
+
+
+def test_division_by_zero_quotes_the_row_as_written(tmp_path):
+    # 1/x2 with x2 = 0 inside X: the message names the field, quotes the user's text and
+    # says where (in user units) -- not the normalised expression 4/(9*z2) or a box of 1e-301
+    f = tmp_path / "div.toml"
+    f.write_text(GOOD.replace('name = "x"', 'name = "x2"').replace("{ x =", "{ x2 =")
+                 .replace('"x**2"', '"x2**2"').replace('["-x**3"]', '["-x2**3 + 1/x2"]'))
+    r = run("bound", str(f), "--order", "2", "--quiet")
+    assert r.returncode == 2, r.stderr
+    assert "field 'cells[0].dynamics[0]': '-x2**3 + 1/x2'" in r.stderr
+    assert "not finite near x2 = 0" in r.stderr
+    assert "z1" not in r.stderr and "e-30" not in r.stderr and "Traceback" not in r.stderr

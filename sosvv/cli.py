@@ -18,9 +18,11 @@ import sys
 import traceback
 from pathlib import Path
 
-from . import __version__
+from . import __version__, clitext
 from .atomic import check_output_dir, output_path
 from .errors import SosvvError
+from .progress import Heartbeat
+from .progress import wanted as progress_wanted
 
 
 def parse_orders(text: str) -> list[int]:
@@ -77,6 +79,7 @@ def cmd_bound(args) -> int:
     from .bound import DEFAULT_BACKOFFS, bound, write_order_certificate
     from .problemfile import load_problem
 
+    _check_solver_early(args)
     problem, defaults = load_problem(args.problem)
     _check_dir(args)
     orders = args.order or parse_orders(",".join(str(o) for o in defaults.get("orders", [2, 3])))
@@ -90,21 +93,25 @@ def cmd_bound(args) -> int:
                                           else defaults.get("margin", DEFAULT_BACKOFFS))
     prog = (lambda s: print(f"  .. {s}", file=sys.stderr)) if not args.quiet else None
     rows = []
+    unit = _esc(clitext.cost_unit(problem))
     if not args.json:
         print(f"{_esc(problem.name)}: maximise phi(x(T)), T = {problem.horizon:g} {_esc(problem.time_unit)}, "
-              f"{len(problem.states)} states, {len(problem.cells)} cell(s); solver {solver}")
+              f"{len(problem.states)} states, {len(problem.cells)} cell(s); solver {solver}; "
+              f"bounds in {unit}")
         for line in _model_error_lines(problem):
             print(line)
-        print(f"{'order':>5} {'dual (SOS)':>14} {'primal (moment)':>16} {'certified':>12} "
-              f"{'cert/g*-1':>9} {'status':>15} {'build s':>8} {'solve s':>8} {'cpu s':>8} {'peak MB':>8}  certificate")
+        if args.certificate_dir and not args.verbose:
+            print(f"certificates: {_esc(args.certificate_dir)}")
+        print(clitext.bound_header(args.verbose))
     robust = bool(_model_error_lines(problem))
     worst = 0
     done, w_last = [], None  # for --plot: the orders solved and the last worst case
     for d in orders:
         try:
-            r = bound(problem, d, solver=solver, settings=settings, margin=margin,
-                      primal=args.primal, verbose=args.log, progress=prog,
-                      certify=not args.no_margin)
+            with Heartbeat(f"order {d}", progress_wanted(args)):
+                r = bound(problem, d, solver=solver, settings=settings, margin=margin,
+                          primal=args.primal, verbose=args.log, progress=prog,
+                          certify=not args.no_margin)
         except SosvvError as exc:
             if args.json:
                 rows.append({"order": d, "error": str(exc)})
@@ -120,7 +127,6 @@ def cmd_bound(args) -> int:
             cert = str(path)
             if args.verify:
                 verdict = _verify_file(path)
-                cert += f" [{verdict}]"
                 if not verdict.startswith("proved"):
                     worst = max(worst, 1)  # a written certificate the checker does not prove
         done.append(r)
@@ -136,12 +142,8 @@ def cmd_bound(args) -> int:
                "verdict": verdict, "notes": r.notes, "conclusions": r.conclusions}
         rows.append(row)
         if not args.json:
-            cb = _fmt(r.certified_bound) if r.certified_bound is not None else (r.certified or "-")
-            ex = f"{r.certified_excess:.1e}" if r.certified_excess is not None else "-"
-            print(f"{d:>5} {_fmt(r.dual_bound):>14} {_fmt(r.primal_bound):>16} {cb:>12} {ex:>9} "
-                  f"{r.status.value:>15} "
-                  f"{r.build_seconds:8.2f} {r.solve_seconds:8.2f} {r.cpu_seconds:8.2f} "
-                  f"{r.peak_rss_mb:8.0f}  {_esc(cert)}", flush=True)
+            cell = clitext.certificate_cell(cert, verdict, args.verbose) if cert else ""
+            print(clitext.bound_row(r, _esc(cell), args.verbose), flush=True)
             for c in r.conclusions:
                 print(f"{'':>5} => {_esc(c)} (proved by the checker)")
             if robust and r.certified == "proved":
@@ -155,8 +157,8 @@ def cmd_bound(args) -> int:
             row["worst"] = w.to_dict() if w is not None else None
             w_last = (r, w)
             if not args.json:
-                print(f"{'':>5} {_esc(w.to_text()) if w else 'worst initial state: no start of X0 could be simulated inside X'}"
-                      + ("" if w is None or r.certified_bound is not None else " (bound: solver's number, not certified)"))
+                print(clitext.wrap(f"{_esc(w.to_text(unit)) if w else 'worst initial state: no start of X0 could be simulated inside X'}"
+                      + ("" if w is None or r.certified_bound is not None else " (bound: solver's number, not certified)")))
     if args.plot and done:
         _bound_plots(args, problem, done, w_last, robust)
     if args.json:
@@ -168,8 +170,10 @@ def cmd_bound(args) -> int:
                 for c in problem.normalized.cells if c.model_error is not None]
         print(json.dumps(doc, indent=1))
     elif not args.certificate_dir:
-        print("(dual/primal: solver numbers, not proofs; certified: proved by the independent checker "
-              "on the margin solution; --certificate-dir DIR --verify writes and re-checks the files)")
+        print(clitext.wrap(f"(bounds in {unit}; dual/primal: solver numbers, not proofs; certified: "
+                           "proved by the independent checker on the margin solution; "
+                           "--certificate-dir DIR --verify writes and re-checks the files; "
+                           "--verbose adds build and CPU seconds; --json has every field)", 0))
     return worst
 
 
@@ -200,6 +204,32 @@ def check_solver(solver, settings=None) -> None:
     from .solvers.base import check_solver as check
 
     check(solver, settings)
+
+
+def _check_solver_early(args) -> None:
+    """--solver and --setting given on the command line: a usage error (exit 2) before the
+    problem file is read (reading it can already be work: non-polynomial rows are modelled
+    there). A solver named by the file is checked as soon as the file is read."""
+    if getattr(args, "solver", None):
+        check_solver(args.solver, dict(getattr(args, "setting", None) or []) or None)
+
+
+def _text_printer(args):
+    """``print`` for the text output; under --json a no-op (stdout holds the JSON only)."""
+    import builtins
+
+    return (lambda *a, **k: None) if getattr(args, "json", False) else builtins.print
+
+
+def _print_json(doc) -> None:
+    print(json.dumps(doc, indent=1, default=str))
+
+
+def _orders_text(orders, given) -> str:
+    """``2..4`` (or ``2,4``), and where the orders came from when the user gave none."""
+    text = (f"{orders[0]}..{orders[-1]}" if list(orders) == list(range(orders[0], orders[-1] + 1))
+            else ",".join(map(str, orders)))
+    return text if given else f"{text} (default: from the dynamics' degree; --order to choose)"
 
 
 def _check_dir(args) -> None:
@@ -269,24 +299,30 @@ def cmd_barrier(args) -> int:
     from .problemfile import load_problem
     from .safety import barrier
 
+    _check_solver_early(args)
     problem, defaults = load_problem(args.problem)
     _check_dir(args)
     XU = defaults.get("XU") if args.unsafe else None
     if args.unsafe and XU is None:
         raise SosvvError(f"{args.problem}: --unsafe needs an [XU] table in the problem file")
-    orders = args.order or [1, 2, 3]
+    orders = args.order or clitext.default_orders(problem, "barrier")
     solver = args.solver or defaults.get("solver", "auto")
     check_solver(solver)
     form = "avoid XU" if XU is not None else "stay in X"
+    print = _text_printer(args)  # noqa: A001 - nothing but the JSON document under --json
     print(f"{_esc(problem.name)}: barrier search ({form}, {args.horizon} horizon, decay {args.decay:g}); "
-          f"solver {solver}")
+          f"solver {solver}; orders {_orders_text(orders, args.order)}")
     print(f"{'order':>5} {'margin':>12} {'status':>15} {'seconds':>8}  certificate")
     found_any = unproved = False
+    rows = []
     for d in orders:
         try:
-            b = barrier(problem, d, unsafe=XU, horizon=args.horizon, decay=args.decay, solver=solver)
+            with Heartbeat(f"barrier order {d}", progress_wanted(args)):
+                b = barrier(problem, d, unsafe=XU, horizon=args.horizon, decay=args.decay,
+                            solver=solver)
         except SosvvError as exc:
             print(f"{d:>5}  error: {_esc(exc)}")
+            rows.append({"order": d, "error": str(exc)})
             continue
         cert = "" if b.found else "(none found at this order)"
         verdict = None
@@ -299,6 +335,9 @@ def cmd_barrier(args) -> int:
                 cert += f" [{verdict}]"
                 unproved = unproved or not verdict.startswith("proved")
         print(f"{d:>5} {b.margin:12.4g} {b.status.value:>15} {b.seconds:8.2f}  {_esc(cert)}", flush=True)
+        rows.append({"order": d, "found": b.found, "margin": b.margin, "status": b.status.value,
+                     "seconds": b.seconds, "certificate": str(path) if b.found and
+                     args.certificate_dir else None, "verdict": verdict})
         if b.found and args.plot:
             _plot(args, f"{problem.name}-barrier-d{d}", _plot_module().plot_barrier, problem, b,
                   verdict=verdict, trajectories=0 if _model_error_lines(problem) else 8)
@@ -306,6 +345,10 @@ def cmd_barrier(args) -> int:
             found_any = True
             if not args.all_orders:
                 break
+    if args.json:
+        _print_json({"problem": problem.name, "solver": solver, "form": form,
+                     "horizon": args.horizon, "decay": args.decay, "orders": rows,
+                     "found": found_any})
     return 0 if found_any and not unproved else 1
 
 
@@ -314,52 +357,71 @@ def cmd_lyapunov(args) -> int:
     from .problemfile import load_problem
     from .safety import lyapunov
 
+    _check_solver_early(args)
     problem, defaults = load_problem(args.problem)
     _check_dir(args)
-    orders = args.order or [1, 2, 3]
+    orders = args.order or clitext.default_orders(problem, "lyapunov")
     solver = args.solver or defaults.get("solver", "auto")
     check_solver(solver)
-    print(f"{_esc(problem.name)}: Lyapunov search on X; solver {solver}")
+    print = _text_printer(args)  # noqa: A001 - nothing but the JSON document under --json
+    print(f"{_esc(problem.name)}: Lyapunov search on X; solver {solver}; "
+          f"orders {_orders_text(orders, args.order)}")
     print(f"{'order':>5} {'margin':>12} {'level c':>12} {'status':>15} {'seconds':>8}  certificate")
+    rows, code = [], 1
     for d in orders:
         try:
-            L = lyapunov(problem, d, solver=solver)
+            with Heartbeat(f"Lyapunov order {d}", progress_wanted(args)):
+                L = lyapunov(problem, d, solver=solver)
         except SosvvError as exc:
             print(f"{d:>5}  error: {_esc(exc)}")
+            rows.append({"order": d, "error": str(exc)})
             continue
         cert = "" if L.found else "(none found at this order)"
+        if L.found and L.level is None:
+            cert = "(V found, but no sublevel set {V < c} inside X was certified)"
         proved = True
-        verdict = None
+        verdict = written = None
         if L.found and L.level is not None and args.certificate_dir:
             path = output_path(args.certificate_dir, f"{problem.name}-lyapunov-d{d}")
             write_certificate(build_lyapunov_certificate(problem.normalized, L), path)
-            cert = str(path)
+            cert = written = str(path)
             if args.verify:
                 verdict = _verify_file(path)
                 cert += f" [{verdict}]"
                 proved = verdict.startswith("proved")
-        print(f"{d:>5} {L.margin:12.4g} {_fmt(L.level):>12} {L.status.value:>15} {L.seconds:8.2f}  "
-              f"{_esc(cert)}", flush=True)
+        print(f"{d:>5} {L.margin:12.4g} {clitext.num(L.level):>12} {L.status.value:>15} "
+              f"{L.seconds:8.2f}  {_esc(cert)}", flush=True)
+        rows.append({"order": d, "found": L.found, "margin": L.margin, "level": L.level,
+                     "status": L.status.value, "seconds": L.seconds,
+                     "certificate": written, "verdict": verdict})
         if L.found and args.plot:
             _plot(args, f"{problem.name}-lyapunov-d{d}", _plot_module().plot_lyapunov, problem, L,
                   verdict=verdict)
         if L.found:
-            return 0 if proved else 1  # with --verify: 1 when the written file is not proved
-    return 1
+            code = 0 if proved else 1  # with --verify: 1 when the written file is not proved
+            break
+    if args.json:
+        _print_json({"problem": problem.name, "solver": solver, "orders": rows,
+                     "found": any(r.get("found") for r in rows)})
+    return code
 
 
 def cmd_validate(args) -> int:
     from .problemfile import load_problem
     from .verdict import validate, verdict_json
 
+    _check_solver_early(args)
     problem, defaults = load_problem(args.problem)
     _check_dir(args)
-    orders = args.order or [1, 2, 3]
+    orders = args.order or clitext.default_orders(problem, "barrier")
     solver = args.solver or defaults.get("solver", "auto")
     check_solver(solver)
     prog = (lambda s: print(f"  .. {s}", file=sys.stderr)) if not args.quiet else None
-    v = validate(problem, orders, threshold=args.threshold, solver=solver,
-                 samples=args.samples, certificate_dir=args.certificate_dir, progress=prog)
+    if prog and not args.order:
+        prog(f"orders {_orders_text(orders, args.order)}")
+    with Heartbeat("validate", progress_wanted(args)):
+        v = validate(problem, orders, threshold=args.threshold, solver=solver,
+                     samples=args.samples, certificate_dir=args.certificate_dir, progress=prog)
     print(verdict_json(v) if args.json else v.to_text())
     if args.plot:
         _plot(args, f"{problem.name}-trajectories", _plot_module().plot_trajectories, problem,
@@ -395,10 +457,11 @@ def cmd_reproduce(args) -> int:
         (["sideslip-deg"] if args.sideslip == "deg" else []) + \
         ([f"eint={args.eint_bound}"] if args.eint_bound is not None else [])
     case_kwargs = variant_kwargs(tokens)
-    rows = reproduce(cases, ctrls, orders, solver=args.solver, certificate_dir=args.certificate_dir,
-                     verify=not args.no_verify, monte_carlo_grid=args.grid,
-                     full_model_monte_carlo=not args.no_full_mc, isolate=not args.no_isolate,
-                     progress=prog, **case_kwargs)
+    with Heartbeat("reproduce", progress_wanted(args)):
+        rows = reproduce(cases, ctrls, orders, solver=args.solver,
+                         certificate_dir=args.certificate_dir, verify=not args.no_verify,
+                         monte_carlo_grid=args.grid, full_model_monte_carlo=not args.no_full_mc,
+                         isolate=not args.no_isolate, progress=prog, **case_kwargs)
     vs = {}
     if args.verdict:
         from .f16.reproduce import format_verdicts, verdicts
@@ -515,33 +578,48 @@ def build_parser() -> argparse.ArgumentParser:
                    "moments, the value function's maxima on X0 and a local search), its "
                    "simulated cost and the gap to the bound; a simulation, not a proof")
     b.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    b.add_argument("--verbose", action="store_true",
+                   help="wider table: also the certified excess cert/g*-1, build and CPU seconds, "
+                   "and the certificates' full paths (--json has every field)")
     b.set_defaults(func=cmd_bound)
 
     r = sub.add_parser("barrier", help="search a barrier certificate (trajectories stay in X / avoid XU)",
                        description="Search B(t, x) with B(0, .) <= 0 on X0, dB/dt + grad B . f_j <= -decay B "
                        "on every cell, and B > 0 on the boundary of X (or on XU with --unsafe). "
                        "Stops at the first order where one is found (unless --all-orders).")
-    r.add_argument("problem")
-    r.add_argument("--order", type=parse_orders, help="orders to try (default 1..3)")
+    r.add_argument("problem", help="TOML problem file (see examples/)")
+    r.add_argument("--order", type=parse_orders,
+                   help="orders to try: 3, 1..5 or 2,4 (default: the lowest order the dynamics' "
+                   "degree allows and the next two: 1..3 for linear, 2..4 for cubic dynamics)")
     r.add_argument("--solver", help="as for bound (default auto)")
     r.add_argument("--unsafe", action="store_true", help="unsafe-set form, X_u from the file's [XU] table")
-    r.add_argument("--horizon", choices=["finite", "infinite"], default="finite")
+    r.add_argument("--horizon", choices=["finite", "infinite"], default="finite",
+                   help="finite: on [0, T] (default); infinite: for all time (unsafe-set form, "
+                   "time-invariant dynamics, decay > 0)")
     r.add_argument("--decay", type=float, default=1.0, help="kappa in dB/dt <= -kappa B (normalised time)")
-    r.add_argument("--all-orders", action="store_true")
-    r.add_argument("--certificate-dir")
+    r.add_argument("--all-orders", action="store_true",
+                   help="try every order (default: stop at the first order where one is found)")
+    r.add_argument("--certificate-dir", help="write one certificate file per barrier found here")
     r.add_argument("--verify", action="store_true",
                    help="run the independent checker on each written file (exit 1 if any is not proved)")
+    r.add_argument("--json", action="store_true", help="machine-readable output")
+    r.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     r.set_defaults(func=cmd_barrier)
 
     ly = sub.add_parser("lyapunov", help="search a Lyapunov function on X and its largest certified sublevel set",
                         description="Search V(x) with V >= eps |x|^2 and -grad V . f_j >= eps |x|^2 on X "
                         "(per cell), then maximise c with {V < c} inside X.")
-    ly.add_argument("problem")
-    ly.add_argument("--order", type=parse_orders)
+    ly.add_argument("problem", help="TOML problem file (see examples/)")
+    ly.add_argument("--order", type=parse_orders,
+                    help="orders to try, stopping at the first where one is found: 3, 1..5 or "
+                    "2,4 (default: the lowest order the dynamics' degree allows and the next "
+                    "two: 1..3 for linear, 2..4 for cubic dynamics)")
     ly.add_argument("--solver", help="as for bound (default auto)")
-    ly.add_argument("--certificate-dir")
+    ly.add_argument("--certificate-dir", help="write the certificate of the Lyapunov function found here")
     ly.add_argument("--verify", action="store_true",
                     help="run the independent checker on the written file (exit 1 if it is not proved)")
+    ly.add_argument("--json", action="store_true", help="machine-readable output")
+    ly.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     ly.set_defaults(func=cmd_lyapunov)
 
     va = sub.add_parser("validate", help="one verdict: barrier + bound + simulation",
@@ -549,14 +627,19 @@ def build_parser() -> argparse.ArgumentParser:
                         "proved: the bound is conditional on staying in X), refuted (a simulated "
                         "trajectory leaves X or exceeds the threshold), or inconclusive. "
                         "Exit 0 only when validated.")
-    va.add_argument("problem")
-    va.add_argument("--order", type=parse_orders)
+    va.add_argument("problem", help="TOML problem file (see examples/)")
+    va.add_argument("--order", type=parse_orders,
+                    help="orders for the barrier and the bound: 3, 1..5 or 2,4 (default: the "
+                    "lowest order the dynamics' degree allows for a barrier and the next two)")
     va.add_argument("--solver", help="as for bound (default auto)")
-    va.add_argument("--threshold", type=float, help="the cost must be proved <= this")
+    va.add_argument("--threshold", type=float,
+                    help="the cost must be proved <= this (in the cost's unit); the output says "
+                    "whether it is met")
     va.add_argument("--samples", type=int, default=200, help="simulated trajectories from X0")
-    va.add_argument("--certificate-dir")
-    va.add_argument("--json", action="store_true")
-    va.add_argument("--quiet", action="store_true")
+    va.add_argument("--certificate-dir", help="keep the barrier and bound certificates here "
+                    "(default: a temporary folder)")
+    va.add_argument("--json", action="store_true", help="machine-readable output")
+    va.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     va.set_defaults(func=cmd_validate)
 
     try:
@@ -572,12 +655,16 @@ def build_parser() -> argparse.ArgumentParser:
                         "the Monte-Carlo maxima (polynomial and full model) and the paper's values. "
                         "Full table: --order 1..5 --solver sdpa (hours on 2 cores); quick subset: "
                         "--case 1 --controller lqr --order 1..3 (about a minute).")
-    rp.add_argument("--case", type=int, action="append", choices=[1, 2, 3])
-    rp.add_argument("--controller", action="append", choices=["lqr", "mrac"])
-    rp.add_argument("--order", type=parse_orders)
+    rp.add_argument("--case", type=int, action="append", choices=[1, 2, 3],
+                    help="the paper's case (repeatable; default all three)")
+    rp.add_argument("--controller", action="append", choices=["lqr", "mrac"],
+                    help="the control law (repeatable; default both)")
+    rp.add_argument("--order", type=parse_orders, help="orders: 3, 1..5 or 2,4 (default 1..3)")
     rp.add_argument("--solver", default="auto", help="as for bound (default auto)")
     rp.add_argument("--certificate-dir", help="write and verify one certificate per row here")
-    rp.add_argument("--no-verify", action="store_true")
+    rp.add_argument("--no-verify", action="store_true",
+                    help="do not re-check the written certificate files (the rows' certified "
+                    "column is the checker's in-memory result either way)")
     rp.add_argument("--grid", type=int, default=11, help="Monte-Carlo grid points per X0 axis")
     rp.add_argument("--no-full-mc", action="store_true", help="skip the full-model Monte-Carlo")
     rp.add_argument("--no-isolate", action="store_true",
@@ -592,21 +679,22 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--verdict", action="store_true",
                     help="also search barriers and give the combined verdict per case x controller")
     rp.add_argument("--barrier-order", type=parse_orders, help="barrier orders to try (default 1..3)")
-    rp.add_argument("--json", action="store_true")
-    rp.add_argument("--quiet", action="store_true")
+    rp.add_argument("--json", action="store_true", help="machine-readable output")
+    rp.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     rp.set_defaults(func=cmd_reproduce)
 
     g = sub.add_parser("regenerate", help="rebuild the committed certificates from their sources",
                        description="Re-solve every certificate listed in the manifest into a "
                        "temporary file, verify it, and only if it is proved replace the committed "
                        "file and its problem-hash pin together (or, with --check, compare the pins).")
-    g.add_argument("--manifest", default="certificates/sources.toml")
+    g.add_argument("--manifest", default="certificates/sources.toml",
+                   help="the list of certificates and their sources (default %(default)s)")
     g.add_argument("--only", action="append", help="regenerate only these names (repeatable)")
     g.add_argument("--max-seconds", type=float, default=None,
                    help="skip entries whose recorded solve time exceeds this")
     g.add_argument("--check", action="store_true",
                    help="do not write: rebuild each problem and compare its hash with the lock file")
-    g.add_argument("--quiet", action="store_true")
+    g.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     g.set_defaults(func=cmd_regenerate)
 
     for sp_, what in ((b, "the bounds against order (dual, primal, certified, simulated worst) "
@@ -626,6 +714,11 @@ def build_parser() -> argparse.ArgumentParser:
                          "and what is simulated; the paths written are printed")
     for sp_ in (b, r, ly, va, g):
         _add_limit_flag(sp_)
+    for sp_ in (b, r, ly, va, rp):
+        sp_.add_argument("--progress", action="store_true",
+                         help="a heartbeat on stderr while a solve runs (elapsed seconds, "
+                         "Clarabel's iteration) even when stderr is not a terminal (on a "
+                         "terminal it is on by default; --quiet turns it off)")
     for name, modname, helptext in _EXTRA_COMMANDS:
         try:
             mod = __import__(f"sosvv.{modname}", fromlist=["add_parser"])

@@ -302,6 +302,7 @@ class Problem:
         overlaps (default True)
     model_degree : int, degree of the polynomial model of each non-polynomial dynamics row
         (sin, cos, exp, tanh, division; see :mod:`sosvv.nonpoly`), default 3
+    cost_unit : str, the unit of the cost (e.g. ``"m^2"``), printed with every bound
     """
 
     def __init__(
@@ -322,8 +323,10 @@ class Problem:
         cell_samples=20000,
         parameters=None,
         model_degree=None,
+        cost_unit="",
     ):
         self.name = str(name)
+        self.cost_unit = str(cost_unit or "")  # printed with every bound; not in certificates
         self.states = [s if isinstance(s, State) else State(sp.Symbol(str(s))) for s in states]
         # Uncertain constant parameters become states with zero dynamics over their interval
         # (in X and in X0), so one certificate covers every value in the interval.

@@ -18,6 +18,7 @@ Example (``examples/cubic1d.toml``)::
     [cost]
     terminal = "x**2"
     running = "0"         # optional
+    unit = "m^2"          # optional: the cost's unit, printed with every bound
     [[cells]]
     name = "all"
     dynamics = ["-x**3"]
@@ -65,7 +66,7 @@ _TOP = {"name", "time", "states", "X", "X0", "XT", "XU", "cost", "cells", "relax
 _TIME = {"symbol", "horizon", "unit"}
 _STATE = {"name", "unit"}
 _SET = {"box", "constraints"}
-_COST = {"terminal", "running"}
+_COST = {"terminal", "running", "unit"}
 _CELL = {"name", "dynamics", "region"}
 _RELAX = {"orders", "solver", "margin", "settings"}
 
@@ -694,10 +695,18 @@ def load_problem(path, limits: ProblemLimits | None = None) -> tuple[Problem, di
             states=states, time=tsym, horizon=horizon, cells=cells, X=X, X0=X0, XT=XT,
             terminal_cost=phi, running_cost=h, name=str(data.get("name", Path(path).stem)),
             time_unit=str(tm.get("unit", "s")), parameters=params, model_degree=mdeg,
+            cost_unit=_unit(ctx, "cost.unit", cost.get("unit", "")),
         )
     except ModelError as exc:
         raise _row_field_error(path, data["cells"], exc) or ProblemFileError(f"{path}: {exc}") from None
     return problem, relax
+
+
+def _unit(ctx, field, v) -> str:
+    """A unit string: printable text of at most 40 characters."""
+    if not isinstance(v, str) or len(v) > 40 or not v.isprintable():
+        ctx.fail(field, f"expected a short unit string such as \"m^2\", got {_short(repr(v))}")
+    return v.strip()
 
 
 def _row_field_error(path, cells, exc) -> ProblemFileError | None:

@@ -56,23 +56,30 @@ class Verdict:
     barrier_certificate: str | None = None  # the file that proved "stays in X"
     refutation_certificate: str | None = None  # the file that proved "no trajectory stays"
     inconsistency: str | None = None  # both of the above were proved
+    cost_unit: str = ""  # the cost's unit (the problem file's [cost] unit), for the text
 
     def to_text(self) -> str:
+        from .clitext import NO_UNIT, numbers_in, threshold_line, with_unit
+
+        unit = self.cost_unit or NO_UNIT
         lines = [f"{self.problem}: {self.verdict.upper()}"]
+        if self.threshold is not None:
+            lines.append("  " + threshold_line(self.threshold, self.certified_bound,
+                                               self.barrier_order is not None,
+                                               self.worst_simulated_cost, self.left_X, unit))
         if self.barrier_order is not None:
             lines.append(f"  stays in X on [0, T]: proved (barrier of order {self.barrier_order})")
         else:
             lines.append(f"  stays in X on [0, T]: not proved (barrier orders tried: "
                          f"{self.barrier_orders_tried or 'none'})")
         if self.certified_bound is not None:
-            lines.append(f"  phi(x(T)) <= {self.certified_bound:.6g}: proved (order {self.bound_order})"
+            lines.append(f"  phi(x(T)) <= {with_unit(self.certified_bound, unit)}: proved (order "
+                         f"{self.bound_order})"
                          + (" — conditional on staying in X" if self.barrier_order is None else ""))
-        if self.threshold is not None:
-            lines.append(f"  threshold {self.threshold:.6g}")
         lines.append(f"  simulation: {self.simulated} trajectories, {self.left_X} left X, "
-                     f"worst cost {self.worst_simulated_cost}")
-        if self.counterexample:
-            lines.append(f"  counterexample: {self.counterexample}")
+                     f"worst cost {with_unit(self.worst_simulated_cost, unit)}")
+        if self.counterexample:  # six digits here; --json has the full values
+            lines.append(f"  counterexample: {numbers_in(self.counterexample)}")
         if self.refutation_proved:
             lines.append("  refutation proved by the checker: no trajectory from X0 stays in X")
         if self.inconsistency:
@@ -251,7 +258,8 @@ def validate(problem: Problem, orders=(1, 2, 3), *, threshold: float | None = No
                          "(its simulation would be of the polynomial model); use `sosvv bound` "
                          "and `sosvv barrier`, which are robust to the model error")
     outdir = Path(certificate_dir) if certificate_dir else Path(tempfile.mkdtemp(prefix="sosvv-"))
-    v = Verdict(prob.name, "inconclusive", None, [], None, None, threshold, 0, 0, None, None)
+    v = Verdict(prob.name, "inconclusive", None, [], None, None, threshold, 0, 0, None, None,
+                cost_unit=str(getattr(problem, "cost_unit", "") or ""))
     # 1. falsification first: cheap, and a counterexample ends the matter
     pts, finals, left, texit, undecided = simulate(prob, n=samples, seed=seed,
                                                    return_undecided=True)

@@ -44,12 +44,14 @@ class WorstCase:
                 "stays_in_X": self.stays_in_X, "bound": self.bound, "gap": self.gap,
                 "evaluations": self.evaluations}
 
-    def to_text(self) -> str:
+    def to_text(self, unit: str = "") -> str:
+        """One line; ``unit`` (the cost's) follows the cost, the bound and the gap."""
         pts = ", ".join(f"{n} = {v:.6g}{(' ' + u) if u else ''}"
                         for n, v, u in zip(self.names, self.x0, self.units))
-        s = f"worst initial state ({self.source}): {pts}; simulated cost {self.cost:.6g}"
+        cu = f" {unit}" if unit else ""
+        s = f"worst initial state ({self.source}): {pts}; simulated cost {self.cost:.6g}{cu}"
         if self.bound is not None:
-            s += f"; bound {self.bound:.6g}, gap {self.gap:.3g}"
+            s += f"; bound {self.bound:.6g}{cu}, gap {self.gap:.3g}{cu}"
             if self.bound:
                 s += f" ({self.gap / abs(self.bound):.2%} of the bound)"
         return s

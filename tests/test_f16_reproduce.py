@@ -22,7 +22,10 @@ def test_reproduce_subset():
     r1, r2 = rows
     assert math.isclose(r1.dual_bound, r1.paper_bound, rel_tol=2e-5)  # 0.27416 = (30 deg)^2
     assert r1.dual_bound > r2.dual_bound > r2.mc_poly_in_box
-    assert r2.certificate is None and r2.verdict is None
+    # no file written, yet the checker's in-memory verdict on the margin solution fills the
+    # certified column (issue 17: it showed '-' unless --certificate-dir was given)
+    assert r2.certificate is None and r2.verdict == "proved"
+    assert r2.certified_bound >= r2.dual_bound > r2.mc_poly_in_box
     # each order was solved in a forked child, whose own peak is reported
     assert r2.base_rss_mb > 10 and r2.peak_rss_mb > 10
     assert msgs and "case 1 lqr" in msgs[0]

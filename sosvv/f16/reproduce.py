@@ -126,6 +126,12 @@ def reproduce(
                     dual, primal, status = out["dual"], out["primal"], out["status"]
                     cpu = out["cpu"]
                     note = "; ".join(out["notes"])
+                    # the checker's verdict on the margin solution, proved in memory by
+                    # sosvv.bound (verify_bytes): the row's certified bound even without a file
+                    verdict = out.get("checker")
+                    certified = out.get("certified_bound") if verdict == "proved" else None
+                    if verdict == "proved" and out.get("conclusions"):
+                        note = "; ".join(out["conclusions"])
                     if out["written"]:
                         cert = str(path)
                         if verify:
@@ -168,8 +174,8 @@ def reproduce(
                     )
                 )
                 say(
-                    f"case {case} {controller} order {d}: {status} dual {dual} "
-                    f"(paper {cs.paper.bounds.get(d)})"
+                    f"case {case} {controller} order {d}: {status} dual "
+                    f"{'-' if dual is None else format(dual, '.6g')} (paper {cs.paper.bounds.get(d)})"
                 )
     return rows
 
@@ -186,7 +192,8 @@ def _solve_order(problem, d, solver, path, command, progress=None) -> dict:
         written = True
     return {"dual": r.dual_bound, "primal": r.primal_bound, "status": r.status.value,
             "cpu": r.cpu_seconds, "peak_mb": r.peak_rss_mb, "notes": list(r.notes),
-            "written": written}
+            "written": written, "checker": r.certified, "certified_bound": r.certified_bound,
+            "conclusions": list(r.conclusions)}
 
 
 def _variant_flags(kw: dict) -> str:

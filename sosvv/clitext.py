@@ -90,9 +90,9 @@ def threshold_line(threshold, certified_bound, barrier_proved, worst_simulated, 
 
 # ------------------------------------------------------------------ sosvv bound's table
 def bound_header(verbose: bool = False) -> str:
-    """The column heads of ``sosvv bound``'s table: 70 columns before the certificate's
+    """The column heads of ``sosvv bound``'s table: 73 columns before the certificate's
     name; ``--verbose`` adds build and CPU seconds and the certified excess."""
-    head = (f"{'order':>5} {'dual (SOS)':>10} {'primal (mom)':>12} {'certified':>10} "
+    head = (f"{'order':>5} {'dual (SOS)':>11} {'primal (mom)':>13} {'certified':>11} "
             f"{'status':>15} {'solve s':>7} {'MB':>5}")
     if verbose:
         head += f" {'cert/g*-1':>9} {'build s':>8} {'cpu s':>8}"
@@ -102,7 +102,7 @@ def bound_header(verbose: bool = False) -> str:
 def bound_row(r, cert: str, verbose: bool = False) -> str:
     """One order of ``sosvv bound``'s table (the numbers of :func:`num`)."""
     cb = num(r.certified_bound) if r.certified_bound is not None else (r.certified or "-")
-    row = (f"{r.order:>5} {num(r.dual_bound):>10} {num(r.primal_bound):>12} {cb:>10} "
+    row = (f"{r.order:>5} {num(r.dual_bound):>11} {num(r.primal_bound):>13} {cb:>11} "
            f"{r.status.value:>15} {r.solve_seconds:7.2f} {r.peak_rss_mb:5.0f}")
     if verbose:
         ex = f"{r.certified_excess:.1e}" if r.certified_excess is not None else "-"

@@ -6,17 +6,18 @@ under ``--quiet``: a solve that takes minutes no longer shows nothing between th
 order's start and its row (issue 17 item 5).  Tests run with stderr captured, so their
 output does not change.
 
-The iteration is read, without consuming anything, from the file that Clarabel's log
-is captured into (file descriptor 1 is redirected to a temporary file while it runs):
-the last line of Clarabel's iteration table.  Solvers whose log goes through a pipe
+The iteration is read, without consuming anything, from where Clarabel's log is being
+captured (``sosvv.solvers.clarabel_backend``: an in-memory ``sys.stdout``, or file
+descriptor 1 redirected to a temporary file): the last line of its iteration table.  Solvers whose log goes through a pipe
 (SDPA, CSDP, DSDP) show the elapsed time only; ``--log`` shows their iterations.
 """
 
 from __future__ import annotations
 
+import io
 import os
-import stat
 import re
+import stat
 import sys
 import threading
 import time
@@ -44,9 +45,19 @@ def _fd1_identity():
         return None
 
 
-def _captured_iteration(start_identity):
-    """Clarabel's current iteration, when fd 1 is now a captured log file (not the
-    stdout the command started with), else None."""
+def _captured_iteration(start_identity, start_stdout=None):
+    """Clarabel's current iteration from its log while it is being captured, else None:
+    from ``sys.stdout`` when it is now an in-memory buffer other than the one the command
+    started with (Clarabel writes there when ``sys.stdout`` is replaced), or from file
+    descriptor 1 when it is now a file other than the stdout the command started with."""
+    out = sys.stdout
+    if out is not start_stdout and isinstance(out, io.StringIO):
+        try:
+            hits = _ITER.findall(out.getvalue()[-4096:].encode(errors="replace"))
+        except (ValueError, MemoryError):  # closed meanwhile
+            hits = []
+        if hits:
+            return int(hits[-1])
     try:
         st = os.fstat(1)
     except OSError:
@@ -78,6 +89,7 @@ class Heartbeat:
     def __enter__(self):
         self._t0 = time.monotonic()
         self._fd1 = _fd1_identity()
+        self._stdout = sys.stdout
         if self.enabled:
             self._thread = threading.Thread(target=self._run, daemon=True)
             self._thread.start()
@@ -92,7 +104,7 @@ class Heartbeat:
 
     def beat(self) -> bool:
         """Print one heartbeat line now; False when the stream is gone."""
-        it = _captured_iteration(self._fd1)
+        it = _captured_iteration(self._fd1, self._stdout)
         extra = f", clarabel iteration {it}" if it is not None else ""
         try:
             print(f"  .. {self.label}: {time.monotonic() - self._t0:.0f} s elapsed{extra}",

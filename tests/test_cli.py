@@ -194,3 +194,178 @@ def test_division_by_zero_quotes_the_row_as_written(tmp_path):
     assert "field 'cells[0].dynamics[0]': '-x2**3 + 1/x2'" in r.stderr
     assert "not finite near x2 = 0" in r.stderr
     assert "z1" not in r.stderr and "e-30" not in r.stderr and "Traceback" not in r.stderr
+
+
+# ------------------------------------------------ issue 17 item 5: options, defaults, output
+@pytest.mark.parametrize("cmd", ["bound", "barrier", "lyapunov", "validate"])
+def test_unknown_solver_is_a_usage_error_before_the_file_is_read(cmd):
+    # the file does not exist: the solver name is refused first, so nothing was read or built
+    r = run(cmd, "no/such/file.toml", "--solver", "mosek")
+    assert r.returncode == 2
+    assert "unknown solver 'mosek'" in r.stderr and "no/such/file.toml" not in r.stderr
+
+
+def test_unknown_setting_is_a_usage_error_before_the_file_is_read():
+    r = run("bound", "no/such/file.toml", "--solver", "clarabel", "--setting", "bogus=1")
+    assert r.returncode == 2 and "unknown setting(s) ['bogus']" in r.stderr
+
+
+def test_every_option_of_every_command_has_help():
+    from sosvv.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if a.__class__.__name__ == "_SubParsersAction")
+    missing = [f"{name} {'/'.join(a.option_strings) or a.dest}"
+               for name, p in sub.choices.items() for a in p._actions
+               if a.help is None or not str(a.help).strip()]
+    assert not missing, missing
+
+
+@pytest.mark.parametrize("cmd", ["barrier", "lyapunov"])
+def test_barrier_and_lyapunov_json(cmd):
+    r = run(cmd, str(EX / "piecewise2.toml"), "--order", "1", "--json", "--quiet")
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(r.stdout)  # stdout is the JSON document only
+    (row,) = doc["orders"]
+    assert doc["found"] is True and row["found"] is True and row["order"] == 1
+    assert isinstance(row["margin"], float) and row["status"] == "optimal"
+    if cmd == "lyapunov":
+        assert row["level"] > 0
+
+
+def test_barrier_json_reports_error_rows(tmp_path):
+    r = run("barrier", str(EX / "cubic1d.toml"), "--order", "1", "--json", "--quiet")
+    assert r.returncode == 1
+    (row,) = json.loads(r.stdout)["orders"]
+    assert "too low" in row["error"]
+
+
+def test_barrier_and_lyapunov_default_orders_suit_a_cubic_system():
+    r = run("barrier", str(EX / "cubic1d.toml"), "--quiet")
+    assert r.returncode == 0, r.stdout
+    assert "orders 2..4 (default" in r.stdout and "error" not in r.stdout
+    rows = [ln.split()[0] for ln in r.stdout.splitlines() if ln.strip()[:1].isdigit()]
+    assert rows == ["2"]  # found at the first order tried
+    r = run("lyapunov", str(EX / "cubic1d.toml"), "--order", "2", "--quiet")
+    # x' = -x^3 has no V with -dV/dt >= eps |x|^2: none found, and its level is '-', not None
+    assert r.returncode == 1 and "None" not in r.stdout and "(none found" in r.stdout
+
+
+def test_default_orders_follow_the_dynamics_degree(tmp_path):
+    from sosvv.clitext import default_orders
+
+    lin = tmp_path / "lin.toml"
+    lin.write_text(GOOD.replace('"-x**3"', '"-x"'))
+    quint = tmp_path / "quint.toml"
+    quint.write_text(GOOD.replace('"-x**3"', '"-x**5"'))
+    (p1, _), (p3, _), (p5, _) = (load_problem(f) for f in (lin, EX / "cubic1d.toml", quint))
+    assert default_orders(p1, "barrier") == [1, 2, 3] == default_orders(p1, "lyapunov")
+    assert default_orders(p3, "barrier") == [2, 3, 4] == default_orders(p3, "lyapunov")
+    assert default_orders(p5, "barrier") == [3, 4, 5] == default_orders(p5, "lyapunov")
+
+
+@pytest.mark.parametrize("threshold,verdict,says", [
+    ("0.2", "REFUTED", "threshold 0.2 m^2: NOT MET: a simulated trajectory reaches 0.33"),
+    ("0.5", "VALIDATED", "threshold 0.5 m^2: MET: proved cost <= 0.333334 m^2 <= 0.5"),
+])
+def test_validate_says_whether_the_threshold_is_met(threshold, verdict, says):
+    import re
+
+    r = run("validate", str(EX / "cubic1d.toml"), "--order", "2..3", "--threshold", threshold,
+            "--quiet")
+    assert r.returncode == (0 if verdict == "VALIDATED" else 1), r.stdout
+    assert r.stdout.startswith(f"cubic1d: {verdict}\n")
+    assert says in r.stdout, r.stdout
+    assert not re.search(r"\d\.\d{7,}", r.stdout), r.stdout  # six digits, no full floats
+
+
+def test_a_threshold_above_the_proved_bound_is_not_shown(tmp_path):
+    # order 2 proves only J <= 1 while every simulated cost is below 0.5
+    r = run("validate", str(EX / "cubic1d.toml"), "--order", "2", "--threshold", "0.5",
+            "--quiet")
+    assert r.returncode == 1
+    assert "threshold 0.5 m^2: NOT SHOWN: the proved bound 1 m^2 is above it" in r.stdout
+
+
+def test_bounds_carry_the_cost_unit(tmp_path):
+    r = run("bound", str(EX / "cubic1d.toml"), "--order", "3", "--worst", "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert "bounds in m^2" in r.stdout.splitlines()[0]
+    assert "simulated cost 0.333333 m^2; bound 0.333334 m^2" in r.stdout
+    f = tmp_path / "nounit.toml"
+    f.write_text(GOOD)
+    r = run("bound", str(f), "--order", "3", "--quiet")
+    assert "bounds in (cost units)" in r.stdout
+    f.write_text(GOOD.replace('[cost]', '[cost]\nunit = 3'))
+    r = run("bound", str(f), "--order", "3")
+    assert r.returncode == 2 and "field 'cost.unit'" in r.stderr
+
+
+def test_bound_table_fits_in_100_columns(tmp_path):
+    r = run("bound", str(EX / "cubic1d.toml"), "--order", "2..3", "--worst", "--quiet")
+    assert r.returncode == 0 and max(len(ln) for ln in r.stdout.splitlines()) <= 100, r.stdout
+    r = run("bound", str(EX / "cubic1d.toml"), "--order", "3", "--quiet", "--certificate-dir",
+            str(tmp_path), "--verify")
+    (row,) = [ln for ln in r.stdout.splitlines() if ln.strip()[:1].isdigit()]
+    tail = "  cubic1d-d3.json [proved <= 0.333334]"  # the file's name; its folder once, above
+    assert row.endswith(tail) and len(row) - len(tail) <= 75
+    assert f"certificates: {tmp_path}" in r.stdout
+    wide = run("bound", str(EX / "cubic1d.toml"), "--order", "3", "--quiet", "--verbose")
+    assert "cert/g*-1" in wide.stdout and "build s" in wide.stdout and "cpu s" in wide.stdout
+    assert "cert/g*-1" not in r.stdout
+
+
+def test_heartbeat_reports_elapsed_time_and_clarabel_iterations(tmp_path):
+    import io
+    import os
+    import tempfile
+
+    from sosvv import progress
+
+    out = io.StringIO()
+    hb = progress.Heartbeat("order 4", enabled=False, stream=out)
+    with hb:
+        saved = os.dup(1)  # what a captured Clarabel log looks like: fd 1 is a file
+        with tempfile.TemporaryFile() as tmp:
+            os.dup2(tmp.fileno(), 1)
+            try:
+                os.write(1, b"iter    pcost        dcost\n"
+                            b"  0  +4.9775e-01  +4.9775e-01  0.00e+00\n"
+                            b" 17  +1.9098e+00  +2.0068e+00  5.08e-02\n")
+                assert hb.beat()
+            finally:
+                os.dup2(saved, 1)
+                os.close(saved)
+        assert hb.beat()  # fd 1 is the original stdout again: elapsed time only
+        import contextlib
+
+        with contextlib.redirect_stdout(io.StringIO()) as log:  # Clarabel's other capture
+            print("  3  +1.0000e+00  +1.0000e+00  0.00e+00")
+            assert hb.beat()
+    lines = out.getvalue().splitlines()
+    assert lines[0].startswith("  .. order 4: ") and lines[0].endswith(
+        "s elapsed, clarabel iteration 17")
+    assert lines[1].endswith("s elapsed")
+    assert lines[2].endswith("s elapsed, clarabel iteration 3") and log.getvalue()
+    assert hb.beats == 3 and hb._thread is None  # disabled: no thread was started
+
+
+def test_progress_is_on_for_terminals_or_on_request_and_off_when_quiet(monkeypatch):
+    import argparse
+    import io
+
+    from sosvv.progress import wanted
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    monkeypatch.setattr(sys, "stderr", io.StringIO())
+    assert wanted(argparse.Namespace(quiet=False, progress=True))
+    assert not wanted(argparse.Namespace(quiet=True, progress=True))
+    assert not wanted(argparse.Namespace(quiet=False, progress=False))  # not a terminal
+    monkeypatch.setattr(sys, "stderr", Tty())
+    assert wanted(argparse.Namespace(quiet=False, progress=False))
+    assert not wanted(argparse.Namespace(quiet=True, progress=False))
+    monkeypatch.undo()
+    r = run("bound", str(EX / "cubic1d.toml"), "--order", "2", "--progress")
+    assert r.returncode == 0  # a solve this short ends before the first beat

@@ -162,7 +162,8 @@ def cmd_bound(args) -> int:
     if args.plot and done:
         _bound_plots(args, problem, done, w_last, robust)
     if args.json:
-        doc = {"problem": problem.name, "solver": solver, "orders": rows}
+        doc = {"problem": problem.name, "solver": solver, "cost_unit": problem.cost_unit or None,
+               "orders": rows}
         if robust:  # eps per non-polynomial cell and row (normalised units; null: polynomial row)
             doc["model_error"] = [
                 {"cell": c.name, "eps": [float(e) if t is not None else None
@@ -654,7 +655,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "and primal (moment) bounds, the checker's certified bound, CPU s and memory, "
                         "the Monte-Carlo maxima (polynomial and full model) and the paper's values. "
                         "Full table: --order 1..5 --solver sdpa (hours on 2 cores); quick subset: "
-                        "--case 1 --controller lqr --order 1..3 (about a minute).")
+                        "--case 1 --controller lqr --order 1..3 (about 30 s of CPU: 28-33 s "
+                        "measured; wall time grows with the machine's load, 2.5-4 min at load "
+                        "5-17 on 2 cores). The certified column is the checker's verdict on "
+                        "each order's margin solution, with or without --certificate-dir.")
     rp.add_argument("--case", type=int, action="append", choices=[1, 2, 3],
                     help="the paper's case (repeatable; default all three)")
     rp.add_argument("--controller", action="append", choices=["lqr", "mrac"],

@@ -291,6 +291,9 @@ def test_bounds_carry_the_cost_unit(tmp_path):
     assert r.returncode == 0, r.stderr
     assert "bounds in m^2" in r.stdout.splitlines()[0]
     assert "simulated cost 0.333333 m^2; bound 0.333334 m^2" in r.stdout
+    doc = json.loads(run("bound", str(EX / "cubic1d.toml"), "--order", "2", "--json",
+                         "--quiet").stdout)
+    assert doc["cost_unit"] == "m^2"
     f = tmp_path / "nounit.toml"
     f.write_text(GOOD)
     r = run("bound", str(f), "--order", "3", "--quiet")

@@ -228,8 +228,8 @@ def _print_json(doc) -> None:
 
 def _orders_text(orders, given) -> str:
     """``2..4`` (or ``2,4``), and where the orders came from when the user gave none."""
-    text = (f"{orders[0]}..{orders[-1]}" if list(orders) == list(range(orders[0], orders[-1] + 1))
-            else ",".join(map(str, orders)))
+    run = len(orders) > 2 and list(orders) == list(range(orders[0], orders[-1] + 1))
+    text = f"{orders[0]}..{orders[-1]}" if run else ",".join(map(str, orders))
     return text if given else f"{text} (default: from the dynamics' degree; --order to choose)"
 
 

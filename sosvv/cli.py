@@ -191,7 +191,7 @@ def _bound_plots(args, problem, done, w_last, robust) -> None:
             from .worst import worst_initial_state
 
             w = worst_initial_state(problem, last, bound=last.certified_bound)
-    unit = ""
+    unit = problem.cost_unit  # the y axis: "bound on the cost [m^2]"
     _plot(args, f"{problem.name}-bounds", plots.plot_bounds, done,
           monte_carlo=None if w is None else w.cost, unit=unit)
     if last is not None:

@@ -69,10 +69,8 @@ def _esc(text) -> str:
 
 
 def _fmt(v) -> str:
-    try:
-        return f"{float(v):.6g}"
-    except (TypeError, ValueError):
-        return str(v)
+    """Six significant digits: the one number format of the text output (sosvv.clitext)."""
+    return clitext.num(v)
 
 
 def cmd_bound(args) -> int:

@@ -408,6 +408,8 @@ def _did_you_mean(name, names, functions, call=False) -> str:
     for an unknown function call with no close name, what is supported instead."""
     import difflib
 
+    if len(name) > 40:  # a hostile file's long token: no suggestion, no quadratic matching
+        return ""
     pool = sorted(names) + (sorted(_FUNCTIONS) if functions else [])
     close = difflib.get_close_matches(name, pool, n=2, cutoff=0.6)
     if not close and not functions:

@@ -2,8 +2,8 @@
 
 For every case x controller x order: the dual (SOS) bound and the moment
 (primal) bound from one solve, the solver status, CPU seconds and peak
-memory, optionally the certificate file and the checker's verdict with its
-certified bound, beside the Monte-Carlo maxima of the same polynomial model
+memory, the checker's verdict with its certified bound (on the written
+certificate file when there is one, else on the same certificate in memory), beside the Monte-Carlo maxima of the same polynomial model
 and of the full model, and the paper's values. ``sosvv reproduce`` (cli) is a
 thin wrapper around :func:`reproduce`.
 
@@ -36,6 +36,8 @@ class ReproRow:
     cpu_seconds: float | None
     peak_rss_mb: float | None  # the solving process's own peak (a forked child, see isolate)
     certificate: str | None
+    # the checker's category: of the written file when ``certificate`` is set and verified,
+    # else of the same certificate checked in memory (sosvv.bound); None: nothing to check
     verdict: str | None
     certified_bound: float | None
     mc_poly_max: float

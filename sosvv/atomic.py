@@ -60,6 +60,14 @@ def temp_path_for(path) -> Path:
     return Path(tmp)
 
 
+def unlink_quietly(path) -> None:
+    """Remove ``path`` if it is there; never raises."""
+    try:
+        os.unlink(path)
+    except OSError:
+        pass
+
+
 def replace_into(tmp, path) -> Path:
     """Rename the finished temporary file ``tmp`` onto ``path`` (same folder)."""
     path = Path(path)

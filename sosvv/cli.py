@@ -444,7 +444,28 @@ def cmd_regenerate(args) -> int:
     from .regenerate import regenerate
 
     return regenerate(args.manifest, only=args.only, max_seconds=args.max_seconds,
-                      check_only=args.check, quiet=args.quiet)
+                      check_only=args.check, quiet=args.quiet, executor=args.executor or "local",
+                      task_memory=args.task_memory, resume=args.resume, retries=args.retries)
+
+
+def _add_executor_flags(p) -> None:
+    from .executor import DEFAULT_TASK_MEMORY, default_workers
+
+    p.add_argument("--executor", metavar="SPEC", default=None,
+                   help="where the solves run: local[:N] (default: a local process pool of one "
+                   "worker per core, at most one per --task-memory (2G if not given) of "
+                   f"available memory; here {default_workers()}), dask://HOST:PORT (a running "
+                   "Dask scheduler; workers must see this folder at the same path), "
+                   "dask-local[:N] (a Dask LocalCluster) or inline (in this process, one "
+                   "after another). Dask needs pip install 'sosvv[dask]'")
+    p.add_argument("--task-memory", metavar="SIZE",
+                   help="address-space limit per solve, e.g. 8G or 512M (binary; 8GB is "
+                   "decimal): a solve that needs more fails alone with a message naming it; "
+                   f"also sizes the default pool (default assumption {DEFAULT_TASK_MEMORY >> 30}G)")
+    p.add_argument("--retries", type=int, default=1, metavar="N",
+                   help="resubmit a task whose local worker died (or that raised on a Dask "
+                   "worker) up to N times (default 1); Dask reschedules tasks of dead workers "
+                   "itself (distributed.scheduler.allowed-failures)")
 
 
 def _add_limit_flag(p) -> None:
@@ -595,13 +616,21 @@ def build_parser() -> argparse.ArgumentParser:
     g = sub.add_parser("regenerate", help="rebuild the committed certificates from their sources",
                        description="Re-solve every certificate listed in the manifest into a "
                        "temporary file, verify it, and only if it is proved replace the committed "
-                       "file and its problem-hash pin together (or, with --check, compare the pins).")
+                       "file and its problem-hash pin together (or, with --check, compare the pins, "
+                       "re-solve the small entries and re-verify the others). The solves run on "
+                       "--executor; this process verifies and installs each result as it comes; "
+                       "progress (done / running / failed, elapsed, estimate) goes to stderr.")
     g.add_argument("--manifest", default="certificates/sources.toml")
     g.add_argument("--only", action="append", help="regenerate only these names (repeatable)")
     g.add_argument("--max-seconds", type=float, default=None,
                    help="skip entries whose recorded solve time exceeds this")
     g.add_argument("--check", action="store_true",
                    help="do not write: rebuild each problem and compare its hash with the lock file")
+    g.add_argument("--resume", action="store_true",
+                   help="skip the entries whose committed certificate is pinned with the problem "
+                   "hash its source gives now and proved by the checker (an interrupted batch "
+                   "goes on where it stopped); each skip is printed")
+    _add_executor_flags(g)
     g.add_argument("--quiet", action="store_true")
     g.set_defaults(func=cmd_regenerate)
 

@@ -56,3 +56,7 @@ class UnknownOptionError(SosvvError, TypeError):
 
 class OutputError(SosvvError, OSError):
     """An output folder or file cannot be written (names the path)."""
+
+
+class UsageError(SosvvError, ValueError):
+    """A command-line option or argument that cannot be used as given."""

@@ -17,7 +17,15 @@ lock with SIGINT/SIGTERM held (a REJECTED re-solve leaves the committed file
 and its pin untouched; an interruption leaves the old pair or the new pair); ``regenerate --check`` writes
 nothing: for every entry it rebuilds the problem block from the source (with
 the committed claim bound) and compares its hash with the pin, and re-solves
-the small entries into a temporary folder and verifies them.
+the small entries into a temporary folder and verifies them, and re-verifies
+the committed files of the others with the checker (none is skipped silently).
+
+The solves are tasks of :mod:`sosvv.executor` (``--executor local[:N]``,
+``dask://HOST:PORT``, ...): a worker writes each certificate atomically into a
+staging folder beside the manifest (``.regenerate-*``, removed at the end), this
+process verifies it and installs it with its pin as described above, as each
+task finishes; ``--resume`` skips the entries already proved and pinned for
+their source, so an interrupted batch goes on where it stopped.
 """
 
 from __future__ import annotations
@@ -31,7 +39,7 @@ import time
 import tomllib
 from pathlib import Path
 
-from .atomic import signals_held
+from .atomic import signals_held, unlink_quietly
 from .errors import OutputError, ProblemFileError
 from .format import sha256_of
 
@@ -203,11 +211,7 @@ def _install(manifest: Path, candidate: Path, out: Path, rel: str, pin: str) -> 
                 _unlink_quietly(backup)
 
 
-def _unlink_quietly(path) -> None:
-    try:
-        os.unlink(path)
-    except OSError:
-        pass
+_unlink_quietly = unlink_quietly
 
 
 def _problem_hash_from_source(entry, problem, XU, committed: dict) -> str:
@@ -256,12 +260,54 @@ def _solve_entry(entry, problem, XU, out: Path, command: str):
     return r
 
 
+def _solve_task(entry, problem, XU, out, command) -> dict:
+    """The task a worker runs: one entry's solve into ``out``; a JSON-able summary."""
+    r = _solve_entry(entry, problem, XU, Path(out), command)
+    what = ("SOS program unbounded" if getattr(r, "empty", False)
+            else f"gamma* {r.dual_bound:.6g}" if hasattr(r, "dual_bound")
+            else f"{r.kind} margin {r.margin:.3g}")
+    return {"what": what}
+
+
+def _committed_is_current(e, problem, XU, out: Path, pin) -> bool:
+    """The committed file is there, pinned, and its problem hash is the one
+    the source gives now (what ``--check`` compares)."""
+    if pin is None or not out.is_file():
+        return False
+    try:
+        committed = json.loads(out.read_text(encoding="utf-8"))
+        return (committed["hashes"]["problem"] == pin
+                and _problem_hash_from_source(e, problem, XU, committed) == pin)
+    except (OSError, ValueError, KeyError, TypeError):
+        return False
+
+
 def regenerate(manifest="certificates/sources.toml", *, only=None, max_seconds=None,
-               check_only=False, quiet=False) -> int:
+               check_only=False, quiet=False, executor=None, task_memory=None, resume=False,
+               retries=1, runner=None) -> int:
+    """Rebuild (or, with ``check_only``, check) the manifest's certificates.
+
+    The solves are tasks on ``executor`` (:func:`sosvv.executor.parse_executor`;
+    default ``inline``: in this process, one after another; the command line's
+    default is ``local``, a process pool); this process verifies every
+    certificate with the checker and installs the proved ones with their pins
+    as they arrive. ``resume``: entries whose committed certificate is pinned
+    with the problem hash the source gives now and proved by the checker are
+    skipped (and said to be). ``check_only``: small entries are re-solved,
+    the others re-verified; an entry over ``max_seconds`` is re-verified
+    instead of re-solved. ``task_memory``: bytes (or ``8G``) per solve.
+    """
+    import shutil
+
     from .checker import verify_file
+    from .executor import Batch, Pool, Task, check_spec, parse_executor, parse_size, run_task
 
     manifest = Path(manifest)
     root = Path.cwd()
+    spec = parse_executor(executor or "inline")
+    if isinstance(task_memory, str):
+        task_memory = parse_size(task_memory)
+    check_spec(spec, task_memory)
     entries = _entries(manifest)
     if only:
         names = set(only)
@@ -270,71 +316,135 @@ def regenerate(manifest="certificates/sources.toml", *, only=None, max_seconds=N
             raise ProblemFileError(f"{manifest}: no entry named {sorted(names)}")
     pins = _read_lock(manifest)
     failures = 0
+    counts = {"re-solved": 0, "re-verified": 0, "skipped": 0}
     say = (lambda s: None) if quiet else (lambda s: print(s, flush=True))
-    for k, e in enumerate(entries, 1):
-        rel = e["output"]
-        out = manifest.parent / rel
-        head = f"[{k}/{len(entries)}] {rel}"
-        if max_seconds is not None and float(e.get("seconds", 0)) > max_seconds:
-            say(f"{head}: skipped (recorded {e.get('seconds')} s > {max_seconds} s)")
-            continue
-        problem, XU = load_source(e["source"], root)
-        command = f"sosvv regenerate --only {Path(rel).stem}"
-        if check_only:
-            if not out.exists():
-                print(f"{head}: committed file is missing", file=sys.stderr)
-                failures += 1
-                continue
-            committed = json.loads(out.read_text(encoding="utf-8"))
-            h = _problem_hash_from_source(e, problem, XU, committed)
-            pin = pins.get(rel)
-            if h != pin or committed["hashes"]["problem"] != pin:
-                print(f"{head}: problem hash from source {h} does not match pin {pin} "
-                      f"(file has {committed['hashes']['problem']})", file=sys.stderr)
-                failures += 1
-                continue
-            if e.get("small"):
-                with tempfile.TemporaryDirectory() as td:
-                    tmp = Path(td) / Path(rel).name
-                    t0 = time.perf_counter()
-                    _solve_entry(e, problem, XU, tmp, command)
-                    rep = verify_file(tmp, levels=("A", "B"))
-                    say(f"{head}: pin ok; re-solved in {time.perf_counter() - t0:.1f} s: {rep.category}")
-                    if rep.category != "proved":
-                        print(f"{head}: re-solved certificate not proved: {rep.message}", file=sys.stderr)
-                        failures += 1
-            else:
-                say(f"{head}: pin ok")
-            continue
-        t0 = time.perf_counter()
-        say(f"{head}: solving {e['source']} at order {e['order']} with {e.get('solver', 'clarabel')}")
-        # The new certificate goes to a temporary file beside the committed one;
-        # it replaces the committed file (and its pin) only once it is proved.
-        from .atomic import temp_path_for
 
-        out.parent.mkdir(parents=True, exist_ok=True)
-        candidate = temp_path_for(out)
-        try:
-            r = _solve_entry(e, problem, XU, candidate, command)
-            rep = verify_file(candidate, levels=("A", "B"))
-            if rep.category == "proved":
-                doc = json.loads(candidate.read_text(encoding="utf-8"))
-                pins[rel] = doc["hashes"]["problem"]
-                _install(manifest, candidate, out, rel, pins[rel])
-                candidate = None
-        finally:
-            if candidate is not None:
-                _unlink_quietly(candidate)
+    def err(s):
+        print(s, file=sys.stderr, flush=True)
+
+    heads = {e["output"]: f"[{k}/{len(entries)}] {e['output']}" for k, e in enumerate(entries, 1)}
+    tasks, reverify = [], []
+    staging = Path(tempfile.mkdtemp(prefix=".regenerate-", dir=manifest.parent))
+    try:
+        for e in entries:
+            rel = e["output"]
+            out, head = manifest.parent / rel, heads[rel]
+            over = max_seconds is not None and float(e.get("seconds", 0)) > max_seconds
+            if over and not check_only:
+                say(f"{head}: skipped (recorded {e.get('seconds')} s > {max_seconds} s)")
+                counts["skipped"] += 1
+                continue
+            problem, XU = load_source(e["source"], root)
+            command = f"sosvv regenerate --only {Path(rel).stem}"
+            if check_only:
+                if not out.exists():
+                    err(f"{head}: committed file is missing")
+                    failures += 1
+                    continue
+                committed = json.loads(out.read_text(encoding="utf-8"))
+                h = _problem_hash_from_source(e, problem, XU, committed)
+                pin = pins.get(rel)
+                if h != pin or committed["hashes"]["problem"] != pin:
+                    err(f"{head}: problem hash from source {h} does not match pin {pin} "
+                        f"(file has {committed['hashes']['problem']})")
+                    failures += 1
+                    continue
+                if not e.get("small") or over:
+                    reverify.append((e, over))
+                    continue
+            elif resume and _committed_is_current(e, problem, XU, out, pins.get(rel)):
+                rep = verify_file(out, levels=("A", "B"))
+                if rep.category == "proved":
+                    say(f"{head}: already proved and pinned with this source's problem hash: "
+                        "skipped (--resume)")
+                    counts["skipped"] += 1
+                    continue
+                say(f"{head}: committed file is pinned but {rep.category}: solving it again")
+            staged = staging / rel.replace("/", "__")
+            tasks.append(Task(rel, _solve_task, (e, problem, XU, str(staged), command),
+                              out=str(staged), memory_limit=task_memory,
+                              isolate=spec.kind != "inline", cost=_cost(e)))
+        if not tasks and not reverify:
+            return _summary(say, failures, counts)
+        with Pool(spec, task_memory=task_memory, tasks=len(tasks), retries=retries) as pool:
+            batch = Batch(pool, runner=runner or run_task, progress=not quiet and bool(tasks))
+            for _ in range(counts["skipped"]):
+                batch.skip()
+            for t in tasks:
+                if not check_only:
+                    e = t.args[0]
+                    say(f"{heads[t.key]}: solving {e['source']} at order {e['order']} with "
+                        f"{e.get('solver', 'clarabel')}")
+                batch.submit(t)
+            for e, over in reverify:  # while the workers solve: the expensive ones, here
+                head = heads[e["output"]]
+                t0 = time.perf_counter()
+                rep = verify_file(manifest.parent / e["output"], levels=("A", "B"))
+                why = (f"recorded {e.get('seconds')} s > {max_seconds} s" if over
+                       else "not small")
+                say(f"{head}: pin ok; committed certificate re-verified ({why}, not re-solved) "
+                    f"in {time.perf_counter() - t0:.1f} s: {rep.category}")
+                counts["re-verified"] += 1
+                if rep.category != "proved":
+                    err(f"{head}: committed certificate {rep.category}: {rep.message}")
+                    failures += 1
+            for t, rec in batch.results():
+                failures += _finish(manifest, t, rec, heads[t.key], check_only, say, err,
+                                    verify_file)
+                counts["re-solved"] += rec.status != "failed"
+        return _summary(say, failures, counts)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+
+
+def _cost(e) -> float | None:
+    try:
+        return float(e["seconds"]) if "seconds" in e else None
+    except (TypeError, ValueError):
+        return None
+
+
+def _finish(manifest, task, rec, head, check_only, say, err, verify_file) -> int:
+    """Verify one task's certificate here and, if proved (and not --check),
+    install it with its pin. Returns 1 for a failure, else 0."""
+    rel = task.key
+    if rec.status == "failed":
+        err(f"{head}: {rec.error}" + ("" if check_only else
+                                      "; the committed file and its pin are left unchanged"))
+        return 1
+    if rec.status != "written":
+        err(f"{head}: the solve wrote no certificate"
+            + ("" if check_only else "; the committed file and its pin are left unchanged"))
+        return 1
+    staged, out = Path(rec.path), manifest.parent / rel
+    try:
+        rep = verify_file(staged, levels=("A", "B"))
+        mem = f", {rec.peak_mb:.0f} MB" if rec.peak_mb is not None else ""
+        if check_only:
+            say(f"{head}: pin ok; re-solved in {rec.seconds:.1f} s{mem}: {rep.category}")
+            if rep.category != "proved":
+                err(f"{head}: re-solved certificate not proved: {rep.message}")
+                return 1
+            return 0
+        if rep.category == "proved":
+            doc = json.loads(staged.read_text(encoding="utf-8"))
+            out.parent.mkdir(parents=True, exist_ok=True)  # the staging folder's filesystem
+            _install(manifest, staged, out, rel, doc["hashes"]["problem"])
         lv = rep.level("A")
-        what = ("SOS program unbounded" if getattr(r, "empty", False)
-                else f"gamma* {r.dual_bound:.6g}" if hasattr(r, "dual_bound")
-                else f"{r.kind} margin {r.margin:.3g}")
-        say(f"{head}: {what}, {rep.category}"
+        say(f"{head}: {(rec.summary or {}).get('what', 'solved')}, {rep.category}"
             + (f" <= {lv.gamma_proved_float:.6g}" if lv and lv.gamma_proved_float is not None else "")
-            + f" ({time.perf_counter() - t0:.1f} s)"
+            + f" ({rec.seconds:.1f} s{mem})"
             + "".join(f"; {c}" for c in rep.conclusions))
         if rep.category != "proved":
-            print(f"{head}: re-solved certificate {rep.category}, so the committed file and its "
-                  f"pin are left unchanged: {rep.message}", file=sys.stderr)
-            failures += 1
+            err(f"{head}: re-solved certificate {rep.category}, so the committed file and its "
+                f"pin are left unchanged: {rep.message}")
+            return 1
+        return 0
+    finally:
+        _unlink_quietly(staged)
+
+
+def _summary(say, failures, counts) -> int:
+    say(f"regenerate: {counts['re-solved']} re-solved, {counts['re-verified']} re-verified, "
+        f"{counts['skipped']} skipped, {failures} failed")
     return 1 if failures else 0

@@ -20,6 +20,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from sosvv.checker.verify import NO_TRAJECTORY_STAYS
+from sosvv.executor import current_rss_mb
 from sosvv.f16.cases import CASES, CONTROLLERS, build_case
 
 
@@ -111,7 +112,7 @@ def reproduce(
                 note = ""
                 path = (None if certificate_dir is None
                         else Path(certificate_dir) / f"{cs.problem.name}-d{d}.json")
-                base = _current_rss_mb()
+                base = current_rss_mb()
                 command = (f"sosvv reproduce --case {case} --controller {controller} --order {d}"
                            f" --solver {solver}" + _variant_flags(case_kwargs))
                 try:
@@ -201,17 +202,6 @@ def _variant_flags(kw: dict) -> str:
     if kw.get("eint_bound") is not None:
         out += f" --eint-bound {kw['eint_bound']:g}"
     return out
-
-
-def _current_rss_mb() -> float | None:
-    try:
-        with open("/proc/self/statm") as fh:
-            pages = int(fh.read().split()[1])
-    except (OSError, ValueError, IndexError):
-        return None
-    import os
-
-    return pages * os.sysconf("SC_PAGE_SIZE") / 2**20
 
 
 def verdicts(rows: Iterable[ReproRow], orders: Iterable[int] = (1, 2, 3), *, threshold: float = 3e-3,

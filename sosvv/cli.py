@@ -20,7 +20,7 @@ from pathlib import Path
 
 from . import __version__
 from .atomic import check_output_dir, output_path
-from .errors import SosvvError
+from .errors import SosvvError, UsageError
 
 
 def parse_orders(text: str) -> list[int]:
@@ -391,10 +391,18 @@ def cmd_reproduce(args) -> int:
         (["sideslip-deg"] if args.sideslip == "deg" else []) + \
         ([f"eint={args.eint_bound}"] if args.eint_bound is not None else [])
     case_kwargs = variant_kwargs(tokens)
+    from .executor import parse_size
+
+    if args.no_isolate and args.executor not in (None, "inline"):
+        raise UsageError("--no-isolate solves in this process: it cannot be used with "
+                         f"--executor {args.executor}")
+    executor = "inline" if args.no_isolate else (args.executor or "local")
     rows = reproduce(cases, ctrls, orders, solver=args.solver, certificate_dir=args.certificate_dir,
                      verify=not args.no_verify, monte_carlo_grid=args.grid,
                      full_model_monte_carlo=not args.no_full_mc, isolate=not args.no_isolate,
-                     progress=prog, **case_kwargs)
+                     progress=prog, executor=executor, retries=args.retries,
+                     task_memory=parse_size(args.task_memory) if args.task_memory else None,
+                     **case_kwargs)
     vs = {}
     if args.verdict:
         from .f16.reproduce import format_verdicts, verdicts
@@ -598,8 +606,9 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--grid", type=int, default=11, help="Monte-Carlo grid points per X0 axis")
     rp.add_argument("--no-full-mc", action="store_true", help="skip the full-model Monte-Carlo")
     rp.add_argument("--no-isolate", action="store_true",
-                    help="solve in this process (default: one forked child per order, so the MB "
-                         "column is that solve's own peak and an out-of-memory solve loses one row)")
+                    help="solve in this process, one order after another (default: every order is "
+                         "a task on --executor, solved in a forked child, so the MB column is that "
+                         "solve's own peak and an out-of-memory solve loses one row)")
     rp.add_argument("--sideslip", choices=["rad", "deg"], default="rad",
                     help="case 3: read beta = 15 alpha + 0.1 in rad (as printed, default) or deg")
     rp.add_argument("--eint-bound", type=float, metavar="DEG_S",
@@ -609,6 +618,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--verdict", action="store_true",
                     help="also search barriers and give the combined verdict per case x controller")
     rp.add_argument("--barrier-order", type=parse_orders, help="barrier orders to try (default 1..3)")
+    _add_executor_flags(rp)
     rp.add_argument("--json", action="store_true")
     rp.add_argument("--quiet", action="store_true")
     rp.set_defaults(func=cmd_reproduce)

@@ -247,3 +247,15 @@ def test_cli_memory_limit_names_the_entry_and_the_limit(tmp_path, capsys):
                  "--task-memory", "1G"]) == 2
     assert main(["regenerate", "--manifest", str(manifest), "--executor", "bogus"]) == 2
     assert "--executor 'bogus'" in capsys.readouterr().err
+
+
+def test_reproduce_on_the_cluster_checks_and_names_each_certificate(cluster, tmp_path):
+    from sosvv.f16.reproduce import reproduce
+
+    (row,) = reproduce([1], ["lqr"], [1], certificate_dir=tmp_path, monte_carlo_grid=2,
+                       monte_carlo_step=5e-3, full_model_monte_carlo=False,
+                       executor=cluster.scheduler_address)
+    assert row.verdict == "proved" and row.certificate == str(tmp_path / "f16-case1-lqr-d1.json")
+    assert row.peak_rss_mb > 10 and row.base_rss_mb > 10  # the forked child's own, on a worker
+    assert verify_file(row.certificate).category == "proved"
+    assert [p.name for p in tmp_path.iterdir()] == ["f16-case1-lqr-d1.json"]  # no staging left

@@ -20,7 +20,6 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from sosvv.checker.verify import NO_TRAJECTORY_STAYS
-from sosvv.executor import current_rss_mb
 from sosvv.f16.cases import CASES, CONTROLLERS, build_case
 
 
@@ -70,6 +69,9 @@ def reproduce(
     monte_carlo_step: float = 1e-3,
     isolate: bool = True,
     progress: Callable[[str], None] | None = None,
+    executor=None,
+    task_memory: int | None = None,
+    retries: int = 1,
     **case_kwargs,
 ) -> list[ReproRow]:
     """Solve every requested case x controller x order; one :class:`ReproRow` each.
@@ -80,99 +82,117 @@ def reproduce(
     ``case_kwargs`` go to :func:`~sosvv.f16.cases.build_case`. Orders too low
     for the dynamics' degree, and failed solves, give a row with a note.
 
+    Every order is a task of :mod:`sosvv.executor` on ``executor`` (default
+    ``inline``: here, one after another; ``local[:N]``, ``dask://HOST:PORT``,
+    ``dask-local[:N]``): the orders of a case are submitted as soon as it is
+    built, and its Monte-Carlo runs here while they solve. This process checks
+    every certificate as it arrives. ``task_memory``: an address-space limit
+    (bytes) per solve.
+
     ``isolate`` (default): every order is solved in a forked child
-    (:func:`sosvv.isolate.run_isolated`), so ``peak_rss_mb`` is that solve's own
+    (:func:`sosvv.isolate.run_in_child`), so ``peak_rss_mb`` is that solve's own
     peak resident set (``os.wait4``; pages shared with the parent count once
-    the child touches them; ``base_rss_mb`` is the parent's at the fork), and a
-    solve that runs out of memory costs its row only. The certificate is
-    written by the child and checked by the parent.
+    the child touches them; ``base_rss_mb`` is the forking process's at the fork),
+    and a solve that runs out of memory costs its row only. The certificate is
+    written by the child (into a staging folder in ``certificate_dir``, moved
+    to its name once this process has checked it) and checked by this process.
+    Pool executors always isolate.
     """
-    from sosvv.errors import SosvvError
+    import shutil
+    import tempfile
+
+    from sosvv.atomic import replace_into
+    from sosvv.executor import Batch, Pool, Task, check_spec, parse_executor
 
     say = progress or (lambda s: None)
+    spec = parse_executor(executor or "inline")
+    check_spec(spec, task_memory)
+    inline = spec.kind == "inline"
+    cases, controllers, orders = list(cases), list(controllers), list(orders)
+    staging = None
+    if certificate_dir is not None:
+        Path(certificate_dir).mkdir(parents=True, exist_ok=True)
+        staging = Path(tempfile.mkdtemp(prefix=".reproduce-", dir=certificate_dir))
+    built, done = [], {}
+    try:
+        with Pool(spec, task_memory=task_memory, retries=retries,
+                  tasks=len(cases) * len(controllers) * len(orders)) as pool:
+            batch = Batch(pool, progress=progress is not None and not inline)
+            for case in cases:
+                for controller in controllers:
+                    t0 = time.perf_counter()
+                    cs = build_case(case, controller, **case_kwargs)
+                    say(f"case {case} {controller}: built in {time.perf_counter() - t0:.1f} s")
+                    for d in orders:
+                        name = f"{cs.problem.name}-d{d}.json"
+                        command = (f"sosvv reproduce --case {case} --controller {controller} "
+                                   f"--order {d} --solver {solver}" + _variant_flags(case_kwargs))
+                        staged = None if staging is None else str(staging / name)
+                        say(f"case {case} {controller} order {d}: solving ({solver}) ...")
+                        batch.submit(Task(f"case {case} {controller} order {d}", _solve_order,
+                                          (cs.problem, d, solver, staged, command,
+                                           progress if inline else None),
+                                          out=staged, memory_limit=task_memory,
+                                          isolate=isolate or not inline))
+                    say(f"case {case} {controller}: Monte-Carlo on a {monte_carlo_grid}-point "
+                        "grid ...")
+                    mc_p = cs.monte_carlo("poly", grid=monte_carlo_grid, step=monte_carlo_step)
+                    mc_f = (cs.monte_carlo("full", grid=monte_carlo_grid, step=monte_carlo_step)
+                            if full_model_monte_carlo else None)
+                    built.append((case, controller, cs, mc_p, mc_f))
+            for task, rec in batch.results():  # checked here as they arrive, then named
+                final = (None if rec.status != "written"
+                         else Path(certificate_dir) / Path(rec.path).name)
+                rep = None
+                if final is not None:
+                    if verify:
+                        from sosvv.checker import verify_file
+
+                        rep = verify_file(rec.path)
+                    replace_into(rec.path, final)
+                done[task.key] = (rec, final, rep, task.isolate)
+    finally:
+        if staging is not None:
+            shutil.rmtree(staging, ignore_errors=True)
     rows: list[ReproRow] = []
-    for case in cases:
-        for controller in controllers:
-            t0 = time.perf_counter()
-            cs = build_case(case, controller, **case_kwargs)
-            say(
-                f"case {case} {controller}: built in {time.perf_counter() - t0:.1f} s; "
-                f"Monte-Carlo on a {monte_carlo_grid}-point grid ..."
-            )
-            mc_p = cs.monte_carlo("poly", grid=monte_carlo_grid, step=monte_carlo_step)
-            mc_f = (
-                cs.monte_carlo("full", grid=monte_carlo_grid, step=monte_carlo_step)
-                if full_model_monte_carlo
-                else None
-            )
-            for d in orders:
-                say(f"case {case} {controller} order {d}: solving ({solver}) ...")
-                cert = verdict = None
-                certified = None
-                note = ""
-                path = (None if certificate_dir is None
-                        else Path(certificate_dir) / f"{cs.problem.name}-d{d}.json")
-                base = current_rss_mb()
-                command = (f"sosvv reproduce --case {case} --controller {controller} --order {d}"
-                           f" --solver {solver}" + _variant_flags(case_kwargs))
-                try:
-                    if isolate:
-                        from sosvv.isolate import run_isolated
-
-                        out, mem, _ = run_isolated(_solve_order, cs.problem, d, solver, path,
-                                                   command, progress)
-                    else:
-                        out = _solve_order(cs.problem, d, solver, path, command, progress)
-                        mem = out["peak_mb"]
-                    dual, primal, status = out["dual"], out["primal"], out["status"]
-                    cpu = out["cpu"]
-                    note = "; ".join(out["notes"])
-                    if out["written"]:
-                        cert = str(path)
-                        if verify:
-                            from sosvv.checker import verify_file
-
-                            rep = verify_file(path)
-                            verdict = rep.category
-                            certified = rep.claim_bound_float if verdict == "proved" else None
-                            if verdict == "proved" and rep.conclusions:
-                                note = "; ".join(rep.conclusions)
-                except SosvvError as e:
-                    dual = primal = cpu = mem = None
-                    status, note = "not solved", f"{type(e).__name__}: {e}"
-                rows.append(
-                    ReproRow(
-                        case=case,
-                        controller=controller,
-                        order=d,
-                        dual_bound=dual,
-                        primal_bound=primal,
-                        status=status,
-                        cpu_seconds=cpu,
-                        peak_rss_mb=mem,
-                        base_rss_mb=base if isolate else None,
-                        certificate=cert,
-                        verdict=verdict,
-                        certified_bound=certified,
-                        mc_poly_max=mc_p.max_cost,
-                        mc_poly_in_box=mc_p.max_cost_in_box,
-                        mc_poly_left_box=mc_p.n_left_box,
-                        mc_full_max=mc_f.max_cost if mc_f else float("nan"),
-                        mc_full_left_box=mc_f.n_left_box if mc_f else -1,
-                        mc_trajectories=mc_p.n_trajectories,
-                        paper_bound=cs.paper.bounds.get(d),
-                        paper_cpu_seconds=cs.paper.cpu_seconds.get(d),
-                        paper_mc_max=cs.paper.monte_carlo_max,
-                        fit_error_alpha=cs.fit_error["alpha"],
-                        fit_error_q=cs.fit_error["q"],
-                        note=note,
-                    )
-                )
-                say(
-                    f"case {case} {controller} order {d}: {status} dual {dual} "
-                    f"(paper {cs.paper.bounds.get(d)})"
-                )
+    for case, controller, cs, mc_p, mc_f in built:
+        for d in orders:
+            rec, final, rep, isolated = done[f"case {case} {controller} order {d}"]
+            row = _row(case, controller, d, cs, mc_p, mc_f, rec, final, rep, isolated)
+            rows.append(row)
+            say(f"case {case} {controller} order {d}: {row.status} dual {row.dual_bound} "
+                f"(paper {cs.paper.bounds.get(d)})")
     return rows
+
+
+def _row(case, controller, d, cs, mc_p, mc_f, rec, final, rep, isolated) -> ReproRow:
+    cert = verdict = certified = None
+    if rec.status == "failed":
+        dual = primal = cpu = mem = None
+        status, note = "not solved", rec.error or "failed"
+    else:
+        out = rec.summary
+        dual, primal, status, cpu = out["dual"], out["primal"], out["status"], out["cpu"]
+        mem = rec.peak_mb if isolated else out["peak_mb"]
+        note = "; ".join(out["notes"])
+        if final is not None:
+            cert = str(final)
+            if rep is not None:
+                verdict = rep.category
+                certified = rep.claim_bound_float if verdict == "proved" else None
+                if verdict == "proved" and rep.conclusions:
+                    note = "; ".join(rep.conclusions)
+    return ReproRow(
+        case=case, controller=controller, order=d, dual_bound=dual, primal_bound=primal,
+        status=status, cpu_seconds=cpu, peak_rss_mb=mem,
+        base_rss_mb=rec.base_mb if isolated else None, certificate=cert, verdict=verdict,
+        certified_bound=certified, mc_poly_max=mc_p.max_cost,
+        mc_poly_in_box=mc_p.max_cost_in_box, mc_poly_left_box=mc_p.n_left_box,
+        mc_full_max=mc_f.max_cost if mc_f else float("nan"),
+        mc_full_left_box=mc_f.n_left_box if mc_f else -1, mc_trajectories=mc_p.n_trajectories,
+        paper_bound=cs.paper.bounds.get(d), paper_cpu_seconds=cs.paper.cpu_seconds.get(d),
+        paper_mc_max=cs.paper.monte_carlo_max, fit_error_alpha=cs.fit_error["alpha"],
+        fit_error_q=cs.fit_error["q"], note=note)
 
 
 def _solve_order(problem, d, solver, path, command, progress=None) -> dict:
@@ -182,8 +202,7 @@ def _solve_order(problem, d, solver, path, command, progress=None) -> dict:
     r = bound(problem, d, solver=solver, progress=progress)
     written = False
     if path is not None and r.margin is not None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        write_order_certificate(r, path, command=command)
+        write_order_certificate(r, Path(path), command=command)
         written = True
     return {"dual": r.dual_bound, "primal": r.primal_bound, "status": r.status.value,
             "cpu": r.cpu_seconds, "peak_mb": r.peak_rss_mb, "notes": list(r.notes),

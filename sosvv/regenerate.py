@@ -284,7 +284,7 @@ def _committed_is_current(e, problem, XU, out: Path, pin) -> bool:
 
 def regenerate(manifest="certificates/sources.toml", *, only=None, max_seconds=None,
                check_only=False, quiet=False, executor=None, task_memory=None, resume=False,
-               retries=1, runner=None) -> int:
+               retries=1, runner=None, report=None) -> int:
     """Rebuild (or, with ``check_only``, check) the manifest's certificates.
 
     The solves are tasks on ``executor`` (:func:`sosvv.executor.parse_executor`;
@@ -296,6 +296,8 @@ def regenerate(manifest="certificates/sources.toml", *, only=None, max_seconds=N
     skipped (and said to be). ``check_only``: small entries are re-solved,
     the others re-verified; an entry over ``max_seconds`` is re-verified
     instead of re-solved. ``task_memory``: bytes (or ``8G``) per solve.
+    ``report``: a list to append one dict per task to (its record, the checker's
+    verdict and the seconds this process spent verifying), for benchmarks.
     """
     import shutil
 
@@ -323,59 +325,58 @@ def regenerate(manifest="certificates/sources.toml", *, only=None, max_seconds=N
         print(s, file=sys.stderr, flush=True)
 
     heads = {e["output"]: f"[{k}/{len(entries)}] {e['output']}" for k, e in enumerate(entries, 1)}
-    tasks, reverify = [], []
+    reverify = []
     staging = Path(tempfile.mkdtemp(prefix=".regenerate-", dir=manifest.parent))
+    batch = None
     try:
-        for e in entries:
-            rel = e["output"]
-            out, head = manifest.parent / rel, heads[rel]
-            over = max_seconds is not None and float(e.get("seconds", 0)) > max_seconds
-            if over and not check_only:
-                say(f"{head}: skipped (recorded {e.get('seconds')} s > {max_seconds} s)")
-                counts["skipped"] += 1
-                continue
-            problem, XU = load_source(e["source"], root)
-            command = f"sosvv regenerate --only {Path(rel).stem}"
-            if check_only:
-                if not out.exists():
-                    err(f"{head}: committed file is missing")
-                    failures += 1
-                    continue
-                committed = json.loads(out.read_text(encoding="utf-8"))
-                h = _problem_hash_from_source(e, problem, XU, committed)
-                pin = pins.get(rel)
-                if h != pin or committed["hashes"]["problem"] != pin:
-                    err(f"{head}: problem hash from source {h} does not match pin {pin} "
-                        f"(file has {committed['hashes']['problem']})")
-                    failures += 1
-                    continue
-                if not e.get("small") or over:
-                    reverify.append((e, over))
-                    continue
-            elif resume and _committed_is_current(e, problem, XU, out, pins.get(rel)):
-                rep = verify_file(out, levels=("A", "B"))
-                if rep.category == "proved":
-                    say(f"{head}: already proved and pinned with this source's problem hash: "
-                        "skipped (--resume)")
+        with contextlib.ExitStack() as stack:  # the pool closes before staging is removed
+            for e in entries:  # each task is submitted as soon as its source is built
+                rel = e["output"]
+                out, head = manifest.parent / rel, heads[rel]
+                over = max_seconds is not None and float(e.get("seconds", 0)) > max_seconds
+                if over and not check_only:
+                    say(f"{head}: skipped (recorded {e.get('seconds')} s > {max_seconds} s)")
                     counts["skipped"] += 1
                     continue
-                say(f"{head}: committed file is pinned but {rep.category}: solving it again")
-            staged = staging / rel.replace("/", "__")
-            tasks.append(Task(rel, _solve_task, (e, problem, XU, str(staged), command),
-                              out=str(staged), memory_limit=task_memory,
-                              isolate=spec.kind != "inline", cost=_cost(e)))
-        if not tasks and not reverify:
-            return _summary(say, failures, counts)
-        with Pool(spec, task_memory=task_memory, tasks=len(tasks), retries=retries) as pool:
-            batch = Batch(pool, runner=runner or run_task, progress=not quiet and bool(tasks))
-            for _ in range(counts["skipped"]):
-                batch.skip()
-            for t in tasks:
+                problem, XU = load_source(e["source"], root)
+                command = f"sosvv regenerate --only {Path(rel).stem}"
+                if check_only:
+                    if not out.exists():
+                        err(f"{head}: committed file is missing")
+                        failures += 1
+                        continue
+                    committed = json.loads(out.read_text(encoding="utf-8"))
+                    h = _problem_hash_from_source(e, problem, XU, committed)
+                    pin = pins.get(rel)
+                    if h != pin or committed["hashes"]["problem"] != pin:
+                        err(f"{head}: problem hash from source {h} does not match pin {pin} "
+                            f"(file has {committed['hashes']['problem']})")
+                        failures += 1
+                        continue
+                    if not e.get("small") or over:
+                        reverify.append((e, over))
+                        continue
+                elif resume and _committed_is_current(e, problem, XU, out, pins.get(rel)):
+                    rep = verify_file(out, levels=("A", "B"))
+                    if rep.category == "proved":
+                        say(f"{head}: already proved and pinned with this source's problem "
+                            "hash: skipped (--resume)")
+                        counts["skipped"] += 1
+                        continue
+                    say(f"{head}: committed file is pinned but {rep.category}: solving it again")
+                if batch is None:  # the first task: start the workers
+                    pool = stack.enter_context(Pool(spec, task_memory=task_memory,
+                                                    tasks=len(entries), retries=retries))
+                    batch = Batch(pool, runner=runner or run_task, progress=not quiet)
                 if not check_only:
-                    e = t.args[0]
-                    say(f"{heads[t.key]}: solving {e['source']} at order {e['order']} with "
+                    say(f"{head}: solving {e['source']} at order {e['order']} with "
                         f"{e.get('solver', 'clarabel')}")
-                batch.submit(t)
+                staged = staging / rel.replace("/", "__")
+                batch.submit(Task(rel, _solve_task, (e, problem, XU, str(staged), command),
+                                  out=str(staged), memory_limit=task_memory,
+                                  isolate=spec.kind != "inline", cost=_cost(e)))
+            for _ in range(counts["skipped"] if batch is not None else 0):
+                batch.skip()
             for e, over in reverify:  # while the workers solve: the expensive ones, here
                 head = heads[e["output"]]
                 t0 = time.perf_counter()
@@ -388,11 +389,16 @@ def regenerate(manifest="certificates/sources.toml", *, only=None, max_seconds=N
                 if rep.category != "proved":
                     err(f"{head}: committed certificate {rep.category}: {rep.message}")
                     failures += 1
-            for t, rec in batch.results():
-                failures += _finish(manifest, t, rec, heads[t.key], check_only, say, err,
-                                    verify_file)
+            for t, rec in (batch.results() if batch is not None else ()):
+                v0 = time.perf_counter()
+                failed = _finish(manifest, t, rec, heads[t.key], check_only, say, err,
+                                 verify_file)
+                failures += failed
                 counts["re-solved"] += rec.status != "failed"
-        return _summary(say, failures, counts)
+                if report is not None:
+                    report.append({**rec.to_dict(), "proved": not failed,
+                                   "verify_seconds": time.perf_counter() - v0})
+            return _summary(say, failures, counts)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
 

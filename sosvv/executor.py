@@ -389,12 +389,16 @@ class Batch:
         self._submit(task)
 
     def _submit(self, task: Task) -> None:
-        if self._claims is None:
-            fut = self.pool.executor.submit(self.runner, task)
-        else:
-            self._ids += 1
-            task._claim = os.path.join(self._claims, str(self._ids))
-            fut = self.pool.executor.submit(_claimed, self.runner, task._claim, task)
+        try:
+            if self._claims is None:
+                fut = self.pool.executor.submit(self.runner, task)
+            else:
+                self._ids += 1
+                task._claim = os.path.join(self._claims, str(self._ids))
+                fut = self.pool.executor.submit(_claimed, self.runner, task._claim, task)
+        except cf.process.BrokenProcessPool as exc:  # it broke before results() looked
+            fut = cf.Future()
+            fut.set_exception(exc)
         self.pending[fut] = task
 
     def skip(self) -> None:

@@ -326,10 +326,11 @@ def regenerate(manifest="certificates/sources.toml", *, only=None, max_seconds=N
 
     heads = {e["output"]: f"[{k}/{len(entries)}] {e['output']}" for k, e in enumerate(entries, 1)}
     reverify = []
-    staging = Path(tempfile.mkdtemp(prefix=".regenerate-", dir=manifest.parent))
+    staging = _staging_folder(manifest, check_only, spec)
     batch = None
     try:
         with contextlib.ExitStack() as stack:  # the pool closes before staging is removed
+            stack.enter_context(_sigterm_interrupts())
             for e in entries:  # each task is submitted as soon as its source is built
                 rel = e["output"]
                 out, head = manifest.parent / rel, heads[rel]
@@ -401,6 +402,40 @@ def regenerate(manifest="certificates/sources.toml", *, only=None, max_seconds=N
             return _summary(say, failures, counts)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def _sigterm_interrupts():
+    """SIGTERM raises KeyboardInterrupt here (main thread), so that the workers
+    are stopped and the staging folder removed as after Ctrl-C."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+def _staging_folder(manifest: Path, check_only: bool, spec) -> Path:
+    """Where the workers write: beside the manifest (same filesystem as the
+    committed files, so that installing is a rename; seen by remote Dask
+    workers), or, for ``--check`` on this machine, the system's temporary
+    folder (a read-only checkout can be checked)."""
+    where = None if check_only and spec.kind != "dask" else manifest.parent
+    try:
+        return Path(tempfile.mkdtemp(prefix=".regenerate-", dir=where))
+    except OSError as exc:
+        raise OutputError(f"{where or tempfile.gettempdir()}: cannot create the staging folder "
+                          f"for the new certificates ({exc.strerror or exc})") from None
 
 
 def _cost(e) -> float | None:

@@ -11,17 +11,16 @@ from __future__ import annotations
 
 import functools
 import json
-import os
-import signal
 from pathlib import Path
 
 import pytest
 
+from batch_faults import always_kill, hog, kill_worker_once
 from sosvv import regenerate as regen
 from sosvv.checker import verify_file
 from sosvv.errors import UsageError
 from sosvv.executor import (Batch, ExecutorSpec, Pool, Task, default_workers, parse_executor,
-                            parse_size, run_task)
+                            parse_size)
 
 distributed = pytest.importorskip("distributed")
 
@@ -63,15 +62,6 @@ def _without_timestamp(doc: dict) -> dict:
     doc = json.loads(json.dumps(doc))
     del doc["provenance"]["created"]
     return doc
-
-
-def kill_worker_once(marker: str, victim: str, task):
-    """A task runner that kills its own worker process the first time it meets
-    ``victim`` (a marker file says it did), then runs the task normally."""
-    if task.key == victim and not os.path.exists(marker):
-        Path(marker).write_text(str(os.getpid()))
-        os.kill(os.getpid(), signal.SIGKILL)
-    return run_task(task)
 
 
 @pytest.fixture(scope="module")
@@ -157,7 +147,7 @@ def test_a_task_whose_worker_always_dies_fails_alone(local_run, tmp_path, capsys
     """Retries exhausted: that entry fails with a message naming it; the others are kept."""
     manifest = _repo(tmp_path / "repo")
     victim = ENTRIES[0][0]
-    runner = functools.partial(_always_kill, victim)
+    runner = functools.partial(always_kill, victim)
     assert regen.regenerate(manifest, executor="local:2", runner=runner, quiet=True,
                             retries=1) == 1
     err = capsys.readouterr().err
@@ -167,12 +157,6 @@ def test_a_task_whose_worker_always_dies_fails_alone(local_run, tmp_path, capsys
     assert victim not in pins and not (manifest.parent / victim).exists()
     assert {out for out, *_ in ENTRIES[1:]} == set(pins)
     _no_debris(manifest)
-
-
-def _always_kill(victim, task):
-    if task.key == victim:
-        os.kill(os.getpid(), signal.SIGKILL)
-    return run_task(task)
 
 
 def test_resumed_batch_skips_the_proved_and_pinned_entries(local_run, tmp_path, capsys):
@@ -197,15 +181,6 @@ def test_resumed_batch_skips_the_proved_and_pinned_entries(local_run, tmp_path, 
     assert regen.regenerate(manifest, executor="local:1", resume=True, quiet=True) == 0
     assert _pins(manifest) == _pins(local_run)
     assert (manifest.parent / first[0]).read_bytes() != before[first[0]]  # solved again
-
-
-def hog(out: str, nbytes: int) -> dict:
-    """A task that needs ``nbytes`` of memory (and would then write ``out``)."""
-    import numpy as np
-
-    block = np.ones(nbytes // 8)
-    Path(out).write_text(str(block.sum()))
-    return {}
 
 
 def test_per_task_memory_limit_fails_that_task_alone(cluster, tmp_path):

@@ -9,7 +9,9 @@ files are never touched), wall seconds of the whole batch (pool start,
 solves, this process's verification and installation), CPU seconds (the
 solves' own, from ``wait4``, plus this process's) and per entry: wall
 seconds on the worker, CPU, peak MB, verification seconds. The projection
-to N single-core workers schedules the measured per-entry wall seconds
+to N single-core workers schedules the measured per-entry CPU seconds (what
+a solve costs on a core of its own: the solves are single-threaded, and on a
+shared machine their wall seconds mostly measure the other users' load)
 longest first onto N workers (the batch can be no shorter than its longest
 entry, nor than the verification this process does one after another); the
 largest entry's peak memory is what every worker must have. The same
@@ -129,7 +131,7 @@ def markdown(res: dict) -> str:
     for e in res["runs"][0]["entries"]:
         lines.append(f"| {e['entry']} | {e['wall_seconds']:.2f} | {e['cpu_seconds']:.2f} | "
                      f"{e['peak_mb']:.0f} | {e['verify_seconds']:.2f} |")
-    for title, rows in (("the small entries, from the measured per-entry costs",
+    for title, rows in (("the small entries, from the measured per-entry CPU seconds",
                          res["projection_small"]),
                         ("the whole manifest, from its recorded seconds",
                          res["projection_manifest"])):
@@ -146,11 +148,17 @@ def markdown(res: dict) -> str:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--workers", default="1,2", help="pool sizes, comma-separated")
+    ap.add_argument("--project-only", action="store_true",
+                    help="no runs: recompute the projections from the recorded JSON")
     args = ap.parse_args()
     os.chdir(ROOT)  # the manifest's sources are relative to the repository
-    runs = [run(int(n)) for n in args.workers.split(",")]
+    if args.project_only:
+        old = json.loads((RESULTS / "batch_executor.json").read_text())
+        runs, args.workers = old["runs"], ",".join(str(r["workers"]) for r in old["runs"])
+    else:
+        runs = [run(int(n)) for n in args.workers.split(",")]
     one = runs[0]
-    costs = [e["wall_seconds"] for e in one["entries"]]
+    costs = [e["cpu_seconds"] for e in one["entries"]]
     serial = sum(e["verify_seconds"] for e in one["entries"])
     manifest, manifest_mem = whole_manifest()
     res = {
@@ -158,7 +166,8 @@ def main() -> int:
                    + args.workers,
         "machine": f"{platform.node()}, {usable_cores()} cores, "
                    f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}",
-        "load_average_at_start": os.getloadavg()[0],
+        "load_average_at_start": (old["load_average_at_start"] if args.project_only
+                                  else os.getloadavg()[0]),
         "runs": runs,
         "projection_small": projection(costs, serial, max(e["peak_mb"] for e in one["entries"])),
         "manifest": manifest,

@@ -400,7 +400,7 @@ def cmd_reproduce(args) -> int:
     rows = reproduce(cases, ctrls, orders, solver=args.solver, certificate_dir=args.certificate_dir,
                      verify=not args.no_verify, monte_carlo_grid=args.grid,
                      full_model_monte_carlo=not args.no_full_mc, isolate=not args.no_isolate,
-                     progress=prog, executor=executor, retries=args.retries,
+                     progress=prog, executor=executor, retries=args.retries, resume=args.resume,
                      task_memory=parse_size(args.task_memory) if args.task_memory else None,
                      **case_kwargs)
     vs = {}
@@ -618,6 +618,10 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--verdict", action="store_true",
                     help="also search barriers and give the combined verdict per case x controller")
     rp.add_argument("--barrier-order", type=parse_orders, help="barrier orders to try (default 1..3)")
+    rp.add_argument("--resume", action="store_true",
+                    help="with --certificate-dir: do not solve an order whose certificate is "
+                    "already there, about the problem built now and proved by the checker (its "
+                    "row comes from the file, without CPU s and MB); each skip is printed")
     _add_executor_flags(rp)
     rp.add_argument("--json", action="store_true")
     rp.add_argument("--quiet", action="store_true")

@@ -234,3 +234,23 @@ def test_reproduce_on_the_cluster_checks_and_names_each_certificate(cluster, tmp
     assert row.peak_rss_mb > 10 and row.base_rss_mb > 10  # the forked child's own, on a worker
     assert verify_file(row.certificate).category == "proved"
     assert [p.name for p in tmp_path.iterdir()] == ["f16-case1-lqr-d1.json"]  # no staging left
+
+
+def test_reproduce_resume_keeps_the_proved_certificate(tmp_path):
+    from sosvv.f16.reproduce import reproduce
+
+    kw = dict(certificate_dir=tmp_path, monte_carlo_grid=2, monte_carlo_step=5e-3,
+              full_model_monte_carlo=False)
+    (first,) = reproduce([1], ["lqr"], [1], **kw)
+    cert = Path(first.certificate)
+    before = cert.read_bytes()
+    msgs = []
+    (again,) = reproduce([1], ["lqr"], [1], resume=True, progress=msgs.append, **kw)
+    assert any("already proved for this problem: skipped (--resume)" in m for m in msgs)
+    assert cert.read_bytes() == before  # not solved again
+    assert again.verdict == "proved" and again.certified_bound == first.certified_bound
+    assert again.dual_bound == first.dual_bound and again.cpu_seconds is None
+    assert "resumed" in again.note
+    cert.write_text(before.decode().replace('"bound"', '"bound "', 1))  # no longer this problem
+    (third,) = reproduce([1], ["lqr"], [1], resume=True, **kw)
+    assert third.cpu_seconds is not None and "resumed" not in third.note

@@ -72,6 +72,7 @@ def reproduce(
     executor=None,
     task_memory: int | None = None,
     retries: int = 1,
+    resume: bool = False,
     **case_kwargs,
 ) -> list[ReproRow]:
     """Solve every requested case x controller x order; one :class:`ReproRow` each.
@@ -87,7 +88,10 @@ def reproduce(
     ``dask-local[:N]``): the orders of a case are submitted as soon as it is
     built, and its Monte-Carlo runs here while they solve. This process checks
     every certificate as it arrives. ``task_memory``: an address-space limit
-    (bytes) per solve.
+    (bytes) per solve. ``resume``: an order whose certificate is already in
+    ``certificate_dir``, about the problem built now and proved by the checker,
+    is not solved again; its row comes from the file (no CPU s or MB, a note
+    says so).
 
     ``isolate`` (default): every order is solved in a forked child
     (:func:`sosvv.isolate.run_in_child`), so ``peak_rss_mb`` is that solve's own
@@ -128,8 +132,17 @@ def reproduce(
                         command = (f"sosvv reproduce --case {case} --controller {controller} "
                                    f"--order {d} --solver {solver}" + _variant_flags(case_kwargs))
                         staged = None if staging is None else str(staging / name)
+                        key = f"case {case} {controller} order {d}"
+                        if resume and staging is not None:
+                            kept = _resumed(cs.problem, Path(certificate_dir) / name, key)
+                            if kept is not None:
+                                say(f"{key}: {kept[1]} already proved for this problem: "
+                                    "skipped (--resume)")
+                                done[key] = kept
+                                batch.skip()
+                                continue
                         say(f"case {case} {controller} order {d}: solving ({solver}) ...")
-                        batch.submit(Task(f"case {case} {controller} order {d}", _solve_order,
+                        batch.submit(Task(key, _solve_order,
                                           (cs.problem, d, solver, staged, command,
                                            progress if inline else None),
                                           out=staged, memory_limit=task_memory,
@@ -165,6 +178,42 @@ def reproduce(
     return rows
 
 
+def _resumed(problem, path: Path, key: str):
+    """``done`` entry for a certificate already in place, proved and about this
+    problem; None if it must be solved."""
+    import json
+
+    from sosvv.checker import verify_file
+    from sosvv.executor import TaskRecord
+    from sosvv.regenerate import _committed_is_current
+
+    if not path.is_file():
+        return None
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+        pin = doc["hashes"]["problem"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    if not _committed_is_current({"kind": "bound"}, problem, None, path, pin):
+        return None
+    rep = verify_file(path)
+    if rep.category != "proved":
+        return None
+    sol = doc.get("solver", {})
+    rec = TaskRecord(key, "resumed", path=str(path), problem_hash=pin, summary={
+        "dual": _float(sol.get("gamma_star")), "primal": _float(sol.get("moment_bound")),
+        "status": sol.get("status", "optimal"), "cpu": None, "peak_mb": None,
+        "notes": ["resumed: this certificate was already proved, not solved again"]})
+    return rec, path, rep, False
+
+
+def _float(v):
+    try:
+        return None if v is None else float(v)
+    except (TypeError, ValueError):
+        return None
+
+
 def _row(case, controller, d, cs, mc_p, mc_f, rec, final, rep, isolated) -> ReproRow:
     cert = verdict = certified = None
     if rec.status == "failed":
@@ -181,7 +230,8 @@ def _row(case, controller, d, cs, mc_p, mc_f, rec, final, rep, isolated) -> Repr
                 verdict = rep.category
                 certified = rep.claim_bound_float if verdict == "proved" else None
                 if verdict == "proved" and rep.conclusions:
-                    note = "; ".join(rep.conclusions)
+                    note = "; ".join(rep.conclusions + ([note] if rec.status == "resumed"
+                                                        else []))
     return ReproRow(
         case=case, controller=controller, order=d, dual_bound=dual, primal_bound=primal,
         status=status, cpu_seconds=cpu, peak_rss_mb=mem,

@@ -456,6 +456,13 @@ def cmd_regenerate(args) -> int:
                       task_memory=args.task_memory, resume=args.resume, retries=args.retries)
 
 
+def _retries(text: str) -> int:
+    n = int(text)
+    if n < 0:
+        raise argparse.ArgumentTypeError("must be 0 or more")
+    return n
+
+
 def _add_executor_flags(p) -> None:
     from .executor import DEFAULT_TASK_MEMORY, default_workers
 
@@ -470,7 +477,7 @@ def _add_executor_flags(p) -> None:
                    help="address-space limit per solve, e.g. 8G or 512M (binary; 8GB is "
                    "decimal): a solve that needs more fails alone with a message naming it; "
                    f"also sizes the default pool (default assumption {DEFAULT_TASK_MEMORY >> 30}G)")
-    p.add_argument("--retries", type=int, default=1, metavar="N",
+    p.add_argument("--retries", type=_retries, default=1, metavar="N",
                    help="resubmit a task whose local worker died (or that raised on a Dask "
                    "worker) up to N times (default 1); Dask reschedules tasks of dead workers "
                    "itself (distributed.scheduler.allowed-failures)")
@@ -637,9 +644,11 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--manifest", default="certificates/sources.toml")
     g.add_argument("--only", action="append", help="regenerate only these names (repeatable)")
     g.add_argument("--max-seconds", type=float, default=None,
-                   help="skip entries whose recorded solve time exceeds this")
+                   help="skip entries whose recorded solve time exceeds this (with --check: "
+                   "re-verify their committed files instead of re-solving them)")
     g.add_argument("--check", action="store_true",
-                   help="do not write: rebuild each problem and compare its hash with the lock file")
+                   help="do not write: rebuild each problem and compare its hash with the lock "
+                   "file, re-solve the small entries and re-verify the others' committed files")
     g.add_argument("--resume", action="store_true",
                    help="skip the entries whose committed certificate is pinned with the problem "
                    "hash its source gives now and proved by the checker (an interrupted batch "

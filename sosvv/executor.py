@@ -318,7 +318,8 @@ class Pool:
             else:
                 ctx = multiprocessing.get_context("forkserver")
                 ctx.set_forkserver_preload(list(_WARM))  # once, in the server: cheap workers
-            return cf.ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx)
+            return cf.ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx,
+                                          initializer=_worker_init)
         return self.client.get_executor(retries=self.retries, pure=False)
 
     def restart(self) -> None:
@@ -529,6 +530,15 @@ class Batch:
 
     def _note(self, text: str) -> None:
         print(text, file=self.stream, flush=True)
+
+
+def _worker_init() -> None:
+    """A local pool worker leaves Ctrl-C to the parent (which stops the pool) and
+    dies quietly on SIGTERM (not the parent's handler, inherited by fork)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def _claimed(runner: Callable, claim: str, task: Task):

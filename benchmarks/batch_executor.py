@@ -2,6 +2,7 @@
 projection to N machines (sosvv.executor, ``sosvv regenerate --executor``).
 
     OPENBLAS_NUM_THREADS=1 python benchmarks/batch_executor.py [--workers 1,2]
+    python benchmarks/batch_executor.py --executor dask://HOST:8786 --workers 16
 
 For each pool size: ``sosvv.regenerate.regenerate`` on a copy of the small
 entries of ``certificates/sources.toml`` in a scratch folder (the committed
@@ -56,20 +57,20 @@ def small_manifest(folder: Path) -> list[dict]:
     return small
 
 
-def run(workers: int) -> dict:
+def run(workers: int, executor: str | None = None) -> dict:
     with tempfile.TemporaryDirectory(prefix="sosvv-batch-bench-") as td:
         folder = Path(td)
         small_manifest(folder)
         report: list[dict] = []
         c0 = resource.getrusage(resource.RUSAGE_SELF)
         t0 = time.perf_counter()
-        rc = regenerate(folder / "sources.toml", executor=f"local:{workers}", quiet=True,
-                        report=report)
+        rc = regenerate(folder / "sources.toml", executor=executor or f"local:{workers}",
+                        quiet=True, report=report)
         wall = time.perf_counter() - t0
         c1 = resource.getrusage(resource.RUSAGE_SELF)
     parent_cpu = (c1.ru_utime + c1.ru_stime) - (c0.ru_utime + c0.ru_stime)
     solve_cpu = sum(r["cpu_seconds"] or 0.0 for r in report)
-    return {"workers": workers, "exit_code": rc, "wall_seconds": wall,
+    return {"workers": workers, "executor": executor or f"local:{workers}", "exit_code": rc, "wall_seconds": wall,
             "cpu_seconds": solve_cpu + parent_cpu, "solve_cpu_seconds": solve_cpu,
             "parent_cpu_seconds": parent_cpu,
             "entries": [{"entry": r["key"], "wall_seconds": r["seconds"],
@@ -148,6 +149,8 @@ def markdown(res: dict) -> str:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--workers", default="1,2", help="pool sizes, comma-separated")
+    ap.add_argument("--executor", help="one run on this executor instead (dask://HOST:PORT, "
+                    "dask-local:N, ...); --workers then names its number of workers")
     ap.add_argument("--project-only", action="store_true",
                     help="no runs: recompute the projections from the recorded JSON")
     args = ap.parse_args()
@@ -155,6 +158,8 @@ def main() -> int:
     if args.project_only:
         old = json.loads((RESULTS / "batch_executor.json").read_text())
         runs, args.workers = old["runs"], ",".join(str(r["workers"]) for r in old["runs"])
+    elif args.executor:
+        runs = [run(int(args.workers.split(",")[0]), args.executor)]
     else:
         runs = [run(int(n)) for n in args.workers.split(",")]
     one = runs[0]

@@ -20,7 +20,7 @@ from pathlib import Path
 
 from . import __version__, clitext
 from .atomic import check_output_dir, output_path
-from .errors import SosvvError
+from .errors import SosvvError, UsageError
 from .progress import Heartbeat
 from .progress import wanted as progress_wanted
 
@@ -456,11 +456,20 @@ def cmd_reproduce(args) -> int:
         (["sideslip-deg"] if args.sideslip == "deg" else []) + \
         ([f"eint={args.eint_bound}"] if args.eint_bound is not None else [])
     case_kwargs = variant_kwargs(tokens)
+    from .executor import parse_size
+
+    if args.no_isolate and args.executor not in (None, "inline"):
+        raise UsageError("--no-isolate solves in this process: it cannot be used with "
+                         f"--executor {args.executor}")
+    executor = "inline" if args.no_isolate else (args.executor or "local")
     with Heartbeat("reproduce", progress_wanted(args)):
         rows = reproduce(cases, ctrls, orders, solver=args.solver,
                          certificate_dir=args.certificate_dir, verify=not args.no_verify,
                          monte_carlo_grid=args.grid, full_model_monte_carlo=not args.no_full_mc,
-                         isolate=not args.no_isolate, progress=prog, **case_kwargs)
+                         isolate=not args.no_isolate, progress=prog, executor=executor,
+                         retries=args.retries, resume=args.resume,
+                         task_memory=parse_size(args.task_memory) if args.task_memory else None,
+                         **case_kwargs)
     vs = {}
     if args.verdict:
         from .f16.reproduce import format_verdicts, verdicts
@@ -510,7 +519,35 @@ def cmd_regenerate(args) -> int:
     from .regenerate import regenerate
 
     return regenerate(args.manifest, only=args.only, max_seconds=args.max_seconds,
-                      check_only=args.check, quiet=args.quiet)
+                      check_only=args.check, quiet=args.quiet, executor=args.executor or "local",
+                      task_memory=args.task_memory, resume=args.resume, retries=args.retries)
+
+
+def _retries(text: str) -> int:
+    n = int(text)
+    if n < 0:
+        raise argparse.ArgumentTypeError("must be 0 or more")
+    return n
+
+
+def _add_executor_flags(p) -> None:
+    from .executor import DEFAULT_TASK_MEMORY, default_workers
+
+    p.add_argument("--executor", metavar="SPEC", default=None,
+                   help="where the solves run: local[:N] (default: a local process pool of one "
+                   "worker per core, at most one per --task-memory (2G if not given) of "
+                   f"available memory; here {default_workers()}), dask://HOST:PORT (a running "
+                   "Dask scheduler; workers must see this folder at the same path), "
+                   "dask-local[:N] (a Dask LocalCluster) or inline (in this process, one "
+                   "after another). Dask needs pip install 'sosvv[dask]'")
+    p.add_argument("--task-memory", metavar="SIZE",
+                   help="address-space limit per solve, e.g. 8G or 512M (binary; 8GB is "
+                   "decimal): a solve that needs more fails alone with a message naming it; "
+                   f"also sizes the default pool (default assumption {DEFAULT_TASK_MEMORY >> 30}G)")
+    p.add_argument("--retries", type=_retries, default=1, metavar="N",
+                   help="resubmit a task whose local worker died (or that raised on a Dask "
+                   "worker) up to N times (default 1); Dask reschedules tasks of dead workers "
+                   "itself (distributed.scheduler.allowed-failures)")
 
 
 def _add_limit_flag(p) -> None:
@@ -670,8 +707,9 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--grid", type=int, default=11, help="Monte-Carlo grid points per X0 axis")
     rp.add_argument("--no-full-mc", action="store_true", help="skip the full-model Monte-Carlo")
     rp.add_argument("--no-isolate", action="store_true",
-                    help="solve in this process (default: one forked child per order, so the MB "
-                         "column is that solve's own peak and an out-of-memory solve loses one row)")
+                    help="solve in this process, one order after another (default: every order is "
+                         "a task on --executor, solved in a forked child, so the MB column is that "
+                         "solve's own peak and an out-of-memory solve loses one row)")
     rp.add_argument("--sideslip", choices=["rad", "deg"], default="rad",
                     help="case 3: read beta = 15 alpha + 0.1 in rad (as printed, default) or deg")
     rp.add_argument("--eint-bound", type=float, metavar="DEG_S",
@@ -681,6 +719,11 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--verdict", action="store_true",
                     help="also search barriers and give the combined verdict per case x controller")
     rp.add_argument("--barrier-order", type=parse_orders, help="barrier orders to try (default 1..3)")
+    rp.add_argument("--resume", action="store_true",
+                    help="with --certificate-dir: do not solve an order whose certificate is "
+                    "already there, about the problem built now and proved by the checker (its "
+                    "row comes from the file, without CPU s and MB); each skip is printed")
+    _add_executor_flags(rp)
     rp.add_argument("--json", action="store_true", help="machine-readable output")
     rp.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     rp.set_defaults(func=cmd_reproduce)
@@ -688,14 +731,24 @@ def build_parser() -> argparse.ArgumentParser:
     g = sub.add_parser("regenerate", help="rebuild the committed certificates from their sources",
                        description="Re-solve every certificate listed in the manifest into a "
                        "temporary file, verify it, and only if it is proved replace the committed "
-                       "file and its problem-hash pin together (or, with --check, compare the pins).")
+                       "file and its problem-hash pin together (or, with --check, compare the pins, "
+                       "re-solve the small entries and re-verify the others). The solves run on "
+                       "--executor; this process verifies and installs each result as it comes; "
+                       "progress (done / running / failed, elapsed, estimate) goes to stderr.")
     g.add_argument("--manifest", default="certificates/sources.toml",
                    help="the list of certificates and their sources (default %(default)s)")
     g.add_argument("--only", action="append", help="regenerate only these names (repeatable)")
     g.add_argument("--max-seconds", type=float, default=None,
-                   help="skip entries whose recorded solve time exceeds this")
+                   help="skip entries whose recorded solve time exceeds this (with --check: "
+                   "re-verify their committed files instead of re-solving them)")
     g.add_argument("--check", action="store_true",
-                   help="do not write: rebuild each problem and compare its hash with the lock file")
+                   help="do not write: rebuild each problem and compare its hash with the lock "
+                   "file, re-solve the small entries and re-verify the others' committed files")
+    g.add_argument("--resume", action="store_true",
+                   help="skip the entries whose committed certificate is pinned with the problem "
+                   "hash its source gives now and proved by the checker (an interrupted batch "
+                   "goes on where it stopped); each skip is printed")
+    _add_executor_flags(g)
     g.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     g.set_defaults(func=cmd_regenerate)
 

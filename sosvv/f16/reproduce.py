@@ -71,6 +71,10 @@ def reproduce(
     monte_carlo_step: float = 1e-3,
     isolate: bool = True,
     progress: Callable[[str], None] | None = None,
+    executor=None,
+    task_memory: int | None = None,
+    retries: int = 1,
+    resume: bool = False,
     **case_kwargs,
 ) -> list[ReproRow]:
     """Solve every requested case x controller x order; one :class:`ReproRow` each.
@@ -81,105 +85,173 @@ def reproduce(
     ``case_kwargs`` go to :func:`~sosvv.f16.cases.build_case`. Orders too low
     for the dynamics' degree, and failed solves, give a row with a note.
 
+    Every order is a task of :mod:`sosvv.executor` on ``executor`` (default
+    ``inline``: here, one after another; ``local[:N]``, ``dask://HOST:PORT``,
+    ``dask-local[:N]``): the orders of a case are submitted as soon as it is
+    built, and its Monte-Carlo runs here while they solve. This process checks
+    every certificate as it arrives. ``task_memory``: an address-space limit
+    (bytes) per solve. ``resume``: an order whose certificate is already in
+    ``certificate_dir``, about the problem built now and proved by the checker,
+    is not solved again; its row comes from the file (no CPU s or MB, a note
+    says so).
+
     ``isolate`` (default): every order is solved in a forked child
-    (:func:`sosvv.isolate.run_isolated`), so ``peak_rss_mb`` is that solve's own
+    (:func:`sosvv.isolate.run_in_child`), so ``peak_rss_mb`` is that solve's own
     peak resident set (``os.wait4``; pages shared with the parent count once
-    the child touches them; ``base_rss_mb`` is the parent's at the fork), and a
-    solve that runs out of memory costs its row only. The certificate is
-    written by the child and checked by the parent.
+    the child touches them; ``base_rss_mb`` is the forking process's at the fork),
+    and a solve that runs out of memory costs its row only. The certificate is
+    written by the child (into a staging folder in ``certificate_dir``, moved
+    to its name once this process has checked it) and checked by this process.
+    Pool executors always isolate.
     """
-    from sosvv.errors import SosvvError
+    import shutil
+    import tempfile
+
+    from sosvv.atomic import replace_into
+    from sosvv.executor import Batch, Pool, Task, check_spec, parse_executor
 
     say = progress or (lambda s: None)
+    spec = parse_executor(executor or "inline")
+    check_spec(spec, task_memory)
+    inline = spec.kind == "inline"
+    cases, controllers, orders = list(cases), list(controllers), list(orders)
+    staging = None
+    if certificate_dir is not None:
+        Path(certificate_dir).mkdir(parents=True, exist_ok=True)
+        staging = Path(tempfile.mkdtemp(prefix=".reproduce-", dir=certificate_dir))
+    built, done = [], {}
+    try:
+        with Pool(spec, task_memory=task_memory, retries=retries,
+                  tasks=len(cases) * len(controllers) * len(orders)) as pool:
+            batch = Batch(pool, progress=progress is not None and not inline)
+            for case in cases:
+                for controller in controllers:
+                    t0 = time.perf_counter()
+                    cs = build_case(case, controller, **case_kwargs)
+                    say(f"case {case} {controller}: built in {time.perf_counter() - t0:.1f} s")
+                    for d in orders:
+                        name = f"{cs.problem.name}-d{d}.json"
+                        command = (f"sosvv reproduce --case {case} --controller {controller} "
+                                   f"--order {d} --solver {solver}" + _variant_flags(case_kwargs))
+                        staged = None if staging is None else str(staging / name)
+                        key = f"case {case} {controller} order {d}"
+                        if resume and staging is not None:
+                            kept = _resumed(cs.problem, Path(certificate_dir) / name, key)
+                            if kept is not None:
+                                say(f"{key}: {kept[1]} already proved for this problem: "
+                                    "skipped (--resume)")
+                                done[key] = kept
+                                batch.skip()
+                                continue
+                        say(f"case {case} {controller} order {d}: solving ({solver}) ...")
+                        batch.submit(Task(key, _solve_order,
+                                          (cs.problem, d, solver, staged, command,
+                                           progress if inline else None),
+                                          out=staged, memory_limit=task_memory,
+                                          isolate=isolate or not inline))
+                    say(f"case {case} {controller}: Monte-Carlo on a {monte_carlo_grid}-point "
+                        "grid ...")
+                    mc_p = cs.monte_carlo("poly", grid=monte_carlo_grid, step=monte_carlo_step)
+                    mc_f = (cs.monte_carlo("full", grid=monte_carlo_grid, step=monte_carlo_step)
+                            if full_model_monte_carlo else None)
+                    built.append((case, controller, cs, mc_p, mc_f))
+            for task, rec in batch.results():  # checked here as they arrive, then named
+                final = (None if rec.status != "written"
+                         else Path(certificate_dir) / Path(rec.path).name)
+                rep = None
+                if final is not None:
+                    if verify:
+                        from sosvv.checker import verify_file
+
+                        rep = verify_file(rec.path)
+                    replace_into(rec.path, final)
+                done[task.key] = (rec, final, rep, task.isolate)
+    finally:
+        if staging is not None:
+            shutil.rmtree(staging, ignore_errors=True)
     rows: list[ReproRow] = []
-    for case in cases:
-        for controller in controllers:
-            t0 = time.perf_counter()
-            cs = build_case(case, controller, **case_kwargs)
-            say(
-                f"case {case} {controller}: built in {time.perf_counter() - t0:.1f} s; "
-                f"Monte-Carlo on a {monte_carlo_grid}-point grid ..."
-            )
-            mc_p = cs.monte_carlo("poly", grid=monte_carlo_grid, step=monte_carlo_step)
-            mc_f = (
-                cs.monte_carlo("full", grid=monte_carlo_grid, step=monte_carlo_step)
-                if full_model_monte_carlo
-                else None
-            )
-            for d in orders:
-                say(f"case {case} {controller} order {d}: solving ({solver}) ...")
-                cert = verdict = None
-                certified = None
-                note = ""
-                path = (None if certificate_dir is None
-                        else Path(certificate_dir) / f"{cs.problem.name}-d{d}.json")
-                base = _current_rss_mb()
-                command = (f"sosvv reproduce --case {case} --controller {controller} --order {d}"
-                           f" --solver {solver}" + _variant_flags(case_kwargs))
-                try:
-                    if isolate:
-                        from sosvv.isolate import run_isolated
-
-                        out, mem, _ = run_isolated(_solve_order, cs.problem, d, solver, path,
-                                                   command, progress)
-                    else:
-                        out = _solve_order(cs.problem, d, solver, path, command, progress)
-                        mem = out["peak_mb"]
-                    dual, primal, status = out["dual"], out["primal"], out["status"]
-                    cpu = out["cpu"]
-                    note = "; ".join(out["notes"])
-                    # the checker's verdict on the margin solution, proved in memory by
-                    # sosvv.bound (verify_bytes): the row's certified bound even without a file
-                    verdict = out.get("checker")
-                    certified = out.get("certified_bound") if verdict == "proved" else None
-                    if verdict == "proved" and out.get("conclusions"):
-                        note = "; ".join(out["conclusions"])
-                    if out["written"]:
-                        cert = str(path)
-                        if verify:
-                            from sosvv.checker import verify_file
-
-                            rep = verify_file(path)
-                            verdict = rep.category
-                            certified = rep.claim_bound_float if verdict == "proved" else None
-                            if verdict == "proved" and rep.conclusions:
-                                note = "; ".join(rep.conclusions)
-                except SosvvError as e:
-                    dual = primal = cpu = mem = None
-                    status, note = "not solved", f"{type(e).__name__}: {e}"
-                rows.append(
-                    ReproRow(
-                        case=case,
-                        controller=controller,
-                        order=d,
-                        dual_bound=dual,
-                        primal_bound=primal,
-                        status=status,
-                        cpu_seconds=cpu,
-                        peak_rss_mb=mem,
-                        base_rss_mb=base if isolate else None,
-                        certificate=cert,
-                        verdict=verdict,
-                        certified_bound=certified,
-                        mc_poly_max=mc_p.max_cost,
-                        mc_poly_in_box=mc_p.max_cost_in_box,
-                        mc_poly_left_box=mc_p.n_left_box,
-                        mc_full_max=mc_f.max_cost if mc_f else float("nan"),
-                        mc_full_left_box=mc_f.n_left_box if mc_f else -1,
-                        mc_trajectories=mc_p.n_trajectories,
-                        paper_bound=cs.paper.bounds.get(d),
-                        paper_cpu_seconds=cs.paper.cpu_seconds.get(d),
-                        paper_mc_max=cs.paper.monte_carlo_max,
-                        fit_error_alpha=cs.fit_error["alpha"],
-                        fit_error_q=cs.fit_error["q"],
-                        note=note,
-                    )
-                )
-                say(
-                    f"case {case} {controller} order {d}: {status} dual "
-                    f"{'-' if dual is None else format(dual, '.6g')} (paper {cs.paper.bounds.get(d)})"
-                )
+    for case, controller, cs, mc_p, mc_f in built:
+        for d in orders:
+            rec, final, rep, isolated = done[f"case {case} {controller} order {d}"]
+            row = _row(case, controller, d, cs, mc_p, mc_f, rec, final, rep, isolated)
+            rows.append(row)
+            dual = "-" if row.dual_bound is None else format(row.dual_bound, ".6g")
+            say(f"case {case} {controller} order {d}: {row.status} dual {dual} "
+                f"(paper {cs.paper.bounds.get(d)})")
     return rows
+
+
+def _resumed(problem, path: Path, key: str):
+    """``done`` entry for a certificate already in place, proved and about this
+    problem; None if it must be solved."""
+    import json
+
+    from sosvv.checker import verify_file
+    from sosvv.executor import TaskRecord
+    from sosvv.regenerate import _committed_is_current
+
+    if not path.is_file():
+        return None
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+        pin = doc["hashes"]["problem"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    if not _committed_is_current({"kind": "bound"}, problem, None, path, pin):
+        return None
+    rep = verify_file(path)
+    if rep.category != "proved":
+        return None
+    sol = doc.get("solver", {})
+    rec = TaskRecord(key, "resumed", path=str(path), problem_hash=pin, summary={
+        "dual": _float(sol.get("gamma_star")), "primal": _float(sol.get("moment_bound")),
+        "status": sol.get("status", "optimal"), "cpu": None, "peak_mb": None,
+        "notes": ["resumed: this certificate was already proved, not solved again"]})
+    return rec, path, rep, False
+
+
+def _float(v):
+    try:
+        return None if v is None else float(v)
+    except (TypeError, ValueError):
+        return None
+
+
+def _row(case, controller, d, cs, mc_p, mc_f, rec, final, rep, isolated) -> ReproRow:
+    cert = verdict = certified = None
+    if rec.status == "failed":
+        dual = primal = cpu = mem = None
+        status, note = "not solved", rec.error or "failed"
+    else:
+        out = rec.summary
+        dual, primal, status, cpu = out["dual"], out["primal"], out["status"], out["cpu"]
+        mem = rec.peak_mb if isolated else out["peak_mb"]
+        note = "; ".join(out["notes"])
+        # the checker's verdict on the margin solution, proved in memory by
+        # sosvv.bound (verify_bytes): the row's certified bound even without a file
+        verdict = out.get("checker")
+        certified = out.get("certified_bound") if verdict == "proved" else None
+        if verdict == "proved" and out.get("conclusions"):
+            note = "; ".join(out["conclusions"])
+        if final is not None:
+            cert = str(final)
+            if rep is not None:
+                verdict = rep.category
+                certified = rep.claim_bound_float if verdict == "proved" else None
+                if verdict == "proved" and rep.conclusions:
+                    note = "; ".join(rep.conclusions + ([note] if rec.status == "resumed"
+                                                        else []))
+    return ReproRow(
+        case=case, controller=controller, order=d, dual_bound=dual, primal_bound=primal,
+        status=status, cpu_seconds=cpu, peak_rss_mb=mem,
+        base_rss_mb=rec.base_mb if isolated else None, certificate=cert, verdict=verdict,
+        certified_bound=certified, mc_poly_max=mc_p.max_cost,
+        mc_poly_in_box=mc_p.max_cost_in_box, mc_poly_left_box=mc_p.n_left_box,
+        mc_full_max=mc_f.max_cost if mc_f else float("nan"),
+        mc_full_left_box=mc_f.n_left_box if mc_f else -1, mc_trajectories=mc_p.n_trajectories,
+        paper_bound=cs.paper.bounds.get(d), paper_cpu_seconds=cs.paper.cpu_seconds.get(d),
+        paper_mc_max=cs.paper.monte_carlo_max, fit_error_alpha=cs.fit_error["alpha"],
+        fit_error_q=cs.fit_error["q"], note=note)
 
 
 def _solve_order(problem, d, solver, path, command, progress=None) -> dict:
@@ -189,8 +261,7 @@ def _solve_order(problem, d, solver, path, command, progress=None) -> dict:
     r = bound(problem, d, solver=solver, progress=progress)
     written = False
     if path is not None and r.margin is not None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        write_order_certificate(r, path, command=command)
+        write_order_certificate(r, Path(path), command=command)
         written = True
     return {"dual": r.dual_bound, "primal": r.primal_bound, "status": r.status.value,
             "cpu": r.cpu_seconds, "peak_mb": r.peak_rss_mb, "notes": list(r.notes),
@@ -210,17 +281,6 @@ def _variant_flags(kw: dict) -> str:
     if kw.get("eint_bound") is not None:
         out += f" --eint-bound {kw['eint_bound']:g}"
     return out
-
-
-def _current_rss_mb() -> float | None:
-    try:
-        with open("/proc/self/statm") as fh:
-            pages = int(fh.read().split()[1])
-    except (OSError, ValueError, IndexError):
-        return None
-    import os
-
-    return pages * os.sysconf("SC_PAGE_SIZE") / 2**20
 
 
 def verdicts(rows: Iterable[ReproRow], orders: Iterable[int] = (1, 2, 3), *, threshold: float = 3e-3,

@@ -78,8 +78,8 @@ class OrderResult:
     backoff: float | None = None  # the (relative) back-off of the kept margin solution
     floor: float | None = None  # its absolute back-off a (gamma* + a S), when a floor was kept
     certified: str | None = None  # the checker's category for it (in memory), if asked
-    certified_bound: float | None = None  # the checker's proved bound (level A), if proved
-    conclusions: list = field(default_factory=list)  # the checker's further conclusions
+    certified_bound: float | None = None  # the checker's proved bound (Report.proved_bound)
+    conclusions: list = field(default_factory=list)  # the checker's further Conclusions
     empty: bool = False  # the SOS program is unbounded: solver says no trajectory stays in X
 
     @property
@@ -231,9 +231,7 @@ def _check_in_memory(result: OrderResult, m: MarginResult):
 
     doc = _document(result, m, command="(in memory)")
     rep = verify_bytes(_json.dumps(doc).encode(), levels=("A", "B"))
-    lv = rep.level("A")
-    proved = lv.gamma_proved_float if (rep.category == "proved" and lv is not None) else None
-    return rep.category, proved, list(rep.conclusions)
+    return rep.category, rep.proved_bound_float, rep.findings
 
 
 def _cost_scale(prob: NormalizedProblem) -> float:

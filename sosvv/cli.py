@@ -6,7 +6,7 @@ and ``lyapunov`` with ``--verify``: any written certificate the checker does
 not prove), 2 bad input (malformed file, unknown option). Errors are one-line
 messages, never tracebacks (``SOSVV_DEBUG=1`` shows the traceback of an
 unexpected internal error). Names and messages that come from a file are
-printed escaped (``sosvv.checker.report.escape``): no control characters.
+printed escaped (``sosvv.checker.escape``): no control characters.
 """
 
 from __future__ import annotations
@@ -57,9 +57,19 @@ def _setting(text: str):
 
 def _esc(text) -> str:
     """Text from a file, printable: no newline or terminal escape survives."""
-    from .checker.report import escape
+    from .checker import escape
 
     return escape(text)
+
+
+def _leaves_x_codes():
+    from .checker import ConclusionCode
+
+    return (ConclusionCode.NO_TRAJECTORY_STAYS_IN_X,
+            ConclusionCode.NO_TRAJECTORY_STAYS_IN_X_AND_ENDS_IN_XT)
+
+
+_LEAVES_X = _leaves_x_codes()
 
 
 def _fmt(v) -> str:
@@ -120,7 +130,8 @@ def cmd_bound(args) -> int:
                 if not verdict.startswith("proved"):
                     worst = max(worst, 1)  # a written certificate the checker does not prove
         done.append(r)
-        proved_empty = r.empty and r.certified == "proved" and bool(r.conclusions)
+        proved_empty = r.empty and r.certified == "proved" and any(
+            c.code in _LEAVES_X for c in r.conclusions)
         if not r.status.converged and not proved_empty:
             worst = max(worst, 1)
         row = {"order": d, "dual_bound": r.dual_bound, "primal_bound": r.primal_bound,
@@ -129,7 +140,9 @@ def cmd_bound(args) -> int:
                "peak_rss_mb": r.peak_rss_mb, "sizes": r.sizes, "certificate": cert or None,
                "certified_bound": r.certified_bound, "certified_excess": r.certified_excess,
                "checker": r.certified, "backoff": r.backoff,
-               "verdict": verdict, "notes": r.notes, "conclusions": r.conclusions}
+               "verdict": verdict, "notes": r.notes,
+               "conclusions": [c.text for c in r.conclusions],
+               "conclusion_codes": [c.code for c in r.conclusions]}
         rows.append(row)
         if not args.json:
             cb = _fmt(r.certified_bound) if r.certified_bound is not None else (r.certified or "-")
@@ -254,9 +267,8 @@ def _verify_file(path) -> str:
     from .checker import verify_file  # the builder may call the checker, never the reverse
 
     rep = verify_file(str(path), levels=("A", "B"))
-    lv = rep.level("A")
-    if rep.category == "proved" and lv is not None and lv.gamma_proved_float is not None:
-        return f"proved <= {lv.gamma_proved_float:.6g}"
+    if rep.proved_bound_float is not None:
+        return f"proved <= {rep.proved_bound_float:.6g}"
     return rep.category  # "proved" (other kinds), "rejected" or "malformed"
 
 
@@ -556,7 +568,7 @@ def build_parser() -> argparse.ArgumentParser:
     va.set_defaults(func=cmd_validate)
 
     try:
-        from .checker.cli import add_verify_parser
+        from .checker import add_verify_parser
 
         add_verify_parser(sub)
     except ImportError:  # pragma: no cover - the checker ships with the package

@@ -300,7 +300,7 @@ def regenerate(manifest="certificates/sources.toml", *, only=None, max_seconds=N
                     _solve_entry(e, problem, XU, tmp, command)
                     rep = verify_file(tmp, levels=("A", "B"))
                     say(f"{head}: pin ok; re-solved in {time.perf_counter() - t0:.1f} s: {rep.category}")
-                    if rep.category != "proved":
+                    if not rep.proved:
                         print(f"{head}: re-solved certificate not proved: {rep.message}", file=sys.stderr)
                         failures += 1
             else:
@@ -317,7 +317,7 @@ def regenerate(manifest="certificates/sources.toml", *, only=None, max_seconds=N
         try:
             r = _solve_entry(e, problem, XU, candidate, command)
             rep = verify_file(candidate, levels=("A", "B"))
-            if rep.category == "proved":
+            if rep.proved:
                 doc = json.loads(candidate.read_text(encoding="utf-8"))
                 pins[rel] = doc["hashes"]["problem"]
                 _install(manifest, candidate, out, rel, pins[rel])
@@ -325,15 +325,14 @@ def regenerate(manifest="certificates/sources.toml", *, only=None, max_seconds=N
         finally:
             if candidate is not None:
                 _unlink_quietly(candidate)
-        lv = rep.level("A")
         what = ("SOS program unbounded" if getattr(r, "empty", False)
                 else f"gamma* {r.dual_bound:.6g}" if hasattr(r, "dual_bound")
                 else f"{r.kind} margin {r.margin:.3g}")
         say(f"{head}: {what}, {rep.category}"
-            + (f" <= {lv.gamma_proved_float:.6g}" if lv and lv.gamma_proved_float is not None else "")
+            + (f" <= {rep.proved_bound_float:.6g}" if rep.proved_bound_float is not None else "")
             + f" ({time.perf_counter() - t0:.1f} s)"
             + "".join(f"; {c}" for c in rep.conclusions))
-        if rep.category != "proved":
+        if not rep.proved:
             print(f"{head}: re-solved certificate {rep.category}, so the committed file and its "
                   f"pin are left unchanged: {rep.message}", file=sys.stderr)
             failures += 1

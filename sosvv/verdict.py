@@ -19,6 +19,11 @@ on [0, T]. :func:`validate` combines it with a barrier certificate:
   two proofs is unsound.  Never reported as a refutation: the verdict names
   both certificates and asks for a report.
 
+Beside the category ``verdict``, :attr:`Verdict.outcome` (an :class:`Outcome`
+code) and ``outcome_text`` name what was shown: a simulated trajectory that
+*leaves the analysis box X* is not a controller that fails, and a cost above
+the threshold is not a trajectory that leaves X.  Consumers test the code.
+
 Every "proved" comes from :mod:`sosvv.checker` reading the written file.
 Simulation here is falsification only (scipy on the normalised polynomial
 model that the certificates are about).
@@ -29,6 +34,7 @@ from __future__ import annotations
 import json
 import tempfile
 from dataclasses import asdict, dataclass, field
+from enum import StrEnum
 from pathlib import Path
 
 import numpy as np
@@ -37,8 +43,37 @@ from scipy.integrate import solve_ivp
 from .model import NormalizedProblem, Problem
 
 
+class Outcome(StrEnum):
+    """What :func:`validate` showed, named for what was shown (texts: :data:`OUTCOME_TEXT`)."""
+
+    VALIDATED = "validated"  # stays in X proved, and the bound proved (<= threshold)
+    BOUND_ONLY = "bound-only"  # a bound proved, no barrier: conditional on staying in X
+    LEAVES_X = "leaves-X"  # simulated: a trajectory from X0 leaves the analysis box X
+    EXCEEDS_THRESHOLD = "exceeds-threshold"  # simulated: a final cost above the threshold
+    NO_TRAJECTORY_STAYS_IN_X = "no-trajectory-stays-in-X"  # proved by the checker
+    BOUND_ABOVE_THRESHOLD = "bound-above-threshold"  # proved bound, barrier, but above it
+    INCONCLUSIVE = "inconclusive"  # nothing proved and nothing refuted
+    INCONSISTENT = "inconsistent"  # "stays in X" and "no trajectory stays in X" both proved
+
+
+OUTCOME_TEXT = {
+    Outcome.VALIDATED: "stays in X (proved) and the cost bound is proved",
+    Outcome.BOUND_ONLY: "cost bound proved, conditional on staying in X (no barrier proved)",
+    Outcome.LEAVES_X: "a simulated trajectory leaves the analysis box X",
+    Outcome.EXCEEDS_THRESHOLD: "a simulated trajectory's final cost exceeds the threshold",
+    Outcome.NO_TRAJECTORY_STAYS_IN_X: "no trajectory from X0 stays in X (proved)",
+    Outcome.BOUND_ABOVE_THRESHOLD: "stays in X (proved), but the proved bound is above the "
+                                   "threshold",
+    Outcome.INCONCLUSIVE: "nothing proved and nothing refuted",
+    Outcome.INCONSISTENT: "both 'stays in X' and 'no trajectory stays in X' proved: one proof "
+                          "is unsound",
+}
+
+
 @dataclass
 class Verdict:
+    """The combined verdict of :func:`validate` (see the module docstring)."""
+
     problem: str
     verdict: str  # validated | bound only | refuted | inconclusive | inconsistent
     barrier_order: int | None  # order at which a barrier was proved
@@ -56,9 +91,12 @@ class Verdict:
     barrier_certificate: str | None = None  # the file that proved "stays in X"
     refutation_certificate: str | None = None  # the file that proved "no trajectory stays"
     inconsistency: str | None = None  # both of the above were proved
+    outcome: str = Outcome.INCONCLUSIVE  # an Outcome code: what was shown
+    outcome_text: str = OUTCOME_TEXT[Outcome.INCONCLUSIVE]
 
     def to_text(self) -> str:
-        lines = [f"{self.problem}: {self.verdict.upper()}"]
+        """Human-readable lines: the verdict named for what was shown, then the evidence."""
+        lines = [f"{self.problem}: {self.verdict.upper()} - {self.outcome_text}"]
         if self.barrier_order is not None:
             lines.append(f"  stays in X on [0, T]: proved (barrier of order {self.barrier_order})")
         else:
@@ -81,7 +119,26 @@ class Verdict:
         return "\n".join(lines)
 
     def to_dict(self) -> dict:
+        """The verdict as JSON-able data (``outcome`` and ``outcome_text`` beside ``verdict``)."""
         return asdict(self)
+
+
+def _outcome(v: Verdict) -> Outcome:
+    """The code of what ``v`` shows; a proof outranks a simulation."""
+    if v.verdict == "inconsistent":
+        return Outcome.INCONSISTENT
+    if v.verdict == "refuted":
+        if v.refutation_proved:
+            return Outcome.NO_TRAJECTORY_STAYS_IN_X
+        kind = (v.counterexample or {}).get("kind")
+        return Outcome.EXCEEDS_THRESHOLD if kind == "cost above threshold" else Outcome.LEAVES_X
+    if v.verdict == "validated":
+        return Outcome.VALIDATED
+    if v.verdict == "bound only":
+        return Outcome.BOUND_ONLY
+    if v.certified_bound is not None and v.barrier_order is not None:
+        return Outcome.BOUND_ABOVE_THRESHOLD
+    return Outcome.INCONCLUSIVE
 
 
 def _interval_box(polys, nv):
@@ -235,8 +292,7 @@ def validate(problem: Problem, orders=(1, 2, 3), *, threshold: float | None = No
     from .atomic import output_path
     from .bound import bound, write_order_certificate
     from .certificate import build_barrier_certificate, write_certificate
-    from .checker import verify_file
-    from .checker.verify import AND_ENDS_IN_XT, NO_TRAJECTORY_STAYS
+    from .checker import ConclusionCode, verify_file
     from .errors import SosvvError
     from .safety import barrier
 
@@ -303,7 +359,7 @@ def validate(problem: Problem, orders=(1, 2, 3), *, threshold: float | None = No
     if certified_bound is not None:
         v.certified_bound, v.bound_order = float(certified_bound[0]), int(certified_bound[1])
     if proved_leaves_X is not None:
-        _proved_refutation(v, proved_leaves_X, NO_TRAJECTORY_STAYS)
+        _proved_refutation(v, proved_leaves_X, OUTCOME_TEXT[Outcome.NO_TRAJECTORY_STAYS_IN_X])
     for d in (orders if bound_orders is None else bound_orders):
         try:
             r = bound(problem, d, solver=solver, settings=settings)
@@ -316,15 +372,14 @@ def validate(problem: Problem, orders=(1, 2, 3), *, threshold: float | None = No
         write_order_certificate(r, path)
         rep = verify_file(path, levels=("A", "B"))
         v.certificates.append({"file": str(path), "kind": "terminal_cost_bound", "category": rep.category})
-        lv = rep.level("A")
-        if rep.category == "proved" and rep.conclusions:
-            if AND_ENDS_IN_XT not in rep.conclusions[0]:  # with XT it says less than "leaves X"
+        if rep.proved and rep.conclusions:
+            if rep.concludes(ConclusionCode.NO_TRAJECTORY_STAYS_IN_X):
                 _proved_refutation(v, str(path), rep.conclusions[0])
-            else:
+            else:  # with XT: none stays in X *and* ends in XT, which says less than "leaves X"
                 v.notes.append(f"bound order {d}: {rep.conclusions[0]}")
             continue
-        if rep.category == "proved" and lv is not None and lv.gamma_proved_float is not None:
-            g = lv.gamma_proved_float
+        if rep.proved_bound_float is not None:
+            g = rep.proved_bound_float
             if v.certified_bound is None or g < v.certified_bound:
                 v.certified_bound, v.bound_order = g, d
         say(f"bound order {d}: {rep.category}")
@@ -340,6 +395,10 @@ def validate(problem: Problem, orders=(1, 2, 3), *, threshold: float | None = No
             else:
                 v.verdict = "inconclusive"
                 v.notes.append("the certified bound is above the threshold")
+    v.outcome = _outcome(v)
+    v.outcome_text = OUTCOME_TEXT[v.outcome]
+    if v.outcome is Outcome.LEAVES_X and v.counterexample:
+        v.outcome_text += f" (at t = {v.counterexample['exit_time_user']:.4g})"
     return v
 
 

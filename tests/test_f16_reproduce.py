@@ -40,10 +40,15 @@ def test_case3_order2_is_a_proved_refutation(tmp_path):
     (r,) = rows
     assert r.status == "dual_infeasible" and r.verdict == "proved"
     assert r.certified_bound < 0 and "no trajectory from X0 stays in X" in r.note
+    assert r.conclusion_codes == ("no-trajectory-stays-in-X",)  # the code verdicts() tests
+    from sosvv.checker import verify_file
+
+    assert r.certified_bound == verify_file(r.certificate).proved_bound_float  # one number
     assert r.mc_poly_left_box == r.mc_trajectories  # Monte-Carlo agrees: every one leaves
     vs = verdicts(rows, orders=(1,), samples=3)
     v = vs[(3, "lqr")]
     assert v.verdict == "refuted" and v.refutation_proved and r.certificate in v.notes[-1]
+    assert v.outcome == "no-trajectory-stays-in-X"
 
 
 def test_recorded_certified_bounds_are_consistent_with_monte_carlo():

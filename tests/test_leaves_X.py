@@ -10,11 +10,11 @@ import sympy as sp
 
 from sosvv.bound import bound, write_order_certificate
 from sosvv.certificate import problem_block
-from sosvv.checker import verify_bytes, verify_file
+from sosvv.checker import ConclusionCode, verify_bytes, verify_file
 from sosvv.format import sha256_of
 from sosvv.model import Box, Cell, Problem, Semialgebraic, State
 from sosvv.solvers import Status
-from sosvv.verdict import simulate, validate
+from sosvv.verdict import Outcome, simulate, validate
 
 t, x = sp.symbols("t x")
 
@@ -30,10 +30,13 @@ def test_unbounded_sos_program_gives_a_proved_empty_set(tmp_path):
     r = bound(drift(1.0), 2)
     assert r.status is Status.DUAL_INFEASIBLE and r.empty
     assert r.certified == "proved" and r.certified_bound < -1  # below min x^2 >= -1 (box floor)
-    assert r.conclusions and "no trajectory from X0 stays in X" in r.conclusions[0]
+    assert r.conclusions and "no trajectory from X0 stays in X" in r.conclusions[0].text
+    assert r.conclusions[0].code == ConclusionCode.NO_TRAJECTORY_STAYS_IN_X
     path = write_order_certificate(r, tmp_path / "empty.json")
     rep = verify_file(path)
-    assert rep.category == "proved" and rep.conclusions
+    assert rep.category == "proved" and rep.concludes(ConclusionCode.NO_TRAJECTORY_STAYS_IN_X)
+    assert rep.to_dict()["conclusion_codes"] == ["no-trajectory-stays-in-X"]
+    assert rep.proved_bound_float == r.certified_bound
     assert "=> no trajectory" in rep.to_text()
     # the same certificate on a system whose trajectories stay (x' = 0): rejected
     doc = json.loads(path.read_text())
@@ -43,7 +46,8 @@ def test_unbounded_sos_program_gives_a_proved_empty_set(tmp_path):
     doc["problem"]["claim"] = claim
     doc["hashes"]["problem"] = sha256_of(doc["problem"])
     rep2 = verify_bytes(json.dumps(doc).encode())
-    assert rep2.category != "proved" and not rep2.conclusions
+    assert rep2.category != "proved" and not rep2.conclusions and not rep2.conclusion_codes
+    assert rep2.proved_bound is None
 
 
 def test_ordinary_bound_draws_no_conclusion():
@@ -56,6 +60,8 @@ def test_ordinary_bound_draws_no_conclusion():
 def test_validate_reports_a_proved_refutation(tmp_path):
     v = validate(drift(1.0), orders=(2,), samples=5, certificate_dir=tmp_path)
     assert v.verdict == "refuted" and v.refutation_proved
+    assert v.outcome == Outcome.NO_TRAJECTORY_STAYS_IN_X  # a proof outranks the simulated exits
+    assert "no trajectory from X0 stays in X (proved)" in v.to_text()
     assert v.barrier_orders_tried == []  # a simulated exit: no barrier can exist
     assert v.left_X == v.simulated == 5
     assert "refutation proved" in v.to_text()
@@ -97,6 +103,7 @@ def test_stays_in_X_and_no_trajectory_stays_is_inconsistent_not_a_refutation(tmp
                  bound_orders=(), proved_leaves_X=forged)
     assert v.barrier_order == 2 and v.barrier_certificate
     assert v.verdict == "inconsistent" and not v.refutation_proved
+    assert v.outcome == Outcome.INCONSISTENT and v.to_dict()["outcome"] == "inconsistent"
     assert v.refutation_certificate == forged
     text = v.to_text()
     assert "INCONSISTENT" in text and forged in text and v.barrier_certificate in text

@@ -109,6 +109,9 @@ def test_validate_refutes_a_system_that_leaves_X():
 
     v = validate(one_d(1.0), (1, 2), samples=20)
     assert v.verdict == "refuted" and v.left_X > 0 and v.counterexample["kind"] == "leaves X"
+    # named for what was shown: a simulated exit from the analysis box, not a proof
+    assert v.outcome == "leaves-X" and "leaves the analysis box X" in v.outcome_text
+    assert v.to_text().splitlines()[0].endswith(v.outcome_text)
     assert v.barrier_order is None
     # the bound alone would have looked fine: it is proved, but only for trajectories that stay in X
     assert v.certified_bound is not None

@@ -23,6 +23,13 @@ Public API::
     verify_bytes(data, levels=..., file="<bytes>") -> Report
     load_file(path) -> Certificate            # raises MalformedCertificate
     verify_certificate(cert, levels=...) -> Report
+    Report.category: Category                  # proved / rejected / ... (outcomes.py)
+    Report.claim: ClaimCode                    # what a proof establishes
+    Report.proved_bound(_float)                # the one certified number of a cost bound
+    Report.concludes(ConclusionCode.X) -> bool # a further conclusion, by code
+
+The builder (sosvv.bound, sosvv.cli, sosvv.verdict, ...) imports only the names
+in ``__all__`` below, never a submodule (tests/test_checker_imports.py).
 
 Resource limits (file size, states, degree, terms, Gram block size, Gram
 entries, checking time and memory) are enforced while loading and checking:
@@ -37,12 +44,20 @@ from collections.abc import Sequence
 from . import limits
 from .errors import CheckerError, MalformedCertificate
 from .loader import Certificate, load_bytes, load_document, load_file
-from .report import LevelReport, ObligationResult, Report
+from .outcomes import EXIT_CODES, Category, ClaimCode, Conclusion, ConclusionCode, Status
+from .report import LevelReport, ObligationResult, Report, escape
 from .verify import LEVELS, verify_certificate
 
 
 def _malformed(file: str, e: MalformedCertificate) -> Report:
-    return Report(file=file, category="malformed", message=str(e), malformed_path=e.path)
+    return Report(file=file, category=Category.MALFORMED, message=str(e), malformed_path=e.path)
+
+
+def add_verify_parser(subparsers):
+    """Add the ``verify`` subcommand to an argparse ``subparsers`` (see :mod:`.cli`)."""
+    from .cli import add_verify_parser as add
+
+    return add(subparsers)
 
 
 def verify_file(
@@ -52,7 +67,8 @@ def verify_file(
     samples: int = 200,
     seed: int = 0,
 ) -> Report:
-    """Load and verify one file; a malformed file gives a ``malformed`` report."""
+    """Load and verify one file (levels A and B by default; C with ``samples``
+    random points and ``seed``); a malformed file gives a ``malformed`` report."""
     try:
         with limits.time_budget():
             cert = load_file(path)
@@ -69,6 +85,7 @@ def verify_bytes(
     seed: int = 0,
     file: str = "<bytes>",
 ) -> Report:
+    """:func:`verify_file` for a certificate held in memory (``file`` names it in the report)."""
     try:
         with limits.time_budget():
             cert = load_bytes(data)
@@ -78,13 +95,22 @@ def verify_bytes(
 
 
 __all__ = [
+    "EXIT_CODES",
     "LEVELS",
+    "Category",
     "Certificate",
     "CheckerError",
+    "ClaimCode",
+    "Conclusion",
+    "ConclusionCode",
     "LevelReport",
     "MalformedCertificate",
     "ObligationResult",
     "Report",
+    "Status",
+    "add_verify_parser",
+    "escape",
+    "limits",
     "load_bytes",
     "load_document",
     "load_file",

@@ -3,7 +3,7 @@
 A :class:`Report` per file; inside it one :class:`LevelReport` per level run
 (A exact, B rigorous binary64, C falsification) and inside that one
 :class:`ObligationResult` per derived obligation.  ``category`` summarises the
-file: ``proved`` (every requested rigorous level proved the claim),
+file (a :class:`~sosvv.checker.outcomes.Category`): ``proved`` (every requested rigorous level proved the claim),
 ``rejected`` (something did not prove, or level C refuted), ``stale-pin``
 (the problem hash differs from its lock-file pin), ``unpinned`` (with a lock
 file: a certificate that has no pin), ``unchecked`` (with a lock file: a file
@@ -23,17 +23,12 @@ import math
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
-PROVED, REFUTED, INCONCLUSIVE = "proved", "refuted", "inconclusive"
-CATEGORIES = ("proved", "rejected", "stale-pin", "unpinned", "unchecked", "skipped", "malformed")
-EXIT_CODES = {
-    "proved": 0,
-    "rejected": 1,
-    "stale-pin": 1,
-    "unpinned": 1,
-    "unchecked": 1,
-    "skipped": 0,
-    "malformed": 2,
-}
+from .outcomes import EXIT_CODES, Category, ClaimCode, Conclusion, ConclusionCode, Status
+
+PROVED, REFUTED, INCONCLUSIVE = Status.PROVED, Status.REFUTED, Status.INCONCLUSIVE
+CATEGORIES = tuple(Category)
+# keys of Report.to_dict() derived from the fields (not fields themselves)
+_DERIVED = ("proved_bound", "proved_bound_float")
 
 _SHORT_ESCAPES = {"\n": "\\n", "\r": "\\r", "\t": "\\t"}
 
@@ -84,6 +79,10 @@ class ObligationResult:
 
 @dataclass
 class LevelReport:
+    """One level's verdict: its status, the certified figures (exact strings in
+    ``figures``; for a cost bound ``gamma_proved = gamma + e_initial + e_terminal
+    + max_j e_cell_j``) and one :class:`ObligationResult` per obligation."""
+
     level: str
     status: str
     gamma_proved: str | None = None
@@ -96,6 +95,9 @@ class LevelReport:
 
 @dataclass
 class Report:
+    """One file's verdict (see the module docstring); ``proved_bound`` is the
+    one certified number to quote for a cost bound."""
+
     file: str
     category: str
     message: str = ""
@@ -112,28 +114,87 @@ class Report:
     kind: str | None = None
     # what else the proved claim implies, derived by the checker itself; so far
     # only "no trajectory from X0 stays in X on [0, T]" (a terminal-cost bound
-    # below the minimum of the cost on X)
+    # below the minimum of the cost on X): the texts here, their codes
+    # (ConclusionCode) in ``conclusion_codes``, index by index
     conclusions: list[str] = field(default_factory=list)
+    conclusion_codes: list[str] = field(default_factory=list)
+    claim: str | None = None  # a ClaimCode: what a proof of this file establishes
 
     @property
     def exit_code(self) -> int:
-        return EXIT_CODES[self.category]
+        """0 proved or skipped, 1 rejected / stale-pin / unpinned / unchecked, 2 malformed."""
+        return EXIT_CODES[Category(self.category)]
+
+    @property
+    def proved(self) -> bool:
+        """The file is ``proved`` (every requested rigorous level proved its claim)."""
+        return self.category == Category.PROVED
+
+    @property
+    def findings(self) -> list[Conclusion]:
+        """The conclusions as :class:`Conclusion` values (code and text, index by index)."""
+        return [Conclusion(ConclusionCode(k), t)
+                for k, t in zip(self.conclusion_codes, self.conclusions, strict=True)]
+
+    def add_conclusion(self, c: Conclusion) -> None:
+        """Record a conclusion: its text in ``conclusions``, its code beside it."""
+        self.conclusions.append(c.text)
+        self.conclusion_codes.append(c.code)
+
+    def concludes(self, code: ConclusionCode) -> bool:
+        """The checker proved the claim and derived the conclusion ``code`` from it."""
+        return self.proved and code in self.conclusion_codes
+
+    def _bound_level(self) -> LevelReport | None:
+        if not self.proved or self.claim not in (None, ClaimCode.COST_BOUND):
+            return None
+        rigorous = [lv for lv in self.levels if lv.level in ("A", "B") and lv.status == PROVED
+                    and lv.gamma_proved is not None]
+        # A and B charge the same residuals, so they agree; the largest is kept
+        return max(rigorous, key=lambda lv: lv.gamma_proved_float, default=None)
+
+    @property
+    def proved_bound(self) -> str | None:
+        """The certified bound of a proved cost-bound file, exact (a number string).
+
+        It is ``gamma_proved = gamma + e_initial + e_terminal + max_j e_cell_j``
+        of the rigorous levels, the number the checker proved to bound the cost
+        (``<= claim_bound``, the file's own claim, which it implies).  None unless
+        the file is proved and states a cost bound.
+        """
+        lv = self._bound_level()
+        return None if lv is None else lv.gamma_proved
+
+    @property
+    def proved_bound_float(self) -> float | None:
+        """:attr:`proved_bound` as the nearest float; None when there is none."""
+        lv = self._bound_level()
+        return None if lv is None else lv.gamma_proved_float
 
     def level(self, name: str) -> LevelReport | None:
+        """The report of level ``name`` ("A", "B" or "C"), None if it was not run."""
         for lv in self.levels:
             if lv.level == name:
                 return lv
         return None
 
     def to_dict(self) -> dict[str, Any]:
-        return _finite(asdict(self))
+        """The report as JSON-able data: the fields, plus ``proved_bound`` and
+        ``proved_bound_float`` (derived; ignored by :meth:`from_dict`)."""
+        d = asdict(self)
+        d["proved_bound"], d["proved_bound_float"] = self.proved_bound, self.proved_bound_float
+        return _finite(d)
 
     def to_json(self, indent: int | None = 2) -> str:
+        """:meth:`to_dict` as JSON text (no NaN or Infinity)."""
         return json.dumps(self.to_dict(), indent=indent, sort_keys=False, allow_nan=False)
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Report:
+        """The inverse of :meth:`to_dict`; unknown keys are an error."""
         d = dict(d)
+        for k in _DERIVED:
+            d.pop(k, None)
         levels = []
         for lv in d.pop("levels", []):
             lv = dict(lv)
@@ -147,9 +208,11 @@ class Report:
 
     @classmethod
     def from_json(cls, text: str) -> Report:
+        """The inverse of :meth:`to_json`."""
         return cls.from_dict(json.loads(text))
 
     def to_text(self) -> str:
+        """Human-readable lines, every one escaped (see :func:`escape`)."""
         lines = [
             f"{self.file}: {self.category.upper()}" + (f" - {self.message}" if self.message else "")
         ]

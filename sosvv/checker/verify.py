@@ -42,6 +42,7 @@ from .obligations import (
     structural_problems,
 )
 from .psd import psd_exact_or_ball, rump_posdef, unpack
+from .outcomes import Category, ClaimCode, Conclusion, ConclusionCode, Status
 from .report import INCONCLUSIVE, PROVED, REFUTED, LevelReport, ObligationResult, Report
 
 LEVELS = ("A", "B", "C")
@@ -330,7 +331,7 @@ def run_rigorous_level(an: Analysis, level: str) -> LevelReport:
     if all_proved and ok:
         status = PROVED
     elif any(r.status == REFUTED for r in results) or an.problems or (all_proved and ok is False):
-        status = "rejected"
+        status = Status.REJECTED
     else:
         status = INCONCLUSIVE
     details = {"claim": why} if all_proved and why else {}
@@ -347,6 +348,26 @@ def run_rigorous_level(an: Analysis, level: str) -> LevelReport:
         details=details,
         figures={k: fmt.encode_number(v) for k, v in figures.items()},
     )
+
+
+def claim_code(cert: Certificate) -> ClaimCode:
+    """What a proof of this file establishes, as a code (see :func:`claim_sentence`)."""
+    prob = cert.problem
+    if prob.kind == fmt.PROBLEM_KIND:
+        return ClaimCode.COST_BOUND
+    if prob.kind == fmt.BARRIER_KIND:
+        return ClaimCode.STAYS_IN_X if prob.form == "stay_in_X" else ClaimCode.AVOIDS_XU
+    return ClaimCode.LYAPUNOV
+
+
+def leaves_X_conclusion(prob, floor: Fraction) -> Conclusion:
+    """A proved bound below ``floor <= min_X phi``: no trajectory from X0 stays in X
+    on [0, T] (with XT: none stays in X and ends in XT), as a code and a sentence."""
+    code = (ConclusionCode.NO_TRAJECTORY_STAYS_IN_X_AND_ENDS_IN_XT if prob.XT
+            else ConclusionCode.NO_TRAJECTORY_STAYS_IN_X)
+    ends = AND_ENDS_IN_XT if prob.XT else ""
+    return Conclusion(code, f"{NO_TRAJECTORY_STAYS}{ends} (proved: the bound is below the "
+                            f"cost's minimum on X, >= {P.to_float(floor):.6g})")
 
 
 def claim_sentence(cert: Certificate, figures: dict | None = None) -> str:
@@ -432,7 +453,8 @@ def verify_certificate(
     prob = cert.problem
     report = Report(
         file=file,
-        category="rejected",
+        category=Category.REJECTED,
+        claim=claim_code(cert),
         problem_name=prob.name,
         problem_hash=cert.problem_hash,
         claim_bound=None if prob.bound is None else fmt.encode_number(prob.bound),
@@ -454,18 +476,14 @@ def verify_certificate(
     rigorous = [r for r in report.levels if r.level in ("A", "B")]
     refuted = any(r.status == REFUTED for r in report.levels if r.level == "C")
     if rigorous and all(r.status == PROVED for r in rigorous) and not refuted:
-        report.category = "proved"
+        report.category = Category.PROVED
         report.message = "claim proved: " + claim_sentence(cert, rigorous[0].figures)
         if prob.kind == fmt.PROBLEM_KIND:
             floor = cost_floor(prob)
             if floor is not None and prob.bound < floor:
                 # phi(x(T)) <= bound < min_X phi is impossible for a trajectory
                 # that stays in X: the set of such trajectories is empty
-                ends = AND_ENDS_IN_XT if prob.XT else ""
-                report.conclusions.append(
-                    f"{NO_TRAJECTORY_STAYS}{ends} (the bound is below the cost's minimum "
-                    f"on X, >= {P.to_float(floor):.6g})"
-                )
+                report.add_conclusion(leaves_X_conclusion(prob, floor))
     else:
         bad = [
             f"level {r.level} {r.status}"

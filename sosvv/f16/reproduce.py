@@ -19,7 +19,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from sosvv.checker.verify import NO_TRAJECTORY_STAYS
+from sosvv.checker import ConclusionCode
 from sosvv.f16.cases import CASES, CONTROLLERS, build_case
 
 
@@ -51,9 +51,13 @@ class ReproRow:
     fit_error_q: float
     note: str = ""
     base_rss_mb: float | None = None  # the parent's resident memory when the child was forked
+    conclusion_codes: tuple = ()  # the checker's ConclusionCodes for this file (note: their texts)
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        """The row as JSON-able data (field names as keys)."""
+        d = asdict(self)
+        d["conclusion_codes"] = list(self.conclusion_codes)
+        return d
 
 
 def reproduce(
@@ -108,6 +112,7 @@ def reproduce(
                 say(f"case {case} {controller} order {d}: solving ({solver}) ...")
                 cert = verdict = None
                 certified = None
+                codes: tuple = ()
                 note = ""
                 path = (None if certificate_dir is None
                         else Path(certificate_dir) / f"{cs.problem.name}-d{d}.json")
@@ -133,9 +138,10 @@ def reproduce(
 
                             rep = verify_file(path)
                             verdict = rep.category
-                            certified = rep.claim_bound_float if verdict == "proved" else None
-                            if verdict == "proved" and rep.conclusions:
+                            certified = rep.proved_bound_float  # None unless proved
+                            if rep.proved and rep.conclusions:
                                 note = "; ".join(rep.conclusions)
+                                codes = tuple(rep.conclusion_codes)
                 except SosvvError as e:
                     dual = primal = cpu = mem = None
                     status, note = "not solved", f"{type(e).__name__}: {e}"
@@ -165,6 +171,7 @@ def reproduce(
                         fit_error_alpha=cs.fit_error["alpha"],
                         fit_error_q=cs.fit_error["q"],
                         note=note,
+                        conclusion_codes=codes,
                     )
                 )
                 say(
@@ -230,7 +237,8 @@ def verdicts(rows: Iterable[ReproRow], orders: Iterable[int] = (1, 2, 3), *, thr
     out = {}
     for key in sorted({(r.case, r.controller) for r in rows}):
         mine = [r for r in rows if (r.case, r.controller) == key]
-        empty = [r.certificate for r in mine if r.verdict == "proved" and NO_TRAJECTORY_STAYS in r.note]
+        empty = [r.certificate for r in mine if r.verdict == "proved"
+                 and ConclusionCode.NO_TRAJECTORY_STAYS_IN_X in r.conclusion_codes]
         proved = [(r.certified_bound, r.order) for r in mine
                   if r.certified_bound is not None and r.certificate not in empty]
         best = min(proved) if proved else None
@@ -244,8 +252,10 @@ def verdicts(rows: Iterable[ReproRow], orders: Iterable[int] = (1, 2, 3), *, thr
 
 
 def format_verdicts(vs: dict) -> str:
+    """Plain-text table of :func:`verdicts`: one line per case x controller, the
+    verdict named for what was shown (``Verdict.outcome_text``) in the last column."""
     lines = [f"{'case':>4} {'ctrl':>5}  {'verdict':<12} {'barrier':<34} {'certified bound':<22} "
-             f"{'simulated: left X':<18}"]
+             f"{'simulated: left X':<18} shown"]
     for (case, ctrl), v in vs.items():
         bar = (f"proved, order {v.barrier_order}" if v.barrier_order is not None
                else f"none (orders {','.join(map(str, v.barrier_orders_tried))})"
@@ -255,7 +265,7 @@ def format_verdicts(vs: dict) -> str:
         bnd = (f"{v.certified_bound:.4g} (order {v.bound_order})" if v.certified_bound is not None
                else "-")
         lines.append(f"{case:>4} {ctrl:>5}  {v.verdict:<12} {bar:<34} {bnd:<22} "
-                     f"{v.left_X}/{v.simulated}")
+                     f"{f'{v.left_X}/{v.simulated}':<18} {v.outcome_text}")
     return "\n".join(lines)
 
 

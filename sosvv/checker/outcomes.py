@@ -1,0 +1,93 @@
+"""The checker's closed vocabularies: what a report can say, as codes with texts.
+
+Every outcome that travels between modules is a member of one of these
+enums (a :class:`enum.StrEnum`, so it compares equal to, and is written to
+JSON as, its value: ``Category.PROVED == "proved"``).  Consumers test codes,
+never prose: the texts beside them are for people and may be reworded.
+
+* :class:`Category` -- one file's summary (``Report.category``);
+* :class:`Status` -- one level's or one obligation's status;
+* :class:`ClaimCode` -- what a proof of the file establishes (``Report.claim``);
+* :class:`ConclusionCode` with :class:`Conclusion` -- what *else* the proved
+  claim implies, derived by the checker itself (``Report.conclusions`` holds
+  the texts, ``Report.conclusion_codes`` the codes beside them).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import StrEnum
+
+
+class Category(StrEnum):
+    """One file's summary; :data:`EXIT_CODES` maps each to the CLI's exit code."""
+
+    PROVED = "proved"  # every requested rigorous level proved the claim
+    REJECTED = "rejected"  # something did not prove, or level C refuted
+    STALE_PIN = "stale-pin"  # the problem hash differs from its lock-file pin
+    UNPINNED = "unpinned"  # with a lock file: a certificate that has no pin
+    UNCHECKED = "unchecked"  # with a lock file: a searched file that is no certificate
+    SKIPPED = "skipped"  # a searched file that is no certificate, no lock file given
+    MALFORMED = "malformed"  # the file could not be loaded
+
+
+EXIT_CODES: dict[Category, int] = {
+    Category.PROVED: 0,
+    Category.REJECTED: 1,
+    Category.STALE_PIN: 1,
+    Category.UNPINNED: 1,
+    Category.UNCHECKED: 1,
+    Category.SKIPPED: 0,
+    Category.MALFORMED: 2,
+}
+
+
+class Status(StrEnum):
+    """The status of one level (A, B, C) or of one obligation at one level."""
+
+    PROVED = "proved"
+    REFUTED = "refuted"  # a Gram block not PSD, an obligation missing, a sample violating it
+    INCONCLUSIVE = "inconclusive"  # neither proved nor refuted at this level
+    REJECTED = "rejected"  # a rigorous level whose obligations do not add up to the claim
+    NOT_REFUTED = "not refuted"  # level C found no counterexample (never a proof)
+
+
+class ClaimCode(StrEnum):
+    """What a proof of the file establishes (the text is :func:`claim_sentence`'s)."""
+
+    COST_BOUND = "cost-bound"  # worst terminal (+ running) cost <= claim.bound
+    STAYS_IN_X = "stays-in-X"  # every trajectory from X0 stays in X (barrier, stay_in_X)
+    AVOIDS_XU = "avoids-XU"  # no trajectory from X0 that stays in X enters XU
+    LYAPUNOV = "lyapunov"  # {V < level} is invariant and attracted to 0
+
+
+class ConclusionCode(StrEnum):
+    """A further consequence of a proved claim, derived by the checker."""
+
+    # a cost bound below the cost's minimum on X: the set of trajectories from X0
+    # that stay in X on [0, T] is empty (proved)
+    NO_TRAJECTORY_STAYS_IN_X = "no-trajectory-stays-in-X"
+    # the same with a terminal set XT: no trajectory stays in X *and* ends in XT,
+    # which says less (a trajectory may stay in X and end outside XT)
+    NO_TRAJECTORY_STAYS_IN_X_AND_ENDS_IN_XT = "no-trajectory-stays-in-X-and-ends-in-XT"
+
+
+@dataclass(frozen=True)
+class Conclusion:
+    """One conclusion: a code to test and a sentence to print."""
+
+    code: ConclusionCode
+    text: str
+
+    def __str__(self) -> str:
+        return self.text
+
+
+__all__ = [
+    "EXIT_CODES",
+    "Category",
+    "ClaimCode",
+    "Conclusion",
+    "ConclusionCode",
+    "Status",
+]

@@ -221,59 +221,14 @@ def _envelope(kind_problem: dict, cert: dict, solver: str, solver_version: str, 
     }
 
 
-def barrier_problem_block(prob: NormalizedProblem, XU, horizon: str) -> dict:
-    """The ``problem`` object of a ``barrier_safety`` file (deterministic from the source)."""
-    form = "stay_in_X" if XU is None else "avoid_XU"
-    base = problem_block(prob, 0.0)
-    what = ("stays in X on [0, T]" if form == "stay_in_X"
-            else "that stays in X never enters XU")
-    when = "for all t >= 0" if horizon == "infinite" else f"on [0, T], T = {float(prob.horizon):g}"
-    keys = ("name", "region", "dynamics", "nonpolynomial")
-    of = (" of the non-polynomial system (its true dynamics, given by the cells' "
-          "'nonpolynomial' expressions)") if any(c.model_error is not None for c in prob.cells) else ""
-    return {
-        "kind": "barrier_safety", "name": prob.name, "variables": base["variables"],
-        "scaling": base["scaling"], "horizon": base["horizon"],
-        "sets": {"X": base["sets"]["X"], "X0": base["sets"]["X0"],
-                 "XU": None if XU is None else [_float_poly(g) for g in XU]},
-        "cells": [{k: c[k] for k in keys if k in c} for c in base["cells"]],
-        "claim": {"statement": f"Every trajectory{of} of '{prob.name}' from X0 {what} ({when}).",
-                  "form": form, "horizon": horizon},
-    }
+def __getattr__(name: str):
+    """The barrier and Lyapunov blocks live in their kind modules (sosvv.kinds)."""
+    if name in ("barrier_problem_block", "build_barrier_certificate"):
+        from .kinds import barrier
 
+        return getattr(barrier, name)
+    if name in ("lyapunov_problem_block", "build_lyapunov_certificate"):
+        from .kinds import lyapunov
 
-def build_barrier_certificate(prob: NormalizedProblem, cs, *, command: str | None = None) -> dict:
-    """File for a :func:`sosvv.safety.barrier` solve (kind ``barrier_safety``)."""
-    if cs.x is None:
-        raise ValueError("no barrier solution to write")
-    problem = barrier_problem_block(prob, cs.info.get("unsafe"), cs.info.get("horizon", "finite"))
-    cert = {"epsilon": encode_number(1.0), "decay": encode_number(float(cs.info.get("decay", 1.0))),
-            "barrier": _float_poly(cs.polynomial),
-            "obligations": _generic_obligations(cs.builder, cs.x)}
-    info = {"status": cs.status.value, "margin_lambda": repr(cs.margin)}
-    return _envelope(problem, cert, cs.solver, cs.solver_version, cs.order, info, command)
-
-
-def lyapunov_problem_block(prob: NormalizedProblem) -> dict:
-    """The ``problem`` object of a ``lyapunov`` file (deterministic from the source)."""
-    base = problem_block(prob, 0.0)
-    return {
-        "kind": "lyapunov", "name": prob.name, "variables": base["variables"],
-        "scaling": base["scaling"], "horizon": base["horizon"], "sets": {"X": base["sets"]["X"]},
-        "cells": [{k: c[k] for k in ("name", "region", "dynamics")} for c in base["cells"]],
-        "claim": {"statement": f"V is a Lyapunov function of '{prob.name}' on X: the component of "
-                               "{V < level} containing 0 is invariant and attracted to 0."},
-    }
-
-
-def build_lyapunov_certificate(prob: NormalizedProblem, cs, *, command: str | None = None) -> dict:
-    """File for a :func:`sosvv.safety.lyapunov` solve (kind ``lyapunov``), faces included."""
-    if cs.x is None or cs.level is None or cs.level_x is None:
-        raise ValueError("no Lyapunov solution with a sublevel set to write")
-    problem = lyapunov_problem_block(prob)
-    obligations = (_generic_obligations(cs.builder, cs.x)
-                   + _generic_obligations(cs.level_builder, cs.level_x))
-    cert = {"epsilon": encode_number(1.0), "level": encode_number(float(cs.level)),
-            "lyapunov": _float_poly(cs.polynomial), "obligations": obligations}
-    info = {"status": cs.status.value, "margin_lambda": repr(cs.margin)}
-    return _envelope(problem, cert, cs.solver, cs.solver_version, cs.order, info, command)
+        return getattr(lyapunov, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

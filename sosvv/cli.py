@@ -80,7 +80,8 @@ def _fmt(v) -> str:
 
 
 def cmd_bound(args) -> int:
-    from .bound import DEFAULT_BACKOFFS, bound, write_order_certificate
+    from .bound import DEFAULT_BACKOFFS, bound
+    from .kinds import KINDS
     from .problemfile import load_problem
 
     problem, defaults = load_problem(args.problem)
@@ -121,8 +122,8 @@ def cmd_bound(args) -> int:
         cert = ""
         verdict = None
         if args.certificate_dir and r.margin is not None:
-            path = output_path(args.certificate_dir, f"{problem.name}-d{d}")
-            write_order_certificate(r, path)
+            path = output_path(args.certificate_dir, KINDS["bound"].stem(problem.name, d))
+            KINDS["bound"].write(problem, r, path)
             cert = str(path)
             if args.verify:
                 verdict = _verify_file(path)
@@ -273,10 +274,10 @@ def _verify_file(path) -> str:
 
 
 def cmd_barrier(args) -> int:
-    from .certificate import build_barrier_certificate, write_certificate
+    from .kinds import KINDS, KindOptions
     from .problemfile import load_problem
-    from .safety import barrier
 
+    kind = KINDS["barrier"]
     problem, defaults = load_problem(args.problem)
     _check_dir(args)
     XU = defaults.get("XU") if args.unsafe else None
@@ -285,6 +286,7 @@ def cmd_barrier(args) -> int:
     orders = args.order or [1, 2, 3]
     solver = args.solver or defaults.get("solver", "auto")
     check_solver(solver)
+    options = KindOptions(solver=solver, unsafe=XU, horizon=args.horizon, decay=args.decay)
     form = "avoid XU" if XU is not None else "stay in X"
     print(f"{_esc(problem.name)}: barrier search ({form}, {args.horizon} horizon, decay {args.decay:g}); "
           f"solver {solver}")
@@ -292,15 +294,15 @@ def cmd_barrier(args) -> int:
     found_any = unproved = False
     for d in orders:
         try:
-            b = barrier(problem, d, unsafe=XU, horizon=args.horizon, decay=args.decay, solver=solver)
+            b = kind.solve(problem, d, options)
         except SosvvError as exc:
             print(f"{d:>5}  error: {_esc(exc)}")
             continue
         cert = "" if b.found else "(none found at this order)"
         verdict = None
         if b.found and args.certificate_dir:
-            path = output_path(args.certificate_dir, f"{problem.name}-barrier-d{d}")
-            write_certificate(build_barrier_certificate(problem.normalized, b), path)
+            path = output_path(args.certificate_dir, kind.stem(problem.name, d))
+            kind.write(problem, b, path)
             cert = str(path)
             if args.verify:
                 verdict = _verify_file(path)
@@ -318,10 +320,10 @@ def cmd_barrier(args) -> int:
 
 
 def cmd_lyapunov(args) -> int:
-    from .certificate import build_lyapunov_certificate, write_certificate
+    from .kinds import KINDS, KindOptions
     from .problemfile import load_problem
-    from .safety import lyapunov
 
+    kind = KINDS["lyapunov"]
     problem, defaults = load_problem(args.problem)
     _check_dir(args)
     orders = args.order or [1, 2, 3]
@@ -331,16 +333,16 @@ def cmd_lyapunov(args) -> int:
     print(f"{'order':>5} {'margin':>12} {'level c':>12} {'status':>15} {'seconds':>8}  certificate")
     for d in orders:
         try:
-            L = lyapunov(problem, d, solver=solver)
+            L = kind.solve(problem, d, KindOptions(solver=solver))
         except SosvvError as exc:
             print(f"{d:>5}  error: {_esc(exc)}")
             continue
         cert = "" if L.found else "(none found at this order)"
         proved = True
         verdict = None
-        if L.found and L.level is not None and args.certificate_dir:
-            path = output_path(args.certificate_dir, f"{problem.name}-lyapunov-d{d}")
-            write_certificate(build_lyapunov_certificate(problem.normalized, L), path)
+        if kind.found(L) and args.certificate_dir:
+            path = output_path(args.certificate_dir, kind.stem(problem.name, d))
+            kind.write(problem, L, path)
             cert = str(path)
             if args.verify:
                 verdict = _verify_file(path)

@@ -37,7 +37,6 @@ from .format import sha256_of
 
 _ENTRY = {"output", "source", "order", "solver", "small", "settings", "margin", "seconds",
           "kind", "unsafe", "horizon", "decay"}
-_KINDS = ("bound", "barrier", "lyapunov")
 
 
 def _entries(manifest: Path) -> list[dict]:
@@ -64,8 +63,11 @@ def _entries(manifest: Path) -> list[dict]:
             raise ProblemFileError(f"{manifest}: certificate[{i}]: output must be a relative "
                                    f"path to a .json file inside the manifest's folder, "
                                    f"got {dest!r}")
-        if e.get("kind", "bound") not in _KINDS:
-            raise ProblemFileError(f"{manifest}: certificate[{i}]: kind must be one of {_KINDS}")
+        from .kinds import KINDS
+
+        if e.get("kind", "bound") not in KINDS:
+            raise ProblemFileError(f"{manifest}: certificate[{i}]: kind must be one of "
+                                   f"{tuple(KINDS)}")
         out.append(e)
     return out
 
@@ -210,50 +212,28 @@ def _unlink_quietly(path) -> None:
         pass
 
 
+def _kind_and_options(entry, XU):
+    """The entry's kind (from :data:`sosvv.kinds.KINDS`) and how to solve it."""
+    from .bound import DEFAULT_BACKOFFS
+    from .kinds import KINDS, KindOptions
+
+    return KINDS[entry.get("kind", "bound")], KindOptions(
+        solver=entry.get("solver", "clarabel"), settings=entry.get("settings"),
+        margin=entry.get("margin", DEFAULT_BACKOFFS),
+        unsafe=XU if entry.get("unsafe") else None, horizon=entry.get("horizon", "finite"),
+        decay=float(entry.get("decay", 1.0)))
+
+
 def _problem_hash_from_source(entry, problem, XU, committed: dict) -> str:
-    from .certificate import barrier_problem_block, lyapunov_problem_block, problem_block
-
-    kind = entry.get("kind", "bound")
-    if kind == "barrier":
-        from .safety import _unsafe_polys
-
-        xu = _unsafe_polys(problem, XU) if entry.get("unsafe") else None
-        return sha256_of(barrier_problem_block(problem.normalized, xu, entry.get("horizon", "finite")))
-    if kind == "lyapunov":
-        return sha256_of(lyapunov_problem_block(problem.normalized))
-    claim = committed["problem"]["claim"]
-    block = problem_block(problem.normalized, 0.0, claim["statement"])
-    block["claim"]["bound"] = claim["bound"]  # the committed claim, exactly as written
-    return sha256_of(block)
+    kind, options = _kind_and_options(entry, XU)
+    return sha256_of(kind.problem_block(problem, options, committed))
 
 
 def _solve_entry(entry, problem, XU, out: Path, command: str):
-    from .bound import DEFAULT_BACKOFFS, bound, write_order_certificate
-    from .certificate import build_barrier_certificate, build_lyapunov_certificate, write_certificate
-    from .errors import SolverError
-    from .safety import barrier, lyapunov
-
-    kind = entry.get("kind", "bound")
-    order = int(entry["order"])
-    solver = entry.get("solver", "clarabel")
-    if kind == "barrier":
-        b = barrier(problem, order, unsafe=XU if entry.get("unsafe") else None,
-                    horizon=entry.get("horizon", "finite"), decay=float(entry.get("decay", 1.0)),
-                    solver=solver, settings=entry.get("settings"))
-        if not b.found:
-            raise SolverError(f"{out.name}: no barrier found at order {order} (margin {b.margin:.3g})")
-        write_certificate(build_barrier_certificate(problem.normalized, b, command=command), out)
-        return b
-    if kind == "lyapunov":
-        L = lyapunov(problem, order, solver=solver, settings=entry.get("settings"))
-        if not L.found or L.level is None:
-            raise SolverError(f"{out.name}: no Lyapunov function found at order {order}")
-        write_certificate(build_lyapunov_certificate(problem.normalized, L, command=command), out)
-        return L
-    r = bound(problem, int(entry["order"]), solver=entry.get("solver", "clarabel"),
-              settings=entry.get("settings"), margin=entry.get("margin", DEFAULT_BACKOFFS))
-    write_order_certificate(r, out, command=command)
-    return r
+    kind, options = _kind_and_options(entry, XU)
+    result = kind.solve(problem, int(entry["order"]), options)
+    kind.write(problem, result, out, command)
+    return result
 
 
 def regenerate(manifest="certificates/sources.toml", *, only=None, max_seconds=None,
@@ -325,10 +305,7 @@ def regenerate(manifest="certificates/sources.toml", *, only=None, max_seconds=N
         finally:
             if candidate is not None:
                 _unlink_quietly(candidate)
-        what = ("SOS program unbounded" if getattr(r, "empty", False)
-                else f"gamma* {r.dual_bound:.6g}" if hasattr(r, "dual_bound")
-                else f"{r.kind} margin {r.margin:.3g}")
-        say(f"{head}: {what}, {rep.category}"
+        say(f"{head}: {_kind_and_options(e, XU)[0].describe(r)}, {rep.category}"
             + (f" <= {rep.proved_bound_float:.6g}" if rep.proved_bound_float is not None else "")
             + f" ({time.perf_counter() - t0:.1f} s)"
             + "".join(f"; {c}" for c in rep.conclusions))

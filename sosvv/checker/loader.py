@@ -388,18 +388,12 @@ def _problem(v: Any) -> Problem:
             )
         )
     claim = _obj(d["claim"], P + ".claim", fmt.KIND_CLAIM_KEYS[kind])
-    phi, bound, form, hkind = {}, None, None, None
-    if kind == fmt.PROBLEM_KIND:
-        phi = _poly(d["terminal_cost"], P + ".terminal_cost", nvars, True)
-        bound = parse_number(claim["bound"], P + ".claim.bound")
-    elif kind == fmt.BARRIER_KIND:
-        form, hkind = claim["form"], claim["horizon"]
-        if form not in fmt.BARRIER_FORMS:
-            raise MalformedCertificate(P + ".claim.form", f"unknown form {form!r}")
-        if hkind not in fmt.BARRIER_HORIZONS:
-            raise MalformedCertificate(P + ".claim.horizon", f"unknown horizon {hkind!r}")
-        if form == "avoid_XU" and XU is None:
-            raise MalformedCertificate(P + ".sets.XU", "the avoid_XU form needs XU")
+    from .kinds import KINDS  # the kind's own claim fields (the registry imports this module)
+
+    fields = {"terminal_cost": {}, "bound": None, "form": None, "horizon_kind": None}
+    fields.update(KINDS[kind].load_claim(d, claim, nvars, XU))
+    phi, bound, form, hkind = (fields[k] for k in ("terminal_cost", "bound", "form",
+                                                   "horizon_kind"))
     _check_scaling(sc, horizon, X, nvars)
     return Problem(
         name=name,
@@ -418,6 +412,29 @@ def _problem(v: Any) -> Problem:
         form=form,
         horizon_kind=hkind,
     )
+
+
+def bound_claim(d: dict, claim: dict, nvars: int, XU) -> dict:
+    """terminal_cost_bound: the terminal cost phi and the claimed bound."""
+    return {"terminal_cost": _poly(d["terminal_cost"], "problem.terminal_cost", nvars, True),
+            "bound": parse_number(claim["bound"], "problem.claim.bound")}
+
+
+def barrier_claim(d: dict, claim: dict, nvars: int, XU) -> dict:
+    """barrier_safety: the form (stay_in_X / avoid_XU, which needs XU) and the horizon."""
+    form, hkind = claim["form"], claim["horizon"]
+    if form not in fmt.BARRIER_FORMS:
+        raise MalformedCertificate("problem.claim.form", f"unknown form {form!r}")
+    if hkind not in fmt.BARRIER_HORIZONS:
+        raise MalformedCertificate("problem.claim.horizon", f"unknown horizon {hkind!r}")
+    if form == "avoid_XU" and XU is None:
+        raise MalformedCertificate("problem.sets.XU", "the avoid_XU form needs XU")
+    return {"form": form, "horizon_kind": hkind}
+
+
+def lyapunov_claim(d: dict, claim: dict, nvars: int, XU) -> dict:
+    """lyapunov: the claim has no fields beyond its statement."""
+    return {}
 
 
 def _with_optional(v: Any, keys: tuple[str, ...], optional: tuple[str, ...]) -> tuple[str, ...]:

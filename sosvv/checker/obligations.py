@@ -91,16 +91,7 @@ def squared_norm(nvars: int) -> Poly:
     return {_unit(nvars, i, 2): Fraction(1) for i in range(1, nvars)}
 
 
-def derive(cert: Certificate) -> list[DerivedObligation]:
-    kind = cert.problem.kind
-    if kind == fmt.BARRIER_KIND:
-        return _derive_barrier(cert)
-    if kind == fmt.LYAPUNOV_KIND:
-        return _derive_lyapunov(cert)
-    return _derive_terminal(cert)
-
-
-def _derive_terminal(cert: Certificate) -> list[DerivedObligation]:
+def derive_terminal(cert: Certificate) -> list[DerivedObligation]:
     prob = cert.problem
     n = prob.nvars
     v = cert.value_function
@@ -208,7 +199,7 @@ def _faces(prob, target_of, tc: Poly | None, extra_forbidden: tuple[int, ...],
     return out
 
 
-def _derive_barrier(cert: Certificate) -> list[DerivedObligation]:
+def derive_barrier(cert: Certificate) -> list[DerivedObligation]:
     prob = cert.problem
     n = prob.nvars
     B = cert.value_function
@@ -253,7 +244,7 @@ def _derive_barrier(cert: Certificate) -> list[DerivedObligation]:
     return out
 
 
-def _derive_lyapunov(cert: Certificate) -> list[DerivedObligation]:
+def derive_lyapunov(cert: Certificate) -> list[DerivedObligation]:
     prob = cert.problem
     n = prob.nvars
     V = cert.value_function

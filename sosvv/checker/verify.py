@@ -36,7 +36,6 @@ from .loader import Certificate, Multiplier, Obligation
 from .obligations import (
     QUADRATIC_CHARGE,
     DerivedObligation,
-    derive,
     match,
     problem_level_problems,
     structural_problems,
@@ -222,7 +221,9 @@ class Analysis:
 
 def analyse(cert: Certificate) -> Analysis:
     t0 = time.perf_counter()
-    pairs, problems = match(cert, derive(cert))
+    from .kinds import KINDS
+
+    pairs, problems = match(cert, KINDS[cert.problem.kind].derive(cert))
     problems = problem_level_problems(cert) + problems
     coverage = check_coverage(cert.problem)
     if not coverage.proved:  # no claim stands on cells that leave part of X uncovered
@@ -257,51 +258,65 @@ def gamma_proved(cert: Certificate, charges: dict) -> Fraction | None:
 
 def conclude(cert: Certificate, charges: dict) -> tuple[bool | None, dict, str]:
     """Whether the residual charges still prove the claim, the certified figures,
-    and a sentence when they do not.  ``None``: a charge is missing.
-
-    * terminal_cost_bound: ``gamma_proved <= claim.bound``;
-    * barrier_safety: ``margin_proved = (eps - r_guard) - (r_initial + R) > 0`` with
-      r_guard the largest face (stay_in_X) or the unsafe charge, and R the largest
-      cell charge (finite horizon) or that divided by the decay (infinite);
-    * lyapunov: ``eps_positive = eps - R_positive > 0``, ``eps_cell = eps - max_j
-      R_cell_j > 0`` and ``level_proved = level - max_faces r_face > 0``.
+    and a sentence when they do not.  ``None``: a charge is missing.  Each kind's
+    rule is its entry's ``conclude`` in :data:`sosvv.checker.kinds.KINDS`.
     """
+    from .kinds import KINDS
+
     if any(c is None for c in charges.values()):
         return None, {}, ""
-    prob = cert.problem
     by_kind: dict[str, list[Fraction]] = {}
     for (kind, _, _), c in charges.items():
         by_kind.setdefault(kind, []).append(c)
+    return KINDS[cert.problem.kind].conclude(cert, charges, by_kind)
 
-    def worst(kind):
-        return max(by_kind.get(kind, []), default=Fraction(0))
 
-    if prob.kind == fmt.PROBLEM_KIND:
-        gp = gamma_proved(cert, charges)
-        ok = gp <= prob.bound
-        why = "" if ok else (
-            f"gamma_proved {P.to_float(gp):.10g} exceeds the claimed bound "
-            f"{P.to_float(prob.bound):.10g}"
-        )  # fmt: skip
-        return ok, {"gamma_proved": gp}, why
+def worst_charge(by_kind: dict, kind: str) -> Fraction:
+    """The largest charge of the obligations of ``kind`` (0 when there is none)."""
+    return max(by_kind.get(kind, []), default=Fraction(0))
+
+
+def conclude_bound(cert: Certificate, charges: dict, by_kind: dict) -> tuple[bool, dict, str]:
+    """terminal_cost_bound: ``gamma_proved <= claim.bound``."""
+    prob = cert.problem
+    gp = gamma_proved(cert, charges)
+    ok = gp <= prob.bound
+    why = "" if ok else (
+        f"gamma_proved {P.to_float(gp):.10g} exceeds the claimed bound "
+        f"{P.to_float(prob.bound):.10g}"
+    )  # fmt: skip
+    return ok, {"gamma_proved": gp}, why
+
+
+def conclude_barrier(cert: Certificate, charges: dict, by_kind: dict) -> tuple[bool, dict, str]:
+    """barrier_safety: ``margin_proved = (eps - r_guard) - (r_initial + R) > 0`` with
+    r_guard the largest face (stay_in_X) or the unsafe charge, and R the largest
+    cell charge (finite horizon) or that divided by the decay (infinite)."""
+    prob = cert.problem
     eps = cert.params["epsilon"]
-    if prob.kind == fmt.BARRIER_KIND:
-        guard = worst("face") if prob.form == "stay_in_X" else worst("unsafe")
-        drift = worst("cell")
-        if prob.horizon_kind == "infinite":
-            drift = drift / cert.params["decay"] if cert.params["decay"] > 0 else None
-        if drift is None:
-            return False, {}, "an infinite horizon needs a positive decay"
-        margin = (eps - guard) - (worst("initial") + drift)
-        why = "" if margin > 0 else (
-            f"eps - r_guard = {P.to_float(eps - guard):.6g} does not exceed "
-            f"r_initial + r_cell = {P.to_float(worst('initial') + drift):.6g}"
-        )  # fmt: skip
-        return margin > 0, {"margin_proved": margin}, why
+    guard = worst_charge(by_kind, "face" if prob.form == "stay_in_X" else "unsafe")
+    drift = worst_charge(by_kind, "cell")
+    if prob.horizon_kind == "infinite":
+        drift = drift / cert.params["decay"] if cert.params["decay"] > 0 else None
+    if drift is None:
+        return False, {}, "an infinite horizon needs a positive decay"
+    start = worst_charge(by_kind, "initial")
+    margin = (eps - guard) - (start + drift)
+    why = "" if margin > 0 else (
+        f"eps - r_guard = {P.to_float(eps - guard):.6g} does not exceed "
+        f"r_initial + r_cell = {P.to_float(start + drift):.6g}"
+    )  # fmt: skip
+    return margin > 0, {"margin_proved": margin}, why
+
+
+def conclude_lyapunov(cert: Certificate, charges: dict, by_kind: dict) -> tuple[bool, dict, str]:
+    """lyapunov: ``eps_positive = eps - R_positive > 0``, ``eps_cell = eps - max_j
+    R_cell_j > 0`` and ``level_proved = level - max_faces r_face > 0``."""
+    eps = cert.params["epsilon"]
     figures = {
-        "eps_positive": eps - worst("positive"),
-        "eps_cell": eps - worst("cell"),
-        "level_proved": cert.params["level"] - worst("face"),
+        "eps_positive": eps - worst_charge(by_kind, "positive"),
+        "eps_cell": eps - worst_charge(by_kind, "cell"),
+        "level_proved": cert.params["level"] - worst_charge(by_kind, "face"),
     }
     bad = [k for k, v in figures.items() if v <= 0]
     why = "" if not bad else ", ".join(f"{k} = {P.to_float(figures[k]):.6g} <= 0" for k in bad)
@@ -352,12 +367,9 @@ def run_rigorous_level(an: Analysis, level: str) -> LevelReport:
 
 def claim_code(cert: Certificate) -> ClaimCode:
     """What a proof of this file establishes, as a code (see :func:`claim_sentence`)."""
-    prob = cert.problem
-    if prob.kind == fmt.PROBLEM_KIND:
-        return ClaimCode.COST_BOUND
-    if prob.kind == fmt.BARRIER_KIND:
-        return ClaimCode.STAYS_IN_X if prob.form == "stay_in_X" else ClaimCode.AVOIDS_XU
-    return ClaimCode.LYAPUNOV
+    from .kinds import KINDS
+
+    return KINDS[cert.problem.kind].claim(cert.problem)
 
 
 def leaves_X_conclusion(prob, floor: Fraction) -> Conclusion:
@@ -372,18 +384,32 @@ def leaves_X_conclusion(prob, floor: Fraction) -> Conclusion:
 
 def claim_sentence(cert: Certificate, figures: dict | None = None) -> str:
     """What a proof of this file establishes, in the checker's own words."""
+    from .kinds import KINDS
+
+    return KINDS[cert.problem.kind].sentence(cert, figures or {})
+
+
+def bound_sentence(cert: Certificate, figures: dict) -> str:
+    """terminal_cost_bound: worst terminal cost <= claim.bound (and where it speaks)."""
     prob = cert.problem
-    if prob.kind == fmt.PROBLEM_KIND:
-        among = AMONG_ENDING_IN_XT if prob.XT else ""
-        start = "" if x0_in_box(prob) else FROM_X0_CAP_X
-        return (f"worst terminal cost <= {P.to_float(prob.bound):.10g}{start}{among}"
-                f"{_robust_words(prob)}")
-    if prob.kind == fmt.BARRIER_KIND:
-        when = "for all t >= 0" if prob.horizon_kind == "infinite" else "on [0, T]"
-        if prob.form == "stay_in_X":
-            return f"every trajectory from X0 stays in X {when}{_robust_words(prob)}"
-        return f"no trajectory from X0 that stays in X enters XU {when}{_robust_words(prob)}"
-    level = (figures or {}).get("level_proved")
+    among = AMONG_ENDING_IN_XT if prob.XT else ""
+    start = "" if x0_in_box(prob) else FROM_X0_CAP_X
+    return (f"worst terminal cost <= {P.to_float(prob.bound):.10g}{start}{among}"
+            f"{_robust_words(prob)}")
+
+
+def barrier_sentence(cert: Certificate, figures: dict) -> str:
+    """barrier_safety: stays in X, or never enters XU, on [0, T] or for all t >= 0."""
+    prob = cert.problem
+    when = "for all t >= 0" if prob.horizon_kind == "infinite" else "on [0, T]"
+    if prob.form == "stay_in_X":
+        return f"every trajectory from X0 stays in X {when}{_robust_words(prob)}"
+    return f"no trajectory from X0 that stays in X enters XU {when}{_robust_words(prob)}"
+
+
+def lyapunov_sentence(cert: Certificate, figures: dict) -> str:
+    """lyapunov: {V < level_proved} is invariant and attracted to 0."""
+    level = figures.get("level_proved")
     lv = f" {P.to_float(Fraction(level) if isinstance(level, str) else level):.6g}" if level else ""
     return (
         f"V is a Lyapunov function on X; {{V < level_proved{lv}}} is invariant and attracted to 0"

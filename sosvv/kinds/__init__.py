@@ -1,0 +1,85 @@
+"""Certificate kinds as values: one module per kind, one table that names them.
+
+Each kind module (:mod:`.bound`, :mod:`.barrier`, :mod:`.lyapunov`) owns its
+relaxation (or the call into it), its problem block and its certificate block,
+and offers the same hooks: ``solve(problem, order, options)``,
+``found(result)``, ``write(problem, result, path, command)``,
+``problem_block(problem, options, committed)`` (what the problem hash is taken
+of) and ``describe(result)``, plus ``FILE_KIND`` (``problem.kind`` in the file)
+and ``SUFFIX`` (of the certificate's file name).  ``sosvv regenerate`` and the
+CLI dispatch from :data:`KINDS`; adding a kind is one new module and one line
+here (and its entry in the checker's registry, :mod:`sosvv.checker.kinds`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from types import ModuleType
+from typing import Any
+
+from . import barrier, bound, lyapunov
+
+
+@dataclass(frozen=True)
+class KindOptions:
+    """How to solve one kind at one order (the manifest entry's or the CLI's choices).
+
+    ``unsafe`` is the unsafe set XU as the problem file gives it (user units) or
+    None; the barrier kind normalises it with :func:`.barrier.unsafe_polys`.
+    ``margin`` None means the bound kind's default back-off ladder.
+    """
+
+    solver: str = "clarabel"
+    settings: dict | None = None
+    margin: Any = None
+    unsafe: Any = None
+    horizon: str = "finite"
+    decay: float = 1.0
+    progress: Callable[[str], None] | None = None
+
+
+@dataclass(frozen=True)
+class Kind:
+    """One certificate kind: its name and the module that implements its hooks."""
+
+    name: str
+    module: ModuleType
+
+    @property
+    def file_kind(self) -> str:
+        """``problem.kind`` in the file (:mod:`sosvv.format`)."""
+        return self.module.FILE_KIND
+
+    def stem(self, problem_name: str, order: int) -> str:
+        """The certificate file's name without ``.json``: ``{problem}{suffix}-d{order}``."""
+        return f"{problem_name}{self.module.SUFFIX}-d{order}"
+
+    def solve(self, problem, order: int, options: KindOptions):
+        """Solve the kind's relaxation at ``order`` (solver numbers, not proofs)."""
+        return self.module.solve(problem, order, options)
+
+    def found(self, result) -> bool:
+        """The solve produced something to write."""
+        return self.module.found(result)
+
+    def write(self, problem, result, path, command: str | None = None):
+        """Write the certificate file of ``result`` to ``path`` (typed error if none)."""
+        return self.module.write(problem, result, path, command)
+
+    def problem_block(self, problem, options: KindOptions, committed: dict | None = None) -> dict:
+        """The file's ``problem`` object from the source (its hash is the pin)."""
+        return self.module.problem_block(problem, options, committed)
+
+    def describe(self, result) -> str:
+        """One line on the solve, for progress output."""
+        return self.module.describe(result)
+
+
+KINDS: dict[str, Kind] = {k.name: k for k in (
+    Kind("bound", bound),
+    Kind("barrier", barrier),
+    Kind("lyapunov", lyapunov),
+)}
+
+__all__ = ["KINDS", "Kind", "KindOptions"]

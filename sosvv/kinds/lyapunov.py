@@ -1,0 +1,194 @@
+"""The Lyapunov kind (``lyapunov`` files): relaxation, problem block, certificate block.
+
+**Lyapunov** (time-invariant dynamics, equilibrium at the centre z = 0 of X):
+
+    V(z) - eps |z|^2             = s0 + sum s_k g_k   on X             "positive"
+    -grad V . f_j - eps |z|^2    = s0 + ...           on X_j           "cell j"
+    V|_{z_i = +-1} - c           = s0 + ...           on each face     "face i+-"
+
+V(0) = 0 by construction (no constant term). Then the part of {V < c}
+containing 0 lies inside X, is positively invariant, and every trajectory
+starting in it converges to 0. ``c`` is maximised in a second solve.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ModelError, OrderError
+from ..poly import Poly, monomials
+from ..relaxation.generic import GenericSOS, Identity, Unknown, image_identity, image_lie, multipliers_for
+from ..solvers import solve as solve_program
+from ..certificate import _envelope, _float_poly, _generic_obligations
+from ..certificate import problem_block as _base_block
+from ..format import encode_number
+from ..model import NormalizedProblem
+from .feasibility import CertificateSolve, normalized, refuse_nonpolynomial, solve_feasibility, uses_time
+
+
+def _sq_norm(nv):
+    E = np.zeros((nv - 1, nv), dtype=np.int64)
+    for i in range(1, nv):
+        E[i - 1, i] = 2
+    return Poly(E, np.ones(nv - 1))
+
+
+
+def lyapunov(problem, order: int, *, solver="auto", settings=None,
+             level: bool = True) -> CertificateSolve:
+    """Search a Lyapunov function on X (per cell) and the largest certified sublevel set."""
+    import time as _t
+
+    refuse_nonpolynomial(normalized(problem), "Lyapunov")
+
+    t0 = _t.perf_counter()
+    prob = normalized(problem)
+    if uses_time(prob):
+        raise ModelError(f"{prob.name}: a Lyapunov certificate needs time-invariant dynamics and cells")
+    nv = prob.nvars
+    sv = list(range(1, nv))
+    for c in prob.cells:
+        f0 = [float(p.to_float()(np.zeros((1, nv)))[0]) for p in c.dynamics]
+        inside = all(float(g.to_float()(np.zeros((1, nv)))[0]) >= 0 for g in c.region)
+        if inside and max(abs(v) for v in f0) > 1e-12:
+            raise ModelError(f"{prob.name}: the centre of X (z = 0) is not an equilibrium of "
+                             f"{c.name} (f(0) = {f0}); shift the states so that it is")
+    df = max(prob.max_dynamics_degree, 1)
+    dV = min(2 * order, 2 * order + 1 - df)
+    if dV < 2:
+        raise OrderError(f"{prob.name}: order {order} is too low for a Lyapunov function "
+                         f"with dynamics of degree {df}")
+    basis = monomials(nv, dV, active=sv)
+    basis = basis[basis.sum(axis=1) > 1]  # V(0) = 0 and grad V(0) = 0: V >= eps |z|^2 needs both
+    V = Unknown("V", basis)
+    eps = Unknown("eps", np.zeros((1, nv), dtype=np.int64))
+    rows = monomials(nv, 2 * order, active=sv)
+    n2 = _sq_norm(nv)
+    X = [g.to_float() for g in prob.X]
+    e_sq = lambda: _eps_times(eps, n2)  # noqa: E731
+    ids = [Identity("positive", "positive", rows, [image_identity(V), e_sq()], None,
+                    multipliers_for([(None, None)] + [({"set": "X", "index": k}, g)
+                                                      for k, g in enumerate(X)], order, nv, sv,
+                                    exclude_constant=True))]
+    for j, cell in enumerate(prob.cells):
+        gs = [(None, None)] + [({"set": "X", "index": k}, g) for k, g in enumerate(X)]
+        gs += [({"set": "region", "index": k}, g.to_float()) for k, g in enumerate(cell.region)]
+        ids.append(Identity(f"cell {j}", "cell", rows,
+                            [image_lie(V, cell.dynamics_float, None, -1.0), e_sq()], None,
+                            multipliers_for(gs, order, nv, sv, exclude_constant=True), {"cell": j}))
+    gsos = GenericSOS(nv, [eps, V], ids, {}, radix=2 * order + 2)
+    res, x, lam = solve_feasibility(gsos, "eps", solver, settings)
+    out = CertificateSolve("lyapunov", order, res.status, lam, gsos, x,
+                           None if x is None else gsos.unknown_poly(x, "V"),
+                           solver=res.solver, solver_version=res.solver_version)
+    if level and out.found:
+        if len(prob.X) != prob.nstates:
+            raise ModelError(f"{prob.name}: the sublevel-set search needs X to be a box")
+        out.level, out.level_builder, out.level_x = _max_level(prob, out.polynomial, order,
+                                                               solver, settings)
+    out.seconds = _t.perf_counter() - t0
+    return out
+
+
+def _eps_times(eps: Unknown, poly: Poly):
+    """-eps * poly as a Term of the scalar unknown eps."""
+    from ..relaxation.generic import Term
+
+    return Term(eps.name, poly.exps.copy(), np.zeros(len(poly.coefs), dtype=np.int64), -poly.coefs)
+
+
+def _max_level(prob, Vp: Poly, order, solver, settings):
+    """max c s.t. V|face - c >= 0 on every face (SOS), V fixed."""
+    nv = prob.nvars
+    sv = list(range(1, nv))
+    X = [g.to_float() for g in prob.X]
+    c = Unknown("c", np.zeros((1, nv), dtype=np.int64))
+    ids = []
+    d2 = max(2 * order, Vp.degree + (Vp.degree % 2))
+    for i in range(1, nv):
+        for side in (-1, 1):
+            act = [k for k in sv if k != i]
+            Vf = Vp.substitute(i, side)
+            gs = [(None, None)] + [({"set": "X", "index": k}, g.substitute(i, side))
+                                   for k, g in enumerate(X) if k != i - 1]
+            ids.append(Identity(f"face {i}{'+' if side > 0 else '-'}", "face",
+                                monomials(nv, d2, active=act),
+                                [image_identity(c, -1.0)], Vf,
+                                multipliers_for(gs, d2 // 2, nv, act), {"state": i - 1, "side": side}))
+    # Identity: -c + V_face = sigma  ->  terms(-c) + constant(V_face) = sum grams
+    gsos = GenericSOS(nv, [c], ids, {("c", 0): -1.0}, radix=d2 + 2)
+    res = solve_program(gsos.program, solver, settings=settings)
+    if not res.status.has_iterate:
+        return None, gsos, None
+    cstar = float(res.x[0])
+    # back off and re-solve with a margin so the Gram blocks are strictly inside the cone
+    cfix = cstar - 1e-3 * abs(cstar) - 1e-9
+    mprog = gsos.program.with_margin(0, cfix)
+    mres = solve_program(mprog, solver, settings=settings)
+    if mres.status.has_iterate:
+        x, _ = mprog.unmargin(mres.x)
+        return cfix, gsos, x
+    return cstar, gsos, res.x
+
+# ---------------------------------------------------------------- the file's blocks
+def lyapunov_problem_block(prob: NormalizedProblem) -> dict:
+    """The ``problem`` object of a ``lyapunov`` file (deterministic from the source)."""
+    base = _base_block(prob, 0.0)
+    return {
+        "kind": "lyapunov", "name": prob.name, "variables": base["variables"],
+        "scaling": base["scaling"], "horizon": base["horizon"], "sets": {"X": base["sets"]["X"]},
+        "cells": [{k: c[k] for k in ("name", "region", "dynamics")} for c in base["cells"]],
+        "claim": {"statement": f"V is a Lyapunov function of '{prob.name}' on X: the component of "
+                               "{V < level} containing 0 is invariant and attracted to 0."},
+    }
+
+
+def build_lyapunov_certificate(prob: NormalizedProblem, cs, *, command: str | None = None) -> dict:
+    """File for a :func:`sosvv.safety.lyapunov` solve (kind ``lyapunov``), faces included."""
+    if cs.x is None or cs.level is None or cs.level_x is None:
+        raise ValueError("no Lyapunov solution with a sublevel set to write")
+    problem = lyapunov_problem_block(prob)
+    obligations = (_generic_obligations(cs.builder, cs.x)
+                   + _generic_obligations(cs.level_builder, cs.level_x))
+    cert = {"epsilon": encode_number(1.0), "level": encode_number(float(cs.level)),
+            "lyapunov": _float_poly(cs.polynomial), "obligations": obligations}
+    info = {"status": cs.status.value, "margin_lambda": repr(cs.margin)}
+    return _envelope(problem, cert, cs.solver, cs.solver_version, cs.order, info, command)
+
+
+# ---------------------------------------------------------------- the kind's hooks (sosvv.kinds.Kind)
+FILE_KIND = "lyapunov"
+SUFFIX = "-lyapunov"
+
+
+def solve(problem, order: int, options) -> CertificateSolve:
+    """:func:`lyapunov` at ``order`` with the options' solver and settings."""
+    return lyapunov(problem, order, solver=options.solver, settings=options.settings)
+
+
+def found(result: CertificateSolve) -> bool:
+    """A Lyapunov function and a certified sublevel set were found."""
+    return result.found and result.level is not None
+
+
+def write(problem, result: CertificateSolve, path, command: str | None = None):
+    """Write the Lyapunov certificate file; a typed error when none was found."""
+    from ..certificate import write_certificate
+    from ..errors import SolverError
+
+    if not found(result):
+        raise SolverError(f"{Path(path).name}: no Lyapunov function found at order {result.order}")
+    return write_certificate(build_lyapunov_certificate(problem.normalized, result,
+                                                        command=command), path)
+
+
+def problem_block(problem, options, committed: dict | None = None) -> dict:
+    """The ``problem`` object from the source."""
+    return lyapunov_problem_block(problem.normalized)
+
+
+def describe(result: CertificateSolve) -> str:
+    """One line on the solve: the Gram margin lambda."""
+    return f"{result.kind} margin {result.margin:.3g}"

@@ -27,6 +27,7 @@ SQRT2 = np.sqrt(2.0)
 
 
 def svec_len(n: int) -> int:
+    """n (n + 1) / 2: the length of svec of an n x n matrix."""
     return n * (n + 1) // 2
 
 
@@ -41,6 +42,8 @@ def svec_indices(n: int):
 
 
 def svec(M: np.ndarray) -> np.ndarray:
+    """The upper triangle of symmetric M column by column, off-diagonals times sqrt 2,
+    so that ``svec(A) . svec(B) = trace(A B)``."""
     M = np.asarray(M, dtype=float)
     i, j = svec_indices(M.shape[0])
     w = np.where(i == j, 1.0, SQRT2)
@@ -48,6 +51,7 @@ def svec(M: np.ndarray) -> np.ndarray:
 
 
 def smat(v: np.ndarray) -> np.ndarray:
+    """The inverse of :func:`svec`: ``smat(svec(M)) == M``."""
     v = np.asarray(v, dtype=float)
     n = int(round((np.sqrt(8 * len(v) + 1) - 1) / 2))
     if svec_len(n) != len(v):
@@ -62,15 +66,18 @@ def smat(v: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Cones:
+    """K = R^free x R_+^nonneg x S_+^{psd[0]} x ..., in this order in x."""
     free: int
     nonneg: int = 0
     psd: tuple[int, ...] = ()
 
     @property
     def dim(self) -> int:
+        """free + nonneg + sum_k n_k (n_k + 1) / 2."""
         return self.free + self.nonneg + sum(svec_len(n) for n in self.psd)
 
     def psd_offsets(self) -> list[int]:
+        """Where each PSD block starts in x."""
         out, pos = [], self.free + self.nonneg
         for n in self.psd:
             out.append(pos)
@@ -104,6 +111,7 @@ class ConicProgram:
 
     @property
     def shape(self):
+        """The shape of A (rows, columns)."""
         return self.A.shape
 
     def blocks(self, x: np.ndarray) -> list[np.ndarray]:
@@ -111,6 +119,7 @@ class ConicProgram:
         return [smat(x[o : o + svec_len(n)]) for o, n in zip(self.cones.psd_offsets(), self.cones.psd)]
 
     def summary(self) -> dict:
+        """Sizes for progress output: rows, columns, nonzeros, free, PSD blocks, largest Gram."""
         return {
             "rows (moments)": self.A.shape[0],
             "columns": self.A.shape[1],
@@ -131,26 +140,63 @@ class ConicProgram:
 
     @classmethod
     def load(cls, path) -> "ConicProgram":
+        """Read a program written by :meth:`dump`."""
         d = np.load(path)
         A = sps.csr_matrix((d["A_data"], d["A_indices"], d["A_indptr"]), shape=tuple(d["A_shape"]))
         return cls(A, d["b"], d["c"], Cones(int(d["free"]), int(d["nonneg"]), tuple(int(n) for n in d["psd"])))
 
     def with_margin(self, gamma_index: int, gamma_value: float, lam_cap: float = 1.0) -> "ConicProgram":
-        """Fix x[gamma_index] = gamma_value and maximise a common eigenvalue margin.
+        """:meth:`MarginReduction.apply` of this program; ``meta['margin']`` holds the
+        :class:`MarginInverse` that :meth:`unmargin` reads."""
+        reduced, inverse = MarginReduction(gamma_index, gamma_value, lam_cap).apply(self)
+        reduced.meta["margin"] = inverse
+        return reduced
 
-        Substitutes every Gram block ``Q_k = Q'_k + lam I`` with ``Q'_k`` PSD,
-        adds ``lam`` as a free variable with ``lam + s = lam_cap, s >= 0`` and
-        minimises ``-lam``. New variable order: ``[lam, free (without gamma),
-        s, nonneg, psd...]``; ``meta['margin']`` records how to map back.
-        """
-        A = self.A.tocsc()
+    def unmargin(self, x2: np.ndarray) -> tuple[np.ndarray, float]:
+        """Map a solution of :meth:`with_margin`'s program back: (x, lam)."""
+        return MarginReduction.invert(x2, self.meta["margin"])
+
+
+@dataclass(frozen=True)
+class MarginInverse:
+    """What :meth:`MarginReduction.invert` needs: the fixed gamma and the original cones."""
+
+    gamma_index: int
+    gamma: float
+    free_map: tuple[int, ...]  # original free indices kept, in the reduced order
+    cones: Cones  # of the original program
+
+
+@dataclass(frozen=True)
+class MarginReduction:
+    """Fix ``x[gamma_index] = gamma`` and maximise a common Gram eigenvalue margin lam.
+
+    ``apply`` maps ``min c'x s.t. A x = b, x in K`` to
+
+        minimise -lam  s.t.  A (x with Q_k = Q'_k + lam I) = b,  lam + s = lam_cap,
+                             Q'_k PSD, s >= 0
+
+    in the variable order ``[lam, free (without gamma), s, nonneg, psd (Q'_k)...]``
+    and returns it with a :class:`MarginInverse`; ``invert`` maps a solution of
+    the reduced program back to ``(x, lam)`` with ``Q_k = Q'_k + lam I`` (so every
+    Gram block of x has smallest eigenvalue >= lam) and ``x[gamma_index] = gamma``.
+    In cvxpy's terms a reduction: ``apply(problem) -> (problem, inverse_data)``.
+    """
+
+    gamma_index: int
+    gamma: float
+    lam_cap: float = 1.0
+
+    def apply(self, prog: ConicProgram) -> tuple[ConicProgram, MarginInverse]:
+        """The reduced program and the data to invert its solutions (see the class)."""
+        A = prog.A.tocsc()
         m, N = A.shape
-        f = self.cones.free
-        keep_free = [i for i in range(f) if i != gamma_index]
-        b = self.b - A[:, gamma_index].toarray().ravel() * gamma_value
+        f = prog.cones.free
+        keep_free = [i for i in range(f) if i != self.gamma_index]
+        b = prog.b - A[:, self.gamma_index].toarray().ravel() * self.gamma
         # column of lam: A_psd @ svec(I) summed over blocks
         ident = np.zeros(N)
-        for o, n in zip(self.cones.psd_offsets(), self.cones.psd):
+        for o, n in zip(prog.cones.psd_offsets(), prog.cones.psd):
             i, j = svec_indices(n)
             ident[o : o + svec_len(n)] = (i == j).astype(float)
         lam_col = sps.csc_matrix(A @ ident).reshape(m, 1)
@@ -158,34 +204,46 @@ class ConicProgram:
         top = sps.hstack([lam_col, A[:, keep_free], sps.csc_matrix((m, 1)), rest]).tocsr()
         cap = sps.csr_matrix(([1.0, 1.0], ([0, 0], [0, len(keep_free) + 1])), shape=(1, top.shape[1]))
         A2 = sps.vstack([top, cap]).tocsr()
-        b2 = np.concatenate([b, [lam_cap]])
+        b2 = np.concatenate([b, [self.lam_cap]])
         c2 = np.zeros(top.shape[1])
         c2[0] = -1.0
-        cones = Cones(1 + len(keep_free), 1 + self.cones.nonneg, self.cones.psd)
-        meta = dict(self.meta)
-        meta["margin"] = {"gamma_index": gamma_index, "gamma": gamma_value, "free_map": keep_free}
-        return ConicProgram(A2, b2, c2, cones, meta)
+        cones = Cones(1 + len(keep_free), 1 + prog.cones.nonneg, prog.cones.psd)
+        inverse = MarginInverse(self.gamma_index, self.gamma, tuple(keep_free), prog.cones)
+        return ConicProgram(A2, b2, c2, cones, dict(prog.meta)), inverse
 
-    def unmargin(self, x2: np.ndarray) -> tuple[np.ndarray, float]:
-        """Map a solution of :meth:`with_margin`'s program back: (x, lam)."""
-        mm = self.meta["margin"]
+    @staticmethod
+    def invert(x2: np.ndarray, inverse: MarginInverse) -> tuple[np.ndarray, float]:
+        """``(x, lam)`` of the original program from a solution ``x2`` of the reduced one."""
         lam = float(x2[0])
-        nf = len(mm["free_map"])
-        f = nf + 1
-        free = np.zeros(f)
-        free[mm["gamma_index"]] = mm["gamma"]
-        free[[i for i in range(f) if i != mm["gamma_index"]]] = x2[1 : 1 + nf]
-        rest = x2[1 + nf + 1 :].copy()
-        nonneg_extra = self.cones.nonneg - 1
-        psd_part = rest[nonneg_extra:]
+        nf = len(inverse.free_map)
+        free = np.zeros(nf + 1)
+        free[inverse.gamma_index] = inverse.gamma
+        free[list(inverse.free_map)] = x2[1 : 1 + nf]
+        rest = x2[1 + nf + 1 :].copy()  # after lam, the kept free variables and s
+        nonneg = inverse.cones.nonneg
+        psd_part = rest[nonneg:]
         pos = 0
         out_psd = []
-        for n in self.cones.psd:
+        for n in inverse.cones.psd:
             k = svec_len(n)
             blk = psd_part[pos : pos + k].copy()
             i, j = svec_indices(n)
             blk[i == j] += lam
             out_psd.append(blk)
             pos += k
-        x = np.concatenate([free, rest[:nonneg_extra]] + out_psd)
-        return x, lam
+        return np.concatenate([free, rest[:nonneg]] + out_psd), lam
+
+    def lift(self, x: np.ndarray, lam: float, inverse: MarginInverse) -> np.ndarray:
+        """The reduced program's point for an original ``x`` (with x[gamma_index] =
+        gamma) and a margin ``lam``: ``Q'_k = Q_k - lam I``, ``s = lam_cap - lam``
+        (the forward map; ``invert(lift(x, lam)) == (x, lam)``)."""
+        cones = inverse.cones
+        free = x[list(inverse.free_map)]
+        nonneg = x[cones.free : cones.free + cones.nonneg]
+        blocks = []
+        for o, n in zip(cones.psd_offsets(), cones.psd):
+            blk = x[o : o + svec_len(n)].copy()
+            i, j = svec_indices(n)
+            blk[i == j] -= lam
+            blocks.append(blk)
+        return np.concatenate([[lam], free, [self.lam_cap - lam], nonneg] + blocks)

@@ -50,6 +50,7 @@ class State:
 
     @property
     def name(self) -> str:
+        """The state's name (its symbol's)."""
         return str(self.symbol)
 
 
@@ -60,6 +61,7 @@ class Box:
     bounds: dict
 
     def constraints(self, symbols) -> list:
+        """The box as constraints ``(x - lo)(hi - x) >= 0`` over ``symbols``."""
         out = []
         for s in symbols:
             if s in self.bounds:
@@ -79,6 +81,7 @@ class Semialgebraic:
     box: Box | None = None
 
     def constraints(self, symbols) -> list:
+        """The box's constraints (if any) followed by the inequalities ``g >= 0``."""
         base = self.box.constraints(symbols) if self.box is not None else []
         return base + [sp.sympify(g) for g in self.inequalities]
 
@@ -198,6 +201,9 @@ def _box_bounds(set_, symbols, what: str, partial: bool = False) -> dict:
 # ------------------------------------------------------------ the problem
 @dataclass(frozen=True, eq=False)
 class NormalizedCell:
+    """One cell in the normalised variables (tau, z): exact dynamics
+    ``dz_i/dtau = (T / s_i) f_i``, region, running cost ``T h``, and the model
+    error eps of a non-polynomial cell."""
     name: str
     dynamics: list  # ExactPoly per state, in (tau, z)
     region: list  # ExactPoly list in (tau, z)
@@ -210,6 +216,7 @@ class NormalizedCell:
 
     @property
     def dynamics_float(self) -> list[Poly]:
+        """The dynamics rows as float polynomials."""
         return [p.to_float() for p in self.dynamics]
 
 
@@ -236,14 +243,17 @@ class NormalizedProblem:
 
     @property
     def nvars(self) -> int:
+        """Number of variables, tau included."""
         return len(self.variables)
 
     @property
     def nstates(self) -> int:
+        """Number of states."""
         return len(self.variables) - 1
 
     @property
     def max_dynamics_degree(self) -> int:
+        """The largest total degree of any dynamics row in any cell."""
         return max(p.to_float().degree for c in self.cells for p in c.dynamics)
 
     def to_user(self, z) -> np.ndarray:
@@ -357,9 +367,18 @@ class Problem:
     # ------------------------------------------------------------------
     @property
     def normalized(self) -> NormalizedProblem:
+        """The exact normalised problem (tau in [0, 1], z in [-1, 1]^n)."""
         return self._normalized
 
-    def _normalize(self) -> NormalizedProblem:
+    def _scaling(self):
+        """(tau, zs, T, offsets, scales, sub, allv, user_syms, conv): the one path from
+        user units to the normalised variables (tau, z) in [0, 1] x [-1, 1]^n.
+
+        ``conv(expr, what, allow_time=True, already_normalized=False)`` validates a
+        sympy expression in the user's symbols (so messages name them), turns its
+        floats into their exact dyadic rationals *before* substituting
+        ``x_i = o_i + k_i z_i``, ``t = T tau``, and returns the exact polynomial.
+        """
         tau = sp.Symbol("t")
         zs = [sp.Symbol(f"z{i + 1}") for i in range(len(self.symbols))]
         T = sp.Rational(self.horizon)
@@ -384,6 +403,18 @@ class Problem:
             e2 = sp.expand(expr.xreplace({f: sp.Rational(f) for f in expr.atoms(sp.Float)}).xreplace(sub))
             return exact_from_sympy(e2, allv, what=f"{nm}: {what}")
 
+        return tau, zs, T, offs, scls, sub, allv, user_syms, conv
+
+    def normalize_set(self, constraints, what: str) -> list[ExactPoly]:
+        """User-unit constraints ``g >= 0`` of a set (no time) in the normalised
+        variables (tau, z), exactly, by the path X, X0 and XT take; ``what`` names
+        the set in messages (``"{what} constraint {k}"``)."""
+        conv = self._scaling()[-1]
+        return [conv(g, f"{what} constraint {k}", False) for k, g in enumerate(constraints)]
+
+    def _normalize(self) -> NormalizedProblem:
+        tau, zs, T, offs, scls, sub, allv, user_syms, conv = self._scaling()
+
         X = [conv(1 - z**2, "X box", already_normalized=True) for z in zs]
         if isinstance(self.X, Semialgebraic):
             X += [conv(g, f"X constraint {k}", False) for k, g in enumerate(self.X.inequalities)]
@@ -400,7 +431,7 @@ class Problem:
             reg = [conv(g, f"region constraint {k} of {label}") for k, g in enumerate(c.region)]
             dyn, eps, texts = [], [], []
             for f, k, s in zip(c.dynamics, scls, self.symbols):
-                what = f"{nm}: dynamics of {s} in {label}"
+                what = f"{self.name}: dynamics of {s} in {label}"
                 fe = _exact(f) * T / k
                 if nonpoly.is_polynomial(fe, user_syms):
                     dyn.append(conv(fe, f"dynamics of {s} in {label}"))

@@ -76,18 +76,22 @@ class Poly:
     # construction -------------------------------------------------------
     @property
     def nvars(self) -> int:
+        """Number of variables."""
         return self.exps.shape[1]
 
     @classmethod
     def zero(cls, nvars: int) -> "Poly":
+        """The zero polynomial."""
         return cls(np.zeros((0, nvars), dtype=np.int64), np.zeros(0))
 
     @classmethod
     def constant(cls, value: float, nvars: int) -> "Poly":
+        """The constant polynomial ``value``."""
         return cls(np.zeros((1, nvars), dtype=np.int64), np.array([float(value)]))
 
     @classmethod
     def variable(cls, i: int, nvars: int) -> "Poly":
+        """The polynomial x_i."""
         e = np.zeros((1, nvars), dtype=np.int64)
         e[0, i] = 1
         return cls(e, np.array([1.0]))
@@ -98,6 +102,7 @@ class Poly:
         return exact_from_sympy(expr, symbols, what=what).to_float()
 
     def to_sympy(self, symbols):
+        """The polynomial as a sympy expression in ``symbols``."""
         import sympy as sp
 
         return sp.Add(*[
@@ -108,12 +113,15 @@ class Poly:
     # queries -----------------------------------------------------------
     @property
     def degree(self) -> int:
+        """Total degree (-1 for the zero polynomial)."""
         return int(self.exps.sum(axis=1).max()) if len(self.coefs) else -1
 
     def degree_in(self, i: int) -> int:
+        """Degree in x_i (-1 for the zero polynomial)."""
         return int(self.exps[:, i].max()) if len(self.coefs) else -1
 
     def is_zero(self) -> bool:
+        """No terms."""
         return len(self.coefs) == 0
 
     def __call__(self, points) -> np.ndarray:
@@ -231,6 +239,7 @@ class ExactPoly:
     nvars: int
 
     def to_float(self) -> Poly:
+        """The float polynomial (coefficients rounded to nearest)."""
         e = np.array(self.exps, dtype=np.int64).reshape(len(self.exps), self.nvars)
         return Poly(e, np.array([float(c) for c in self.coefs]))
 
@@ -276,3 +285,10 @@ def monomials(nvars: int, degree: int, active: list[int] | None = None) -> np.nd
     if degree < 0:
         return np.zeros((0, nvars), dtype=np.int64)
     return np.array(rows, dtype=np.int64).reshape(-1, nvars)
+
+
+def tau_window(nvars: int) -> Poly:
+    """``tau (1 - tau) = tau - tau^2`` in the variables (tau, z): >= 0 exactly on
+    tau in [0, 1], the time constraint of every relaxation (built here once)."""
+    zero = [0] * (nvars - 1)
+    return Poly(np.array([[1] + zero, [2] + zero]), np.array([1.0, -1.0]))

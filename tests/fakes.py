@@ -89,7 +89,7 @@ class FakeLog:
         mm = program.meta.get("margin")
         self.calls.append({"solver": solver, "kind": program.meta.get("kind"),
                            "shape": program.A.shape,
-                           "gamma_fixed": None if mm is None else mm["gamma"]})
+                           "gamma_fixed": None if mm is None else mm.gamma})
 
 
 def _result(program, status, x, y, name, raw="fake") -> SolverResult:

@@ -37,7 +37,7 @@ import numpy as np
 from ..errors import ModelError, OrderError
 from ..model import Problem
 from ..nonpoly import vertex_label, vertices
-from ..poly import Poly, monomials
+from ..poly import Poly, monomials, tau_window
 from ..relaxation.generic import (
     GenericSOS,
     Identity,
@@ -52,13 +52,6 @@ from ..certificate import problem_block as _base_block
 from ..format import encode_number
 from ..model import NormalizedProblem
 from .feasibility import CertificateSolve, constant_states, normalized, solve_feasibility, uses_time
-
-
-def time_poly(nv):
-    """tau (1 - tau) in the variables (tau, z): >= 0 exactly on tau in [0, 1]."""
-    return Poly(np.array([[1] + [0] * (nv - 1), [2] + [0] * (nv - 1)]), np.array([1.0, -1.0]))
-
-
 
 
 def barrier(problem, order: int, *, unsafe=None, horizon: str = "finite", decay: float = 1.0,
@@ -98,7 +91,7 @@ def barrier(problem, order: int, *, unsafe=None, horizon: str = "finite", decay:
     zrows = monomials(nv, d2, active=sv)
     rows = monomials(nv, d2) if tv else zrows
     act = None if tv else sv
-    tg = time_poly(nv)
+    tg = tau_window(nv)
     X = [g.to_float() for g in prob.X]
     ids = []
     init_term = image_fix(B, 0, 0.0, -1.0) if tv else image_identity(B, -1.0)
@@ -158,6 +151,12 @@ def barrier(problem, order: int, *, unsafe=None, horizon: str = "finite", decay:
 
 
 def unsafe_polys(problem, unsafe):
+    """The unsafe set XU as normalised float constraints (Poly in (tau, z)), or None.
+
+    A user-unit :class:`~sosvv.model.Box` / :class:`~sosvv.model.Semialgebraic`
+    takes the problem's own normalisation path (:meth:`sosvv.model.Problem.normalize_set`),
+    so it needs the :class:`Problem`; polynomials already normalised pass through.
+    """
     if unsafe is None:
         return None
     from ..model import Box, Semialgebraic
@@ -165,25 +164,10 @@ def unsafe_polys(problem, unsafe):
     if isinstance(unsafe, (Box, Semialgebraic)):
         if not isinstance(problem, Problem):
             raise ModelError("a user-unit unsafe set needs the Problem (for its scaling)")
-        import sympy as sp
-
-        from ..poly import exact_from_sympy
-
-        prob = problem.normalized
-        tau = sp.Symbol("t")
-        zs = [sp.Symbol(f"z{i + 1}") for i in range(prob.nstates)]
-        sub = {s: sp.Rational(prob.offsets[i].numerator, prob.offsets[i].denominator)
-               + sp.Rational(prob.scales[i].numerator, prob.scales[i].denominator) * zs[i]
-               for i, s in enumerate(problem.symbols)}
-        out = []
-        for k, g in enumerate(unsafe.constraints(problem.symbols)):
-            g = sp.sympify(g)
-            exact_from_sympy(g, problem.symbols, what=f"unsafe constraint {k}")
-            g = g.xreplace({f: sp.Rational(f) for f in g.atoms(sp.Float)})
-            out.append(exact_from_sympy(sp.expand(g.xreplace(sub)), [tau] + zs,
-                                        what=f"unsafe constraint {k}").to_float())
-        return out
+        return [g.to_float() for g in
+                problem.normalize_set(unsafe.constraints(problem.symbols), "unsafe")]
     return [p if isinstance(p, Poly) else p.to_float() for p in unsafe]
+
 
 # ---------------------------------------------------------------- the file's blocks
 def barrier_problem_block(prob: NormalizedProblem, XU, horizon: str) -> dict:

@@ -19,6 +19,7 @@ from ..errors import OrderError
 
 @dataclass(frozen=True)
 class Degrees:
+    """The degrees of the order-d relaxation (see the module docstring)."""
     order: int
     identity: int
     value_function: int
@@ -26,6 +27,8 @@ class Degrees:
 
     @staticmethod
     def for_problem(prob, order: int) -> "Degrees":
+        """The degrees at ``order``: identity 2d, value function
+        ``min(2d, 2d + 1 - deg f)``; a typed error when the order is too low."""
         if not isinstance(order, int) or isinstance(order, bool) or order < 1:
             raise OrderError(f"relaxation order must be an integer >= 1, got {order!r}")
         df = max(prob.max_dynamics_degree, 0)
@@ -50,4 +53,10 @@ class Degrees:
 
     def gram_degree(self, gdeg: int) -> int:
         """Gram basis degree of the multiplier of a constraint of degree ``gdeg``."""
-        return self.order - (gdeg + 1) // 2
+        return gram_degree(self.order, gdeg)
+
+
+def gram_degree(order: int, gdeg: int) -> int:
+    """``d - ceil(deg g / 2)``: the Gram basis degree of the Putinar multiplier of a
+    constraint of degree ``gdeg`` at order d (negative: no multiplier fits)."""
+    return order - (gdeg + 1) // 2

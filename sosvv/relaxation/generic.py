@@ -23,11 +23,13 @@ import scipy.sparse as sps
 
 from ..conic import Cones, ConicProgram
 from ..poly import Poly, monomials
+from .degrees import gram_degree
 from .terms import gram_terms, lie_terms, row_positions
 
 
 @dataclass(frozen=True, eq=False)
 class Unknown:
+    """An unknown polynomial: its monomial basis and its first column in x."""
     name: str
     basis: np.ndarray  # (n, nvars) exponent rows
     offset: int = 0  # first column
@@ -44,6 +46,7 @@ class Term:
 
 
 def image_identity(u: Unknown, scale: float = 1.0) -> Term:
+    """The term ``scale * u`` of an identity."""
     return Term(u.name, u.basis.copy(), np.arange(len(u.basis)), np.full(len(u.basis), scale))
 
 
@@ -67,6 +70,7 @@ def image_lie(u: Unknown, field: list[Poly], time_index: int | None = 0, scale: 
 
 @dataclass(frozen=True, eq=False)
 class GramTerm:
+    """One Putinar term ``s g`` with ``s = b' Q b``: constraint label, g, basis, PSD block."""
     constraint: dict | None
     g: Poly
     basis: np.ndarray
@@ -75,6 +79,7 @@ class GramTerm:
 
 @dataclass(eq=False)
 class Identity:
+    """One identity ``sum terms + constant = sum_k s_k g_k``, matched on the monomials ``rows``."""
     name: str
     kind: str
     rows: np.ndarray  # monomials matched
@@ -148,14 +153,17 @@ class GenericSOS:
         return ConicProgram(A, b, c, self.cones, {"kind": "generic"})
 
     def unknown_poly(self, x, name: str) -> Poly:
+        """The unknown ``name`` of a solution x, as a polynomial."""
         u = self.unknowns[name]
         return Poly(u.basis, np.asarray(x)[u.offset: u.offset + len(u.basis)])
 
     def grams(self, x):
+        """Per identity, (Gram term, Gram matrix) of a solution x."""
         mats = self.program.blocks(np.asarray(x))
         return [[(gt, mats[gt.block]) for gt in ob.grams] for ob in self.identities]
 
     def residual_norms(self, x) -> dict:
+        """Per identity, the 1-norm of ``A x - b`` on its rows."""
         r = self.program.A @ np.asarray(x) - self.program.b
         return {ob.name: float(np.abs(r[ob.row_offset: ob.row_offset + len(ob.rows)]).sum())
                 for ob in self.identities}
@@ -172,7 +180,7 @@ def multipliers_for(gs: list[tuple[dict | None, Poly | None]], order: int, nvars
     out = []
     for label, g in gs:
         gd = 0 if g is None else g.degree
-        bd = order - (gd + 1) // 2
+        bd = gram_degree(order, gd)
         if bd < 0:
             continue
         gp = Poly.constant(1.0, nvars) if g is None else g

@@ -24,7 +24,7 @@ import scipy.sparse as sps
 
 from ..conic import Cones, ConicProgram, svec_len
 from ..model import NormalizedProblem
-from ..poly import Poly, monomials
+from ..poly import Poly, monomials, tau_window
 from .degrees import Degrees
 from .terms import gram_terms, lie_terms, row_positions
 
@@ -42,7 +42,7 @@ class MomentRelaxation:
         x_mon = monomials(nv, d2, active=sv)
         tx_mon = monomials(nv, d2)
         tset = prob.XT if prob.XT is not None else prob.X
-        time_g = Poly(np.array([[1] + [0] * (nv - 1), [2] + [0] * (nv - 1)]), np.array([1.0, -1.0]))
+        time_g = tau_window(nv)
         # (name, monomials, constraints, active variables)
         specs = [("mu0", x_mon, [g.to_float() for g in prob.X0], sv)]
         for j, cell in enumerate(prob.cells):
@@ -120,5 +120,6 @@ class MomentRelaxation:
         return ConicProgram(AT.T.tocsr(), b, c, Cones(nfree, 0, tuple(psd)), meta)
 
     def moments(self, y: np.ndarray) -> dict:
+        """Per measure, (monomials, moments) of a dual solution y."""
         y = np.asarray(y)
         return {name: (mon, y[off : off + len(mon)]) for name, mon, off, _, _ in self.measures}

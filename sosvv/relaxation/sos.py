@@ -37,7 +37,7 @@ import scipy.sparse as sps
 
 from ..conic import Cones, ConicProgram, smat
 from ..model import NormalizedProblem
-from ..poly import Poly, monomials
+from ..poly import Poly, monomials, tau_window
 from ..nonpoly import vertex_label, vertices
 from .degrees import Degrees
 from .terms import gram_terms, lie_terms, row_positions
@@ -55,6 +55,7 @@ class Multiplier:
 
 @dataclass(frozen=True, eq=False)
 class Obligation:
+    """One identity of the SOS program: its monomial rows and Putinar multipliers."""
     name: str
     kind: str  # "initial" | "terminal" | "cell"
     cell: int | None
@@ -128,7 +129,7 @@ class SOSRelaxation:
                                       make_mults(gs, labels, state_vars)))
         row_offset += len(x_rows)
         # cells
-        time_g = Poly(np.array([[1] + [0] * (nv - 1), [2] + [0] * (nv - 1)]), np.array([1.0, -1.0]))
+        time_g = tau_window(nv)
         for j, cell in enumerate(prob.cells):
             for vx in vertices(cell.model_error):
                 name = f"cell {j}" if vx is None else f"cell {j} w{vertex_label(vx)}"
@@ -210,6 +211,7 @@ class SOSRelaxation:
 
     # ------------------------------------------------------------------
     def recover(self, x: np.ndarray) -> SOSSolution:
+        """gamma, v and the Gram matrices of a primal solution x."""
         x = np.asarray(x, dtype=float)
         gamma = float(x[self.GAMMA])
         v = Poly(self.v_basis, x[1 : 1 + len(self.v_basis)])
@@ -223,10 +225,12 @@ class SOSRelaxation:
                 for ob in self.obligations}
 
     def residuals(self, x: np.ndarray) -> np.ndarray:
+        """``A x - b``: the identities' coefficient residuals."""
         return self.program.A @ x - self.program.b
 
 
 def gram_min_eigenvalues(sol: SOSSolution) -> list[float]:
+    """The smallest eigenvalue of every Gram block of a solution (floats)."""
     return [float(np.linalg.eigvalsh(Q)[0]) if Q.size else 0.0 for ob in sol.grams for _, Q in ob]
 
 

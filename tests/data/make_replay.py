@@ -36,7 +36,7 @@ def main() -> None:
     def record(program, settings, verbose):
         res = clarabel.run(program, settings, verbose)
         solves.append({"program": program_key(program), "shape": shape_key(program),
-                       "margin_gamma": (program.meta.get("margin") or {}).get("gamma"),
+                       "margin_gamma": getattr(program.meta.get("margin"), "gamma", None),
                        "status": res.status.value, "raw_status": res.raw_status,
                        "x": encode_vector(res.x), "y": encode_vector(res.y)})
         return res

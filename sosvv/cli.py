@@ -1,11 +1,13 @@
 """The ``sosvv`` command line: thin wrappers over library functions.
 
-Exit codes: 0 success (for ``verify``: every file proved), 1 a result that is
-not a success (rejected certificate, failed solve; for ``bound``, ``barrier``
-and ``lyapunov`` with ``--verify``: any written certificate the checker does
-not prove), 2 bad input (malformed file, unknown option). Errors are one-line
-messages, never tracebacks (``SOSVV_DEBUG=1`` shows the traceback of an
-unexpected internal error). Names and messages that come from a file are
+Exit codes (one policy for every command, ``verify`` included:
+:class:`sosvv.checker.ExitCode`): 0 success (for ``verify``: every file
+proved), 1 a result that is not a success (rejected certificate, failed solve;
+for ``bound``, ``barrier`` and ``lyapunov`` with ``--verify``: any written
+certificate the checker does not prove), 2 bad input (malformed file, unknown
+option), 3 an internal error (a bug: please report it), 130 interrupted.
+Errors are one-line messages, never tracebacks (``SOSVV_DEBUG=1`` shows the
+traceback of an unexpected internal error). Names and messages that come from a file are
 printed escaped (``sosvv.checker.escape``): no control characters.
 """
 
@@ -80,9 +82,11 @@ def _fmt(v) -> str:
 
 
 def cmd_bound(args) -> int:
-    from .bound import DEFAULT_BACKOFFS, bound
-    from .kinds import KINDS
+    """``sosvv bound``: the sweep over orders of the bound kind, formatted."""
+    from .bound import DEFAULT_BACKOFFS
+    from .kinds import KINDS, KindOptions
     from .problemfile import load_problem
+    from .sweep import sweep
 
     problem, defaults = load_problem(args.problem)
     _check_dir(args)
@@ -107,56 +111,26 @@ def cmd_bound(args) -> int:
     robust = bool(_model_error_lines(problem))
     worst = 0
     done, w_last = [], None  # for --plot: the orders solved and the last worst case
-    for d in orders:
-        try:
-            r = bound(problem, d, solver=solver, settings=settings, margin=margin,
-                      primal=args.primal, verbose=args.log, progress=prog,
-                      certify=not args.no_margin)
-        except SosvvError as exc:
+    kind = KINDS["bound"]
+    options = KindOptions(solver=solver, settings=settings, margin=margin, progress=prog,
+                          extra={"primal": args.primal, "verbose": args.log,
+                                 "certify": not args.no_margin})
+    for o in sweep(kind, problem, orders, options, certificate_dir=args.certificate_dir,
+                   verify=args.verify):
+        d, r = o.order, o.result
+        if o.error is not None:
             if args.json:
-                rows.append({"order": d, "error": str(exc)})
+                rows.append({"order": d, "error": o.error})
             else:
-                print(f"{d:>5}  error: {_esc(exc)}")
+                print(f"{d:>5}  error: {_esc(o.error)}")
             worst = max(worst, 1)
             continue
-        cert = ""
-        verdict = None
-        if args.certificate_dir and r.margin is not None:
-            path = output_path(args.certificate_dir, KINDS["bound"].stem(problem.name, d))
-            KINDS["bound"].write(problem, r, path)
-            cert = str(path)
-            if args.verify:
-                verdict = _verify_file(path)
-                cert += f" [{verdict}]"
-                if not verdict.startswith("proved"):
-                    worst = max(worst, 1)  # a written certificate the checker does not prove
+        worst = max(worst, _bound_exit(o))
         done.append(r)
-        proved_empty = r.empty and r.certified == "proved" and any(
-            c.code in _LEAVES_X for c in r.conclusions)
-        if not r.status.converged and not proved_empty:
-            worst = max(worst, 1)
-        row = {"order": d, "dual_bound": r.dual_bound, "primal_bound": r.primal_bound,
-               "status": r.status.value, "build_seconds": r.build_seconds,
-               "solve_seconds": r.solve_seconds, "cpu_seconds": r.cpu_seconds,
-               "peak_rss_mb": r.peak_rss_mb, "sizes": r.sizes, "certificate": cert or None,
-               "certified_bound": r.certified_bound, "certified_excess": r.certified_excess,
-               "checker": r.certified, "backoff": r.backoff,
-               "verdict": verdict, "notes": r.notes,
-               "conclusions": [c.text for c in r.conclusions],
-               "conclusion_codes": [c.code for c in r.conclusions]}
+        row = _bound_row(o)
         rows.append(row)
         if not args.json:
-            cb = _fmt(r.certified_bound) if r.certified_bound is not None else (r.certified or "-")
-            ex = f"{r.certified_excess:.1e}" if r.certified_excess is not None else "-"
-            print(f"{d:>5} {_fmt(r.dual_bound):>14} {_fmt(r.primal_bound):>16} {cb:>12} {ex:>9} "
-                  f"{r.status.value:>15} "
-                  f"{r.build_seconds:8.2f} {r.solve_seconds:8.2f} {r.cpu_seconds:8.2f} "
-                  f"{r.peak_rss_mb:8.0f}  {_esc(cert)}", flush=True)
-            for c in r.conclusions:
-                print(f"{'':>5} => {_esc(c)} (proved by the checker)")
-            if robust and r.certified == "proved":
-                print(f"{'':>5} => the bound holds for the non-polynomial system itself, with the "
-                      "model error eps stated above (the checker re-proved |F - p| <= eps)")
+            _print_bound_row(o, robust)
         if getattr(args, "worst", False) and r.status.has_iterate and not r.empty and not robust:
             from .worst import worst_initial_state
 
@@ -181,6 +155,52 @@ def cmd_bound(args) -> int:
         print("(dual/primal: solver numbers, not proofs; certified: proved by the independent checker "
               "on the margin solution; --certificate-dir DIR --verify writes and re-checks the files)")
     return worst
+
+
+def _cert_cell(o) -> str:
+    """The certificate column: the file, and the checker's word on it with --verify."""
+    cert = o.certificate or ""
+    return cert + (f" [{o.checked}]" if o.checked is not None else "")
+
+
+def _bound_exit(o) -> int:
+    """1 when an order of ``sosvv bound`` is not a success: a written file the checker
+    does not prove (--verify), or a solve that did not converge (unless the checker
+    proved that no trajectory stays in X), else 0."""
+    r = o.result
+    proved_empty = r.empty and r.certified == "proved" and any(
+        c.code in _LEAVES_X for c in r.conclusions)
+    return int(o.proved is False or (not r.status.converged and not proved_empty))
+
+
+def _bound_row(o) -> dict:
+    """The --json row of one order of ``sosvv bound``."""
+    r = o.result
+    return {"order": o.order, "dual_bound": r.dual_bound, "primal_bound": r.primal_bound,
+            "status": r.status.value, "build_seconds": r.build_seconds,
+            "solve_seconds": r.solve_seconds, "cpu_seconds": r.cpu_seconds,
+            "peak_rss_mb": r.peak_rss_mb, "sizes": r.sizes, "certificate": _cert_cell(o) or None,
+            "certified_bound": r.certified_bound, "certified_excess": r.certified_excess,
+            "checker": r.certified, "backoff": r.backoff,
+            "verdict": o.checked, "notes": r.notes,
+            "conclusions": [c.text for c in r.conclusions],
+            "conclusion_codes": [c.code for c in r.conclusions]}
+
+
+def _print_bound_row(o, robust: bool) -> None:
+    """The text row of one order of ``sosvv bound`` and what the checker concluded."""
+    r = o.result
+    cb = _fmt(r.certified_bound) if r.certified_bound is not None else (r.certified or "-")
+    ex = f"{r.certified_excess:.1e}" if r.certified_excess is not None else "-"
+    print(f"{o.order:>5} {_fmt(r.dual_bound):>14} {_fmt(r.primal_bound):>16} {cb:>12} {ex:>9} "
+          f"{r.status.value:>15} "
+          f"{r.build_seconds:8.2f} {r.solve_seconds:8.2f} {r.cpu_seconds:8.2f} "
+          f"{r.peak_rss_mb:8.0f}  {_esc(_cert_cell(o))}", flush=True)
+    for c in r.conclusions:
+        print(f"{'':>5} => {_esc(c)} (proved by the checker)")
+    if robust and r.certified == "proved":
+        print(f"{'':>5} => the bound holds for the non-polynomial system itself, with the "
+              "model error eps stated above (the checker re-proved |F - p| <= eps)")
 
 
 def _bound_plots(args, problem, done, w_last, robust) -> None:
@@ -262,20 +282,12 @@ def _model_error_lines(problem) -> list[str]:
     return out
 
 
-def _verify_file(path) -> str:
-    """Run the independent checker on one file; return its verdict word
-    (``proved <= ...`` / ``proved`` only when the checker proved the file)."""
-    from .checker import verify_file  # the builder may call the checker, never the reverse
-
-    rep = verify_file(str(path), levels=("A", "B"))
-    if rep.proved_bound_float is not None:
-        return f"proved <= {rep.proved_bound_float:.6g}"
-    return rep.category  # "proved" (other kinds), "rejected" or "malformed"
-
-
 def cmd_barrier(args) -> int:
+    """``sosvv barrier``: the sweep over orders of the barrier kind, formatted; exit 0
+    when one was found (and, with --verify, every written file is proved)."""
     from .kinds import KINDS, KindOptions
     from .problemfile import load_problem
+    from .sweep import sweep
 
     kind = KINDS["barrier"]
     problem, defaults = load_problem(args.problem)
@@ -292,36 +304,29 @@ def cmd_barrier(args) -> int:
           f"solver {solver}")
     print(f"{'order':>5} {'margin':>12} {'status':>15} {'seconds':>8}  certificate")
     found_any = unproved = False
-    for d in orders:
-        try:
-            b = kind.solve(problem, d, options)
-        except SosvvError as exc:
-            print(f"{d:>5}  error: {_esc(exc)}")
+    for o in sweep(kind, problem, orders, options, certificate_dir=args.certificate_dir,
+                   verify=args.verify, stop_when_found=not args.all_orders):
+        if o.error is not None:
+            print(f"{o.order:>5}  error: {_esc(o.error)}")
             continue
-        cert = "" if b.found else "(none found at this order)"
-        verdict = None
-        if b.found and args.certificate_dir:
-            path = output_path(args.certificate_dir, kind.stem(problem.name, d))
-            kind.write(problem, b, path)
-            cert = str(path)
-            if args.verify:
-                verdict = _verify_file(path)
-                cert += f" [{verdict}]"
-                unproved = unproved or not verdict.startswith("proved")
-        print(f"{d:>5} {b.margin:12.4g} {b.status.value:>15} {b.seconds:8.2f}  {_esc(cert)}", flush=True)
+        b = o.result
+        unproved = unproved or o.proved is False
+        cert = _cert_cell(o) if b.found else "(none found at this order)"
+        print(f"{o.order:>5} {b.margin:12.4g} {b.status.value:>15} {b.seconds:8.2f}  {_esc(cert)}",
+              flush=True)
         if b.found and args.plot:
-            _plot(args, f"{problem.name}-barrier-d{d}", _plot_module().plot_barrier, problem, b,
-                  verdict=verdict, trajectories=0 if _model_error_lines(problem) else 8)
-        if b.found:
-            found_any = True
-            if not args.all_orders:
-                break
+            _plot(args, f"{problem.name}-barrier-d{o.order}", _plot_module().plot_barrier, problem,
+                  b, verdict=o.checked, trajectories=0 if _model_error_lines(problem) else 8)
+        found_any = found_any or b.found
     return 0 if found_any and not unproved else 1
 
 
 def cmd_lyapunov(args) -> int:
+    """``sosvv lyapunov``: the sweep over orders of the Lyapunov kind up to the first
+    order that finds one, formatted; exit 0 when found (and proved, with --verify)."""
     from .kinds import KINDS, KindOptions
     from .problemfile import load_problem
+    from .sweep import sweep
 
     kind = KINDS["lyapunov"]
     problem, defaults = load_problem(args.problem)
@@ -331,34 +336,25 @@ def cmd_lyapunov(args) -> int:
     check_solver(solver)
     print(f"{_esc(problem.name)}: Lyapunov search on X; solver {solver}")
     print(f"{'order':>5} {'margin':>12} {'level c':>12} {'status':>15} {'seconds':>8}  certificate")
-    for d in orders:
-        try:
-            L = kind.solve(problem, d, KindOptions(solver=solver))
-        except SosvvError as exc:
-            print(f"{d:>5}  error: {_esc(exc)}")
+    for o in sweep(kind, problem, orders, KindOptions(solver=solver),
+                   certificate_dir=args.certificate_dir, verify=args.verify):
+        if o.error is not None:
+            print(f"{o.order:>5}  error: {_esc(o.error)}")
             continue
-        cert = "" if L.found else "(none found at this order)"
-        proved = True
-        verdict = None
-        if kind.found(L) and args.certificate_dir:
-            path = output_path(args.certificate_dir, kind.stem(problem.name, d))
-            kind.write(problem, L, path)
-            cert = str(path)
-            if args.verify:
-                verdict = _verify_file(path)
-                cert += f" [{verdict}]"
-                proved = verdict.startswith("proved")
-        print(f"{d:>5} {L.margin:12.4g} {_fmt(L.level):>12} {L.status.value:>15} {L.seconds:8.2f}  "
-              f"{_esc(cert)}", flush=True)
+        L = o.result
+        cert = _cert_cell(o) if L.found else "(none found at this order)"
+        print(f"{o.order:>5} {L.margin:12.4g} {_fmt(L.level):>12} {L.status.value:>15} "
+              f"{L.seconds:8.2f}  {_esc(cert)}", flush=True)
         if L.found and args.plot:
-            _plot(args, f"{problem.name}-lyapunov-d{d}", _plot_module().plot_lyapunov, problem, L,
-                  verdict=verdict)
-        if L.found:
-            return 0 if proved else 1  # with --verify: 1 when the written file is not proved
+            _plot(args, f"{problem.name}-lyapunov-d{o.order}", _plot_module().plot_lyapunov,
+                  problem, L, verdict=o.checked)
+        if L.found:  # with --verify: 1 when the written file is not proved
+            return 1 if o.proved is False else 0
     return 1
 
 
 def cmd_validate(args) -> int:
+    """``sosvv validate``: barrier + bound + simulation, one verdict; exit 0 only when validated."""
     from .problemfile import load_problem
     from .verdict import validate, verdict_json
 
@@ -390,6 +386,7 @@ def cmd_validate(args) -> int:
 
 
 def cmd_reproduce(args) -> int:
+    """``sosvv reproduce``: the seed paper's F-16 tables (and, with --verdict, the verdicts)."""
     from .f16.reproduce import format_table, reproduce
 
     _check_dir(args)
@@ -399,12 +396,11 @@ def cmd_reproduce(args) -> int:
     ctrls = args.controller or ["lqr", "mrac"]
     orders = args.order or [1, 2, 3]
     prog = (lambda s: print(f"  .. {s}", file=sys.stderr, flush=True)) if not args.quiet else None
-    from .f16.cases import variant_kwargs
+    from .f16.cases import Variant
 
-    tokens = (["anchored"] if args.anchored else []) + \
-        (["sideslip-deg"] if args.sideslip == "deg" else []) + \
-        ([f"eint={args.eint_bound}"] if args.eint_bound is not None else [])
-    case_kwargs = variant_kwargs(tokens)
+    variant = Variant(anchored=args.anchored, sideslip_deg=args.sideslip == "deg",
+                      eint_bound=10.0 if args.eint_bound is None else args.eint_bound)
+    case_kwargs = variant.kwargs()
     rows = reproduce(cases, ctrls, orders, solver=args.solver, certificate_dir=args.certificate_dir,
                      verify=not args.no_verify, monte_carlo_grid=args.grid,
                      full_model_monte_carlo=not args.no_full_mc, isolate=not args.no_isolate,
@@ -455,6 +451,7 @@ def _reproduce_plots(args, rows) -> None:
 
 
 def cmd_regenerate(args) -> int:
+    """``sosvv regenerate``: rebuild (or with --check, compare) the committed certificates."""
     from .regenerate import regenerate
 
     return regenerate(args.manifest, only=args.only, max_seconds=args.max_seconds,
@@ -488,6 +485,7 @@ def _apply_limits(pairs) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``sosvv`` argument parser with every subcommand."""
     p = argparse.ArgumentParser(
         prog="sosvv",
         description="Validate control laws of (piecewise) polynomial systems with SOS proofs.",
@@ -652,6 +650,9 @@ _EXTRA_COMMANDS: list[tuple[str, str, str]] = [
 
 
 def main(argv=None) -> int:
+    """``sosvv ARGS``: parse, run the command, map its outcome to the exit-code policy."""
+    from .checker import ExitCode
+
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -659,23 +660,23 @@ def main(argv=None) -> int:
         return int(exc.code or 0)
     if not getattr(args, "command", None):
         parser.print_help()
-        return 2
+        return ExitCode.USAGE
     try:
         if args.command != "verify" and getattr(args, "limit", None):
             _apply_limits(args.limit)
         return int(args.func(args) or 0)
     except SosvvError as exc:
         print(f"sosvv {args.command}: error: {_esc(exc)}", file=sys.stderr)
-        return 2
+        return ExitCode.USAGE
     except KeyboardInterrupt:
         print("sosvv: interrupted", file=sys.stderr)
-        return 130
+        return ExitCode.INTERRUPTED
     except Exception as exc:  # never a traceback for users; debug switch for developers
         if os.environ.get("SOSVV_DEBUG"):
             traceback.print_exc()
         print(f"sosvv {args.command}: internal error: {type(exc).__name__}: {_esc(exc)} "
               "(set SOSVV_DEBUG=1 for the traceback; please report it)", file=sys.stderr)
-        return 3
+        return ExitCode.INTERNAL
 
 
 if __name__ == "__main__":

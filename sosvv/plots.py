@@ -38,6 +38,7 @@ class PlotDependencyError(SosvvError, ImportError):
 
 @dataclass(repr=False)
 class Plot:
+    """A drawn figure, the PNG it was written to, and its curves (user units)."""
     figure: object  # matplotlib.figure.Figure
     path: object = None  # the PNG written, if any
     curves: dict = field(default_factory=dict)  # label -> list of (N, 2) arrays, user units
@@ -96,7 +97,7 @@ class _Slice:
     states fixed at ``mid`` (X0's bounding-box midpoint, normalised)."""
 
     def __init__(self, prob, grid: int = 201):
-        from .verdict import _interval_box
+        from .simulate import _interval_box
 
         self.prob = prob
         n = prob.nstates
@@ -202,8 +203,8 @@ def _axes_labels(ax, sl, title, what_y=None):
 # ------------------------------------------------------------------ trajectories
 def _paths(prob, z0s, rtol=1e-8, max_switches=50, npts=80):
     """Dense trajectories (tau, z) from normalised starts, cell by cell
-    (:func:`sosvv.verdict._trajectory`), stopped where they leave X."""
-    from .verdict import _trajectory
+    (:func:`sosvv.simulate._trajectory`), stopped where they leave X."""
+    from .simulate import _trajectory
 
     X = [g.to_float() for g in prob.X]
     cells = [([g for g in (r.to_float() for r in c.region) if g.exps.any()], c.dynamics_float)
@@ -219,7 +220,7 @@ def _paths(prob, z0s, rtol=1e-8, max_switches=50, npts=80):
 
 
 def _starts(prob, samples, seed):
-    from .verdict import _interval_box
+    from .simulate import _interval_box
 
     rng = np.random.default_rng(seed)
 

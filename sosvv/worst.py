@@ -23,6 +23,8 @@ import numpy as np
 
 @dataclass
 class WorstCase:
+    """The simulated worst initial state: x0, its simulated cost (a lower bound on
+    the worst cost), the bound it is compared with, and where x0 came from."""
     z0: np.ndarray  # normalised initial state
     x0: np.ndarray  # in the user's units
     cost: float  # simulated phi(x(T)) (a lower bound on the worst cost)
@@ -36,15 +38,18 @@ class WorstCase:
 
     @property
     def gap(self) -> float | None:
+        """bound - simulated cost (None without a bound)."""
         return None if self.bound is None else self.bound - self.cost
 
     def to_dict(self) -> dict:
+        """JSON-able data."""
         return {"x0": dict(zip(self.names, map(float, self.x0))), "units": self.units,
                 "simulated_cost": self.cost, "source": self.source, "rank_one": self.rank_one,
                 "stays_in_X": self.stays_in_X, "bound": self.bound, "gap": self.gap,
                 "evaluations": self.evaluations}
 
     def to_text(self) -> str:
+        """One line for the CLI."""
         pts = ", ".join(f"{n} = {v:.6g}{(' ' + u) if u else ''}"
                         for n, v, u in zip(self.names, self.x0, self.units))
         s = f"worst initial state ({self.source}): {pts}; simulated cost {self.cost:.6g}"
@@ -93,7 +98,7 @@ def worst_initial_state(problem, result, *, samples: int = 64, refine: int = 60,
     :class:`~sosvv.bound.OrderResult`) points to; None if no start can be simulated."""
     from scipy.optimize import minimize
 
-    from .verdict import _interval_box, _trajectory
+    from .simulate import _interval_box, _trajectory
 
     prob = problem.normalized if hasattr(problem, "normalized") else problem
     if any(any(c != 0 for c in cell.running_cost.coefs) for cell in prob.cells):

@@ -46,7 +46,9 @@ def test_barrier_and_lyapunov_verify_exit_codes(argv, tmp_path, capsys, monkeypa
     assert main(args) == 0  # found and proved by the checker
     assert "[proved]" in capsys.readouterr().out
     # the same search when the checker does not prove the written file
-    monkeypatch.setattr(cli, "_verify_file", lambda path: "rejected")
+    import sosvv.sweep
+
+    monkeypatch.setattr(sosvv.sweep, "check_file", lambda path: "rejected")
     assert main(args) == 1
     assert "[rejected]" in capsys.readouterr().out
     # without --verify nothing is checked and the exit code is the search's

@@ -21,8 +21,8 @@ VALID = Path(__file__).resolve().parent.parent / "certificates" / "valid"
 def test_categories_are_codes_that_compare_and_serialise_as_their_values():
     assert Category.PROVED == "proved" and json.dumps(Category.STALE_PIN) == '"stale-pin"'
     assert {c.value for c in Category} == {"proved", "rejected", "stale-pin", "unpinned",
-                                           "unchecked", "skipped", "malformed"}
-    assert [EXIT_CODES[c] for c in Category] == [0, 1, 1, 1, 1, 0, 2]
+                                           "unchecked", "skipped", "malformed", "internal-error"}
+    assert [EXIT_CODES[c] for c in Category] == [0, 1, 1, 1, 1, 0, 2, 3]
 
 
 @pytest.mark.parametrize("name, claim", [("cubic1d-d3", ClaimCode.COST_BOUND),
@@ -43,9 +43,9 @@ def test_proved_bound_is_gamma_proved_and_implies_the_claim():
     assert rep.proved_bound_float == a.gamma_proved_float
     assert rep.gamma_float <= rep.proved_bound_float <= rep.claim_bound_float
     # what `sosvv bound --verify`, regenerate, validate and `sosvv reproduce` print: one number
-    from sosvv.cli import _verify_file
+    from sosvv.sweep import check_file
 
-    assert _verify_file(VALID / "cubic1d-d3.json") == f"proved <= {rep.proved_bound_float:.6g}"
+    assert check_file(VALID / "cubic1d-d3.json") == f"proved <= {rep.proved_bound_float:.6g}"
 
 
 def test_json_keeps_its_keys_and_adds_codes_beside_the_text():
@@ -80,3 +80,72 @@ def test_conclusions_round_trip_with_their_codes():
     assert not Report(file="x", category=Category.REJECTED, conclusions=["t"],
                       conclusion_codes=["no-trajectory-stays-in-X"]).concludes(
         ConclusionCode.NO_TRAJECTORY_STAYS_IN_X)  # only a proved file concludes anything
+
+
+def _boom(*a, **k):
+    raise RuntimeError("planted checker bug")
+
+
+def test_an_internal_error_exits_3_from_sosvv_and_from_sosvv_verify(monkeypatch, capsys):
+    """One exit-code policy: a bug is 3 whichever entry point met it, never 2 (bad input)."""
+    import sosvv.checker as checker
+    import sosvv.checker.cli as ccli
+    import sosvv.cli as cli
+    from sosvv.checker import ExitCode
+
+    f = str(VALID / "cubic1d-d3.json")
+    monkeypatch.setattr(checker, "verify_file", _boom)  # a bug while checking one file
+    assert cli.main(["verify", f]) == ExitCode.INTERNAL == 3
+    out = capsys.readouterr().out
+    assert "INTERNAL-ERROR" in out and "planted checker bug" in out
+    assert cli.main(["verify", "--json", f]) == 3
+    assert json.loads(capsys.readouterr().out)["reports"][0]["category"] == "internal-error"
+    monkeypatch.setattr(ccli, "run_verify", _boom)  # a bug outside the per-file loop
+    assert ccli.main([f]) == 3  # the stand-alone checker entry point
+    monkeypatch.setattr(cli, "cmd_regenerate", _boom)
+    assert cli.main(["regenerate", "--check"]) == 3
+    assert "internal error" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name, source", [("cubic1d-d3", "cubic1d"), ("piecewise2-d3", "piecewise2"),
+                                          ("vdp2-d4", "vdp2")])
+def test_the_float_and_exact_cost_floors_agree(name, source):
+    """bound._cost_floor (float: picks gamma when the SOS program is unbounded) and the
+    checker's exact cost_floor (decides 'no trajectory stays in X') are one formula,
+    c0 - sum |c - c0| of phi on X's box [-1, 1]^n, when there is no running cost."""
+    from sosvv.bound import _cost_floor
+    from sosvv.checker import load_file
+    from sosvv.checker.verify import cost_floor
+    from sosvv.problemfile import load_problem
+
+    problem, _ = load_problem(VALID.parent.parent / "examples" / f"{source}.toml")
+    exact = cost_floor(load_file(VALID / f"{name}.json").problem)
+    if any(any(c.running_cost.coefs) for c in problem.normalized.cells):
+        assert exact is None  # with a running cost the checker draws no conclusion
+        return
+    assert exact is not None
+    assert _cost_floor(problem.normalized) == pytest.approx(float(exact), rel=1e-12, abs=1e-15)
+
+
+def test_the_cost_floors_agree_on_a_planted_cost():
+    """phi = 2 - x + 3 x y - y^2 on the box: floor 2 - (1 + 3 + 1) = -3 on both sides."""
+    import sympy as sp
+
+    from sosvv.bound import _cost_floor
+    from sosvv.checker import load_bytes
+    from sosvv.checker.verify import cost_floor
+    from sosvv.model import Box, Cell, Problem
+
+    t, x, y = sp.symbols("t x y")
+    p = Problem(states=[x, y], time=t, horizon=1, cells=[Cell([-x, -y])],
+                X=Box({x: (-1, 1), y: (-1, 1)}), X0=Box({x: (-0.1, 0.1), y: (-0.1, 0.1)}),
+                terminal_cost=2 - x + 3 * x * y - y**2, name="planted")
+    from sosvv.bound import bound, write_order_certificate
+
+    r = bound(p, 2)
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as td:
+        path = write_order_certificate(r, Path(td) / "planted.json")
+        exact = cost_floor(load_bytes(path.read_bytes()).problem)
+    assert exact == -3 and _cost_floor(p.normalized) == -3.0

@@ -44,7 +44,7 @@ from collections.abc import Sequence
 from . import limits
 from .errors import CheckerError, MalformedCertificate
 from .loader import Certificate, load_bytes, load_document, load_file
-from .outcomes import EXIT_CODES, Category, ClaimCode, Conclusion, ConclusionCode, Status
+from .outcomes import EXIT_CODES, Category, ClaimCode, Conclusion, ConclusionCode, ExitCode, Status
 from .report import LevelReport, ObligationResult, Report, escape
 from .verify import LEVELS, verify_certificate
 
@@ -103,6 +103,7 @@ __all__ = [
     "ClaimCode",
     "Conclusion",
     "ConclusionCode",
+    "ExitCode",
     "LevelReport",
     "MalformedCertificate",
     "ObligationResult",

@@ -5,9 +5,11 @@
 
 Exit status: 0 if every file is proved, 1 if any is rejected / refuted / not
 proved / off its lock-file pin / unpinned / not a certificate in a pinned
-folder, 2 if any is malformed or unreadable (2 wins over 1).  Never a
+folder, 2 if any is malformed or unreadable, 3 if the checker itself failed
+(``internal-error``: a bug, never a proof; the worst code wins).  Never a
 traceback: anything unexpected is reported as an internal error naming the
-file (exit 2).
+file (exit 3, the same code as every other ``sosvv`` command, see
+:class:`~sosvv.checker.outcomes.ExitCode`).
 
 Directories are searched recursively for ``*.json``.  What is a certificate is
 decided by its schema, never by its name or its first bytes: a file that
@@ -41,6 +43,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from . import limits
+from .outcomes import Category, ExitCode
 from .report import Report, escape
 from .verify import LEVELS
 
@@ -200,6 +203,8 @@ def _apply_pin(
 
 
 def run_verify(args: argparse.Namespace, out=None) -> int:
+    """``sosvv verify``: check every file (directories searched), apply the lock
+    file's pins, print text or JSON (and JUnit), return the worst exit code."""
     from . import verify_file
 
     out = out or sys.stdout
@@ -229,8 +234,9 @@ def run_verify(args: argparse.Namespace, out=None) -> int:
         except Exception as e:  # noqa: BLE001 - a checker bug must not look like a proof or a traceback
             r = Report(
                 file=str(f),
-                category="malformed",
-                message=f"internal error while checking: {type(e).__name__}: {e}",
+                category=Category.INTERNAL_ERROR,
+                message=f"internal error while checking: {type(e).__name__}: {e} "
+                        "(a checker bug, please report it with the file)",
             )
         if searched and r.category == "malformed":
             # decided by the schema (parsed only for files the loader refused, so a
@@ -309,7 +315,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return args.func(args)
     except Exception as e:  # noqa: BLE001 - never a traceback
         print(escape(f"sosvv verify: internal error: {type(e).__name__}: {e}"), file=sys.stderr)
-        return 2
+        return ExitCode.INTERNAL
 
 
 if __name__ == "__main__":

@@ -20,6 +20,8 @@ _FAILURES = ("rejected", "stale-pin", "unpinned", "unchecked")
 
 
 def junit_xml(reports: Sequence[Report], *, name: str = "sosvv verify") -> bytes:
+    """A JUnit XML test suite of the reports: rejected / stale-pin / unpinned /
+    unchecked are failures, malformed and internal-error are errors."""
     cases = []
     counts = {"failures": 0, "errors": 0, "skipped": 0}
     total_s = 0.0
@@ -35,9 +37,9 @@ def junit_xml(reports: Sequence[Report], *, name: str = "sosvv verify") -> bytes
             counts["failures"] += 1
             ET.SubElement(tc, "failure", {"type": r.category, "message": msg}).text = \
                 r.to_text()  # escaped line by line by the report itself
-        elif r.category == "malformed":
+        elif r.category in ("malformed", "internal-error"):
             counts["errors"] += 1
-            ET.SubElement(tc, "error", {"type": "malformed", "message": msg}).text = msg
+            ET.SubElement(tc, "error", {"type": r.category, "message": msg}).text = msg
         elif r.category == "skipped":
             counts["skipped"] += 1
             ET.SubElement(tc, "skipped", {"message": msg})
@@ -54,6 +56,7 @@ def junit_xml(reports: Sequence[Report], *, name: str = "sosvv verify") -> bytes
 
 
 def write_junit(reports: Sequence[Report], path) -> Path:
+    """Write :func:`junit_xml` of the reports to ``path`` atomically."""
     path = Path(path)
     data = junit_xml(reports)
     fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent or ".")

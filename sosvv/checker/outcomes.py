@@ -16,7 +16,17 @@ never prose: the texts beside them are for people and may be reworded.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from enum import StrEnum
+from enum import IntEnum, StrEnum
+
+
+class ExitCode(IntEnum):
+    """The one exit-code policy of ``sosvv`` and ``sosvv verify`` (docs/certificate-format.md)."""
+
+    OK = 0  # success: every file proved (verify), the command did what was asked
+    NOT_PROVED = 1  # a result that is not a success: rejected, stale pin, failed solve, ...
+    USAGE = 2  # bad input: malformed file, unknown option, unreadable lock file
+    INTERNAL = 3  # a genuine internal bug (never a user's mistake); please report it
+    INTERRUPTED = 130  # SIGINT (Ctrl-C)
 
 
 class Category(StrEnum):
@@ -29,16 +39,18 @@ class Category(StrEnum):
     UNCHECKED = "unchecked"  # with a lock file: a searched file that is no certificate
     SKIPPED = "skipped"  # a searched file that is no certificate, no lock file given
     MALFORMED = "malformed"  # the file could not be loaded
+    INTERNAL_ERROR = "internal-error"  # the checker failed on this file: a bug, never a proof
 
 
 EXIT_CODES: dict[Category, int] = {
-    Category.PROVED: 0,
-    Category.REJECTED: 1,
-    Category.STALE_PIN: 1,
-    Category.UNPINNED: 1,
-    Category.UNCHECKED: 1,
-    Category.SKIPPED: 0,
-    Category.MALFORMED: 2,
+    Category.PROVED: ExitCode.OK,
+    Category.REJECTED: ExitCode.NOT_PROVED,
+    Category.STALE_PIN: ExitCode.NOT_PROVED,
+    Category.UNPINNED: ExitCode.NOT_PROVED,
+    Category.UNCHECKED: ExitCode.NOT_PROVED,
+    Category.SKIPPED: ExitCode.OK,
+    Category.MALFORMED: ExitCode.USAGE,
+    Category.INTERNAL_ERROR: ExitCode.INTERNAL,
 }
 
 
@@ -86,6 +98,7 @@ class Conclusion:
 __all__ = [
     "EXIT_CODES",
     "Category",
+    "ExitCode",
     "ClaimCode",
     "Conclusion",
     "ConclusionCode",

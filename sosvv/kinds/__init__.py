@@ -13,8 +13,8 @@ here (and its entry in the checker's registry, :mod:`sosvv.checker.kinds`).
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 from types import ModuleType
 from typing import Any
 
@@ -27,16 +27,20 @@ class KindOptions:
 
     ``unsafe`` is the unsafe set XU as the problem file gives it (user units) or
     None; the barrier kind normalises it with :func:`.barrier.unsafe_polys`.
-    ``margin`` None means the bound kind's default back-off ladder.
+    ``margin`` is the bound kind's back-off ladder: ``"default"`` for
+    :data:`sosvv.bound.DEFAULT_BACKOFFS`, None to skip the margin re-solve;
+    ``extra`` more keywords of :func:`sosvv.bound.bound` (``primal``, ``verbose``,
+    ``certify``).
     """
 
     solver: str = "clarabel"
     settings: dict | None = None
-    margin: Any = None
+    margin: Any = "default"
     unsafe: Any = None
     horizon: str = "finite"
     decay: float = 1.0
     progress: Callable[[str], None] | None = None
+    extra: Mapping[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

@@ -12,12 +12,13 @@ from ..format import PROBLEM_KIND
 
 
 def solve(problem, order: int, options):
-    """:func:`sosvv.bound.bound` at ``order`` with the options' solver, settings and back-offs."""
+    """:func:`sosvv.bound.bound` at ``order`` with the options' solver, settings, back-offs
+    (``"default"``: the default ladder; None: no margin re-solve) and extra keywords."""
     from ..bound import DEFAULT_BACKOFFS, bound
 
-    margin = DEFAULT_BACKOFFS if options.margin is None else options.margin
+    margin = DEFAULT_BACKOFFS if options.margin == "default" else options.margin
     return bound(problem, order, solver=options.solver, settings=options.settings,
-                 margin=margin, progress=options.progress)
+                 margin=margin, progress=options.progress, **options.extra)
 
 
 def found(result) -> bool:

@@ -90,24 +90,25 @@ def load_source(source: str, root: Path):
         return effectiveness_interval_case((lo, hi))[0], None
     if source.startswith("f16:"):
         from .errors import ModelError
-        from .f16.cases import build_case, variant_kwargs
+        from .f16.cases import Variant, build_case
 
         parts = source.split(":")
         if len(parts) < 3 or parts[1] not in ("1", "2", "3"):
             raise ProblemFileError(f"bad source {source!r}: use f16:CASE:CONTROLLER[:VARIANT...] "
                                    "(variants: anchored, sideslip-deg, eint=N)")
         try:
-            kw = variant_kwargs(parts[3:])
+            variant = Variant.from_tokens(parts[3:])
         except ModelError as exc:
             raise ProblemFileError(f"bad source {source!r}: {exc}") from None
         from .f16 import data
-        from .f16.cases import case_name
 
-        name = case_name(int(parts[1]), parts[2], **kw)
-        if data.has_data(name) and data.VARIANTS[name] == (int(parts[1]), parts[2],
-                                                            tuple(parts[3:])):
+        case, controller = int(parts[1]), parts[2]
+        name = variant.name(case, controller)
+        known = data.VARIANTS.get(name)
+        if (data.has_data(name) and known[:2] == (case, controller)
+                and Variant.from_tokens(known[2]) == variant):
             return data.load(name).problem, None  # the committed exact model
-        return build_case(int(parts[1]), parts[2], **kw).problem, None
+        return build_case(case, controller, **variant.kwargs()).problem, None
     from .problemfile import load_problem
 
     p, relax = load_problem(root / source)
@@ -238,6 +239,8 @@ def _solve_entry(entry, problem, XU, out: Path, command: str):
 
 def regenerate(manifest="certificates/sources.toml", *, only=None, max_seconds=None,
                check_only=False, quiet=False) -> int:
+    """Re-solve, verify and install every manifest entry (or with ``check_only``,
+    compare the pins and re-solve the small ones); 1 if any failed, else 0."""
     from .checker import verify_file
 
     manifest = Path(manifest)

@@ -177,6 +177,7 @@ class CaseSpec:
 
     @property
     def symbols(self) -> tuple[sp.Symbol, ...]:
+        """The closed loop's state symbols (e_int, alpha, q[, W])."""
         return self.closed_loop.symbols
 
     def monte_carlo(
@@ -255,23 +256,85 @@ def case_name(case: int, controller: str, *, options: F16Options = DEFAULT_OPTIO
     return "-".join(parts)
 
 
+@dataclass(frozen=True)
+class Variant:
+    """One F-16 problem variant the commands expose, as a value: the CLI flags of
+    ``sosvv reproduce``, the manifest tokens of ``f16:CASE:CONTROLLER:TOKEN...``,
+    the :func:`build_case` keywords and the name (:func:`case_name`) are all
+    generated from it (and parsed back to it), so they cannot drift apart.
+
+    ``anchored``: fit the polynomial model through the trim equilibrium;
+    ``sideslip_deg``: read the case-3 law beta = 15 alpha + 0.1 in degrees;
+    ``eint_bound``: half-width of the e_int box in deg s (the paper's 10).
+    """
+
+    anchored: bool = False
+    sideslip_deg: bool = False
+    eint_bound: float = 10.0
+
+    @classmethod
+    def from_tokens(cls, tokens) -> Variant:
+        """From manifest tokens ``anchored``, ``sideslip-deg``, ``eint=N``; a typed error otherwise."""
+        kw: dict = {}
+        for tok in tokens:
+            if tok == "anchored":
+                kw["anchored"] = True
+            elif tok == "sideslip-deg":
+                kw["sideslip_deg"] = True
+            elif tok.startswith("eint="):
+                try:
+                    kw["eint_bound"] = float(tok[5:])
+                except ValueError:
+                    raise ModelError(f"variant {tok!r}: eint=N needs a number of deg s") from None
+            else:
+                raise ModelError(f"unknown F-16 variant {tok!r}: use anchored, sideslip-deg or eint=N")
+        return cls(**kw)
+
+    @classmethod
+    def from_kwargs(cls, kw: Mapping) -> Variant:
+        """From :func:`build_case` keywords (``anchor_equilibrium``, ``options``, ``eint_bound``)."""
+        opts = kw.get("options")
+        return cls(anchored=bool(kw.get("anchor_equilibrium", False)),
+                   sideslip_deg=opts is not None and tuple(opts.sideslip) == SIDESLIP_DEG,
+                   eint_bound=10.0 if kw.get("eint_bound") is None else float(kw["eint_bound"]))
+
+    def tokens(self) -> tuple[str, ...]:
+        """The manifest tokens, canonical (``eint=20``, not ``eint=20.0``)."""
+        return ((("anchored",) if self.anchored else ())
+                + (("sideslip-deg",) if self.sideslip_deg else ())
+                + ((f"eint={self.eint_bound:g}",) if self.eint_bound != 10.0 else ()))
+
+    def kwargs(self) -> dict:
+        """The :func:`build_case` keywords of this variant (only the non-default ones)."""
+        kw: dict = {}
+        if self.anchored:
+            kw["anchor_equilibrium"] = True
+        if self.sideslip_deg:
+            kw["options"] = DEFAULT_OPTIONS.replace(sideslip=SIDESLIP_DEG)
+        if self.eint_bound != 10.0:
+            kw["eint_bound"] = float(self.eint_bound)
+        return kw
+
+    def flags(self) -> str:
+        """The ``sosvv reproduce`` flags that select it (leading space; empty for the default)."""
+        return ((" --anchored" if self.anchored else "")
+                + (" --sideslip deg" if self.sideslip_deg else "")
+                + (f" --eint-bound {self.eint_bound:g}" if self.eint_bound != 10.0 else ""))
+
+    def name(self, case: int, controller: str) -> str:
+        """The problem and certificate name, :func:`case_name` of the variant."""
+        return case_name(case, controller, **self.kwargs())
+
+    def source(self, case: int, controller: str) -> str:
+        """The manifest source ``f16:CASE:CONTROLLER[:TOKEN...]``."""
+        return ":".join((f"f16:{case}:{controller}",) + self.tokens())
+
+
 def variant_kwargs(tokens) -> dict:
     """build_case keyword arguments from variant tokens (manifest sources
-    ``f16:CASE:CONTROLLER:TOKEN...``): ``anchored``, ``sideslip-deg``, ``eint=N``."""
-    kw: dict = {}
-    for tok in tokens:
-        if tok == "anchored":
-            kw["anchor_equilibrium"] = True
-        elif tok == "sideslip-deg":
-            kw["options"] = DEFAULT_OPTIONS.replace(sideslip=SIDESLIP_DEG)
-        elif tok.startswith("eint="):
-            try:
-                kw["eint_bound"] = float(tok[5:])
-            except ValueError:
-                raise ModelError(f"variant {tok!r}: eint=N needs a number of deg s") from None
-        else:
-            raise ModelError(f"unknown F-16 variant {tok!r}: use anchored, sideslip-deg or eint=N")
-    return kw
+    ``f16:CASE:CONTROLLER:TOKEN...``): ``anchored``, ``sideslip-deg``, ``eint=N``
+    (:meth:`Variant.from_tokens` then :meth:`Variant.kwargs`)."""
+    return Variant.from_tokens(tokens).kwargs()
 
 
 def _boxes(controller: str, eps: float, w_bound: float,
@@ -403,6 +466,7 @@ def build_case(
 
 
 def data_path_name(name: str) -> str:
+    """The committed data file of ``name``, as a repository path."""
     from .data import data_path
 
     return f"sosvv/f16/data/{data_path(name).name}"
@@ -638,6 +702,7 @@ def _poly_field(cells, syms, case, controller):
 
 __all__ = [
     "CASES",
+    "Variant",
     "CONTROLLERS",
     "PAPER",
     "PAPER_THRESHOLD",

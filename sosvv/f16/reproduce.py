@@ -197,17 +197,10 @@ def _solve_order(problem, d, solver, path, command, progress=None) -> dict:
 
 
 def _variant_flags(kw: dict) -> str:
-    from sosvv.f16.cases import SIDESLIP_DEG
+    """The ``sosvv reproduce`` flags of the variant ``build_case(**kw)`` builds."""
+    from sosvv.f16.cases import Variant
 
-    out = ""
-    if kw.get("anchor_equilibrium"):
-        out += " --anchored"
-    opts = kw.get("options")
-    if opts is not None and tuple(opts.sideslip) == SIDESLIP_DEG:
-        out += " --sideslip deg"
-    if kw.get("eint_bound") is not None:
-        out += f" --eint-bound {kw['eint_bound']:g}"
-    return out
+    return Variant.from_kwargs(kw).flags()
 
 
 def _current_rss_mb() -> float | None:

@@ -1,0 +1,53 @@
+"""The F-16 variant is one value: CLI flags, manifest tokens and sources, build_case
+keywords and names are generated from it and parse back to it."""
+
+import json
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from sosvv.errors import ModelError
+from sosvv.f16 import data
+from sosvv.f16.cases import SIDESLIP_DEG, Variant, case_name, variant_kwargs
+from sosvv.f16.reproduce import _variant_flags
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.mark.parametrize("v", [Variant(), Variant(anchored=True), Variant(sideslip_deg=True),
+                               Variant(eint_bound=20.0), Variant(True, True, 5.5)])
+def test_every_spelling_round_trips(v):
+    assert Variant.from_tokens(v.tokens()) == v
+    assert Variant.from_kwargs(v.kwargs()) == v
+    assert _variant_flags(v.kwargs()) == v.flags()
+    assert v.name(3, "lqr") == case_name(3, "lqr", **v.kwargs())
+    assert v.source(3, "lqr").split(":")[3:] == list(v.tokens())
+
+
+def test_the_spellings_of_one_variant():
+    v = Variant(sideslip_deg=True, eint_bound=20)
+    assert v.tokens() == ("sideslip-deg", "eint=20")  # canonical: not eint=20.0
+    assert v.flags() == " --sideslip deg --eint-bound 20"
+    assert v.name(3, "mrac") == "f16-case3-mrac-sideslip-deg-eint20"
+    assert v.source(3, "mrac") == "f16:3:mrac:sideslip-deg:eint=20"
+    assert tuple(variant_kwargs(["sideslip-deg"])["options"].sideslip) == SIDESLIP_DEG
+    with pytest.raises(ModelError, match="unknown F-16 variant"):
+        Variant.from_tokens(["sideways"])
+
+
+def test_committed_data_names_and_manifest_sources_agree_with_the_variant():
+    for name, spec in data.VARIANTS.items():
+        if spec[0] == "interval":
+            continue
+        case, controller, tokens = spec
+        v = Variant.from_tokens(tokens)
+        assert v.name(case, controller) == name and v.tokens() == tuple(tokens)
+    manifest = tomllib.loads((ROOT / "certificates" / "sources.toml").read_text())
+    for e in manifest["certificate"]:
+        if e["source"].startswith("f16:"):
+            _, case, controller, *tokens = e["source"].split(":")
+            v = Variant.from_tokens(tokens)
+            assert v.source(int(case), controller) == e["source"]  # canonical already
+            doc = json.loads((ROOT / "certificates" / e["output"]).read_text())
+            assert doc["problem"]["name"] == v.name(int(case), controller)

@@ -92,6 +92,7 @@ def write_bytes_atomic(path, data: bytes, *, mode: int = 0o644) -> Path:
 
 
 def write_text_atomic(path, text: str, *, mode: int = 0o644) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically (:func:`write_bytes_atomic`)."""
     return write_bytes_atomic(path, text.encode("utf-8"), mode=mode)
 
 

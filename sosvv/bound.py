@@ -49,6 +49,8 @@ TINY_GAMMA = 1e-6
 
 @dataclass
 class MarginResult:
+    """The margin re-solve: gamma fixed, the common Gram eigenvalue margin lambda
+    maximised; its solution is what a certificate is made of (solver numbers)."""
     gamma: float  # the fixed gamma of the margin solve
     min_eigenvalue: float  # the common margin lambda reached (solver's value)
     status: Status
@@ -60,6 +62,9 @@ class MarginResult:
 
 @dataclass
 class OrderResult:
+    """One order of :func:`bound`: the dual (SOS) bound gamma*, the moment bound, the
+    kept margin solution and, with ``certify``, the checker's word on it
+    (``certified_bound`` is :attr:`sosvv.checker.Report.proved_bound_float`)."""
     problem: str
     order: int
     dual_bound: float  # SOS gamma* (solver's number: not a proof)

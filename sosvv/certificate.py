@@ -102,6 +102,9 @@ def _packed_upper(Q: np.ndarray) -> list[str]:
 
 
 def certificate_block(sol: SOSSolution) -> dict:
+    """The file's ``certificate`` object: gamma, the value function v and, per
+    obligation, each multiplier's basis and Gram matrix packed as its upper
+    triangle column by column (float.hex strings, no sqrt 2 scaling)."""
     obligations = []
     for ob, grams in zip(sol.obligations, sol.grams):
         mults = []
@@ -141,6 +144,9 @@ def claim_bound(gamma: float, allowance: float, safety: float = 4.0) -> float:
 def build_certificate(relax: SOSRelaxation, sol: SOSSolution, *, bound: float, solver: str,
                       solver_version: str, solver_info: dict | None = None,
                       command: str | None = None) -> dict:
+    """The whole ``terminal_cost_bound`` document of an SOS solution: problem block
+    (with the claim ``<= bound``), certificate block, solver info, provenance and
+    the two hashes."""
     prob = relax.problem
     problem = problem_block(prob, bound)
     cert = certificate_block(sol)

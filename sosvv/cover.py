@@ -196,6 +196,7 @@ class Piece:
     root_poly: tuple | None = None
 
     def approx(self) -> float:
+        """A float value of the piece, for messages (exact when known, else the sample)."""
         if self.exact is not None:
             return float(self.exact)
         if self.sample is not None:

@@ -18,6 +18,8 @@ from .errors import SolverError
 
 
 def run_isolated(fn, *args, **kwargs):
+    """``fn(*args, **kwargs)`` in a forked child: (result, the child's peak RSS in
+    MB, its CPU seconds); the result must be JSON-able."""
     if not hasattr(os, "fork"):  # pragma: no cover - not on Linux
         return fn(*args, **kwargs), float("nan"), float("nan")
     fd, path = tempfile.mkstemp(suffix=".json")

@@ -57,6 +57,7 @@ MAX_GRID = 20000
 
 
 def is_polynomial(expr, symbols) -> bool:
+    """``expr`` is a polynomial in ``symbols``."""
     expr = sp.sympify(expr)
     try:
         if not symbols:
@@ -217,6 +218,7 @@ def _upper_fraction(x) -> Fraction | None:
 
 
 def float_up(q: Fraction) -> float:
+    """The smallest float >= q."""
     f = float(q)
     if Fraction(f) < q:
         f = math.nextafter(f, math.inf)
@@ -421,6 +423,7 @@ def vertices(eps) -> list:
 
 
 def vertex_label(v) -> str:
+    """A vertex of the model-error box W as signs: ``+-0``."""
     return "".join("+" if s > 0 else "-" if s < 0 else "0" for s in v)
 
 

@@ -130,6 +130,7 @@ def set_limit_overrides(pairs) -> None:
 
 
 def current_limits() -> ProblemLimits:
+    """The problem-file limits in force: defaults, ``SOSVV_LIMITS`` and ``--limit``."""
     env = os.environ.get("SOSVV_LIMITS", "")
     kw = parse_limit_overrides(env, ProblemLimits) if env else {}
     kw.update(_override)

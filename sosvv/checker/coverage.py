@@ -73,6 +73,7 @@ class Coverage:
 
     @property
     def proved(self) -> bool:
+        """The cells were proved to cover the domain."""
         return self.status == PROVED
 
 
@@ -243,6 +244,7 @@ class Piece:
     root_poly: tuple | None = None
 
     def approx(self) -> float:
+        """A float value of the piece, for messages (exact when known, else the sample)."""
         if self.exact is not None:
             return float(self.exact)
         if self.sample is not None:
@@ -390,6 +392,7 @@ def _fmt_point(p) -> str:
 
 
 def domain_text(prob) -> str:
+    """The domain the cells must cover, in words: ``X x [0, T]`` or ``X``."""
     return "X x [0, T]" if _time_domain(prob)[1] is not None else "X"
 
 

@@ -191,6 +191,7 @@ def depth(tree) -> int:
 
 
 def variables_of(tree) -> set[int]:
+    """The variable indices an expression tree uses."""
     out: set[int] = set()
     stack = [tree]
     while stack:

@@ -122,6 +122,8 @@ def _tolerance(d, res, pts) -> np.ndarray:
 
 
 def run_level_c(an, samples: int = 200, seed: int = 0) -> LevelReport:
+    """Level C (falsification): sample every obligation's set and simulate
+    trajectories; it can only refute, never prove."""
     t0 = time.perf_counter()
     cert = an.cert
     prob = cert.problem

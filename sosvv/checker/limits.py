@@ -32,6 +32,7 @@ from .errors import MalformedCertificate
 
 @dataclass(frozen=True)
 class CheckerLimits:
+    """The checker's resource limits (docs/limits.md); raised with ``--limit`` or ``SOSVV_LIMITS``."""
     max_file_bytes: int = 32 * 1024 * 1024  # one certificate file
     max_states: int = 16                    # problem.variables minus time
     max_degree: int = 24                    # total degree of any monomial (2 x basis degree)
@@ -109,6 +110,7 @@ def set_overrides(pairs, known=LIMIT_NAMES) -> None:
 
 
 def active() -> CheckerLimits:
+    """The limits in force: the defaults, ``SOSVV_LIMITS`` and ``--limit`` overrides."""
     env = os.environ.get("SOSVV_LIMITS", "")
     try:
         kw = parse_overrides(env) if env else {}
@@ -159,6 +161,7 @@ def read_regular(path) -> bytes:
 
 
 def check_size(n: int) -> None:
+    """Refuse a file larger than ``max_file_bytes``."""
     if n > active().max_file_bytes:
         raise LimitExceeded("", "max_file_bytes", f"file of {n} bytes", n)
 
@@ -184,11 +187,13 @@ def _lim() -> CheckerLimits:
 
 
 def check_count(path: str, limit: str, n: int, what: str) -> None:
+    """Refuse ``n`` items at ``path`` when above the limit named ``limit``."""
     if n > getattr(_lim(), limit):
         raise LimitExceeded(path, limit, f"{n} {what}", n)
 
 
 def check_degree(path: str, deg: int) -> None:
+    """Refuse a monomial degree above ``max_degree``."""
     if deg > _lim().max_degree:
         raise LimitExceeded(path, "max_degree", f"degree {deg}", deg)
 

@@ -41,6 +41,7 @@ class Multiplier:
 
 @dataclass(frozen=True)
 class Obligation:
+    """One obligation as the file states it (name, kind, cell, multipliers; face or vertex)."""
     name: str
     kind: str
     cell: int | None
@@ -51,6 +52,8 @@ class Obligation:
 
 @dataclass(frozen=True)
 class Cell:
+    """One cell of the problem as loaded: region, dynamics, running cost (exact),
+    and for a non-polynomial cell its model error eps and expressions."""
     name: str
     region: tuple[Poly, ...]
     dynamics: tuple[Poly, ...]
@@ -85,6 +88,7 @@ class Problem:
 
     @property
     def nvars(self) -> int:
+        """Number of variables, time included."""
         return len(self.variables)
 
 
@@ -176,6 +180,7 @@ def load_file(path: str | os.PathLike) -> Certificate:
 
 
 def load_bytes(data: bytes) -> Certificate:
+    """Load a certificate from bytes (strict JSON, then the schema); raises MalformedCertificate."""
     return load_document(parse_json_bytes(data))
 
 

@@ -50,6 +50,8 @@ QUADRATIC_CHARGE = "quadratic"  # 1-norm against eps |z|^2; degree <= 1 must van
 
 @dataclass(frozen=True)
 class DerivedObligation:
+    """One obligation derived from the problem data: ``target = s0 + sum_k s_k g_k``
+    must hold on the set ``{g_k >= 0}`` (``constraints``), charged as ``charge`` says."""
     kind: str
     cell: int | None
     label: str
@@ -68,6 +70,7 @@ class DerivedObligation:
 
     @property
     def key(self):
+        """The key that pairs it with the file's obligation: (kind, cell, face or vertex)."""
         return (self.kind, self.cell, self.face if self.vertex is None else ("vertex",) + self.vertex)
 
 
@@ -92,6 +95,9 @@ def squared_norm(nvars: int) -> Poly:
 
 
 def derive_terminal(cert: Certificate) -> list[DerivedObligation]:
+    """terminal_cost_bound obligations: ``gamma - v(0, z)`` on X0 (initial),
+    ``v(1, z) - phi(z)`` on X (XT) (terminal), and per cell
+    ``-(dv/dtau + grad v . f_j) - h_j`` on [0, 1] x X_j (cell j)."""
     prob = cert.problem
     n = prob.nvars
     v = cert.value_function
@@ -200,6 +206,8 @@ def _faces(prob, target_of, tc: Poly | None, extra_forbidden: tuple[int, ...],
 
 
 def derive_barrier(cert: Certificate) -> list[DerivedObligation]:
+    """barrier_safety obligations: ``-B(0, z)`` on X0, ``-(dB/dtau + grad B . f_j) -
+    kappa B`` per cell, and ``B - eps`` on each face (stay_in_X) or on XU (avoid_XU)."""
     prob = cert.problem
     n = prob.nvars
     B = cert.value_function
@@ -245,6 +253,8 @@ def derive_barrier(cert: Certificate) -> list[DerivedObligation]:
 
 
 def derive_lyapunov(cert: Certificate) -> list[DerivedObligation]:
+    """lyapunov obligations: ``V - eps |z|^2`` on X (positive), ``-grad V . f_j -
+    eps |z|^2`` per cell, and ``V|face - level`` on each face."""
     prob = cert.problem
     n = prob.nvars
     V = cert.value_function

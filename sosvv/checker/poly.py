@@ -27,18 +27,21 @@ def add_into(acc: Poly, p: Poly, scale: Fraction | int = 1) -> None:
 
 
 def add(p: Poly, q: Poly) -> Poly:
+    """p + q."""
     out = dict(p)
     add_into(out, q)
     return out
 
 
 def sub(p: Poly, q: Poly) -> Poly:
+    """p - q."""
     out = dict(p)
     add_into(out, q, -1)
     return out
 
 
 def scale(p: Poly, c: Fraction | int) -> Poly:
+    """c p."""
     return {e: c * v for e, v in p.items()} if c else {}
 
 
@@ -150,6 +153,7 @@ def evaluate_float(p: Poly, point: Sequence[float]) -> float:
 
 
 def evaluate_exact(p: Poly, point: Sequence[Fraction]) -> Fraction:
+    """p(point), exactly."""
     s = Fraction(0)
     for e, c in p.items():
         term = c
@@ -161,14 +165,17 @@ def evaluate_exact(p: Poly, point: Sequence[Fraction]) -> Fraction:
 
 
 def variables_used(p: Poly) -> set[int]:
+    """The indices of the variables that occur in p."""
     return {i for e in p for i, k in enumerate(e) if k}
 
 
 def constant(c: Fraction | int, nvars: int) -> Poly:
+    """The constant polynomial c in ``nvars`` variables."""
     return {(0,) * nvars: Fraction(c)} if c else {}
 
 
 def from_terms(terms: Iterable[tuple[Exponent, Fraction]]) -> Poly:
+    """A polynomial from (exponent, coefficient) pairs, repeated exponents summed."""
     out: Poly = {}
     for e, c in terms:
         out[e] = out.get(e, 0) + c

@@ -60,6 +60,9 @@ class Residual:
 
 
 def residual(d: DerivedObligation, o: Obligation) -> Residual:
+    """The exact residual ``r = p - b0' Q0 b0 - sum_k (b_k' Q_k b_k) g_k`` of one
+    obligation, split into what s0 absorbs (Peyrl-Parrilo) and the rest charged
+    on the set's box (see the module docstring)."""
     r = dict(d.target)
     s0 = None
     for k, m in enumerate(o.multipliers):
@@ -93,6 +96,8 @@ def residual(d: DerivedObligation, o: Obligation) -> Residual:
 
 
 def absorbed_gram(m: Multiplier, absorbed: dict) -> list[list[Fraction]]:
+    """The s0 Gram matrix with the absorbed residual: ``Q0[i, j] += r_alpha / n_alpha``
+    for each of the n_alpha ordered pairs (i, j) with b_i b_j = x^alpha."""
     n = len(m.basis)
     Q = unpack(m.gram, n)
     Q = [list(row) for row in Q]
@@ -145,6 +150,8 @@ def _psd_done(d, o, res: Residual, variables) -> ObligationResult:
 
 
 def level_a_obligation(d, o, res: Residual, variables) -> ObligationResult:
+    """Level A on one obligation: every Gram block (s0 with the absorption) PSD by
+    an exact or ball-arithmetic LDL^T, and the residual charged."""
     for k, m in enumerate(o.multipliers):
         Q = absorbed_gram(m, res.absorbed) if k == res.s0 else unpack(m.gram, len(m.basis))
         v = psd_exact_or_ball(Q)
@@ -186,6 +193,8 @@ def _to_float_block(m: Multiplier) -> tuple[list[list[float]], Fraction]:
 
 
 def level_b_obligation(d, o, res: Residual, variables) -> ObligationResult:
+    """Level B on one obligation: Rump's criterion on the blocks as stored, with
+    the rounding to binary64 and the absorbed share as entrywise radius."""
     for k, m in enumerate(o.multipliers):
         A, rho = _to_float_block(m)
         if k == res.s0:  # entrywise radius: rounding error + largest absorbed share
@@ -220,6 +229,8 @@ class Analysis:
 
 
 def analyse(cert: Certificate) -> Analysis:
+    """Derive the obligations (the kind's registry entry), pair them with the file's,
+    prove coverage, and compute every residual: what levels A and B share."""
     t0 = time.perf_counter()
     from .kinds import KINDS
 
@@ -324,6 +335,7 @@ def conclude_lyapunov(cert: Certificate, charges: dict, by_kind: dict) -> tuple[
 
 
 def run_rigorous_level(an: Analysis, level: str) -> LevelReport:
+    """Run level A or B on every obligation and decide the claim (:func:`conclude`)."""
     t0 = time.perf_counter()
     engine = level_a_obligation if level == "A" else level_b_obligation
     variables = an.cert.problem.variables

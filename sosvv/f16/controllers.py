@@ -65,6 +65,7 @@ class Baseline:
 
     @property
     def eigenvalues(self) -> np.ndarray:
+        """The eigenvalues of the reference model's A_r."""
         return np.linalg.eigvals(self.A_r)
 
 
@@ -186,10 +187,12 @@ class ClosedLoop:
 
     @property
     def controller(self) -> str:
+        """``lqr`` or ``mrac``."""
         return "lqr" if self.law is None else "mrac"
 
     @property
     def symbols(self) -> tuple[sp.Symbol, ...]:
+        """The state symbols: (e_int, alpha, q) and W for MRAC."""
         s = (E_SYM, ALPHA_SYM, Q_SYM)
         return s if self.law is None else s + (W_SYM,)
 

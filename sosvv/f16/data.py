@@ -51,10 +51,12 @@ VARIANTS: dict[str, tuple] = {
 
 
 def data_path(name: str) -> Path:
+    """The data file of a variant ``name`` (``sosvv/f16/data/NAME.toml``)."""
     return DATA_DIR / f"{name}.toml"
 
 
 def has_data(name: str) -> bool:
+    """A committed exact data file exists for ``name``."""
     return name in VARIANTS and data_path(name).is_file()
 
 

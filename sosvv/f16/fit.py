@@ -52,6 +52,7 @@ class PolynomialFit:
 
     @property
     def name(self) -> str:
+        """A one-line description: degree and source of the least-squares fit."""
         return f"poly deg {self.degree} LS fit of {self.source}"
 
 

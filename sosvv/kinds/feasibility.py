@@ -22,10 +22,12 @@ from ..solvers import Status, solve
 
 
 def normalized(problem) -> NormalizedProblem:
+    """The NormalizedProblem of a Problem (or the argument itself)."""
     return problem.normalized if isinstance(problem, Problem) else problem
 
 
 def refuse_nonpolynomial(prob: NormalizedProblem, what: str) -> None:
+    """A typed error for a kind that is not robust to the model error yet."""
     if any(getattr(c, "model_error", None) is not None for c in prob.cells):
         # not robust to the model error yet: a certificate about the polynomial model alone
         # would be misread as one about the real system
@@ -42,6 +44,7 @@ def constant_states(prob: NormalizedProblem) -> set[int]:
 
 
 def uses_time(prob: NormalizedProblem) -> bool:
+    """Some cell's dynamics or region depends on tau."""
     polys = [f for c in prob.cells for f in c.dynamics] + [g for c in prob.cells for g in c.region]
     return any(p.to_float().degree_in(0) > 0 for p in polys)
 
@@ -67,6 +70,7 @@ class CertificateSolve:
 
     @property
     def found(self) -> bool:
+        """A strictly feasible solution: an iterate with Gram margin lambda > 0."""
         return self.x is not None and self.status.has_iterate and self.margin > 0
 
 

@@ -1,0 +1,52 @@
+"""Every public definition in sosvv/ has a docstring (the maths first, where there is some)."""
+
+import ast
+from pathlib import Path
+
+import sosvv
+
+ROOT = Path(sosvv.__file__).resolve().parent
+
+# Solver adapters are being reorganised in a parallel change (issue 16's reductions);
+# their owner documents these. Entries may gain docstrings; none may be added here.
+ALLOWED_MISSING = {
+    "solvers/base.py:Status.converged", "solvers/base.py:Backend", "solvers/base.py:register",
+    "solvers/base.py:available_solvers", "solvers/base.py:peak_rss_mb",
+    "solvers/csdp_backend.py:map_status", "solvers/csdp_backend.py:row_scale",
+    "solvers/csdp_backend.py:threads_env", "solvers/csdp_backend.py:version",
+    "solvers/dsdp_backend.py:map_status", "solvers/dsdp_backend.py:version",
+    "solvers/sdpafile.py:block_struct", "solvers/sdpafile.py:lp_split_size",
+    "solvers/sdpafile.py:Elimination.x_full", "solvers/sdpafile.py:Elimination.y_full",
+}
+
+
+def missing_docstrings(root: Path) -> list[str]:
+    """``file:Qualified.name`` of every public class, function and method without a
+    docstring (public: no leading underscore, and inside public classes only)."""
+    out = []
+    for p in sorted(root.rglob("*.py")):
+        rel = p.relative_to(root).as_posix()
+
+        def walk(node, prefix):
+            for n in ast.iter_child_nodes(node):
+                if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                    if n.name.startswith("_"):
+                        continue
+                    if ast.get_docstring(n) is None:
+                        out.append(f"{rel}:{prefix}{n.name}")
+                    if isinstance(n, ast.ClassDef):
+                        walk(n, f"{prefix}{n.name}.")
+
+        walk(ast.parse(p.read_text("utf-8")), "")
+    return out
+
+
+def test_every_public_definition_has_a_docstring():
+    missing = [m for m in missing_docstrings(ROOT) if m not in ALLOWED_MISSING]
+    assert not missing, "public definitions without a docstring:\n" + "\n".join(missing)
+
+
+def test_the_walker_finds_a_missing_docstring(tmp_path):
+    (tmp_path / "m.py").write_text('def f():\n    return 1\n\n\ndef _g():\n    pass\n\n\n'
+                                   'class C:\n    """C."""\n\n    def m(self):\n        pass\n')
+    assert missing_docstrings(tmp_path) == ["m.py:f", "m.py:C.m"]

@@ -40,17 +40,14 @@ from ..model import NormalizedProblem
 from ..poly import Poly, monomials, tau_window
 from ..nonpoly import vertex_label, vertices
 from .degrees import Degrees
+from .generic import GramTerm, multipliers_for
 from .terms import gram_terms, lie_terms, row_positions
 
 
-@dataclass(frozen=True, eq=False)
-class Multiplier:
-    """One SOS term ``s g`` of an obligation; ``constraint`` as in the file format."""
-
-    constraint: dict | None  # None for s0, {"set": "X0", "index": k}, {"set": "time"}, ...
-    g: Poly
-    basis: np.ndarray  # (n, nvars)
-    block: int  # index into the program's PSD blocks
+# One SOS term ``s g`` of an obligation (``constraint`` as in the file format: None
+# for s0, {"set": "X0", "index": k}, {"set": "time"}, ...; ``block`` its PSD block):
+# the same value the generic assembler uses, built by the same rule (multipliers_for)
+Multiplier = GramTerm
 
 
 @dataclass(frozen=True, eq=False)
@@ -103,16 +100,10 @@ class SOSRelaxation:
         row_offset = 0
 
         def make_mults(gs, labels, active):
-            out = []
-            for label, g in zip(labels, gs):
-                gd = 0 if g is None else g.degree
-                bd = deg.gram_degree(gd)
-                if bd < 0:
-                    continue
-                basis = monomials(nv, bd, active=active)
-                gp = Poly.constant(1.0, nv) if g is None else g
-                out.append(Multiplier(label, gp, basis, len(blocks)))
-                blocks.append(len(basis))
+            out = []  # the Putinar terms by the one rule, numbered into PSD blocks here
+            for t in multipliers_for(list(zip(labels, gs)), deg.order, nv, active):
+                out.append(Multiplier(t.constraint, t.g, t.basis, len(blocks)))
+                blocks.append(len(t.basis))
             return tuple(out)
 
         # initial

@@ -36,8 +36,8 @@ class ReproRow:
     cpu_seconds: float | None
     peak_rss_mb: float | None  # the solving process's own peak (a forked child, see isolate)
     certificate: str | None
-    verdict: str | None
-    certified_bound: float | None
+    verdict: str | None  # the checker's Category of the file (not a validation Verdict)
+    certified_bound: float | None  # Report.proved_bound_float: the checker's proved bound
     mc_poly_max: float
     mc_poly_in_box: float
     mc_poly_left_box: int

@@ -265,7 +265,8 @@ def validate(problem: Problem, orders=(1, 2, 3), *, threshold: float | None = No
     v.outcome = _outcome(v)
     v.outcome_text = OUTCOME_TEXT[v.outcome]
     if v.outcome is Outcome.LEAVES_X and v.counterexample:
-        v.outcome_text += f" (at t = {v.counterexample['exit_time_user']:.4g})"
+        v.outcome_text += (f" (at t = {v.counterexample['exit_time_user']:.4g}"
+                           f"{' ' + prob.time_unit if prob.time_unit else ''})")
     return v
 
 

@@ -49,6 +49,8 @@ TINY_GAMMA = 1e-6
 
 @dataclass
 class MarginResult:
+    """The margin re-solve: gamma fixed, the common Gram eigenvalue margin lambda
+    maximised; its solution is what a certificate is made of (solver numbers)."""
     gamma: float  # the fixed gamma of the margin solve
     min_eigenvalue: float  # the common margin lambda reached (solver's value)
     status: Status
@@ -60,6 +62,9 @@ class MarginResult:
 
 @dataclass
 class OrderResult:
+    """One order of :func:`bound`: the dual (SOS) bound gamma*, the moment bound, the
+    kept margin solution and, with ``certify``, the checker's word on it
+    (``certified_bound`` is :attr:`sosvv.checker.Report.proved_bound_float`)."""
     problem: str
     order: int
     dual_bound: float  # SOS gamma* (solver's number: not a proof)
@@ -78,8 +83,8 @@ class OrderResult:
     backoff: float | None = None  # the (relative) back-off of the kept margin solution
     floor: float | None = None  # its absolute back-off a (gamma* + a S), when a floor was kept
     certified: str | None = None  # the checker's category for it (in memory), if asked
-    certified_bound: float | None = None  # the checker's proved bound (level A), if proved
-    conclusions: list = field(default_factory=list)  # the checker's further conclusions
+    certified_bound: float | None = None  # the checker's proved bound (Report.proved_bound)
+    conclusions: list = field(default_factory=list)  # the checker's further Conclusions
     empty: bool = False  # the SOS program is unbounded: solver says no trajectory stays in X
 
     @property
@@ -231,9 +236,7 @@ def _check_in_memory(result: OrderResult, m: MarginResult):
 
     doc = _document(result, m, command="(in memory)")
     rep = verify_bytes(_json.dumps(doc).encode(), levels=("A", "B"))
-    lv = rep.level("A")
-    proved = lv.gamma_proved_float if (rep.category == "proved" and lv is not None) else None
-    return rep.category, proved, list(rep.conclusions)
+    return rep.category, rep.proved_bound_float, rep.findings
 
 
 def _cost_scale(prob: NormalizedProblem) -> float:

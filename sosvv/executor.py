@@ -55,6 +55,7 @@ DASK_PORT = 8786
 # ------------------------------------------------------------------ specs
 @dataclass(frozen=True)
 class ExecutorSpec:
+    """A parsed ``--executor`` value: its kind (inline, local, dask, dask-local), worker count and address."""
     kind: str  # "local", "dask", "dask-local", "inline"
     workers: int | None = None  # None: the default rule (local, dask-local)
     address: str | None = None  # dask: tcp://HOST:PORT
@@ -111,6 +112,7 @@ def check_spec(spec: ExecutorSpec, task_memory: int | None) -> None:
 
 
 def usable_cores() -> int:
+    """The CPU cores this process may run on (its affinity mask), at least 1."""
     try:
         return max(1, len(os.sched_getaffinity(0)))
     except (AttributeError, OSError):  # pragma: no cover - not Linux
@@ -118,6 +120,7 @@ def usable_cores() -> int:
 
 
 def available_memory() -> int | None:
+    """Bytes of memory available to new work (MemAvailable), None when unknown."""
     try:
         for line in Path("/proc/meminfo").read_text().splitlines():
             if line.startswith("MemAvailable:"):
@@ -178,6 +181,7 @@ class TaskRecord:
     extra: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
+        """The record as a JSON-able dict."""
         return asdict(self)
 
 
@@ -245,6 +249,7 @@ def _hash_file(rec: TaskRecord, path: Path) -> None:
 
 
 def current_rss_mb() -> float | None:
+    """This process's resident set size in MB (from /proc), None when unknown."""
     try:
         with open("/proc/self/statm") as fh:
             pages = int(fh.read().split()[1])
@@ -258,6 +263,7 @@ class InlineExecutor(cf.Executor):
     """Runs each call at submit time, in this process (``--executor inline``)."""
 
     def submit(self, fn, /, *args, **kwargs):
+        """Run or queue one task; returns its future."""
         f = cf.Future()
         try:
             f.set_result(fn(*args, **kwargs))
@@ -341,6 +347,7 @@ class Pool:
             ex.shutdown(wait=not kill)
 
     def close(self, kill: bool = False) -> None:
+        """Shut the workers down (and the Dask client or cluster this pool opened)."""
         try:
             self._shutdown_executor(kill)
         finally:
@@ -386,6 +393,7 @@ class Batch:
         self._suspect: Task | None = None
 
     def submit(self, task: Task) -> None:
+        """Run or queue one task; returns its future."""
         self.total += 1
         self._submit(task)
 
@@ -513,6 +521,7 @@ class Batch:
         return work / max(1, min(self.pool.workers, len(left)))
 
     def status_line(self) -> str:
+        """One progress line: done / failed / skipped, running, queued, elapsed, estimate."""
         running = min(self.pool.workers, len(self.pending))
         queued = len(self.pending) + len(self._suspects) - running
         est = self.estimate()

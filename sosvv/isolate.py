@@ -28,10 +28,13 @@ class MemoryLimitError(SolverError):
 
 
 def run_isolated(fn, *args, **kwargs):
+    """``fn(*args, **kwargs)`` in a forked child: (result, the child's peak RSS in
+    MB, its CPU seconds); the result must be JSON-able."""
     return run_in_child(fn, args, kwargs)
 
 
 def _die_with_parent() -> None:
+    """Ask Linux to SIGKILL this (child) process when its parent dies."""
     try:
         import ctypes
         import signal

@@ -45,7 +45,6 @@ from .format import sha256_of
 
 _ENTRY = {"output", "source", "order", "solver", "small", "settings", "margin", "seconds",
           "kind", "unsafe", "horizon", "decay"}
-_KINDS = ("bound", "barrier", "lyapunov")
 
 
 def _entries(manifest: Path) -> list[dict]:
@@ -72,8 +71,11 @@ def _entries(manifest: Path) -> list[dict]:
             raise ProblemFileError(f"{manifest}: certificate[{i}]: output must be a relative "
                                    f"path to a .json file inside the manifest's folder, "
                                    f"got {dest!r}")
-        if e.get("kind", "bound") not in _KINDS:
-            raise ProblemFileError(f"{manifest}: certificate[{i}]: kind must be one of {_KINDS}")
+        from .kinds import KINDS
+
+        if e.get("kind", "bound") not in KINDS:
+            raise ProblemFileError(f"{manifest}: certificate[{i}]: kind must be one of "
+                                   f"{tuple(KINDS)}")
         out.append(e)
     return out
 
@@ -96,24 +98,25 @@ def load_source(source: str, root: Path):
         return effectiveness_interval_case((lo, hi))[0], None
     if source.startswith("f16:"):
         from .errors import ModelError
-        from .f16.cases import build_case, variant_kwargs
+        from .f16.cases import Variant, build_case
 
         parts = source.split(":")
         if len(parts) < 3 or parts[1] not in ("1", "2", "3"):
             raise ProblemFileError(f"bad source {source!r}: use f16:CASE:CONTROLLER[:VARIANT...] "
                                    "(variants: anchored, sideslip-deg, eint=N)")
         try:
-            kw = variant_kwargs(parts[3:])
+            variant = Variant.from_tokens(parts[3:])
         except ModelError as exc:
             raise ProblemFileError(f"bad source {source!r}: {exc}") from None
         from .f16 import data
-        from .f16.cases import case_name
 
-        name = case_name(int(parts[1]), parts[2], **kw)
-        if data.has_data(name) and data.VARIANTS[name] == (int(parts[1]), parts[2],
-                                                            tuple(parts[3:])):
+        case, controller = int(parts[1]), parts[2]
+        name = variant.name(case, controller)
+        known = data.VARIANTS.get(name)
+        if (data.has_data(name) and known[:2] == (case, controller)
+                and Variant.from_tokens(known[2]) == variant):
             return data.load(name).problem, None  # the committed exact model
-        return build_case(int(parts[1]), parts[2], **kw).problem, None
+        return build_case(case, controller, **variant.kwargs()).problem, None
     from .problemfile import load_problem
 
     p, relax = load_problem(root / source)
@@ -214,59 +217,34 @@ def _install(manifest: Path, candidate: Path, out: Path, rel: str, pin: str) -> 
 _unlink_quietly = unlink_quietly
 
 
+def _kind_and_options(entry, XU):
+    """The entry's kind (from :data:`sosvv.kinds.KINDS`) and how to solve it."""
+    from .bound import DEFAULT_BACKOFFS
+    from .kinds import KINDS, KindOptions
+
+    return KINDS[entry.get("kind", "bound")], KindOptions(
+        solver=entry.get("solver", "clarabel"), settings=entry.get("settings"),
+        margin=entry.get("margin", DEFAULT_BACKOFFS),
+        unsafe=XU if entry.get("unsafe") else None, horizon=entry.get("horizon", "finite"),
+        decay=float(entry.get("decay", 1.0)))
+
+
 def _problem_hash_from_source(entry, problem, XU, committed: dict) -> str:
-    from .certificate import barrier_problem_block, lyapunov_problem_block, problem_block
-
-    kind = entry.get("kind", "bound")
-    if kind == "barrier":
-        from .safety import _unsafe_polys
-
-        xu = _unsafe_polys(problem, XU) if entry.get("unsafe") else None
-        return sha256_of(barrier_problem_block(problem.normalized, xu, entry.get("horizon", "finite")))
-    if kind == "lyapunov":
-        return sha256_of(lyapunov_problem_block(problem.normalized))
-    claim = committed["problem"]["claim"]
-    block = problem_block(problem.normalized, 0.0, claim["statement"])
-    block["claim"]["bound"] = claim["bound"]  # the committed claim, exactly as written
-    return sha256_of(block)
+    kind, options = _kind_and_options(entry, XU)
+    return sha256_of(kind.problem_block(problem, options, committed))
 
 
 def _solve_entry(entry, problem, XU, out: Path, command: str):
-    from .bound import DEFAULT_BACKOFFS, bound, write_order_certificate
-    from .certificate import build_barrier_certificate, build_lyapunov_certificate, write_certificate
-    from .errors import SolverError
-    from .safety import barrier, lyapunov
-
-    kind = entry.get("kind", "bound")
-    order = int(entry["order"])
-    solver = entry.get("solver", "clarabel")
-    if kind == "barrier":
-        b = barrier(problem, order, unsafe=XU if entry.get("unsafe") else None,
-                    horizon=entry.get("horizon", "finite"), decay=float(entry.get("decay", 1.0)),
-                    solver=solver, settings=entry.get("settings"))
-        if not b.found:
-            raise SolverError(f"{out.name}: no barrier found at order {order} (margin {b.margin:.3g})")
-        write_certificate(build_barrier_certificate(problem.normalized, b, command=command), out)
-        return b
-    if kind == "lyapunov":
-        L = lyapunov(problem, order, solver=solver, settings=entry.get("settings"))
-        if not L.found or L.level is None:
-            raise SolverError(f"{out.name}: no Lyapunov function found at order {order}")
-        write_certificate(build_lyapunov_certificate(problem.normalized, L, command=command), out)
-        return L
-    r = bound(problem, int(entry["order"]), solver=entry.get("solver", "clarabel"),
-              settings=entry.get("settings"), margin=entry.get("margin", DEFAULT_BACKOFFS))
-    write_order_certificate(r, out, command=command)
-    return r
+    kind, options = _kind_and_options(entry, XU)
+    result = kind.solve(problem, int(entry["order"]), options)
+    kind.write(problem, result, out, command)
+    return result
 
 
 def _solve_task(entry, problem, XU, out, command) -> dict:
     """The task a worker runs: one entry's solve into ``out``; a JSON-able summary."""
     r = _solve_entry(entry, problem, XU, Path(out), command)
-    what = ("SOS program unbounded" if getattr(r, "empty", False)
-            else f"gamma* {r.dual_bound:.6g}" if hasattr(r, "dual_bound")
-            else f"{r.kind} margin {r.margin:.3g}")
-    return {"what": what}
+    return {"what": _kind_and_options(entry, XU)[0].describe(r)}
 
 
 def _committed_is_current(e, problem, XU, out: Path, pin) -> bool:
@@ -471,9 +449,8 @@ def _finish(manifest, task, rec, head, check_only, say, err, verify_file) -> int
             doc = json.loads(staged.read_text(encoding="utf-8"))
             out.parent.mkdir(parents=True, exist_ok=True)  # the staging folder's filesystem
             _install(manifest, staged, out, rel, doc["hashes"]["problem"])
-        lv = rep.level("A")
         say(f"{head}: {(rec.summary or {}).get('what', 'solved')}, {rep.category}"
-            + (f" <= {lv.gamma_proved_float:.6g}" if lv and lv.gamma_proved_float is not None else "")
+            + (f" <= {rep.proved_bound_float:.6g}" if rep.proved_bound_float is not None else "")
             + f" ({rec.seconds:.1f} s{mem})"
             + "".join(f"; {c}" for c in rep.conclusions))
         if rep.category != "proved":

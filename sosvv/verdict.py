@@ -19,6 +19,11 @@ on [0, T]. :func:`validate` combines it with a barrier certificate:
   two proofs is unsound.  Never reported as a refutation: the verdict names
   both certificates and asks for a report.
 
+Beside the category ``verdict``, :attr:`Verdict.outcome` (an :class:`Outcome`
+code) and ``outcome_text`` name what was shown: a simulated trajectory that
+*leaves the analysis box X* is not a controller that fails, and a cost above
+the threshold is not a trajectory that leaves X.  Consumers test the code.
+
 Every "proved" comes from :mod:`sosvv.checker` reading the written file.
 Simulation here is falsification only (scipy on the normalised polynomial
 model that the certificates are about).
@@ -29,16 +34,48 @@ from __future__ import annotations
 import json
 import tempfile
 from dataclasses import asdict, dataclass, field
+from enum import StrEnum
 from pathlib import Path
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
-from .model import NormalizedProblem, Problem
+from .model import Problem
+from .simulate import simulate
+
+__all__ = ["OUTCOME_TEXT", "Outcome", "Verdict", "simulate", "validate", "verdict_json"]
+
+
+class Outcome(StrEnum):
+    """What :func:`validate` showed, named for what was shown (texts: :data:`OUTCOME_TEXT`)."""
+
+    VALIDATED = "validated"  # stays in X proved, and the bound proved (<= threshold)
+    BOUND_ONLY = "bound-only"  # a bound proved, no barrier: conditional on staying in X
+    LEAVES_X = "leaves-X"  # simulated: a trajectory from X0 leaves the analysis box X
+    EXCEEDS_THRESHOLD = "exceeds-threshold"  # simulated: a final cost above the threshold
+    NO_TRAJECTORY_STAYS_IN_X = "no-trajectory-stays-in-X"  # proved by the checker
+    BOUND_ABOVE_THRESHOLD = "bound-above-threshold"  # proved bound, barrier, but above it
+    INCONCLUSIVE = "inconclusive"  # nothing proved and nothing refuted
+    INCONSISTENT = "inconsistent"  # "stays in X" and "no trajectory stays in X" both proved
+
+
+OUTCOME_TEXT = {
+    Outcome.VALIDATED: "stays in X (proved) and the cost bound is proved",
+    Outcome.BOUND_ONLY: "cost bound proved, conditional on staying in X (no barrier proved)",
+    Outcome.LEAVES_X: "a simulated trajectory leaves the analysis box X",
+    Outcome.EXCEEDS_THRESHOLD: "a simulated trajectory's final cost exceeds the threshold",
+    Outcome.NO_TRAJECTORY_STAYS_IN_X: "no trajectory from X0 stays in X (proved)",
+    Outcome.BOUND_ABOVE_THRESHOLD: "stays in X (proved), but the proved bound is above the "
+                                   "threshold",
+    Outcome.INCONCLUSIVE: "nothing proved and nothing refuted",
+    Outcome.INCONSISTENT: "both 'stays in X' and 'no trajectory stays in X' proved: one proof "
+                          "is unsound",
+}
 
 
 @dataclass
 class Verdict:
+    """The combined verdict of :func:`validate` (see the module docstring)."""
+
     problem: str
     verdict: str  # validated | bound only | refuted | inconclusive | inconsistent
     barrier_order: int | None  # order at which a barrier was proved
@@ -57,12 +94,15 @@ class Verdict:
     refutation_certificate: str | None = None  # the file that proved "no trajectory stays"
     inconsistency: str | None = None  # both of the above were proved
     cost_unit: str = ""  # the cost's unit (the problem file's [cost] unit), for the text
+    outcome: str = Outcome.INCONCLUSIVE  # an Outcome code: what was shown
+    outcome_text: str = OUTCOME_TEXT[Outcome.INCONCLUSIVE]
 
     def to_text(self) -> str:
+        """Human-readable lines: the verdict named for what was shown, then the evidence."""
         from .clitext import NO_UNIT, numbers_in, threshold_line, with_unit
 
         unit = self.cost_unit or NO_UNIT
-        lines = [f"{self.problem}: {self.verdict.upper()}"]
+        lines = [f"{self.problem}: {self.verdict.upper()} - {self.outcome_text}"]
         if self.threshold is not None:
             lines.append("  " + threshold_line(self.threshold, self.certified_bound,
                                                self.barrier_order is not None,
@@ -88,142 +128,26 @@ class Verdict:
         return "\n".join(lines)
 
     def to_dict(self) -> dict:
+        """The verdict as JSON-able data (``outcome`` and ``outcome_text`` beside ``verdict``)."""
         return asdict(self)
 
 
-def _interval_box(polys, nv):
-    """Bounding box of {g >= 0} from one-variable quadratics -c (z - a)(z - b), c > 0, else [-1, 1]."""
-    lo, hi = -np.ones(nv - 1), np.ones(nv - 1)
-    for g in polys:
-        used = np.nonzero(g.exps.sum(axis=0))[0]
-        if len(used) != 1 or used[0] == 0 or g.degree != 2:
-            continue
-        i = used[0]
-        c = {int(e[i]): float(v) for e, v in zip(g.exps, g.coefs)}
-        a2, a1, a0 = c.get(2, 0.0), c.get(1, 0.0), c.get(0, 0.0)
-        disc = a1 * a1 - 4 * a2 * a0
-        if a2 < 0 and disc >= 0:
-            r1, r2 = sorted(((-a1 - np.sqrt(disc)) / (2 * a2), (-a1 + np.sqrt(disc)) / (2 * a2)))
-            lo[i - 1], hi[i - 1] = max(lo[i - 1], r1), min(hi[i - 1], r2)
-    return lo, hi
-
-
-def _at(tau, z):
-    return np.concatenate([[tau], z])[None, :]
-
-
-def _choose_cell(tau, z, cells, h=1e-7):
-    """The cell the trajectory continues in from (tau, z): among the cells whose
-    region holds there, the first one whose own field keeps it inside for a
-    short Euler step (so a boundary point goes to the cell it is entering).
-    None: outside every cell; -1: no such cell (a sliding mode)."""
-    p = _at(tau, z)
-    holding = [k for k, (reg, _) in enumerate(cells) if all(g(p)[0] >= -1e-10 for g in reg)]
-    if not holding:
-        return None
-    for k in holding:
-        reg, dyn = cells[k]
-        f = np.array([fi(p)[0] for fi in dyn])
-        q = _at(tau + h, z + h * f)
-        if all(g(q)[0] >= -1e-12 for g in reg):
-            return k
-    return -1  # every field leads out of its own cell: sliding along the boundary
-
-
-def _trajectory(z0, cells, X, rtol, method, max_switches, path=None, npts=80):
-    """Integrate one trajectory cell by cell: each segment uses one cell's
-    (smooth) field and stops at an event where that cell's region ends, so the
-    integrator never steps across a discontinuity of a piecewise field.
-    Returns (final state, left X, end time, decided). With a list ``path``, the
-    trajectory's (tau, z) samples (``npts`` per segment) are appended to it."""
-
-    def leave(tau, z):
-        return min(g(_at(tau, z))[0] for g in X) + 1e-9
-
-    leave.terminal, leave.direction = True, -1
-    tau, z = 0.0, np.asarray(z0, float)
-    for _ in range(max_switches + 1):
-        k = _choose_cell(tau, z, cells)
-        if k is None or k < 0:  # in no cell (a gap, or rounding at its edge), or sliding:
-            return z, False, tau, False  # the simulation cannot follow it faithfully
-        reg, dyn = cells[k]
-
-        def rhs(t, y, dyn=dyn):
-            p = _at(t, y)
-            return np.array([f(p)[0] for f in dyn])
-
-        events = [leave]
-        for g in reg:
-            def ev(t, y, g=g):  # fires just past the boundary, so a segment starts inside
-                return g(_at(t, y))[0] + 1e-12
-
-            ev.terminal, ev.direction = True, -1
-            events.append(ev)
-        dense = {} if path is None else {"t_eval": np.linspace(tau, 1.0, npts)}
-        try:
-            sol = solve_ivp(rhs, (tau, 1.0), z, events=events, rtol=rtol, atol=1e-10,
-                            method=method, **dense)
-        except ValueError:  # event location failed at a boundary point (sliding)
-            return z, False, tau, False
-        if path is not None:
-            path.extend(zip(sol.t.tolist(), sol.y.T))
-        z, tau = sol.y[:, -1], float(sol.t[-1])
-        if sol.status == -1:  # integration failure
-            return z, False, tau, False
-        if sol.status == 0:
-            return z, False, 1.0, True
-        if len(sol.t_events[0]):
-            return sol.y_events[0][0], True, float(sol.t_events[0][0]), True
-        # a region event: switch cells at the event point
-        hit = next(i for i in range(1, len(events)) if len(sol.t_events[i]))
-        z, tau = sol.y_events[hit][0], float(sol.t_events[hit][0])
-    return z, False, tau, False  # sliding along a boundary: too many switches
-
-
-def simulate(prob: NormalizedProblem, n: int = 200, seed: int = 0, grid: int | None = None,
-             rtol: float = 1e-8, method: str = "LSODA", max_switches: int = 200,
-             return_undecided: bool = False):
-    """Simulate the normalised model from samples of X0; return (x0, final z, left-X flags, exit times).
-
-    Samples are drawn uniformly in X0's bounding box (interval constraints) and
-    kept when they satisfy every X0 inequality. LSODA switches to a stiff method
-    when needed (the adaptive-weight row of the F-16 MRAC loop is very stiff).
-
-    A piecewise field is integrated cell by cell, with an event where the
-    current cell's region ends (the integrator never steps across the
-    discontinuity); a trajectory that leaves X is stopped by an event at the
-    first exit. A trajectory that switches cells more than ``max_switches``
-    times (sliding along a boundary) or whose integration fails is
-    *undecided*: counted neither as leaving nor as staying
-    (``return_undecided=True`` adds that mask to the result).
-    """
-    rng = np.random.default_rng(seed)
-    nv = prob.nvars
-    X0 = [g.to_float() for g in prob.X0]
-    X = [g.to_float() for g in prob.X]
-    lo, hi = _interval_box(X0, nv)
-    pts = []
-    tries = 0
-    while len(pts) < n and tries < 200 * n:
-        z = rng.uniform(lo, hi, (max(64, n), nv - 1))
-        full = np.column_stack([np.zeros(len(z)), z])
-        ok = np.all([g(full) >= 0 for g in X0], axis=0) if X0 else np.ones(len(z), bool)
-        pts.extend(z[ok].tolist())
-        tries += len(z)
-    pts = np.array(pts[:n]) if pts else np.zeros((0, nv - 1))
-    cells = [([g for g in (r.to_float() for r in c.region) if g.exps.any()], c.dynamics_float)
-             for c in prob.cells]
-    finals, left, info, undecided = [], [], [], []
-    for z0 in pts:
-        zf, exited, t_end, ok = _trajectory(z0, cells, X, rtol, method, max_switches)
-        finals.append(zf)
-        left.append(exited)
-        info.append(t_end)
-        undecided.append(not ok)
-    if return_undecided:
-        return (pts, np.array(finals), np.array(left, bool), np.array(info),
-                np.array(undecided, bool))
-    return pts, np.array(finals), np.array(left, bool), np.array(info)
+def _outcome(v: Verdict) -> Outcome:
+    """The code of what ``v`` shows; a proof outranks a simulation."""
+    if v.verdict == "inconsistent":
+        return Outcome.INCONSISTENT
+    if v.verdict == "refuted":
+        if v.refutation_proved:
+            return Outcome.NO_TRAJECTORY_STAYS_IN_X
+        kind = (v.counterexample or {}).get("kind")
+        return Outcome.EXCEEDS_THRESHOLD if kind == "cost above threshold" else Outcome.LEAVES_X
+    if v.verdict == "validated":
+        return Outcome.VALIDATED
+    if v.verdict == "bound only":
+        return Outcome.BOUND_ONLY
+    if v.certified_bound is not None and v.barrier_order is not None:
+        return Outcome.BOUND_ABOVE_THRESHOLD
+    return Outcome.INCONCLUSIVE
 
 
 def validate(problem: Problem, orders=(1, 2, 3), *, threshold: float | None = None,
@@ -242,8 +166,7 @@ def validate(problem: Problem, orders=(1, 2, 3), *, threshold: float | None = No
     from .atomic import output_path
     from .bound import bound, write_order_certificate
     from .certificate import build_barrier_certificate, write_certificate
-    from .checker import verify_file
-    from .checker.verify import AND_ENDS_IN_XT, NO_TRAJECTORY_STAYS
+    from .checker import ConclusionCode, verify_file
     from .errors import SosvvError
     from .safety import barrier
 
@@ -311,7 +234,7 @@ def validate(problem: Problem, orders=(1, 2, 3), *, threshold: float | None = No
     if certified_bound is not None:
         v.certified_bound, v.bound_order = float(certified_bound[0]), int(certified_bound[1])
     if proved_leaves_X is not None:
-        _proved_refutation(v, proved_leaves_X, NO_TRAJECTORY_STAYS)
+        _proved_refutation(v, proved_leaves_X, OUTCOME_TEXT[Outcome.NO_TRAJECTORY_STAYS_IN_X])
     for d in (orders if bound_orders is None else bound_orders):
         try:
             r = bound(problem, d, solver=solver, settings=settings)
@@ -324,15 +247,14 @@ def validate(problem: Problem, orders=(1, 2, 3), *, threshold: float | None = No
         write_order_certificate(r, path)
         rep = verify_file(path, levels=("A", "B"))
         v.certificates.append({"file": str(path), "kind": "terminal_cost_bound", "category": rep.category})
-        lv = rep.level("A")
-        if rep.category == "proved" and rep.conclusions:
-            if AND_ENDS_IN_XT not in rep.conclusions[0]:  # with XT it says less than "leaves X"
+        if rep.proved and rep.conclusions:
+            if rep.concludes(ConclusionCode.NO_TRAJECTORY_STAYS_IN_X):
                 _proved_refutation(v, str(path), rep.conclusions[0])
-            else:
+            else:  # with XT: none stays in X *and* ends in XT, which says less than "leaves X"
                 v.notes.append(f"bound order {d}: {rep.conclusions[0]}")
             continue
-        if rep.category == "proved" and lv is not None and lv.gamma_proved_float is not None:
-            g = lv.gamma_proved_float
+        if rep.proved_bound_float is not None:
+            g = rep.proved_bound_float
             if v.certified_bound is None or g < v.certified_bound:
                 v.certified_bound, v.bound_order = g, d
         say(f"bound order {d}: {rep.category}")
@@ -348,6 +270,11 @@ def validate(problem: Problem, orders=(1, 2, 3), *, threshold: float | None = No
             else:
                 v.verdict = "inconclusive"
                 v.notes.append("the certified bound is above the threshold")
+    v.outcome = _outcome(v)
+    v.outcome_text = OUTCOME_TEXT[v.outcome]
+    if v.outcome is Outcome.LEAVES_X and v.counterexample:
+        v.outcome_text += (f" (at t = {v.counterexample['exit_time_user']:.4g}"
+                           f"{' ' + prob.time_unit if prob.time_unit else ''})")
     return v
 
 
@@ -381,4 +308,5 @@ def _proved_refutation(v: Verdict, certificate: str, conclusion: str) -> None:
 
 
 def verdict_json(v: Verdict) -> str:
+    """The verdict as JSON text (``outcome`` and ``outcome_text`` beside ``verdict``)."""
     return json.dumps(v.to_dict(), indent=1, default=float)

@@ -273,7 +273,7 @@ def test_validate_says_whether_the_threshold_is_met(threshold, verdict, says):
     r = run("validate", str(EX / "cubic1d.toml"), "--order", "2..3", "--threshold", threshold,
             "--quiet")
     assert r.returncode == (0 if verdict == "VALIDATED" else 1), r.stdout
-    assert r.stdout.startswith(f"cubic1d: {verdict}\n")
+    assert r.stdout.startswith(f"cubic1d: {verdict} - ")
     assert says in r.stdout, r.stdout
     assert not re.search(r"\d\.\d{7,}", r.stdout), r.stdout  # six digits, no full floats
 

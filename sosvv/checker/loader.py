@@ -41,6 +41,7 @@ class Multiplier:
 
 @dataclass(frozen=True)
 class Obligation:
+    """One obligation as the file states it (name, kind, cell, multipliers; face or vertex)."""
     name: str
     kind: str
     cell: int | None
@@ -51,6 +52,8 @@ class Obligation:
 
 @dataclass(frozen=True)
 class Cell:
+    """One cell of the problem as loaded: region, dynamics, running cost (exact),
+    and for a non-polynomial cell its model error eps and expressions."""
     name: str
     region: tuple[Poly, ...]
     dynamics: tuple[Poly, ...]
@@ -85,6 +88,7 @@ class Problem:
 
     @property
     def nvars(self) -> int:
+        """Number of variables, time included."""
         return len(self.variables)
 
 
@@ -176,6 +180,7 @@ def load_file(path: str | os.PathLike) -> Certificate:
 
 
 def load_bytes(data: bytes) -> Certificate:
+    """Load a certificate from bytes (strict JSON, then the schema); raises MalformedCertificate."""
     return load_document(parse_json_bytes(data))
 
 
@@ -388,18 +393,12 @@ def _problem(v: Any) -> Problem:
             )
         )
     claim = _obj(d["claim"], P + ".claim", fmt.KIND_CLAIM_KEYS[kind])
-    phi, bound, form, hkind = {}, None, None, None
-    if kind == fmt.PROBLEM_KIND:
-        phi = _poly(d["terminal_cost"], P + ".terminal_cost", nvars, True)
-        bound = parse_number(claim["bound"], P + ".claim.bound")
-    elif kind == fmt.BARRIER_KIND:
-        form, hkind = claim["form"], claim["horizon"]
-        if form not in fmt.BARRIER_FORMS:
-            raise MalformedCertificate(P + ".claim.form", f"unknown form {form!r}")
-        if hkind not in fmt.BARRIER_HORIZONS:
-            raise MalformedCertificate(P + ".claim.horizon", f"unknown horizon {hkind!r}")
-        if form == "avoid_XU" and XU is None:
-            raise MalformedCertificate(P + ".sets.XU", "the avoid_XU form needs XU")
+    from .kinds import KINDS  # the kind's own claim fields (the registry imports this module)
+
+    fields = {"terminal_cost": {}, "bound": None, "form": None, "horizon_kind": None}
+    fields.update(KINDS[kind].load_claim(d, claim, nvars, XU))
+    phi, bound, form, hkind = (fields[k] for k in ("terminal_cost", "bound", "form",
+                                                   "horizon_kind"))
     _check_scaling(sc, horizon, X, nvars)
     return Problem(
         name=name,
@@ -418,6 +417,29 @@ def _problem(v: Any) -> Problem:
         form=form,
         horizon_kind=hkind,
     )
+
+
+def bound_claim(d: dict, claim: dict, nvars: int, XU) -> dict:
+    """terminal_cost_bound: the terminal cost phi and the claimed bound."""
+    return {"terminal_cost": _poly(d["terminal_cost"], "problem.terminal_cost", nvars, True),
+            "bound": parse_number(claim["bound"], "problem.claim.bound")}
+
+
+def barrier_claim(d: dict, claim: dict, nvars: int, XU) -> dict:
+    """barrier_safety: the form (stay_in_X / avoid_XU, which needs XU) and the horizon."""
+    form, hkind = claim["form"], claim["horizon"]
+    if form not in fmt.BARRIER_FORMS:
+        raise MalformedCertificate("problem.claim.form", f"unknown form {form!r}")
+    if hkind not in fmt.BARRIER_HORIZONS:
+        raise MalformedCertificate("problem.claim.horizon", f"unknown horizon {hkind!r}")
+    if form == "avoid_XU" and XU is None:
+        raise MalformedCertificate("problem.sets.XU", "the avoid_XU form needs XU")
+    return {"form": form, "horizon_kind": hkind}
+
+
+def lyapunov_claim(d: dict, claim: dict, nvars: int, XU) -> dict:
+    """lyapunov: the claim has no fields beyond its statement."""
+    return {}
 
 
 def _with_optional(v: Any, keys: tuple[str, ...], optional: tuple[str, ...]) -> tuple[str, ...]:

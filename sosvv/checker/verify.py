@@ -36,12 +36,12 @@ from .loader import Certificate, Multiplier, Obligation
 from .obligations import (
     QUADRATIC_CHARGE,
     DerivedObligation,
-    derive,
     match,
     problem_level_problems,
     structural_problems,
 )
 from .psd import psd_exact_or_ball, rump_posdef, unpack
+from .outcomes import Category, ClaimCode, Conclusion, ConclusionCode, Status
 from .report import INCONCLUSIVE, PROVED, REFUTED, LevelReport, ObligationResult, Report
 
 LEVELS = ("A", "B", "C")
@@ -60,6 +60,9 @@ class Residual:
 
 
 def residual(d: DerivedObligation, o: Obligation) -> Residual:
+    """The exact residual ``r = p - b0' Q0 b0 - sum_k (b_k' Q_k b_k) g_k`` of one
+    obligation, split into what s0 absorbs (Peyrl-Parrilo) and the rest charged
+    on the set's box (see the module docstring)."""
     r = dict(d.target)
     s0 = None
     for k, m in enumerate(o.multipliers):
@@ -93,6 +96,8 @@ def residual(d: DerivedObligation, o: Obligation) -> Residual:
 
 
 def absorbed_gram(m: Multiplier, absorbed: dict) -> list[list[Fraction]]:
+    """The s0 Gram matrix with the absorbed residual: ``Q0[i, j] += r_alpha / n_alpha``
+    for each of the n_alpha ordered pairs (i, j) with b_i b_j = x^alpha."""
     n = len(m.basis)
     Q = unpack(m.gram, n)
     Q = [list(row) for row in Q]
@@ -145,6 +150,8 @@ def _psd_done(d, o, res: Residual, variables) -> ObligationResult:
 
 
 def level_a_obligation(d, o, res: Residual, variables) -> ObligationResult:
+    """Level A on one obligation: every Gram block (s0 with the absorption) PSD by
+    an exact or ball-arithmetic LDL^T, and the residual charged."""
     for k, m in enumerate(o.multipliers):
         Q = absorbed_gram(m, res.absorbed) if k == res.s0 else unpack(m.gram, len(m.basis))
         v = psd_exact_or_ball(Q)
@@ -186,6 +193,8 @@ def _to_float_block(m: Multiplier) -> tuple[list[list[float]], Fraction]:
 
 
 def level_b_obligation(d, o, res: Residual, variables) -> ObligationResult:
+    """Level B on one obligation: Rump's criterion on the blocks as stored, with
+    the rounding to binary64 and the absorbed share as entrywise radius."""
     for k, m in enumerate(o.multipliers):
         A, rho = _to_float_block(m)
         if k == res.s0:  # entrywise radius: rounding error + largest absorbed share
@@ -220,8 +229,12 @@ class Analysis:
 
 
 def analyse(cert: Certificate) -> Analysis:
+    """Derive the obligations (the kind's registry entry), pair them with the file's,
+    prove coverage, and compute every residual: what levels A and B share."""
     t0 = time.perf_counter()
-    pairs, problems = match(cert, derive(cert))
+    from .kinds import KINDS
+
+    pairs, problems = match(cert, KINDS[cert.problem.kind].derive(cert))
     problems = problem_level_problems(cert) + problems
     coverage = check_coverage(cert.problem)
     if not coverage.proved:  # no claim stands on cells that leave part of X uncovered
@@ -256,51 +269,65 @@ def gamma_proved(cert: Certificate, charges: dict) -> Fraction | None:
 
 def conclude(cert: Certificate, charges: dict) -> tuple[bool | None, dict, str]:
     """Whether the residual charges still prove the claim, the certified figures,
-    and a sentence when they do not.  ``None``: a charge is missing.
-
-    * terminal_cost_bound: ``gamma_proved <= claim.bound``;
-    * barrier_safety: ``margin_proved = (eps - r_guard) - (r_initial + R) > 0`` with
-      r_guard the largest face (stay_in_X) or the unsafe charge, and R the largest
-      cell charge (finite horizon) or that divided by the decay (infinite);
-    * lyapunov: ``eps_positive = eps - R_positive > 0``, ``eps_cell = eps - max_j
-      R_cell_j > 0`` and ``level_proved = level - max_faces r_face > 0``.
+    and a sentence when they do not.  ``None``: a charge is missing.  Each kind's
+    rule is its entry's ``conclude`` in :data:`sosvv.checker.kinds.KINDS`.
     """
+    from .kinds import KINDS
+
     if any(c is None for c in charges.values()):
         return None, {}, ""
-    prob = cert.problem
     by_kind: dict[str, list[Fraction]] = {}
     for (kind, _, _), c in charges.items():
         by_kind.setdefault(kind, []).append(c)
+    return KINDS[cert.problem.kind].conclude(cert, charges, by_kind)
 
-    def worst(kind):
-        return max(by_kind.get(kind, []), default=Fraction(0))
 
-    if prob.kind == fmt.PROBLEM_KIND:
-        gp = gamma_proved(cert, charges)
-        ok = gp <= prob.bound
-        why = "" if ok else (
-            f"gamma_proved {P.to_float(gp):.10g} exceeds the claimed bound "
-            f"{P.to_float(prob.bound):.10g}"
-        )  # fmt: skip
-        return ok, {"gamma_proved": gp}, why
+def worst_charge(by_kind: dict, kind: str) -> Fraction:
+    """The largest charge of the obligations of ``kind`` (0 when there is none)."""
+    return max(by_kind.get(kind, []), default=Fraction(0))
+
+
+def conclude_bound(cert: Certificate, charges: dict, by_kind: dict) -> tuple[bool, dict, str]:
+    """terminal_cost_bound: ``gamma_proved <= claim.bound``."""
+    prob = cert.problem
+    gp = gamma_proved(cert, charges)
+    ok = gp <= prob.bound
+    why = "" if ok else (
+        f"gamma_proved {P.to_float(gp):.10g} exceeds the claimed bound "
+        f"{P.to_float(prob.bound):.10g}"
+    )  # fmt: skip
+    return ok, {"gamma_proved": gp}, why
+
+
+def conclude_barrier(cert: Certificate, charges: dict, by_kind: dict) -> tuple[bool, dict, str]:
+    """barrier_safety: ``margin_proved = (eps - r_guard) - (r_initial + R) > 0`` with
+    r_guard the largest face (stay_in_X) or the unsafe charge, and R the largest
+    cell charge (finite horizon) or that divided by the decay (infinite)."""
+    prob = cert.problem
     eps = cert.params["epsilon"]
-    if prob.kind == fmt.BARRIER_KIND:
-        guard = worst("face") if prob.form == "stay_in_X" else worst("unsafe")
-        drift = worst("cell")
-        if prob.horizon_kind == "infinite":
-            drift = drift / cert.params["decay"] if cert.params["decay"] > 0 else None
-        if drift is None:
-            return False, {}, "an infinite horizon needs a positive decay"
-        margin = (eps - guard) - (worst("initial") + drift)
-        why = "" if margin > 0 else (
-            f"eps - r_guard = {P.to_float(eps - guard):.6g} does not exceed "
-            f"r_initial + r_cell = {P.to_float(worst('initial') + drift):.6g}"
-        )  # fmt: skip
-        return margin > 0, {"margin_proved": margin}, why
+    guard = worst_charge(by_kind, "face" if prob.form == "stay_in_X" else "unsafe")
+    drift = worst_charge(by_kind, "cell")
+    if prob.horizon_kind == "infinite":
+        drift = drift / cert.params["decay"] if cert.params["decay"] > 0 else None
+    if drift is None:
+        return False, {}, "an infinite horizon needs a positive decay"
+    start = worst_charge(by_kind, "initial")
+    margin = (eps - guard) - (start + drift)
+    why = "" if margin > 0 else (
+        f"eps - r_guard = {P.to_float(eps - guard):.6g} does not exceed "
+        f"r_initial + r_cell = {P.to_float(start + drift):.6g}"
+    )  # fmt: skip
+    return margin > 0, {"margin_proved": margin}, why
+
+
+def conclude_lyapunov(cert: Certificate, charges: dict, by_kind: dict) -> tuple[bool, dict, str]:
+    """lyapunov: ``eps_positive = eps - R_positive > 0``, ``eps_cell = eps - max_j
+    R_cell_j > 0`` and ``level_proved = level - max_faces r_face > 0``."""
+    eps = cert.params["epsilon"]
     figures = {
-        "eps_positive": eps - worst("positive"),
-        "eps_cell": eps - worst("cell"),
-        "level_proved": cert.params["level"] - worst("face"),
+        "eps_positive": eps - worst_charge(by_kind, "positive"),
+        "eps_cell": eps - worst_charge(by_kind, "cell"),
+        "level_proved": cert.params["level"] - worst_charge(by_kind, "face"),
     }
     bad = [k for k, v in figures.items() if v <= 0]
     why = "" if not bad else ", ".join(f"{k} = {P.to_float(figures[k]):.6g} <= 0" for k in bad)
@@ -308,6 +335,7 @@ def conclude(cert: Certificate, charges: dict) -> tuple[bool | None, dict, str]:
 
 
 def run_rigorous_level(an: Analysis, level: str) -> LevelReport:
+    """Run level A or B on every obligation and decide the claim (:func:`conclude`)."""
     t0 = time.perf_counter()
     engine = level_a_obligation if level == "A" else level_b_obligation
     variables = an.cert.problem.variables
@@ -330,7 +358,7 @@ def run_rigorous_level(an: Analysis, level: str) -> LevelReport:
     if all_proved and ok:
         status = PROVED
     elif any(r.status == REFUTED for r in results) or an.problems or (all_proved and ok is False):
-        status = "rejected"
+        status = Status.REJECTED
     else:
         status = INCONCLUSIVE
     details = {"claim": why} if all_proved and why else {}
@@ -349,20 +377,51 @@ def run_rigorous_level(an: Analysis, level: str) -> LevelReport:
     )
 
 
+def claim_code(cert: Certificate) -> ClaimCode:
+    """What a proof of this file establishes, as a code (see :func:`claim_sentence`)."""
+    from .kinds import KINDS
+
+    return KINDS[cert.problem.kind].claim(cert.problem)
+
+
+def leaves_X_conclusion(prob, floor: Fraction) -> Conclusion:
+    """A proved bound below ``floor <= min_X phi``: no trajectory from X0 stays in X
+    on [0, T] (with XT: none stays in X and ends in XT), as a code and a sentence."""
+    code = (ConclusionCode.NO_TRAJECTORY_STAYS_IN_X_AND_ENDS_IN_XT if prob.XT
+            else ConclusionCode.NO_TRAJECTORY_STAYS_IN_X)
+    ends = AND_ENDS_IN_XT if prob.XT else ""
+    return Conclusion(code, f"{NO_TRAJECTORY_STAYS}{ends} (proved: the bound is below the "
+                            f"cost's minimum on X, >= {P.to_float(floor):.6g})")
+
+
 def claim_sentence(cert: Certificate, figures: dict | None = None) -> str:
     """What a proof of this file establishes, in the checker's own words."""
+    from .kinds import KINDS
+
+    return KINDS[cert.problem.kind].sentence(cert, figures or {})
+
+
+def bound_sentence(cert: Certificate, figures: dict) -> str:
+    """terminal_cost_bound: worst terminal cost <= claim.bound (and where it speaks)."""
     prob = cert.problem
-    if prob.kind == fmt.PROBLEM_KIND:
-        among = AMONG_ENDING_IN_XT if prob.XT else ""
-        start = "" if x0_in_box(prob) else FROM_X0_CAP_X
-        return (f"worst terminal cost <= {P.to_float(prob.bound):.10g}{start}{among}"
-                f"{_robust_words(prob)}")
-    if prob.kind == fmt.BARRIER_KIND:
-        when = "for all t >= 0" if prob.horizon_kind == "infinite" else "on [0, T]"
-        if prob.form == "stay_in_X":
-            return f"every trajectory from X0 stays in X {when}{_robust_words(prob)}"
-        return f"no trajectory from X0 that stays in X enters XU {when}{_robust_words(prob)}"
-    level = (figures or {}).get("level_proved")
+    among = AMONG_ENDING_IN_XT if prob.XT else ""
+    start = "" if x0_in_box(prob) else FROM_X0_CAP_X
+    return (f"worst terminal cost <= {P.to_float(prob.bound):.10g}{start}{among}"
+            f"{_robust_words(prob)}")
+
+
+def barrier_sentence(cert: Certificate, figures: dict) -> str:
+    """barrier_safety: stays in X, or never enters XU, on [0, T] or for all t >= 0."""
+    prob = cert.problem
+    when = "for all t >= 0" if prob.horizon_kind == "infinite" else "on [0, T]"
+    if prob.form == "stay_in_X":
+        return f"every trajectory from X0 stays in X {when}{_robust_words(prob)}"
+    return f"no trajectory from X0 that stays in X enters XU {when}{_robust_words(prob)}"
+
+
+def lyapunov_sentence(cert: Certificate, figures: dict) -> str:
+    """lyapunov: {V < level_proved} is invariant and attracted to 0."""
+    level = figures.get("level_proved")
     lv = f" {P.to_float(Fraction(level) if isinstance(level, str) else level):.6g}" if level else ""
     return (
         f"V is a Lyapunov function on X; {{V < level_proved{lv}}} is invariant and attracted to 0"
@@ -432,7 +491,8 @@ def verify_certificate(
     prob = cert.problem
     report = Report(
         file=file,
-        category="rejected",
+        category=Category.REJECTED,
+        claim=claim_code(cert),
         problem_name=prob.name,
         problem_hash=cert.problem_hash,
         claim_bound=None if prob.bound is None else fmt.encode_number(prob.bound),
@@ -454,18 +514,14 @@ def verify_certificate(
     rigorous = [r for r in report.levels if r.level in ("A", "B")]
     refuted = any(r.status == REFUTED for r in report.levels if r.level == "C")
     if rigorous and all(r.status == PROVED for r in rigorous) and not refuted:
-        report.category = "proved"
+        report.category = Category.PROVED
         report.message = "claim proved: " + claim_sentence(cert, rigorous[0].figures)
         if prob.kind == fmt.PROBLEM_KIND:
             floor = cost_floor(prob)
             if floor is not None and prob.bound < floor:
                 # phi(x(T)) <= bound < min_X phi is impossible for a trajectory
                 # that stays in X: the set of such trajectories is empty
-                ends = AND_ENDS_IN_XT if prob.XT else ""
-                report.conclusions.append(
-                    f"{NO_TRAJECTORY_STAYS}{ends} (the bound is below the cost's minimum "
-                    f"on X, >= {P.to_float(floor):.6g})"
-                )
+                report.add_conclusion(leaves_X_conclusion(prob, floor))
     else:
         bad = [
             f"level {r.level} {r.status}"

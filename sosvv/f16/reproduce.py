@@ -19,7 +19,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from sosvv.checker.verify import NO_TRAJECTORY_STAYS
+from sosvv.checker import ConclusionCode
 from sosvv.f16.cases import CASES, CONTROLLERS, build_case
 
 
@@ -36,10 +36,11 @@ class ReproRow:
     cpu_seconds: float | None
     peak_rss_mb: float | None  # the solving process's own peak (a forked child, see isolate)
     certificate: str | None
-    # the checker's category: of the written file when ``certificate`` is set and verified,
-    # else of the same certificate checked in memory (sosvv.bound); None: nothing to check
+    # the checker's category (not a validation Verdict): of the written file when
+    # ``certificate`` is set and verified, else of the same certificate checked in memory
+    # (sosvv.bound); None: nothing to check
     verdict: str | None
-    certified_bound: float | None
+    certified_bound: float | None  # Report.proved_bound_float: the checker's proved bound
     mc_poly_max: float
     mc_poly_in_box: float
     mc_poly_left_box: int
@@ -53,9 +54,13 @@ class ReproRow:
     fit_error_q: float
     note: str = ""
     base_rss_mb: float | None = None  # the parent's resident memory when the child was forked
+    conclusion_codes: tuple = ()  # the checker's ConclusionCodes for this file (note: their texts)
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        """The row as JSON-able data (field names as keys)."""
+        d = asdict(self)
+        d["conclusion_codes"] = list(self.conclusion_codes)
+        return d
 
 
 def reproduce(
@@ -219,6 +224,7 @@ def _float(v):
 
 def _row(case, controller, d, cs, mc_p, mc_f, rec, final, rep, isolated) -> ReproRow:
     cert = verdict = certified = None
+    codes: tuple = ()
     if rec.status == "failed":
         dual = primal = cpu = mem = None
         status, note = "not solved", rec.error or "failed"
@@ -233,11 +239,13 @@ def _row(case, controller, d, cs, mc_p, mc_f, rec, final, rep, isolated) -> Repr
         certified = out.get("certified_bound") if verdict == "proved" else None
         if verdict == "proved" and out.get("conclusions"):
             note = "; ".join(out["conclusions"])
+            codes = tuple(ConclusionCode(c) for c in out.get("conclusion_codes", ()))
         if final is not None:
             cert = str(final)
             if rep is not None:
                 verdict = rep.category
-                certified = rep.claim_bound_float if verdict == "proved" else None
+                certified = rep.proved_bound_float  # None unless proved
+                codes = tuple(rep.conclusion_codes) if rep.proved else ()
                 if verdict == "proved" and rep.conclusions:
                     note = "; ".join(rep.conclusions + ([note] if rec.status == "resumed"
                                                         else []))
@@ -251,7 +259,7 @@ def _row(case, controller, d, cs, mc_p, mc_f, rec, final, rep, isolated) -> Repr
         mc_full_left_box=mc_f.n_left_box if mc_f else -1, mc_trajectories=mc_p.n_trajectories,
         paper_bound=cs.paper.bounds.get(d), paper_cpu_seconds=cs.paper.cpu_seconds.get(d),
         paper_mc_max=cs.paper.monte_carlo_max, fit_error_alpha=cs.fit_error["alpha"],
-        fit_error_q=cs.fit_error["q"], note=note)
+        fit_error_q=cs.fit_error["q"], note=note, conclusion_codes=codes)
 
 
 def _solve_order(problem, d, solver, path, command, progress=None) -> dict:
@@ -266,21 +274,15 @@ def _solve_order(problem, d, solver, path, command, progress=None) -> dict:
     return {"dual": r.dual_bound, "primal": r.primal_bound, "status": r.status.value,
             "cpu": r.cpu_seconds, "peak_mb": r.peak_rss_mb, "notes": list(r.notes),
             "written": written, "checker": r.certified, "certified_bound": r.certified_bound,
-            "conclusions": list(r.conclusions)}
+            "conclusions": [str(c) for c in r.conclusions],
+            "conclusion_codes": [str(c.code) for c in r.conclusions if hasattr(c, "code")]}
 
 
 def _variant_flags(kw: dict) -> str:
-    from sosvv.f16.cases import SIDESLIP_DEG
+    """The ``sosvv reproduce`` flags of the variant ``build_case(**kw)`` builds."""
+    from sosvv.f16.cases import Variant
 
-    out = ""
-    if kw.get("anchor_equilibrium"):
-        out += " --anchored"
-    opts = kw.get("options")
-    if opts is not None and tuple(opts.sideslip) == SIDESLIP_DEG:
-        out += " --sideslip deg"
-    if kw.get("eint_bound") is not None:
-        out += f" --eint-bound {kw['eint_bound']:g}"
-    return out
+    return Variant.from_kwargs(kw).flags()
 
 
 def verdicts(rows: Iterable[ReproRow], orders: Iterable[int] = (1, 2, 3), *, threshold: float = 3e-3,
@@ -299,7 +301,8 @@ def verdicts(rows: Iterable[ReproRow], orders: Iterable[int] = (1, 2, 3), *, thr
     out = {}
     for key in sorted({(r.case, r.controller) for r in rows}):
         mine = [r for r in rows if (r.case, r.controller) == key]
-        empty = [r.certificate for r in mine if r.verdict == "proved" and NO_TRAJECTORY_STAYS in r.note]
+        empty = [r.certificate for r in mine if r.verdict == "proved"
+                 and ConclusionCode.NO_TRAJECTORY_STAYS_IN_X in r.conclusion_codes]
         proved = [(r.certified_bound, r.order) for r in mine
                   if r.certified_bound is not None and r.certificate not in empty]
         best = min(proved) if proved else None
@@ -313,8 +316,10 @@ def verdicts(rows: Iterable[ReproRow], orders: Iterable[int] = (1, 2, 3), *, thr
 
 
 def format_verdicts(vs: dict) -> str:
+    """Plain-text table of :func:`verdicts`: one line per case x controller, the
+    verdict named for what was shown (``Verdict.outcome_text``) in the last column."""
     lines = [f"{'case':>4} {'ctrl':>5}  {'verdict':<12} {'barrier':<34} {'certified bound':<22} "
-             f"{'simulated: left X':<18}"]
+             f"{'simulated: left X':<18} shown"]
     for (case, ctrl), v in vs.items():
         bar = (f"proved, order {v.barrier_order}" if v.barrier_order is not None
                else f"none (orders {','.join(map(str, v.barrier_orders_tried))})"
@@ -324,7 +329,7 @@ def format_verdicts(vs: dict) -> str:
         bnd = (f"{v.certified_bound:.4g} (order {v.bound_order})" if v.certified_bound is not None
                else "-")
         lines.append(f"{case:>4} {ctrl:>5}  {v.verdict:<12} {bar:<34} {bnd:<22} "
-                     f"{v.left_X}/{v.simulated}")
+                     f"{f'{v.left_X}/{v.simulated}':<18} {v.outcome_text}")
     return "\n".join(lines)
 
 

@@ -37,24 +37,22 @@ import scipy.sparse as sps
 
 from ..conic import Cones, ConicProgram, smat
 from ..model import NormalizedProblem
-from ..poly import Poly, monomials
+from ..poly import Poly, monomials, tau_window
 from ..nonpoly import vertex_label, vertices
 from .degrees import Degrees
+from .generic import GramTerm, multipliers_for
 from .terms import gram_terms, lie_terms, row_positions
 
 
-@dataclass(frozen=True, eq=False)
-class Multiplier:
-    """One SOS term ``s g`` of an obligation; ``constraint`` as in the file format."""
-
-    constraint: dict | None  # None for s0, {"set": "X0", "index": k}, {"set": "time"}, ...
-    g: Poly
-    basis: np.ndarray  # (n, nvars)
-    block: int  # index into the program's PSD blocks
+# One SOS term ``s g`` of an obligation (``constraint`` as in the file format: None
+# for s0, {"set": "X0", "index": k}, {"set": "time"}, ...; ``block`` its PSD block):
+# the same value the generic assembler uses, built by the same rule (multipliers_for)
+Multiplier = GramTerm
 
 
 @dataclass(frozen=True, eq=False)
 class Obligation:
+    """One identity of the SOS program: its monomial rows and Putinar multipliers."""
     name: str
     kind: str  # "initial" | "terminal" | "cell"
     cell: int | None
@@ -102,16 +100,10 @@ class SOSRelaxation:
         row_offset = 0
 
         def make_mults(gs, labels, active):
-            out = []
-            for label, g in zip(labels, gs):
-                gd = 0 if g is None else g.degree
-                bd = deg.gram_degree(gd)
-                if bd < 0:
-                    continue
-                basis = monomials(nv, bd, active=active)
-                gp = Poly.constant(1.0, nv) if g is None else g
-                out.append(Multiplier(label, gp, basis, len(blocks)))
-                blocks.append(len(basis))
+            out = []  # the Putinar terms by the one rule, numbered into PSD blocks here
+            for t in multipliers_for(list(zip(labels, gs)), deg.order, nv, active):
+                out.append(Multiplier(t.constraint, t.g, t.basis, len(blocks)))
+                blocks.append(len(t.basis))
             return tuple(out)
 
         # initial
@@ -128,7 +120,7 @@ class SOSRelaxation:
                                       make_mults(gs, labels, state_vars)))
         row_offset += len(x_rows)
         # cells
-        time_g = Poly(np.array([[1] + [0] * (nv - 1), [2] + [0] * (nv - 1)]), np.array([1.0, -1.0]))
+        time_g = tau_window(nv)
         for j, cell in enumerate(prob.cells):
             for vx in vertices(cell.model_error):
                 name = f"cell {j}" if vx is None else f"cell {j} w{vertex_label(vx)}"
@@ -210,6 +202,7 @@ class SOSRelaxation:
 
     # ------------------------------------------------------------------
     def recover(self, x: np.ndarray) -> SOSSolution:
+        """gamma, v and the Gram matrices of a primal solution x."""
         x = np.asarray(x, dtype=float)
         gamma = float(x[self.GAMMA])
         v = Poly(self.v_basis, x[1 : 1 + len(self.v_basis)])
@@ -223,10 +216,12 @@ class SOSRelaxation:
                 for ob in self.obligations}
 
     def residuals(self, x: np.ndarray) -> np.ndarray:
+        """``A x - b``: the identities' coefficient residuals."""
         return self.program.A @ x - self.program.b
 
 
 def gram_min_eigenvalues(sol: SOSSolution) -> list[float]:
+    """The smallest eigenvalue of every Gram block of a solution (floats)."""
     return [float(np.linalg.eigvalsh(Q)[0]) if Q.size else 0.0 for ob in sol.grams for _, Q in ob]
 
 

@@ -102,7 +102,8 @@ def _as_normalized(problem) -> NormalizedProblem:
 def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = None,
           margin=DEFAULT_BACKOFFS, margin_abs: float = 1e-9, floors=DEFAULT_FLOORS,
           primal: str = "same",
-          certify: bool = True, verbose: bool = False, progress=None) -> OrderResult:
+          certify: bool = True, verbose: bool = False, progress=None,
+          split=None) -> OrderResult:
     """Bound ``sup phi(x(T)) + int h`` at relaxation order ``order``.
 
     Parameters
@@ -124,6 +125,8 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
     certify : run :mod:`sosvv.checker` (levels A and B) on each candidate
         certificate in memory; the verdict is in ``result.certified``.
     progress : optional callable(str) receiving one-line progress messages.
+    split : a :class:`sosvv.split.Split` (pieces of [0, T] x X, one value function each,
+        glued as docs/splitting.md says), or None (one value function).
     """
     if primal not in ("same", "separate"):
         raise UnknownOptionError(f"primal must be 'same' or 'separate', got {primal!r}")
@@ -134,7 +137,14 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
     say = progress or (lambda s: None)
     prob = _as_normalized(problem)
     t0 = time.perf_counter()
-    relax = SOSRelaxation(prob, order)
+    if split is not None and not split.is_trivial():
+        from .split import SplitRelaxation
+
+        if primal != "same":
+            raise UnknownOptionError("primal='separate' is not available with a split")
+        relax = SplitRelaxation(prob, order, split)
+    else:
+        relax = SOSRelaxation(prob, order)
     build = time.perf_counter() - t0
     sizes = relax.program.summary()
     if solver == "auto":  # chosen once per order: the margin re-solve uses the same back-end

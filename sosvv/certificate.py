@@ -125,6 +125,8 @@ def certificate_block(sol: SOSSolution) -> dict:
 
 def residual_allowance(relax: SOSRelaxation, x: np.ndarray) -> float:
     """Float estimate of the residual charge: 1-norms per obligation (init + term + max cell)."""
+    if getattr(relax, "split", None) is not None:  # sosvv.split: its own charge rule
+        return relax.allowance(x)
     r = relax.residuals(x)
     per = {ob.name: float(np.abs(r[ob.row_offset: ob.row_offset + len(ob.rows)]).sum())
            for ob in relax.obligations}
@@ -143,7 +145,7 @@ def build_certificate(relax: SOSRelaxation, sol: SOSSolution, *, bound: float, s
                       command: str | None = None) -> dict:
     prob = relax.problem
     problem = problem_block(prob, bound)
-    cert = certificate_block(sol)
+    cert = relax.certificate_block(sol) if hasattr(relax, "certificate_block") else certificate_block(sol)
     info = {k: str(v) for k, v in (solver_info or {}).items()}
     return {
         "format": FORMAT_NAME,

@@ -151,7 +151,9 @@ def test_schema_key_sets_match_the_constants():
     d = s["$defs"]
     for kind in fmt.PROBLEM_KINDS:
         assert set(d[f"problem_{kind}"]["properties"]) == set(fmt.KIND_PROBLEM_KEYS[kind])
-        assert set(d[f"certificate_{kind}"]["properties"]) == set(fmt.KIND_CERTIFICATE_KEYS[kind])
+        split = kind == fmt.PROBLEM_KIND  # split certificates: optional pieces (docs/splitting.md)
+        assert set(d[f"certificate_{kind}"]["properties"]) == set(fmt.KIND_CERTIFICATE_KEYS[kind]) | (
+            set(fmt.CERTIFICATE_OPTIONAL_KEYS) if split else set())
         sets = d[f"problem_{kind}"]["properties"]["sets"]["properties"]
         assert set(sets) == set(fmt.KIND_SETS_KEYS[kind])
         claim = d[f"problem_{kind}"]["properties"]["claim"]["properties"]
@@ -159,8 +161,10 @@ def test_schema_key_sets_match_the_constants():
         obl = d[f"certificate_{kind}"]["properties"]["obligations"]["items"]
         obl = d["obligation"] if "$ref" in obl else obl
         optional = set(fmt.OBLIGATION_OPTIONAL_KEYS) if kind in fmt.NONPOLY_KINDS else set()
+        optional |= set(fmt.SPLIT_OBLIGATION_KEYS) if split else set()
         assert set(obl["properties"]) == set(fmt.KIND_OBLIGATION_KEYS[kind]) | optional
-        assert set(obl["properties"]["kind"]["enum"]) == set(fmt.KIND_OBLIGATION_KINDS[kind])
+        assert set(obl["properties"]["kind"]["enum"]) == set(fmt.KIND_OBLIGATION_KINDS[kind]) | (
+            set(fmt.SPLIT_OBLIGATION_KINDS) if split else set())
     assert set(s["properties"]["provenance"]["properties"]) == \
         set(fmt.PROVENANCE_KEYS) | set(fmt.PROVENANCE_OPTIONAL_KEYS)
     assert set(s["properties"]["provenance"]["required"]) == set(fmt.PROVENANCE_KEYS)

@@ -67,6 +67,23 @@ class _FastPoly:
         return mon @ self.abs_c
 
 
+class _PiecewisePoly:
+    """A split certificate's value function: v_p on the first piece whose closed box
+    holds the point (at a time break, the piece before it: V may drop there, never rise)."""
+
+    def __init__(self, pieces, nvars: int):
+        self.parts = [(np.array([[float(lo), float(hi)] for lo, hi in p.box]),
+                       _FastPoly(p.value_function, nvars)) for p in pieces]
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        out = np.full(len(X), np.nan)
+        for box, f in self.parts:
+            todo = np.isnan(out) & np.all((X >= box[:, 0]) & (X <= box[:, 1]), axis=1)
+            if todo.any():
+                out[todo] = f(X[todo])
+        return out
+
+
 def _sample_set(polys, nvars, fallback_box, n, rng, fixed=None):
     box = derive_box(polys, nvars)
     lo = np.empty(nvars)
@@ -243,7 +260,7 @@ def _simulate(cert, an, samples, rng, fb) -> dict:
     n_traj = max(5, samples // 10)
     flow = _Flow(prob)
     Xg = [_FastPoly(g, nvars) for g in prob.X]
-    f = _FastPoly(cert.value_function, nvars)
+    f = _PiecewisePoly(cert.pieces, nvars) if cert.pieces else _FastPoly(cert.value_function, nvars)
     if prob.kind == fmt.LYAPUNOV_KIND:
         return _simulate_lyapunov(cert, an, n_traj, rng, fb, flow, Xg, f)
     starts = _sample_set(prob.X0, nvars, fb, n_traj, rng, {0: 0.0})

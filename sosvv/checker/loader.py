@@ -47,6 +47,17 @@ class Obligation:
     multipliers: tuple[Multiplier, ...]
     face: tuple[int, int] | None = None  # (state index i, side +-1) of a face obligation
     vertex: tuple[int, ...] | None = None  # sign vector of W of a robust cell obligation
+    piece: int | None = None  # split certificates: index into Certificate.pieces
+
+
+@dataclass(frozen=True)
+class Piece:
+    """One piece of a split certificate: a box of [0, 1] x [-1, 1]^n (per variable,
+    normalised, lo < hi) and its own value function."""
+
+    name: str
+    box: tuple[tuple[Fraction, Fraction], ...]
+    value_function: Poly
 
 
 @dataclass(frozen=True)
@@ -104,6 +115,7 @@ class Certificate:
     provenance: dict = field(repr=False)
     raw: dict = field(repr=False)
     params: dict = field(default_factory=dict)
+    pieces: tuple[Piece, ...] = ()  # split certificates (docs/splitting.md); () otherwise
 
 
 # --- JSON parsing with hooks that keep the evidence for the validator ------
@@ -488,7 +500,7 @@ def _check_scaling(sc: dict, horizon: Fraction, X: tuple[Poly, ...], nvars: int)
             )
 
 
-def _constraint(v: Any, path: str, prob: Problem, cell: int | None):
+def _constraint(v: Any, path: str, prob: Problem, cell: int | None, piece: int | None = None):
     if v is None:
         return None
     if not isinstance(v, dict):
@@ -501,7 +513,11 @@ def _constraint(v: Any, path: str, prob: Problem, cell: int | None):
     if s not in fmt.CONSTRAINT_SETS:
         raise MalformedCertificate(path + ".set", f"unknown set {s!r}")
     k = _int(d["index"], path + ".index")
-    if s == "region":
+    if s == fmt.PIECE_SET:
+        if piece is None:
+            raise MalformedCertificate(path + ".set", "a piece constraint needs a piece obligation")
+        size = prob.nvars
+    elif s == "region":
         size = None if cell is None else len(prob.cells[cell].region)
         if size is None:
             raise MalformedCertificate(path + ".set", "a region constraint needs a cell obligation")
@@ -516,9 +532,10 @@ def _constraint(v: Any, path: str, prob: Problem, cell: int | None):
     return (s, k)
 
 
-def _multiplier(v: Any, path: str, prob: Problem, cell: int | None) -> Multiplier:
+def _multiplier(v: Any, path: str, prob: Problem, cell: int | None,
+                piece: int | None = None) -> Multiplier:
     d = _obj(v, path, fmt.MULTIPLIER_KEYS)
-    con = _constraint(d["constraint"], path + ".constraint", prob, cell)
+    con = _constraint(d["constraint"], path + ".constraint", prob, cell, piece)
     braw = _list(d["basis"], path + ".basis")
     graw = _list(d["gram"], path + ".gram")
     limits.count_gram(path + ".basis", len(braw), len(graw))
@@ -569,12 +586,17 @@ def _vertex(v: Any, path: str, prob: Problem) -> tuple[int, ...]:
 def _certificate(v: Any, prob: Problem):
     C = "certificate"
     kind = prob.kind
-    d = _obj(v, C, fmt.KIND_CERTIFICATE_KEYS[kind])
+    d = _obj(v, C, _with_optional(v, fmt.KIND_CERTIFICATE_KEYS[kind],
+                                  fmt.CERTIFICATE_OPTIONAL_KEYS if kind == fmt.PROBLEM_KIND else ()))
     fkey = fmt.KIND_FUNCTION_KEY[kind]
     vf = _poly(d[fkey], f"{C}.{fkey}", prob.nvars)
+    pieces = _pieces(d["pieces"], C + ".pieces", prob.nvars) if "pieces" in d else ()
+    if pieces and vf:
+        raise MalformedCertificate(f"{C}.{fkey}", "a split certificate (with pieces) keeps its "
+                                   "value functions in the pieces: this one must be empty")
     gamma = parse_number(d["gamma"], C + ".gamma") if "gamma" in d else None
     params = {k: parse_number(d[k], f"{C}.{k}") for k in ("epsilon", "decay", "level") if k in d}
-    kinds = fmt.KIND_OBLIGATION_KINDS[kind]
+    kinds = fmt.KIND_OBLIGATION_KINDS[kind] + (fmt.SPLIT_OBLIGATION_KINDS if pieces else ())
     obls = []
     olist = _list(d["obligations"], C + ".obligations")
     limits.check_count(C + ".obligations", "max_obligations", len(olist), "obligations")
@@ -582,7 +604,9 @@ def _certificate(v: Any, prob: Problem):
         op = f"{C}.obligations[{i}]"
         robust = kind in fmt.NONPOLY_KINDS and isinstance(o, dict) and o.get("kind") == "cell"
         od = _obj(o, op, _with_optional(o, fmt.KIND_OBLIGATION_KEYS[kind],
-                                        fmt.OBLIGATION_OPTIONAL_KEYS if robust else ()))
+                                        fmt.OBLIGATION_OPTIONAL_KEYS if robust else ())
+                 + (fmt.SPLIT_OBLIGATION_KEYS if pieces else ()))
+        piece = _int(od["piece"], op + ".piece", 0, len(pieces) - 1) if pieces else None
         name = _text(od["name"], op + ".name")
         okind = od["kind"]
         if okind not in kinds:
@@ -594,12 +618,41 @@ def _certificate(v: Any, prob: Problem):
             raise MalformedCertificate(op + ".cell", f"must be null for a {okind} obligation")
         face = _face(od["face"], op + ".face", prob, okind) if "face" in od else None
         mults = tuple(
-            _multiplier(m, f"{op}.multipliers[{k}]", prob, cell)
+            _multiplier(m, f"{op}.multipliers[{k}]", prob, cell, piece)
             for k, m in enumerate(_list(od["multipliers"], op + ".multipliers"))
         )
         vertex = _vertex(od["vertex"], op + ".vertex", prob) if "vertex" in od else None
-        obls.append(Obligation(name, okind, cell, mults, face, vertex))
-    return gamma, vf, tuple(obls), params
+        obls.append(Obligation(name, okind, cell, mults, face, vertex, piece))
+    return gamma, vf, tuple(obls), params, pieces
+
+
+def _pieces(v: Any, path: str, nvars: int) -> tuple[Piece, ...]:
+    """The pieces of a split certificate.  Shape only (lo < hi per variable); whether
+    they tile [0, 1] x [-1, 1]^n is decided by :mod:`sosvv.checker.gluing`."""
+    lst = _list(v, path)
+    if not lst:
+        raise MalformedCertificate(path, "a split certificate needs at least one piece")
+    limits.check_count(path, "max_cells", len(lst), "pieces")
+    out = []
+    for p, item in enumerate(lst):
+        pp = f"{path}[{p}]"
+        d = _obj(item, pp, fmt.PIECE_KEYS)
+        box = _list(d["box"], pp + ".box")
+        if len(box) != nvars:
+            raise MalformedCertificate(pp + ".box", f"{len(box)} intervals for {nvars} variables")
+        ivs = []
+        for i, iv in enumerate(box):
+            ip = f"{pp}.box[{i}]"
+            iv = _list(iv, ip)
+            if len(iv) != 2:
+                raise MalformedCertificate(ip, "an interval is [lo, hi]")
+            lo, hi = parse_number(iv[0], ip + "[0]"), parse_number(iv[1], ip + "[1]")
+            if not lo < hi:
+                raise MalformedCertificate(ip, "an interval needs lo < hi")
+            ivs.append((lo, hi))
+        out.append(Piece(_text(d["name"], pp + ".name"), tuple(ivs),
+                         _poly(d["value_function"], pp + ".value_function", nvars)))
+    return tuple(out)
 
 
 def load_document(doc: Any) -> Certificate:
@@ -615,7 +668,7 @@ def _load_document(doc: Any) -> Certificate:
     if isinstance(top["version"], bool) or top["version"] != fmt.FORMAT_VERSION:
         raise MalformedCertificate("version", f"unsupported version {top['version']!r}")
     prob = _problem(top["problem"])
-    gamma, vf, obls, params = _certificate(top["certificate"], prob)
+    gamma, vf, obls, params, pieces = _certificate(top["certificate"], prob)
     solver = top["solver"]
     if not isinstance(solver, dict):
         raise MalformedCertificate("solver", f"expected an object, got {_describe(solver)}")
@@ -665,4 +718,5 @@ def _load_document(doc: Any) -> Certificate:
         provenance=dict(prov),
         raw=top,
         params=params,
+        pieces=pieces,
     )

@@ -65,10 +65,13 @@ class DerivedObligation:
     fixed: tuple[tuple[int, float], ...] = ()  # coordinates fixed on this set (sampling)
     optional: bool = False  # may be absent from the file (checked when present)
     vertex: tuple[int, ...] | None = None  # robust cell: the vertex of W (field p + vertex eps)
+    piece: int | None = None  # split certificates: the piece (sosvv.checker.gluing)
 
     @property
     def key(self):
-        return (self.kind, self.cell, self.face if self.vertex is None else ("vertex",) + self.vertex)
+        slot = self.face if self.vertex is None else ("vertex",) + self.vertex
+        return (self.kind, self.cell, slot) if self.piece is None else (
+            self.kind, self.cell, slot, self.piece)
 
 
 def time_constraint(nvars: int) -> Poly:
@@ -93,6 +96,10 @@ def squared_norm(nvars: int) -> Poly:
 
 def derive(cert: Certificate) -> list[DerivedObligation]:
     kind = cert.problem.kind
+    if cert.pieces:
+        from .gluing import derive_split
+
+        return derive_split(cert)
     if kind == fmt.BARRIER_KIND:
         return _derive_barrier(cert)
     if kind == fmt.LYAPUNOV_KIND:
@@ -292,7 +299,8 @@ def match(cert: Certificate, derived: list[DerivedObligation]):
     by_key: dict[tuple, list[tuple[int, Obligation]]] = {}
     for i, o in enumerate(cert.obligations):
         slot = o.face if o.vertex is None else ("vertex",) + o.vertex
-        by_key.setdefault((o.kind, o.cell, slot), []).append((i, o))
+        key = (o.kind, o.cell, slot) if o.piece is None else (o.kind, o.cell, slot, o.piece)
+        by_key.setdefault(key, []).append((i, o))
     problems = []
     pairs = []
     for d in derived:
@@ -307,10 +315,11 @@ def match(cert: Certificate, derived: list[DerivedObligation]):
             idx = ", ".join(str(i) for i, _ in found)
             problems.append(f"duplicate obligation {d.label} at certificate.obligations[{idx}]")
         pairs.append((d, found[0][1]))
-    for (kind, cell, face), lst in by_key.items():
+    for (kind, cell, face, *piece), lst in by_key.items():
         for i, _ in lst:
             shown = f" vertex {list(face[1:])}" if face and face[0] == "vertex" else (f" {face}" if face else "")
             what = kind + (f" {cell}" if cell is not None else "") + shown
+            what += f" piece {piece[0]}" if piece else ""
             problems.append(f"extra obligation certificate.obligations[{i}] ({what})")
     return pairs, problems
 

@@ -226,6 +226,10 @@ def analyse(cert: Certificate) -> Analysis:
     coverage = check_coverage(cert.problem)
     if not coverage.proved:  # no claim stands on cells that leave part of X uncovered
         problems.insert(0, coverage.message)
+    if cert.pieces:  # split certificate: the pieces tile [0, 1] x [-1, 1]^n, faces agree
+        from .gluing import grid_problems
+
+        problems = grid_problems(cert) + problems
     if any(c.model_eps is not None for c in cert.problem.cells):
         from .enclosure import enclosure_problems  # non-polynomial cells: |F - p| <= eps
 
@@ -245,6 +249,10 @@ def gamma_proved(cert: Certificate, charges: dict) -> Fraction | None:
     """gamma + e_initial + e_terminal + max_j e_cell_j; None if a charge is missing."""
     if any(c is None for c in charges.values()):
         return None
+    if cert.pieces:
+        from .gluing import gamma_proved_split
+
+        return gamma_proved_split(cert, charges)
     e_cells = [c for (kind, _, _), c in charges.items() if kind == "cell"]
     return (
         cert.gamma
@@ -269,7 +277,7 @@ def conclude(cert: Certificate, charges: dict) -> tuple[bool | None, dict, str]:
         return None, {}, ""
     prob = cert.problem
     by_kind: dict[str, list[Fraction]] = {}
-    for (kind, _, _), c in charges.items():
+    for (kind, *_), c in charges.items():
         by_kind.setdefault(kind, []).append(c)
 
     def worst(kind):

@@ -87,8 +87,22 @@ MAX_EXPRESSION_NODES = 10_000
 OBLIGATION_KINDS = ("initial", "terminal", "cell")
 # Constraint references inside a multiplier: {"set": S, "index": k}, or
 # {"set": "time"} (no index) meaning tau * (1 - tau) >= 0.
-CONSTRAINT_SETS = ("X", "X0", "XT", "XU", "region", "time")
+CONSTRAINT_SETS = ("X", "X0", "XT", "XU", "region", "time", "piece")
 TIME_SET = "time"
+
+# Split certificates (terminal_cost_bound only; docs/certificate-format.md, "Split
+# certificates", docs/splitting.md).  The certificate object may carry the optional key
+# "pieces": a list of {"name", "box": [[lo, hi] per variable, normalised], "value_function"}
+# forming a tensor grid of [0, 1] x [-1, 1]^n.  Then the top-level value_function is the
+# empty polynomial, every obligation carries "piece" (an index into pieces), the kind
+# "time_glue" (v_p(t_k, z) - v_q(t_k, z) >= 0 at the end t_k < 1 of piece p) is allowed,
+# and a multiplier may use {"set": "piece", "index": var}: (x_var - lo)(hi - x_var) >= 0
+# of the obligation's piece.
+PIECE_SET = "piece"
+CERTIFICATE_OPTIONAL_KEYS = ("pieces",)
+PIECE_KEYS = ("name", "box", "value_function")
+SPLIT_OBLIGATION_KEYS = ("piece",)
+SPLIT_OBLIGATION_KINDS = ("time_glue",)
 
 # Sets a multiplier may refer to, per obligation kind of the terminal-cost bound.
 # "terminal" uses XT, or X when XT is null (the checker resolves which).
@@ -289,6 +303,11 @@ __all__ = [
     "CELL_KEYS",
     "CELL_OPTIONAL_KEYS",
     "CERTIFICATE_KEYS",
+    "CERTIFICATE_OPTIONAL_KEYS",
+    "PIECE_KEYS",
+    "PIECE_SET",
+    "SPLIT_OBLIGATION_KEYS",
+    "SPLIT_OBLIGATION_KINDS",
     "CLAIM_KEYS",
     "CONSTRAINT_SETS",
     "FACE_KEYS",

@@ -20,7 +20,7 @@ from pathlib import Path
 
 from . import __version__
 from .atomic import check_output_dir, output_path
-from .errors import SosvvError
+from .errors import SosvvError, UnknownOptionError
 
 
 def parse_orders(text: str) -> list[int]:
@@ -85,10 +85,23 @@ def cmd_bound(args) -> int:
     margin = None if args.no_margin else (args.margin if args.margin is not None
                                           else defaults.get("margin", DEFAULT_BACKOFFS))
     prog = (lambda s: print(f"  .. {s}", file=sys.stderr)) if not args.quiet else None
+    split = defaults.get("split")
+    if args.split is not None:
+        from .split import parse_split_text
+
+        split = None if args.split == "none" else parse_split_text(args.split, problem)
+    if split is not None and (args.plot or getattr(args, "worst", False)):
+        raise UnknownOptionError("--plot and --worst are not available with a split yet "
+                                 "(drop them, or use --split none)")
+    if split != "auto" and (args.target is not None or args.budget is not None):
+        raise UnknownOptionError("--target and --budget belong to --split auto")
+    if split == "auto":
+        return _bound_auto(args, problem, orders, solver, settings, margin, prog)
     rows = []
     if not args.json:
         print(f"{_esc(problem.name)}: maximise phi(x(T)), T = {problem.horizon:g} {_esc(problem.time_unit)}, "
-              f"{len(problem.states)} states, {len(problem.cells)} cell(s); solver {solver}")
+              f"{len(problem.states)} states, {len(problem.cells)} cell(s); solver {solver}"
+              + (f"; split: {_esc(split.describe(problem.normalized))}" if split else ""))
         for line in _model_error_lines(problem):
             print(line)
         print(f"{'order':>5} {'dual (SOS)':>14} {'primal (moment)':>16} {'certified':>12} "
@@ -100,7 +113,7 @@ def cmd_bound(args) -> int:
         try:
             r = bound(problem, d, solver=solver, settings=settings, margin=margin,
                       primal=args.primal, verbose=args.log, progress=prog,
-                      certify=not args.no_margin)
+                      certify=not args.no_margin, split=split)
         except SosvvError as exc:
             if args.json:
                 rows.append({"order": d, "error": str(exc)})
@@ -111,7 +124,8 @@ def cmd_bound(args) -> int:
         cert = ""
         verdict = None
         if args.certificate_dir and r.margin is not None:
-            path = output_path(args.certificate_dir, f"{problem.name}-d{d}")
+            stem = f"{problem.name}-d{d}" + (f"-split{split.npieces}" if split else "")
+            path = output_path(args.certificate_dir, stem)
             write_order_certificate(r, path)
             cert = str(path)
             if args.verify:
@@ -157,6 +171,8 @@ def cmd_bound(args) -> int:
         _bound_plots(args, problem, done, w_last, robust)
     if args.json:
         doc = {"problem": problem.name, "solver": solver, "orders": rows}
+        if split:
+            doc["split"] = {"pieces": split.npieces, **split.to_spec(problem.normalized)}
         if robust:  # eps per non-polynomial cell and row (normalised units; null: polynomial row)
             doc["model_error"] = [
                 {"cell": c.name, "eps": [float(e) if t is not None else None
@@ -166,6 +182,61 @@ def cmd_bound(args) -> int:
     elif not args.certificate_dir:
         print("(dual/primal: solver numbers, not proofs; certified: proved by the independent checker "
               "on the margin solution; --certificate-dir DIR --verify writes and re-checks the files)")
+    return worst
+
+
+def _bound_auto(args, problem, orders, solver, settings, margin, prog) -> int:
+    """``bound --split auto``: the greedy split search per order (sosvv.autosplit)."""
+    from .autosplit import auto_split
+    from .bound import write_order_certificate
+
+    out, worst = [], 0
+    if not args.json:
+        print(f"{_esc(problem.name)}: automatic split search (target {args.target}, budget "
+              f"{args.budget} s, at most {args.max_pieces} pieces); progress on stderr")
+        print(f"{'order':>5} {'step':>4} {'pieces':>6} {'dual (SOS)':>14} {'certified':>12} "
+              f"{'step s':>8} {'peak MB':>8}  split")
+    for d in orders:
+        res = auto_split(problem, d, target=args.target, budget=args.budget,
+                         max_pieces=args.max_pieces, solver=solver, settings=settings,
+                         margin=margin, progress=prog)
+        best = res.best
+        rows = []
+        for st in res.steps:
+            r = st.result
+            desc = st.split.describe(problem.normalized)
+            rows.append({"step": st.step, "what": st.what, "pieces": st.split.npieces,
+                         "split": st.split.to_spec(problem.normalized),
+                         "dual_bound": r.dual_bound, "certified_bound": r.certified_bound,
+                         "checker": r.certified, "seconds": st.seconds,
+                         "peak_rss_mb": r.peak_rss_mb,
+                         "tried": [{"what": t.what, "gamma_star": t.gamma_star,
+                                    "seconds": t.seconds} for t in st.tried]})
+            if not args.json:
+                cb = _fmt(r.certified_bound) if r.certified_bound is not None else (r.certified or "-")
+                print(f"{d:>5} {st.step:>4} {st.split.npieces:>6} {_fmt(r.dual_bound):>14} "
+                      f"{cb:>12} {st.seconds:8.2f} {r.peak_rss_mb:8.0f}  {_esc(desc)}", flush=True)
+        cert = None
+        if args.certificate_dir and best.result.margin is not None:
+            stem = f"{problem.name}-d{d}-split{best.split.npieces}"
+            path = output_path(args.certificate_dir, stem)
+            write_order_certificate(best.result, path)
+            cert = str(path)
+            if args.verify:
+                verdict = _verify_file(path)
+                cert += f" [{verdict}]"
+                if not verdict.startswith("proved"):
+                    worst = max(worst, 1)
+        if best.result.certified != "proved":
+            worst = max(worst, 1)
+        out.append({"order": d, "steps": rows, "stop": res.stop, "seconds": res.seconds,
+                    "best_step": best.step, "certificate": cert})
+        if not args.json:
+            print(f"{'':>5} stopped: {_esc(res.stop)}; best: step {best.step}, "
+                  f"{_esc(best.split.describe(problem.normalized))}"
+                  + (f"; certificate {_esc(cert)}" if cert else ""))
+    if args.json:
+        print(json.dumps({"problem": problem.name, "solver": solver, "auto_split": out}, indent=1))
     return worst
 
 
@@ -511,6 +582,18 @@ def build_parser() -> argparse.ArgumentParser:
                    "moments, the value function's maxima on X0 and a local search), its "
                    "simulated cost and the gap to the bound; a simulation, not a proof")
     b.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    b.add_argument("--split", metavar="SPEC",
+                   help="split [0, T] x X into pieces, one value function each (docs/splitting.md): "
+                        "time=K (K equal time pieces), time=0.5:1.5 (break points), x1=0.0 or "
+                        "x1=-0.5:0.5 (break points of a state), x1=2 (equal pieces), joined by "
+                        "commas; 'auto' searches greedily (--target, --budget); 'none' ignores "
+                        "the file's [split]")
+    b.add_argument("--target", type=float, metavar="BOUND",
+                   help="--split auto: stop once the certified bound is <= BOUND")
+    b.add_argument("--budget", type=float, metavar="SECONDS",
+                   help="--split auto: start no new solve after SECONDS of wall time")
+    b.add_argument("--max-pieces", type=int, default=16, metavar="N",
+                   help="--split auto: at most N pieces (default 16)")
     b.set_defaults(func=cmd_bound)
 
     r = sub.add_parser("barrier", help="search a barrier certificate (trajectories stay in X / avoid XU)",

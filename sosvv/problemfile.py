@@ -61,13 +61,14 @@ from .errors import ModelError, ProblemFileError
 from .model import Box, Cell, Problem, Semialgebraic, State
 
 _TOP = {"name", "time", "states", "X", "X0", "XT", "XU", "cost", "cells", "relaxation",
-        "description", "parameters", "model", "nonpolynomial"}
+        "description", "parameters", "model", "nonpolynomial", "split"}
 _TIME = {"symbol", "horizon", "unit"}
 _STATE = {"name", "unit"}
 _SET = {"box", "constraints"}
 _COST = {"terminal", "running"}
 _CELL = {"name", "dynamics", "region"}
 _RELAX = {"orders", "solver", "margin", "settings"}
+_SPLIT = {"time", "states"}
 
 
 @dataclass(frozen=True)
@@ -676,4 +677,24 @@ def load_problem(path, limits: ProblemLimits | None = None) -> tuple[Problem, di
         )
     except ModelError as exc:
         raise ProblemFileError(f"{path}: {exc}") from None
+    if "split" in data:
+        relax["split"] = _split(ctx, data["split"], problem)
     return problem, relax
+
+
+def _split(ctx, tab, problem):
+    """``[split]``: ``time = K`` (K equal pieces of [0, T]) or ``time = [t1, ...]`` (break
+    points in the time unit); ``states = { x1 = [0.0], x2 = 2 }`` likewise per state
+    (sosvv.split.make_split).  Returns a sosvv.split.Split."""
+    from .split import SplitError, make_split
+
+    if not isinstance(tab, dict):
+        ctx.fail("split", "expected a table [split] with time = ... and/or states = {...}")
+    _check_keys(ctx, "split", tab, _SPLIT)
+    states = tab.get("states", {})
+    if not isinstance(states, dict):
+        ctx.fail("split.states", "expected a table { state = K or [break points] }")
+    try:
+        return make_split(problem, tab.get("time"), states)
+    except SplitError as exc:
+        ctx.fail("split", str(exc))

@@ -110,7 +110,7 @@ class Split:
         for i, b in self.states:
             o, s = prob.offsets[i], prob.scales[i]
             parts.append(f"{prob.state_names[i]} at " + ", ".join(f"{float(o + s * c):g}" for c in b))
-        return f"{self.npieces} pieces" + (" (" + "; ".join(parts) + ")" if parts else "")
+        return f"{self.npieces} piece{'s' if self.npieces > 1 else ''}" + (" (" + "; ".join(parts) + ")" if parts else "")
 
     def to_spec(self, prob) -> dict:
         """The split in user units, as accepted by :func:`make_split` (JSON-friendly)."""
@@ -128,7 +128,8 @@ def _as_fraction(v, what: str) -> Fraction:
     return Fraction(v)
 
 
-def _breaks(spec, lo: Fraction, hi: Fraction, to_norm, what: str, unit: str) -> tuple:
+def _breaks(spec, lo: Fraction, hi: Fraction, to_norm, what: str, unit: str,
+            user_range=None) -> tuple:
     """An int K (K equal pieces of the range) or a list of break points (user units)."""
     if isinstance(spec, bool):
         raise SplitError(f"{what}: expected a number of pieces or a list of break points, "
@@ -144,9 +145,11 @@ def _breaks(spec, lo: Fraction, hi: Fraction, to_norm, what: str, unit: str) -> 
     out = [to_norm(v) for v in vals]
     for v, z in zip(vals, out):
         if not lo < z < hi:
-            raise SplitError(f"{what}: break point {float(v):g} {unit} lies outside the open "
-                             "range of the split variable; a piece would be empty or leave "
-                             "a gap")
+            rng = "" if user_range is None else (
+                f" ({float(user_range[0]):g}, {float(user_range[1]):g})")
+            raise SplitError(f"{what}: break point {float(v):g}{' ' + unit if unit else ''} "
+                             f"lies outside the open range{rng} of the split variable; a piece "
+                             "would be empty or leave a gap")
     for k in range(1, len(out)):
         if not out[k - 1] < out[k]:
             raise SplitError(
@@ -166,7 +169,8 @@ def make_split(problem, time=None, states=None) -> Split:
     prob = problem.normalized if hasattr(problem, "normalized") else problem
     T = prob.horizon
     tb = () if time is None else _breaks(
-        time, Fraction(0), Fraction(1), lambda v: v / T, "split time", prob.time_unit)
+        time, Fraction(0), Fraction(1), lambda v: v / T, "split time", prob.time_unit,
+        (0, T))
     sb = []
     for name, spec in (states or {}).items():
         if name not in prob.state_names:
@@ -175,7 +179,7 @@ def make_split(problem, time=None, states=None) -> Split:
         i = prob.state_names.index(name)
         o, s = prob.offsets[i], prob.scales[i]
         b = _breaks(spec, Fraction(-1), Fraction(1), lambda v, o=o, s=s: (v - o) / s,
-                    f"split states.{name}", prob.state_units[i] or "")
+                    f"split states.{name}", prob.state_units[i] or "", (o - s, o + s))
         if b:
             sb.append((i, b))
     sp_ = Split(tb, tuple(sorted(sb)))

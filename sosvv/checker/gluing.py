@@ -66,10 +66,22 @@ def box_poly(nvars: int, var: int, lo: Fraction, hi: Fraction) -> P.Poly:
     return P.from_terms([(z, -lo * hi), (e1, lo + hi), (e2, Fraction(-1))])
 
 
+def _user(prob, var: int, value: Fraction) -> tuple[str, float]:
+    """(the user's name, the user-unit value) of normalised ``value`` of variable ``var``."""
+    from .loader import parse_number
+
+    sc = prob.scaling["time"] if var == 0 else prob.scaling["states"][var - 1]
+    o, k = parse_number(sc["offset"], "offset"), parse_number(sc["scale"], "scale")
+    return sc["name"], P.to_float(o + k * value)
+
+
 def _show(prob, box) -> str:
-    names = ["t"] + list(prob.variables[1:])
-    return ", ".join(f"{n} in [{P.to_float(lo):.6g}, {P.to_float(hi):.6g}]"
-                     for n, (lo, hi) in zip(names, box))
+    """A box in the user's names and units."""
+    out = []
+    for v, (lo, hi) in enumerate(box):
+        name, a = _user(prob, v, lo)
+        out.append(f"{name} in [{a:.6g}, {_user(prob, v, hi)[1]:.6g}]")
+    return ", ".join(out)
 
 
 def grid_layout(cert: Certificate):
@@ -143,7 +155,8 @@ def grid_problems(cert: Certificate) -> list[str]:
             if P.sub(a, b):
                 problems.append(
                     f"{cert.pieces[i].name} and {cert.pieces[j].name} disagree on their shared "
-                    f"face {prob.variables[v]} = {P.to_float(c):.6g}: their value functions "
+                    f"face {prob.variables[v]} = {P.to_float(c):.6g} "
+                    f"({'%s = %.6g' % _user(prob, v, c)}): their value functions "
                     "must be equal there (v_p - v_q restricted to the face is not 0)")
     return problems
 

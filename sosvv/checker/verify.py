@@ -344,6 +344,9 @@ def run_rigorous_level(an: Analysis, level: str) -> LevelReport:
     details = {"claim": why} if all_proved and why else {}
     if an.coverage is not None:
         details["coverage"] = an.coverage.message
+    if an.cert.pieces and not any("piece" in p for p in an.problems):
+        details["pieces"] = (f"{len(an.cert.pieces)} pieces tile [0, 1] x [-1, 1]^n and agree "
+                             "on every shared state face: proved (exact)")
     gp = figures.get("gamma_proved")
     return LevelReport(
         level=level,

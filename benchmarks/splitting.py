@@ -1,0 +1,194 @@
+"""Splitting versus raising the order (issue 13): certified bound, time and memory.
+
+Usage (from the repository root; one solve at a time, each in its own child process)::
+
+    nice python benchmarks/splitting.py                       # the recorded run
+    nice python benchmarks/splitting.py --only vdp2 --timeout 300
+    nice python benchmarks/splitting.py --tag splitting_here
+
+Every row is one call of :func:`sosvv.bound.bound` with ``certify=True``: the SOS solve,
+the margin re-solve(s) and the independent checker (levels A and B) in memory, so
+"certified" is the checker's proved bound and the seconds are the whole pipeline a user
+waits for.  ``auto`` rows run :func:`sosvv.autosplit.auto_split` (all its trial solves
+count).  Per row: wall seconds, process CPU seconds and peak memory (``ru_maxrss``) of
+the child, which is killed after ``--timeout`` seconds (600 by default).  Solver: auto
+(Clarabel up to Gram 35, then SDPA/CSDP), the same rule for every row.
+
+Results: ``benchmarks/results/<tag>.json`` (everything) and ``<tag>.md`` (the tables).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+
+# (problem, order, split): split None = unsplit, a dict = make_split(**dict),
+# "auto:N" = auto_split with at most N pieces
+RUNS = [
+    ("vdp2", 2, None), ("vdp2", 3, None), ("vdp2", 4, None),
+    ("vdp2", 2, {"time": 2}), ("vdp2", 2, {"time": 4}),
+    ("vdp2", 2, {"states": {"x2": 2}}), ("vdp2", 2, {"time": 2, "states": {"x2": 2}}),
+    ("vdp2", 2, {"time": 2, "states": {"x1": 2, "x2": 2}}), ("vdp2", 2, "auto:8"),
+    ("vdp2", 3, {"time": 2, "states": {"x2": 2}}),
+    ("cubic4", 2, None), ("cubic4", 3, None), ("cubic4", 4, None),
+    ("cubic4", 2, {"time": 2}), ("cubic4", 2, {"time": 4}),
+    ("cubic4", 2, {"states": {"x1": 2}}), ("cubic4", 2, {"time": 2, "states": {"x1": 2}}),
+    ("cubic4", 2, "auto:8"),
+    ("f16-case1-lqr", 2, None), ("f16-case1-lqr", 3, None),
+    ("f16-case1-lqr", 2, {"time": 4}), ("f16-case1-lqr", 2, {"time": 8}),
+    ("f16-case1-lqr", 2, {"time": 4, "states": {"alpha": 2}}),
+]
+
+
+def load(name: str):
+    if name == "vdp2":
+        from sosvv.problemfile import load_problem
+
+        return load_problem(ROOT / "examples" / "vdp2.toml")[0]
+    if name.startswith("f16"):
+        from sosvv.problemfile import load_problem
+
+        return load_problem(ROOT / "sosvv" / "f16" / "data" / f"{name}.toml")[0]
+    sys.path.insert(0, str(HERE))
+    from problems import PROBLEMS
+
+    return PROBLEMS[name]()
+
+
+def child(spec: dict) -> dict:
+    from sosvv.bound import bound
+    from sosvv.split import make_split
+
+    prob = load(spec["problem"])
+    t0, c0 = time.perf_counter(), time.process_time()
+    split = spec["split"]
+    out = {}
+    if isinstance(split, str) and split.startswith("auto"):
+        from sosvv.autosplit import auto_split
+
+        res = auto_split(prob, spec["order"], max_pieces=int(split.split(":")[1]))
+        best = res.best
+        r, sp_ = best.result, best.split
+        out["auto_steps"] = [{"what": s.what, "pieces": s.split.npieces,
+                              "dual_bound": s.result.dual_bound,
+                              "certified_bound": s.result.certified_bound,
+                              "seconds": s.seconds,
+                              "tried": [{"what": t.what, "gamma_star": t.gamma_star,
+                                         "seconds": t.seconds} for t in s.tried]}
+                             for s in res.steps]
+        out["auto_stop"] = res.stop
+    else:
+        sp_ = make_split(prob, **split) if split else None
+        r = bound(prob, spec["order"], split=sp_)
+    out.update({
+        "pieces": 1 if sp_ is None else sp_.npieces,
+        "split_description": "none" if sp_ is None else sp_.describe(prob.normalized),
+        "dual_bound": r.dual_bound, "certified_bound": r.certified_bound,
+        "checker": r.certified, "status": r.status.value, "solver": r.result.solver,
+        "largest_gram": r.sizes["largest Gram"], "rows": r.sizes["rows (moments)"],
+        "psd_blocks": r.sizes["psd blocks"],
+        "wall_seconds": time.perf_counter() - t0, "cpu_seconds": time.process_time() - c0,
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+    })
+    return out
+
+
+def run_one(spec: dict, timeout: float) -> dict:
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
+    t0 = time.perf_counter()
+    try:
+        p = subprocess.run([sys.executable, __file__, "--child", json.dumps(spec)],
+                           capture_output=True, text=True, timeout=timeout, env=env)
+    except subprocess.TimeoutExpired:
+        return {**spec, "error": f"timeout after {timeout:g} s",
+                "wall_seconds": time.perf_counter() - t0}
+    if p.returncode != 0:
+        return {**spec, "error": (p.stderr.strip().splitlines() or ["?"])[-1]}
+    return {**spec, **json.loads(p.stdout.strip().splitlines()[-1])}
+
+
+def _f(v, fmt="{:.6g}"):
+    return "-" if v is None else fmt.format(v)
+
+
+def table(rows: list[dict]) -> str:
+    out = []
+    for prob in dict.fromkeys(r["problem"] for r in rows):
+        rs = [r for r in rows if r["problem"] == prob]
+        ref = {r["order"]: r for r in rs if r["split"] is None and "error" not in r}
+        top = ref[max(ref)] if ref else None
+        out.append(f"\n## {prob}\n")
+        if top:
+            out.append(f"Reference: unsplit order {top['order']}, certified "
+                       f"{_f(top['certified_bound'])} in {top['wall_seconds']:.1f} s wall, "
+                       f"{top['peak_rss_mb']:.0f} MB.\n")
+        out.append("| order | pieces | split | certified | gamma* | solver | largest Gram | rows "
+                   "| wall s | CPU s | peak MB | wall / ref | bound <= ref |")
+        out.append("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+        for r in rs:
+            if "error" in r:
+                sp_ = "none" if r["split"] is None else json.dumps(r["split"])
+                out.append(f"| {r['order']} | | {sp_} | {r['error']} | | | | | | | | | |")
+                continue
+            ratio = (f"{r['wall_seconds'] / top['wall_seconds']:.2f}" if top else "-")
+            le = "-"
+            if top and r["certified_bound"] is not None and top["certified_bound"] is not None:
+                le = "yes" if r["certified_bound"] <= top["certified_bound"] else "no"
+            what = r["split_description"] + (" (auto)" if isinstance(r["split"], str) else "")
+            out.append(f"| {r['order']} | {r['pieces']} | {what} | {_f(r['certified_bound'])} | "
+                       f"{_f(r['dual_bound'])} | {r['solver']} | {r['largest_gram']} | {r['rows']} "
+                       f"| {r['wall_seconds']:.2f} | {r['cpu_seconds']:.2f} | "
+                       f"{r['peak_rss_mb']:.0f} | {ratio} | {le} |")
+    return "\n".join(out) + "\n"
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--child")
+    ap.add_argument("--only", action="append", help="problem name(s) to run")
+    ap.add_argument("--timeout", type=float, default=600.0, help="per row, seconds")
+    ap.add_argument("--tag", default="splitting")
+    a = ap.parse_args()
+    if a.child:
+        print(json.dumps(child(json.loads(a.child))))
+        return 0
+    runs = [r for r in RUNS if not a.only or r[0] in a.only]
+    rows = []
+    for k, (prob, order, split) in enumerate(runs, 1):
+        spec = {"problem": prob, "order": order, "split": split}
+        print(f"[{k}/{len(runs)}] {prob} order {order} split {split} ...", end=" ", flush=True)
+        r = run_one(spec, a.timeout)
+        rows.append(r)
+        print(r.get("error") or f"certified {_f(r['certified_bound'])} ({r['pieces']} pieces, "
+              f"{r['wall_seconds']:.1f} s, {r['peak_rss_mb']:.0f} MB)", flush=True)
+    when = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+    load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
+    head = (f"# {a.tag} ({when}, {platform.machine()} {os.cpu_count()} CPUs, load {load})\n\n"
+            f"Command: `python benchmarks/splitting.py"
+            + "".join(f" --only {o}" for o in a.only or []) + f" --timeout {a.timeout:g}"
+            + (f" --tag {a.tag}" if a.tag != "splitting" else "") + "`. Each row: one "
+            "`bound(..., certify=True)` (or one `auto_split`) in its own child process; "
+            "certified = the checker's proved bound; wall / CPU / peak memory of that child. "
+            "The machine is shared (8 engineers on 2 cores): wall times are inflated by the "
+            "load, CPU seconds are the steadier figure.\n")
+    res = HERE / "results"
+    res.mkdir(exist_ok=True)
+    (res / f"{a.tag}.json").write_text(json.dumps({"when": when, "load": load, "rows": rows},
+                                                  indent=1) + "\n")
+    (res / f"{a.tag}.md").write_text(head + table(rows))
+    print(f"wrote {res / a.tag}.json and .md")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -10,8 +10,9 @@ Every row is one call of :func:`sosvv.bound.bound` with ``certify=True``: the SO
 the margin re-solve(s) and the independent checker (levels A and B) in memory, so
 "certified" is the checker's proved bound and the seconds are the whole pipeline a user
 waits for.  ``auto`` rows run :func:`sosvv.autosplit.auto_split` (all its trial solves
-count).  Per row: wall seconds, process CPU seconds and peak memory (``ru_maxrss``) of
-the child, which is killed after ``--timeout`` seconds (600 by default).  Solver: auto
+count).  Per row: wall seconds, CPU seconds (the child's and its solver subprocesses',
+e.g. CSDP) and peak memory (``ru_maxrss``, the larger of the child and its largest
+subprocess) of the child, which is killed after ``--timeout`` seconds (600 by default).  Solver: auto
 (Clarabel up to Gram 35, then SDPA/CSDP), the same rule for every row.
 
 Results: ``benchmarks/results/<tag>.json`` (everything) and ``<tag>.md`` (the tables).
@@ -39,14 +40,16 @@ RUNS = [
     ("vdp2", 2, {"time": 2}), ("vdp2", 2, {"time": 4}),
     ("vdp2", 2, {"states": {"x2": 2}}), ("vdp2", 2, {"time": 2, "states": {"x2": 2}}),
     ("vdp2", 2, {"time": 2, "states": {"x1": 2, "x2": 2}}), ("vdp2", 2, "auto:8"),
+    ("vdp2", 3, {"time": 2}), ("vdp2", 3, {"states": {"x2": 2}}),
     ("vdp2", 3, {"time": 2, "states": {"x2": 2}}),
     ("cubic4", 2, None), ("cubic4", 3, None), ("cubic4", 4, None),
     ("cubic4", 2, {"time": 2}), ("cubic4", 2, {"time": 4}),
     ("cubic4", 2, {"states": {"x1": 2}}), ("cubic4", 2, {"time": 2, "states": {"x1": 2}}),
-    ("cubic4", 2, "auto:8"),
+    ("cubic4", 2, "auto:8"), ("cubic4", 3, {"time": 2}),
     ("f16-case1-lqr", 2, None), ("f16-case1-lqr", 3, None),
     ("f16-case1-lqr", 2, {"time": 4}), ("f16-case1-lqr", 2, {"time": 8}),
     ("f16-case1-lqr", 2, {"time": 4, "states": {"alpha": 2}}),
+    ("f16-case1-lqr", 2, "auto:8"),
 ]
 
 
@@ -65,12 +68,17 @@ def load(name: str):
     return PROBLEMS[name]()
 
 
+def _children_cpu() -> float:
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
+
+
 def child(spec: dict) -> dict:
     from sosvv.bound import bound
     from sosvv.split import make_split
 
     prob = load(spec["problem"])
-    t0, c0 = time.perf_counter(), time.process_time()
+    t0, c0, k0 = time.perf_counter(), time.process_time(), _children_cpu()
     split = spec["split"]
     out = {}
     if isinstance(split, str) and split.startswith("auto"):
@@ -97,8 +105,11 @@ def child(spec: dict) -> dict:
         "checker": r.certified, "status": r.status.value, "solver": r.result.solver,
         "largest_gram": r.sizes["largest Gram"], "rows": r.sizes["rows (moments)"],
         "psd_blocks": r.sizes["psd blocks"],
-        "wall_seconds": time.perf_counter() - t0, "cpu_seconds": time.process_time() - c0,
-        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "wall_seconds": time.perf_counter() - t0,
+        # the solver subprocesses (CSDP, SDPA files) count: their CPU and their peak
+        "cpu_seconds": time.process_time() - c0 + _children_cpu() - k0,
+        "peak_rss_mb": max(resource.getrusage(who).ru_maxrss for who in
+                           (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)) / 1024.0,
     })
     return out
 
@@ -158,11 +169,15 @@ def main() -> int:
     ap.add_argument("--only", action="append", help="problem name(s) to run")
     ap.add_argument("--timeout", type=float, default=600.0, help="per row, seconds")
     ap.add_argument("--tag", default="splitting")
+    ap.add_argument("--auto-only", action="store_true", help="run only the auto rows")
+    ap.add_argument("--merge", action="store_true",
+                    help="replace the rows run in results/<tag>.json, keep the others")
     a = ap.parse_args()
     if a.child:
         print(json.dumps(child(json.loads(a.child))))
         return 0
     runs = [r for r in RUNS if not a.only or r[0] in a.only]
+    runs = [r for r in runs if not a.auto_only or isinstance(r[2], str)]
     rows = []
     for k, (prob, order, split) in enumerate(runs, 1):
         spec = {"problem": prob, "order": order, "split": split}
@@ -171,20 +186,33 @@ def main() -> int:
         rows.append(r)
         print(r.get("error") or f"certified {_f(r['certified_bound'])} ({r['pieces']} pieces, "
               f"{r['wall_seconds']:.1f} s, {r['peak_rss_mb']:.0f} MB)", flush=True)
+    res = HERE / "results"
+    cmd = ("python benchmarks/splitting.py" + "".join(f" --only {o}" for o in a.only or [])
+           + f" --timeout {a.timeout:g}" + (f" --tag {a.tag}" if a.tag != "splitting" else "")
+           + (" --auto-only" if a.auto_only else "") + (" --merge" if a.merge else ""))
     when = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
-    head = (f"# {a.tag} ({when}, {platform.machine()} {os.cpu_count()} CPUs, load {load})\n\n"
-            f"Command: `python benchmarks/splitting.py"
-            + "".join(f" --only {o}" for o in a.only or []) + f" --timeout {a.timeout:g}"
-            + (f" --tag {a.tag}" if a.tag != "splitting" else "") + "`. Each row: one "
+    history = [{"when": when, "load": load, "command": cmd}]
+    if a.merge:  # keep the other rows of the recorded run, in their order
+        prev = json.loads((res / f"{a.tag}.json").read_text())
+        history = prev.get("runs", [{"when": prev["when"], "load": prev["load"],
+                                      "command": "python benchmarks/splitting.py "
+                                                 "--timeout 600"}]) + history
+        old = prev["rows"]
+        new = {(r["problem"], r["order"], json.dumps(r["split"])): r for r in rows}
+        rows = [new.pop((r["problem"], r["order"], json.dumps(r["split"])), r) for r in old]
+        rows += list(new.values())
+    head = (f"# {a.tag} ({platform.machine()} {os.cpu_count()} CPUs)\n\nRuns (later ones "
+            "replace their rows):\n\n" + "".join(f"- {h['when']}, load {h['load']}: "
+                                                 f"`{h['command']}`\n" for h in history)
+            + "\nEach row: one "
             "`bound(..., certify=True)` (or one `auto_split`) in its own child process; "
             "certified = the checker's proved bound; wall / CPU / peak memory of that child. "
             "The machine is shared (8 engineers on 2 cores): wall times are inflated by the "
             "load, CPU seconds are the steadier figure.\n")
-    res = HERE / "results"
     res.mkdir(exist_ok=True)
-    (res / f"{a.tag}.json").write_text(json.dumps({"when": when, "load": load, "rows": rows},
-                                                  indent=1) + "\n")
+    (res / f"{a.tag}.json").write_text(json.dumps({"when": when, "load": load, "runs": history,
+                                                   "rows": rows}, indent=1) + "\n")
     (res / f"{a.tag}.md").write_text(head + table(rows))
     print(f"wrote {res / a.tag}.json and .md")
     return 0

@@ -11,4 +11,5 @@ chapters:
   - file: f16-case3
   - file: f16-cases
   - file: performance
+  - file: splitting
   - file: reproducing

@@ -9,7 +9,8 @@ that (piece, cell), so its constant-row entry is that measure's mass, the share
 of the trajectories' time spent there; a piece where the worst trajectories spend
 much time is where a better value function pays.  The score is that mass times
 the width of the interval to bisect (in normalised units).  The ``tries``
-best-ranked candidates are solved (the SOS bound gamma*, a solver number), the one
+best-ranked candidates, and the best time bisection when it is not among them, are
+solved (the SOS bound gamma*, a solver number), the one
 with the lowest gamma* is kept and certified (the checker's proved bound is the
 step's figure), and the search goes on until
 
@@ -134,6 +135,17 @@ def candidates(prob, split: Split, r: OrderResult, max_pieces: int) -> list[tupl
     return out
 
 
+def shortlist(cands: list[tuple], tries: int) -> list[tuple]:
+    """The candidates to solve: the ``tries`` best-scored, plus the best time bisection
+    when it is not among them (the scores of time and of states compare only roughly;
+    halving a time slab is the refinement that most often pays, so it is always measured)."""
+    picked = list(cands[:tries])
+    timed = next((c for c in cands if c[1].startswith("bisect time")), None)
+    if timed is not None and timed not in picked:
+        picked.append(timed)
+    return picked
+
+
 def auto_split(problem, order: int, *, start: Split | None = None, target: float | None = None,
                budget: float | None = None, max_pieces: int = 16, tries: int = 3,
                solver: str = "auto", settings: dict | None = None, margin=DEFAULT_BACKOFFS,
@@ -182,7 +194,7 @@ def auto_split(problem, order: int, *, start: Split | None = None, target: float
             break
         t_step = time.perf_counter()
         tried = []
-        for score, what, new in cands[:tries]:
+        for score, what, new in shortlist(cands, tries):
             if budget is not None and time.perf_counter() - t_start > budget:
                 break
             t1 = time.perf_counter()
@@ -216,4 +228,5 @@ def _line(s: AutoStep) -> str:
             f"{r.dual_bound:.10g}, certified {cb} ({s.seconds:.2f} s)")
 
 
-__all__ = ["auto_split", "AutoResult", "AutoStep", "Trial", "candidates", "piece_masses"]
+__all__ = ["auto_split", "AutoResult", "AutoStep", "Trial", "candidates", "piece_masses",
+           "shortlist"]

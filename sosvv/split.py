@@ -381,6 +381,8 @@ class SplitRelaxation:
         tset, tname = (prob.XT, "XT") if prob.XT is not None else (prob.X, "X")
         boxT = exact_box(tset)
         time_g = Poly(np.array([[1] + [0] * (nv - 1), [2] + [0] * (nv - 1)]), np.array([1.0, -1.0]))
+        zt = (0,) * (nv - 1)
+        time_x = ExactPoly(((1,) + zt, (2,) + zt), (Fraction(1), Fraction(-1)), nv)
         by_pos = {(p.slab, p.grid): p for p in self.pieces}
         for p in self.pieces:
             narrowed = self.narrowed(p)
@@ -407,7 +409,9 @@ class SplitRelaxation:
                     state_vars, after=q.index)
             tg, tl = (pc[0], {"set": "piece", "index": 0}) if 0 in pc else (time_g, {"set": "time"})
             for j, cell in enumerate(prob.cells):
-                if not _intersects(exact_box(list(prob.X) + list(cell.region)), p.box, range(nv)):
+                # tau (1 - tau) >= 0 joins: a one-sided time region (t >= t1) then has a box
+                if not _intersects(exact_box([time_x] + list(prob.X) + list(cell.region)), p.box,
+                                   range(nv)):
                     continue
                 for vx in vertices(cell.model_error):
                     name = f"cell {j} {p.name}" + ("" if vx is None else f" w{vertex_label(vx)}")

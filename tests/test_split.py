@@ -89,6 +89,24 @@ def test_split_at_order_two_is_near_the_truth(prob):
     assert TRUTH <= b <= TRUTH * (1 + 1e-3)
 
 
+def test_time_cells_and_a_split_at_their_switching_time():
+    """x' = -x until t = 0.5, then x' = 0 (two time cells, as the F-16 disturbance cell):
+    max x(1)^2 = e^-1.  Split at t = 0.25 and 0.5: the hold cell's time box [0.5, 1] misses
+    the first slab, so that (piece, cell) identity is vacuous, is not built, and the checker
+    derives that itself (cells that only touch a slab, at t = 0.5, keep their identity)."""
+    p = Problem(states=[x], time=t, horizon=1.0, X=Box({x: (-1, 1)}), X0=Box({x: (0.5, 1)}),
+                terminal_cost=x**2, name="switch",
+                cells=[Cell([-x], region=[sp.Rational(1, 2) - t], name="decay"),
+                       Cell([0], region=[t - sp.Rational(1, 2)], name="hold")])
+    truth = math.exp(-1.0)
+    unsplit = solve(p, None).certified_bound
+    r = solve(p, make_split(p, time=[0.25, 0.5]))
+    assert truth <= r.certified_bound <= unsplit * (1 + 1e-5)
+    cells = [(o.cell, o.piece) for o in r.relaxation.obligations if o.kind == "cell"]
+    assert sorted(cells) == [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2)]
+    assert verify_bytes(_bytes(_document(r, r.margin))).category == "proved"
+
+
 def test_file_values_are_exact_and_faces_agree(grid_doc):
     cert = load_bytes(_bytes(grid_doc))
     assert len(cert.pieces) == 6 and cert.value_function == {}

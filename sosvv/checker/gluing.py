@@ -25,7 +25,8 @@ pieces alone (never from a list written by the builder) the checker decides:
      ``v_p(t_k, z) - v_q(t_k, z)`` on X, P(B_p) (the state part).
 
    An obligation whose set's own box (:func:`sosvv.checker.box.derive_box`, an
-   outer bound) misses B_p holds vacuously and may be absent (checked when present).
+   outer bound; for a cell, with tau (1 - tau) >= 0 among the inequalities) misses B_p
+   holds vacuously and may be absent (checked when present).
 4. **The bound** (:func:`gamma_proved_split`): with e the residual charges,
    ``gamma_proved = gamma + max_p e_init + max_p e_term + sum_slabs (t_{k+1} - t_k)
    max_{p in slab, j} e_cell + sum_{k} max_{p ending at t_k} e_glue``.
@@ -211,7 +212,7 @@ def derive_split(cert: Certificate) -> list[DerivedObligation]:
                     prob.X + spolys, True, n, fixed=((0, P.to_float(hi_t)),), piece=p))
         cons_all = {(fmt.TIME_SET, None): tc} | {(fmt.PIECE_SET, var): pc[var] for var in nar}
         for j, cell in enumerate(prob.cells):
-            vacuous = _disjoint(prob.X + cell.region, box, range(n), n)
+            vacuous = _disjoint((tc,) + prob.X + cell.region, box, range(n), n)
             cons = dict(cons_all)
             cons.update({("X", k): g for k, g in enumerate(prob.X)})
             cons.update({("region", k): g for k, g in enumerate(cell.region)})

@@ -224,7 +224,8 @@ def auto_split(problem, order: int, *, start: Split | None = None, target: float
 def _line(s: AutoStep) -> str:
     r = s.result
     cb = f"{r.certified_bound:.10g}" if r.certified_bound is not None else (r.certified or "-")
-    return (f"auto split step {s.step}: kept {s.what} -> {s.split.npieces} pieces: gamma* "
+    n = s.split.npieces
+    return (f"auto split step {s.step}: kept {s.what} -> {n} piece{'s' * (n > 1)}: gamma* "
             f"{r.dual_bound:.10g}, certified {cb} ({s.seconds:.2f} s)")
 
 

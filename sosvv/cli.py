@@ -192,8 +192,10 @@ def _bound_auto(args, problem, orders, solver, settings, margin, prog) -> int:
 
     out, worst = [], 0
     if not args.json:
-        print(f"{_esc(problem.name)}: automatic split search (target {args.target}, budget "
-              f"{args.budget} s, at most {args.max_pieces} pieces); progress on stderr")
+        tgt = "no target" if args.target is None else f"target {args.target:g}"
+        bud = "no budget" if args.budget is None else f"budget {args.budget:g} s"
+        print(f"{_esc(problem.name)}: automatic split search ({tgt}, {bud}, at most "
+              f"{args.max_pieces} pieces); progress on stderr")
         print(f"{'order':>5} {'step':>4} {'pieces':>6} {'dual (SOS)':>14} {'certified':>12} "
               f"{'step s':>8} {'peak MB':>8}  split")
     for d in orders:

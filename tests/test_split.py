@@ -287,3 +287,7 @@ def test_cli_split(tmp_path):
     assert p.returncode == 0, p.stdout + p.stderr
     assert "split: 2 pieces (t at 0.5 s)" in p.stdout and "[proved <= 0.16406" in p.stdout
     assert (tmp_path / "c" / "decay-d1-split2.json").exists()
+    p = _cli("bound", str(f), "--split", "auto", "--max-pieces", "2", "--target", "0.17")
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert "target 0.17" in p.stdout and "stopped: target reached" in p.stdout
+    assert "try bisect time [0, 1] s" in p.stderr

@@ -54,7 +54,7 @@ def check_file(path) -> str:
 
 def sweep(kind, problem, orders: Iterable[int], options, *, certificate_dir=None,
           verify: bool = False, stop_when_found: bool = False,
-          heartbeat: str | None = None) -> Iterator[OrderOutcome]:
+          heartbeat: str | None = None, suffix: str = "") -> Iterator[OrderOutcome]:
     """Solve ``kind`` (a :class:`sosvv.kinds.Kind`) at each order; yield its outcome.
 
     A typed error at one order (:class:`~sosvv.errors.SosvvError`) is that order's
@@ -63,6 +63,7 @@ def sweep(kind, problem, orders: Iterable[int], options, *, certificate_dir=None
     ``verify``; ``stop_when_found`` ends the sweep after the first order that found one.
     ``heartbeat``: a label (``"order"``, ``"barrier order"``): while an order solves,
     :class:`sosvv.progress.Heartbeat` prints its elapsed time to stderr; None: silent.
+    ``suffix`` is appended to each file's stem (``-split8`` for a split bound).
     """
     from .progress import Heartbeat
 
@@ -75,7 +76,7 @@ def sweep(kind, problem, orders: Iterable[int], options, *, certificate_dir=None
             continue
         cert = checked = None
         if certificate_dir and kind.found(r):
-            path = output_path(certificate_dir, kind.stem(problem.name, d))
+            path = output_path(certificate_dir, kind.stem(problem.name, d) + suffix)
             kind.write(problem, r, path)
             cert = str(path)
             if verify:

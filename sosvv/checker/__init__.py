@@ -49,6 +49,18 @@ from .report import LevelReport, ObligationResult, Report, escape
 from .verify import LEVELS, verify_certificate
 
 
+def implied_box(polys, nvars: int) -> list:
+    """The checker's own rule for the box that inequalities ``g >= 0`` imply: per variable
+    the exact interval (lo, hi) as Fractions, or None. ``polys`` are sequences of
+    (exponent tuple, coefficient) pairs. Public so that a builder can predict which
+    obligations the checker treats as vacuous (a wrong prediction is a rejection, never
+    a false proof)."""
+    from .box import derive_box
+    from .poly import from_terms
+
+    return derive_box([from_terms(terms) for terms in polys], nvars)
+
+
 def _malformed(file: str, e: MalformedCertificate) -> Report:
     return Report(file=file, category=Category.MALFORMED, message=str(e), malformed_path=e.path)
 
@@ -95,6 +107,7 @@ def verify_bytes(
 
 
 __all__ = [
+    "implied_box",
     "EXIT_CODES",
     "LEVELS",
     "Category",

@@ -67,11 +67,14 @@ class DerivedObligation:
     fixed: tuple[tuple[int, float], ...] = ()  # coordinates fixed on this set (sampling)
     optional: bool = False  # may be absent from the file (checked when present)
     vertex: tuple[int, ...] | None = None  # robust cell: the vertex of W (field p + vertex eps)
+    piece: int | None = None  # split certificates: the piece (sosvv.checker.gluing)
 
     @property
     def key(self):
-        """The key that pairs it with the file's obligation: (kind, cell, face or vertex)."""
-        return (self.kind, self.cell, self.face if self.vertex is None else ("vertex",) + self.vertex)
+        """The key that pairs it with the file's obligation: (kind, cell, face or vertex[, piece])."""
+        slot = self.face if self.vertex is None else ("vertex",) + self.vertex
+        return (self.kind, self.cell, slot) if self.piece is None else (
+            self.kind, self.cell, slot, self.piece)
 
 
 def time_constraint(nvars: int) -> Poly:
@@ -97,7 +100,13 @@ def squared_norm(nvars: int) -> Poly:
 def derive_terminal(cert: Certificate) -> list[DerivedObligation]:
     """terminal_cost_bound obligations: ``gamma - v(0, z)`` on X0 (initial),
     ``v(1, z) - phi(z)`` on X (XT) (terminal), and per cell
-    ``-(dv/dtau + grad v . f_j) - h_j`` on [0, 1] x X_j (cell j)."""
+    ``-(dv/dtau + grad v . f_j) - h_j`` on [0, 1] x X_j (cell j); a split
+    certificate (``pieces``) has its own per-piece obligations and gluing
+    (:func:`sosvv.checker.gluing.derive_split`)."""
+    if cert.pieces:
+        from .gluing import derive_split
+
+        return derive_split(cert)
     prob = cert.problem
     n = prob.nvars
     v = cert.value_function
@@ -293,7 +302,8 @@ def match(cert: Certificate, derived: list[DerivedObligation]):
     by_key: dict[tuple, list[tuple[int, Obligation]]] = {}
     for i, o in enumerate(cert.obligations):
         slot = o.face if o.vertex is None else ("vertex",) + o.vertex
-        by_key.setdefault((o.kind, o.cell, slot), []).append((i, o))
+        key = (o.kind, o.cell, slot) if o.piece is None else (o.kind, o.cell, slot, o.piece)
+        by_key.setdefault(key, []).append((i, o))
     problems = []
     pairs = []
     for d in derived:
@@ -308,10 +318,11 @@ def match(cert: Certificate, derived: list[DerivedObligation]):
             idx = ", ".join(str(i) for i, _ in found)
             problems.append(f"duplicate obligation {d.label} at certificate.obligations[{idx}]")
         pairs.append((d, found[0][1]))
-    for (kind, cell, face), lst in by_key.items():
+    for (kind, cell, face, *piece), lst in by_key.items():
         for i, _ in lst:
             shown = f" vertex {list(face[1:])}" if face and face[0] == "vertex" else (f" {face}" if face else "")
             what = kind + (f" {cell}" if cell is not None else "") + shown
+            what += f" piece {piece[0]}" if piece else ""
             problems.append(f"extra obligation certificate.obligations[{i}] ({what})")
     return pairs, problems
 

@@ -101,7 +101,7 @@ def _as_normalized(problem) -> NormalizedProblem:
 
 def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = None,
           margin=DEFAULT_BACKOFFS, margin_abs: float = 1e-9, floors=DEFAULT_FLOORS,
-          primal: str = "same",
+          primal: str = "same", v_degree: str = "uniform",
           certify: bool = True, verbose: bool = False, progress=None) -> OrderResult:
     """Bound ``sup phi(x(T)) + int h`` at relaxation order ``order``.
 
@@ -121,6 +121,10 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
         the relative targets in increasing gamma. ``()`` disables them.
     primal : ``"same"`` reads the moment bound b'y from the SOS solve;
         ``"separate"`` builds and solves the moment relaxation on its own.
+    v_degree : ``"uniform"`` (default; GloptiPoly's deg v <= 2d + 1 - deg f) or
+        ``"lie"``: v holds every monomial whose Lie derivative stays within degree
+        2d (:func:`sosvv.relaxation.degrees.value_basis`) -- a different, tighter
+        program at the same order, not comparable with the peers' order-d bounds.
     certify : run :mod:`sosvv.checker` (levels A and B) on each candidate
         certificate in memory; the verdict is in ``result.certified``.
     progress : optional callable(str) receiving one-line progress messages.
@@ -134,7 +138,7 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
     say = progress or (lambda s: None)
     prob = _as_normalized(problem)
     t0 = time.perf_counter()
-    relax = SOSRelaxation(prob, order)
+    relax = SOSRelaxation(prob, order, v_degree)
     build = time.perf_counter() - t0
     sizes = relax.program.summary()
     if solver == "auto":  # chosen once per order: the margin re-solve uses the same back-end
@@ -151,7 +155,7 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
     cpu = res.cpu_seconds
     if primal == "separate" and res.status.has_iterate:
         say(f"order {order}: solving the moment relaxation separately")
-        mom = MomentRelaxation(prob, order)
+        mom = MomentRelaxation(prob, order, v_degree)
         r2 = solve(mom.program, solver, settings=settings, verbose=verbose)
         primal_val = r2.dual_objective if r2.status.has_iterate else float("nan")
         src = f"moment program ({r2.status.value})"
@@ -260,7 +264,8 @@ def _document(result: OrderResult, m: MarginResult, *, command=None, safety: flo
     info = {"status": result.status.value, "raw_status": result.result.raw_status,
             "gamma_star": repr(result.dual_bound), "moment_bound": repr(result.primal_bound),
             "margin_status": m.status.value, "margin_lambda": repr(m.min_eigenvalue),
-            "backoff": repr(getattr(result, "backoff", None))}
+            "backoff": repr(getattr(result, "backoff", None)),
+            "v_degree": result.relaxation.v_degree}
     return build_certificate(result.relaxation, m.solution, bound=bnd, solver=result.result.solver,
                              solver_version=result.result.solver_version, solver_info=info,
                              command=command)

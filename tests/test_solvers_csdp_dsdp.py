@@ -32,7 +32,8 @@ from sosvv.relaxation.sos import SOSRelaxation
 from sosvv.solvers import solve
 from sosvv.solvers import csdp_backend, dsdp_backend
 from sosvv.solvers.base import AUTO_SMALL_GRAM, choose_solver
-from sosvv.solvers.sdpafile import Elimination, read_blocks, write_sdpa, x_from_blocks
+from sosvv.solvers.reductions import FreeElimination
+from sosvv.solvers.sdpafile import read_blocks, write_sdpa, x_from_blocks
 
 if shutil.which("csdp") is None or shutil.which("dsdp5") is None:
     pytest.skip("csdp/dsdp5 not on PATH: apt-get install coinor-csdp dsdp (.ci/run does)",
@@ -167,6 +168,8 @@ def test_bad_settings_are_typed_errors():
         solve(P, "dsdp", settings={"gaptol": float("nan")})
     with pytest.raises(SolverError, match="free"):
         solve(P, "dsdp", settings={"free": "ignore"})
+    with pytest.raises(SolverError, match="free"):
+        solve(P, "csdp", settings={"free": "split"})
 
 
 def test_log_streams_the_iterations(capsys):
@@ -256,22 +259,24 @@ def test_sdpa_file_round_trip(tmp_path):
 
 def test_elimination_is_exact_algebra():
     P = program("vdp2", 3)
-    E = Elimination(P)
+    E = FreeElimination(P)
     assert E.r == P.cones.free and E.reduced.cones.free == 0
     assert E.reduced.A.shape[0] == P.A.shape[0] - E.r
     rng = np.random.default_rng(1)
     xK = rng.standard_normal(P.cones.dim - P.cones.free)
-    x = E.x_full(xK)
-    # rows B hold by construction; the reduced rows are the remaining rows of A x = b
+    x, _ = E.invert(xK)
+    # least squares against the Gram part: the residual is orthogonal to A_f's columns,
+    # and its component along the reduced rows is the reduced residual
     r_full = P.A @ x - P.b
     r_red = E.reduced.A @ xK - E.reduced.b
-    assert np.allclose(r_full[E.B], 0, atol=1e-9)
-    assert np.allclose(r_full[E.N], r_red, atol=1e-9)
-    assert np.isclose(P.c @ x, E.reduced.c @ xK + E.const, atol=1e-9)
+    Af = P.A[:, : P.cones.free]
+    assert np.abs(Af.T @ r_full).max() <= 1e-9 * (1 + np.abs(r_full).max())
+    assert np.allclose(r_full[E.N] - E.G @ r_full[E.B], r_red, atol=1e-9)
     z = rng.standard_normal(E.reduced.A.shape[0])
-    y = E.y_full(z)
+    _, y = E.invert(xK, z)
     assert np.allclose(P.A[:, : P.cones.free].T @ y, P.c[: P.cones.free], atol=1e-9)
     assert np.allclose((P.c - P.A.T @ y)[P.cones.free :], E.reduced.c - E.reduced.A.T @ z, atol=1e-9)
+    assert np.isclose(P.b @ y, E.reduced.b @ z + E.offset, atol=1e-9)
 
 
 def test_sdpa_presets():
@@ -296,7 +301,7 @@ def test_elimination_with_a_dependent_free_column_solves_the_same_program():
     A2 = sps.hstack([A[:, :f], A[:, [1]], A[:, f:]]).tocsr()
     c2 = np.concatenate([P.c[:f], [P.c[1]], P.c[f:]])
     P2 = ConicProgram(A2, P.b, c2, Cones(f + 1, P.cones.nonneg, P.cones.psd))
-    E = Elimination(P2)
+    E = FreeElimination(P2)
     assert E.r == f and len(E.cols) == f
     r1, r2 = solve(P, "dsdp"), solve(P2, "dsdp")
     assert abs(r1.dual_objective - r2.dual_objective) <= 1e-7

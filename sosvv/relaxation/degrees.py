@@ -8,13 +8,26 @@
   deg v = min(2d, 2d + 1 - deg f), deg f = max over cells and components.
   deg v = 0 is allowed (GloptiPoly does the same): v is a constant and the
   bound is max phi over X (XT) — the paper's order-1 entries are exactly that.
+
+That uniform rule is the default (``v_degree="uniform"``). ``v_degree="lie"``
+(:func:`value_basis`) is a *different, tighter program* at the same order: v
+holds every monomial t^k z^a of degree <= 2d whose Lie derivative stays within
+degree 2d, i.e. k + |a| - 1 + deg f_i <= 2d for every state i with a_i > 0
+(deg f_i: the largest degree of the i-th component over the cells). The
+identities, moments and Gram bases are the same; only v (and, on the moment
+side, the test functions of the Liouville equalities) grows. Its bound is <= the
+uniform one; GloptiPoly, SOSTOOLS and YALMIP use the uniform rule.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..errors import OrderError
+import numpy as np
+
+from ..errors import OrderError, UnknownOptionError
+
+V_DEGREE_RULES = ("uniform", "lie")
 
 
 @dataclass(frozen=True)
@@ -51,3 +64,29 @@ class Degrees:
     def gram_degree(self, gdeg: int) -> int:
         """Gram basis degree of the multiplier of a constraint of degree ``gdeg``."""
         return self.order - (gdeg + 1) // 2
+
+
+def value_basis(prob, deg: Degrees, rule: str = "uniform") -> np.ndarray:
+    """Exponents (t first) of v's monomials under ``rule`` (see the module docstring)."""
+    from ..poly import monomials
+
+    if rule not in V_DEGREE_RULES:
+        raise UnknownOptionError(f"v_degree must be one of {list(V_DEGREE_RULES)}, got {rule!r}")
+    nv = prob.nvars
+    if rule == "uniform":
+        return monomials(nv, deg.value_function)
+    d2 = deg.identity
+    E = monomials(nv, d2)
+    # degree of the i-th component over the cells (a model-error vertex adds a constant: >= 0)
+    df = np.full(nv - 1, -1, dtype=np.int64)
+    for c in prob.cells:
+        eps = c.model_error or [0.0] * (nv - 1)
+        for i, p in enumerate(c.dynamics_float):
+            df[i] = max(df[i], p.degree, 0 if eps[i] > 0 else -1)
+    tot = E.sum(axis=1)
+    ok = np.ones(len(E), dtype=bool)
+    for i in range(nv - 1):
+        if df[i] < 0:  # f_i == 0 in every cell: d v / d z_i never enters
+            continue
+        ok &= (E[:, 1 + i] == 0) | (tot - 1 + df[i] <= d2)
+    return E[ok]

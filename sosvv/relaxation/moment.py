@@ -25,14 +25,14 @@ import scipy.sparse as sps
 from ..conic import Cones, ConicProgram, svec_len
 from ..model import NormalizedProblem
 from ..poly import Poly, monomials
-from .degrees import Degrees
+from .degrees import Degrees, value_basis
 from .terms import gram_terms, lie_terms, row_positions
 
 
 class MomentRelaxation:
     """Build the order-``order`` moment program; ``measures`` lists (name, monomials, offset)."""
 
-    def __init__(self, prob: NormalizedProblem, order: int):
+    def __init__(self, prob: NormalizedProblem, order: int, v_degree: str = "uniform"):
         self.problem = prob
         self.degrees = deg = Degrees.for_problem(prob, order)
         nv = prob.nvars
@@ -55,7 +55,8 @@ class MomentRelaxation:
             self.measures.append((name, mon, off, gs, act))
             off += len(mon)
         self.m = off
-        self.test_monomials = monomials(nv, deg.value_function)
+        # Liouville test functions: v's monomials under the same rule (degrees.value_basis)
+        self.test_monomials = value_basis(prob, deg, v_degree)
         self.program = self._assemble()
 
     def _index(self, k: int, exps: np.ndarray) -> np.ndarray:

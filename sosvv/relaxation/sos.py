@@ -39,7 +39,7 @@ from ..conic import Cones, ConicProgram, smat
 from ..model import NormalizedProblem
 from ..poly import Poly, monomials
 from ..nonpoly import vertex_label, vertices
-from .degrees import Degrees
+from .degrees import Degrees, value_basis
 from .terms import gram_terms, lie_terms, row_positions
 
 
@@ -85,12 +85,15 @@ class SOSRelaxation:
 
     GAMMA = 0
 
-    def __init__(self, prob: NormalizedProblem, order: int):
+    def __init__(self, prob: NormalizedProblem, order: int, v_degree: str = "uniform"):
         self.problem = prob
         self.degrees = deg = Degrees.for_problem(prob, order)
+        self.v_degree = v_degree
         nv = prob.nvars
         state_vars = list(range(1, nv))
-        self.v_basis = monomials(nv, deg.value_function)
+        # v's monomials: the uniform rule deg v <= 2d + 1 - deg f (GloptiPoly's, default) or
+        # "lie" (every monomial whose Lie derivative stays within 2d; degrees.value_basis)
+        self.v_basis = value_basis(prob, deg, v_degree)
         d2 = deg.identity
         self.radix = d2 + 2
         x_rows = monomials(nv, d2, active=state_vars)
@@ -132,7 +135,7 @@ class SOSRelaxation:
         for j, cell in enumerate(prob.cells):
             for vx in vertices(cell.model_error):
                 name = f"cell {j}" if vx is None else f"cell {j} w{vertex_label(vx)}"
-                if deg.value_function == 0 and cell.running_cost.to_float().is_zero():
+                if not self.v_basis.any() and cell.running_cost.to_float().is_zero():
                     # Facial reduction of a trivial identity: with v constant and h = 0 the cell
                     # identity is 0 = 0, and every Gram matrix in it would be forced to zero (no
                     # interior point, so no certificate could pass a PSD check). No rows, no blocks.
@@ -205,7 +208,8 @@ class SOSRelaxation:
         A.sum_duplicates()
         c = np.zeros(self.cones.dim)
         c[self.GAMMA] = 1.0
-        meta = {"kind": "sos", "problem": prob.name, "order": self.degrees.order}
+        meta = {"kind": "sos", "problem": prob.name, "order": self.degrees.order,
+                "v_degree": self.v_degree}
         return ConicProgram(A, b, c, self.cones, meta)
 
     # ------------------------------------------------------------------

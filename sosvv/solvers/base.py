@@ -68,6 +68,20 @@ class Backend:
     settings: frozenset  # accepted setting names
     description: str = ""
     binary: str | None = None  # executable that must be on PATH (subprocess back-ends)
+    # how the program's free variables reach the solver when the ``free`` setting is not
+    # given: "eliminate" (:class:`sosvv.solvers.reductions.FreeElimination`) or "native"
+    # (the adapter's own handling: a split in an LP block for CSDP/DSDP, sdpap's
+    # frvMethod for SDPA, Clarabel's free variables); benchmarks/solvers_forms.py measures it
+    free_default: str = "native"
+
+
+# settings every back-end takes (handled here, not by the adapter)
+GENERIC_SETTINGS = frozenset({"free"})
+FREE_CHOICES = ("eliminate", "native")
+
+
+def accepts(backend: Backend, keys) -> bool:
+    return set(keys) - GENERIC_SETTINGS <= set(backend.settings)
 
 
 def is_installed(backend: Backend) -> bool:
@@ -126,7 +140,7 @@ def choose_solver(program: ConicProgram, settings: dict | None = None) -> tuple[
 
     def usable(name):
         b = SOLVERS.get(name)
-        return b is not None and keys <= set(b.settings) and is_installed(b)
+        return b is not None and accepts(b, keys) and is_installed(b)
 
     small = G <= AUTO_SMALL_GRAM and m <= AUTO_SMALL_M
     order = ("clarabel",) + AUTO_LARGE if small else AUTO_LARGE
@@ -155,10 +169,10 @@ def check_solver(solver: str, settings: dict | None = None) -> None:
                                  f"{['auto', *sorted(SOLVERS)]}")
     keys = set(settings or {})
     names = [solver] if solver != "auto" else list(SOLVERS)
-    if keys and not any(keys <= set(SOLVERS[n].settings) for n in names):
-        accepted = sorted(SOLVERS[solver].settings) if solver != "auto" else None
+    if keys and not any(accepts(SOLVERS[n], keys) for n in names):
+        accepted = sorted(SOLVERS[solver].settings | GENERIC_SETTINGS) if solver != "auto" else None
         raise UnknownOptionError(
-            f"unknown setting(s) {sorted(keys - set().union(*(SOLVERS[n].settings for n in names)))}"
+            f"unknown setting(s) {sorted(keys - GENERIC_SETTINGS - set().union(*(SOLVERS[n].settings for n in names)))}"
             f" for solver {solver!r}" + (f"; accepted: {accepted}" if accepted else
                                          "; no solver takes all of them: name one with --solver"))
 
@@ -181,19 +195,28 @@ def solve(program: ConicProgram, solver: str = "auto", *, settings: dict | None 
         raise UnknownOptionError(f"unknown solver {solver!r}; choose one of {['auto', *sorted(SOLVERS)]}")
     backend = SOLVERS[solver]
     settings = dict(settings or {})
-    unknown = set(settings) - set(backend.settings)
+    unknown = set(settings) - set(backend.settings) - GENERIC_SETTINGS
     if unknown:
         raise UnknownOptionError(
             f"unknown setting(s) {sorted(unknown)} for solver {solver!r}; "
-            f"accepted: {sorted(backend.settings)}"
+            f"accepted: {sorted(backend.settings | GENERIC_SETTINGS)}"
         )
+    free = settings.pop("free", backend.free_default)
+    if free not in FREE_CHOICES:
+        raise SolverError(f"{solver}: setting free must be one of {list(FREE_CHOICES)}, got {free!r}")
     if not is_installed(backend):
         raise SolverNotInstalledError(
             f"solver {solver!r} is not installed: {backend.install_hint}"
         )
     t0, c0 = time.perf_counter(), time.process_time()
     try:
-        res = backend.run(program, settings, verbose)
+        if free == "eliminate" and program.cones.free:
+            from .reductions import FreeElimination, solve_reduced
+
+            res = solve_reduced(FreeElimination(program), backend.run, program, settings, verbose)
+        else:
+            res = backend.run(program, settings, verbose)
+            res.info.setdefault("free_variables", "native" if program.cones.free else "none")
     except (SolverError, UnknownOptionError):
         raise
     except MemoryError:

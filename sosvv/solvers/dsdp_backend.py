@@ -5,16 +5,16 @@ DSDP is a dual-scaling method: its iterates keep the dual slack
 primal matrix X at the end. In sosvv's layout (:mod:`sosvv.solvers.sdpafile`)
 DSDP's y are (minus) the moments and X holds the Gram blocks.
 
-Free variables are **eliminated**, not split (:class:`~sosvv.solvers.sdpafile.
-Elimination`): with a split, the moment side's equalities ``A_f'y = c_f`` become
-pairs of LP inequalities whose slacks must both vanish, the dual set has no
-interior, and DSDP cannot keep S positive definite. Measured with the split:
-cubic1d d=2 stopped at 0.9885 against gamma* = 1 (primal infeasibility 1.2),
-cubic4 d=3 at 0.04893 against 0.05328, both *below* gamma* and reported as
-converged. After elimination (m -> m - rank A_f) the moments satisfy the
-identities exactly by construction and DSDP's y is interior: cubic4 d=3
-0.0532785716 against CSDP's 0.053278585. ``free="split"`` is kept only to
-reproduce that failure.
+Free variables are **eliminated** by default (``free="eliminate"``,
+:class:`~sosvv.solvers.reductions.FreeElimination`, applied in
+:func:`sosvv.solvers.base.solve`): with a split (``free="native"``), the moment
+side's equalities ``A_f'y = c_f`` become pairs of LP inequalities whose slacks
+must both vanish, the dual set has no interior, and DSDP cannot keep S positive
+definite. Measured with the split: cubic1d d=2 stopped at 0.9885 against
+gamma* = 1 (primal infeasibility 1.2), cubic4 d=3 at 0.04893 against 0.05328,
+both *below* gamma* and reported as converged. After elimination (m -> m - rank
+A_f) the moments satisfy the identities exactly by construction and DSDP's y is
+interior. ``free="native"`` is kept only to reproduce that failure.
 
 Run: ``dsdp5 problem.dat-s -save solution.sol -print 1 -gaptol ...`` in a
 temporary directory; the ``-save`` file (``%.22e``) is read back; CPU seconds and
@@ -24,8 +24,8 @@ streams DSDP's iteration lines.
 Settings: DSDP's options ``gaptol`` (1e-9 here; DSDP's default 1e-6 stops about
 1e-6 off), ``maxit`` (200), ``penalty`` (1e10), ``boundy`` (1e7), ``r0``,
 ``zbar``, ``mu0``, ``rho``, ``drho``, ``reuse``, ``pnormtol``; ``threads``
-(OMP_NUM_THREADS of the child), ``row_scaling`` (True), ``free``
-('eliminate' | 'split').
+(OMP_NUM_THREADS of the child), ``row_scaling`` (True); ``free``
+('eliminate' | 'native', every back-end's setting).
 
 Statuses, from DSDP's final message (its "dual" is the moment side, its "primal"
 the SOS program) and the primal residual ``r = |A x - b|_inf / (1 + |b|_inf)``
@@ -66,14 +66,14 @@ from ..conic import ConicProgram
 from ..errors import SolverError
 from .base import Backend, SolverResult, Status, register
 from .csdp_backend import row_scale, threads_env
-from .sdpafile import Elimination, read_solution, run_binary, write_sdpa, x_from_blocks
+from .sdpafile import read_solution, run_binary, write_sdpa, x_from_blocks
 
 BINARY = "dsdp5"
 INSTALL_HINT = "apt-get install dsdp (Debian/Ubuntu; provides the `dsdp5` binary)"
 
 _FLOAT = {"gaptol", "penalty", "boundy", "r0", "zbar", "mu0", "rho", "pnormtol"}
 _INT = {"maxit", "drho", "reuse"}
-_OWN = {"threads", "row_scaling", "free"}
+_OWN = {"threads", "row_scaling"}
 SETTINGS = frozenset(_FLOAT | _INT | _OWN)
 DEFAULTS = {"gaptol": 1e-9}
 
@@ -132,14 +132,10 @@ _MESSAGES = ("DSDP Converged", "DSDP Terminated", "DSDP Dual Unbounded", "DSDP P
 
 def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
     exe = shutil.which(BINARY)
-    free = settings.get("free", "eliminate")
-    if free not in ("eliminate", "split"):
-        raise SolverError(f"dsdp: free must be 'eliminate' or 'split', got {free!r}")
     args = _args(settings)
     env = threads_env(settings, "dsdp")
     row_scaling = bool(settings.get("row_scaling", True))
-    elim = Elimination(program) if free == "eliminate" and program.cones.free else None
-    solved = elim.reduced if elim is not None else program
+    solved = program  # free variables: eliminated before (base.solve) or split by write_sdpa
     D = row_scale(solved, row_scaling)
     m2 = solved.A.shape[0]
     with tempfile.TemporaryDirectory(prefix="sosvv-dsdp-") as tmp:
@@ -158,12 +154,8 @@ def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
                               f"{msg or tail}") from None
     if 2 not in mats:
         raise SolverError(f"dsdp5: the solution file has no primal matrix ({msg})")
-    x_red = x_from_blocks(solved, mats[2])
-    z = -D * xfile
-    if elim is not None:
-        x, y = elim.x_full(x_red), elim.y_full(z)
-    else:
-        x, y = x_red, z
+    x = x_from_blocks(solved, mats[2])
+    y = -D * xfile
     res = program.A @ x - program.b
     residual = float(np.abs(res).max(initial=0.0) / (1.0 + np.abs(program.b).max(initial=0.0)))
     pobj, dobj = float(program.c @ x), float(program.b @ y)
@@ -178,8 +170,7 @@ def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
         peak_rss_mb=0.0, iterations=max(iters, default=0), raw_status=msg, log=log,
         info={"exit_code": code, "message": msg, "primal_residual": residual,
               "relative_gap": rel_gap, "row_scaling": row_scaling,
-              "free_variables": ("eliminated" if elim is not None else "split (LP block)"),
-              "reduced_rows": m2, "reduced_nonzeros": int(solved.A.nnz),
+              "free_variables": "split (LP block)" if program.cones.free else "none",
               "child_cpu_seconds": cpu, "child_peak_rss_mb": peak},
     )
 
@@ -191,5 +182,6 @@ register(Backend(
     install_hint=INSTALL_HINT,
     run=_run,
     settings=SETTINGS,
+    free_default="eliminate",
     description="DSDP dual-scaling interior point (permissive), subprocess; free variables eliminated",
 ))

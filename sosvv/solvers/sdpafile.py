@@ -27,22 +27,22 @@ How sosvv's program goes in (:class:`sosvv.conic.ConicProgram`, SeDuMi layout
 Free variables. Neither CSDP nor DSDP has free *cone* variables: their free
 vectors are the file's x (here: the moments). The SOS program has free variables
 (gamma and v's coefficients), and its moment side correspondingly has equalities
-``A_f'y = c_f`` (the Liouville identities tested on v's monomials). No SDPA-file
-layout removes both without changing m: putting the free variables among the
-file's x instead would need the Gram matrices to be affine in free parameters,
-i.e. one free variable per Gram entry beyond the identities (the image form,
-m in the thousands). So each free variable is **split** into ``x_+ - x_-`` in
-a diagonal (LP) block of the file's Y; the equalities on the moments become the
-LP pair ``c_f - A_f'y >= 0``, ``-(c_f - A_f'y) >= 0``. That makes the primal
-optimal set unbounded along ``x_+ = x_- -> oo``; CSDP's default ``perturbobj=1``
-exists for exactly this, and DSDP's dual-scaling iterates keep both LP slacks
-positive by construction. The split is recovered exactly (``x_f = x_+ - x_-``).
-The alternative, eliminating the free columns by an LU of ``A_f`` (m shrinks by
-f, :class:`Elimination`), fills in the Gram columns: measured for CSDP on cubic4
-d=3 (m = 882, 127 free, nonzeros 8.3e3 -> 2.8e5) 24.2 CPU s and 47 iterations
-against 11.1 s and 49 with the split, the same bound to 1e-7 (and 2-4x slower
-for SDPA, ``sdpa_backend``). So CSDP gets the split; DSDP, which cannot work
-with it, gets the elimination (``dsdp_backend``).
+``A_f'y = c_f`` (the Liouville identities tested on v's monomials). Two ways in,
+chosen by the ``free`` setting (:func:`sosvv.solvers.base.solve`):
+
+- ``free="eliminate"``: :class:`sosvv.solvers.reductions.FreeElimination`
+  removes them before the file is written (a sparse Markowitz elimination:
+  m shrinks by rank A_f, the Gram columns fill in by 1.5-3x), so the file has
+  only the Gram blocks and the moments ``y = y0 + Z z`` satisfy the equalities
+  by construction;
+- ``free="native"``: this module **splits** each free variable into
+  ``x_+ - x_-`` in a diagonal (LP) block of the file's Y; the equalities on the
+  moments become the LP pair ``c_f - A_f'y >= 0``, ``-(c_f - A_f'y) >= 0``.
+  That makes the primal optimal set unbounded along ``x_+ = x_- -> oo`` (CSDP's
+  default ``perturbobj=1`` exists for exactly this; DSDP cannot work with it).
+  The split is recovered exactly (``x_f = x_+ - x_-``).
+
+benchmarks/solvers_forms.py measures both per back-end.
 
 Nonnegative variables go into the same LP block unchanged.
 """
@@ -50,7 +50,6 @@ Nonnegative variables go into the same LP block unchanged.
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sps
 
 from ..conic import SQRT2, ConicProgram, svec_indices, svec_len
 
@@ -202,86 +201,6 @@ def lp_split_size(program: ConicProgram) -> int:
     return 2 * program.cones.free + program.cones.nonneg
 
 
-# ------------------------------------------------------------- elimination
-class Elimination:
-    """Remove the free variables by substitution (used for DSDP, see its adapter).
-
-    ``A_f x_f + A_K x_K = b``: r = rank(A_f) pivot rows B are chosen by LU with
-    partial pivoting of the independent free columns (QR with column pivoting picks
-    them; dependent free columns are fixed at 0, which leaves the feasible set of
-    x_K unchanged). Then ``x_f = A_fB^{-1} (b_B - A_KB x_K)`` and the remaining rows
-    give the reduced program without free variables::
-
-        min c2'x_K + const  s.t.  (A_KN - G A_KB) x_K = b_N - G b_B,  x_K in K
-
-    with ``G = A_fN A_fB^{-1}``, ``w = A_fB^{-T} c_f``, ``c2 = c_K - A_KB' w``,
-    ``const = w' b_B``. Its dual variable z gives the moments ``y_N = z``,
-    ``y_B = w - G' z`` (so ``A_f' y = c_f`` holds exactly and
-    ``c_K - A_K' y = c2 - A2' z``). The substitution fills in (measured: cubic4 d=3
-    7.2e3 -> 2.8e5 nonzeros), which is the price of a program with no free variables.
-    """
-
-    def __init__(self, program: ConicProgram):
-        import scipy.linalg as sl
-
-        k = program.cones
-        f = k.free
-        A = program.A.tocsc()
-        m = A.shape[0]
-        self.program = program
-        Af = A[:, :f].toarray()
-        if f:
-            _, R, piv = sl.qr(Af, pivoting=True, mode="economic")
-            d = np.abs(np.diag(R))
-            r = int((d > 1e-12 * max(d.max(initial=0.0), 1e-300)).sum())
-        else:
-            r, piv = 0, np.zeros(0, dtype=np.int64)
-        cols = np.sort(piv[:r])
-        Afc = Af[:, cols]
-        if r:
-            P, _, _ = sl.lu(Afc, p_indices=True)  # Afc = (L U)[P]
-            rows = np.argsort(P)  # (L U)[k] = Afc[rows[k]]: the first r are the pivots
-            B, N = rows[:r], np.sort(rows[r:])
-        else:
-            B, N = np.zeros(0, dtype=np.int64), np.arange(m)
-        self.cols, self.B, self.N, self.r = cols, B, N, r
-        AfB = Afc[B]
-        self._lu = sl.lu_factor(AfB) if r else None
-        G = sl.lu_solve(self._lu, Afc[N].T, trans=1).T if r else np.zeros((len(N), 0))
-        G[np.abs(G) < 1e-15 * max(np.abs(G).max(initial=0.0), 1e-300)] = 0.0
-        self.G = sps.csr_matrix(G)
-        AK = A[:, f:].tocsr()
-        self.AKB = AK[B]
-        A2 = (AK[N] - self.G @ self.AKB).tocsr()
-        A2.eliminate_zeros()
-        cf = program.c[:f][cols]
-        self.w = sl.lu_solve(self._lu, cf, trans=1) if r else np.zeros(0)
-        b = program.b
-        self.const = float(self.w @ b[B]) if r else 0.0
-        c2 = program.c[f:] - self.AKB.T @ self.w if r else program.c[f:].copy()
-        b2 = b[N] - self.G @ b[B] if r else b.copy()
-        from ..conic import Cones
-
-        self.reduced = ConicProgram(A2, b2, c2, Cones(0, k.nonneg, k.psd))
-
-    def x_full(self, xK: np.ndarray) -> np.ndarray:
-        import scipy.linalg as sl
-
-        f = self.program.cones.free
-        xf = np.zeros(f)
-        if self.r:
-            rhs = self.program.b[self.B] - self.AKB @ xK
-            xf[self.cols] = sl.lu_solve(self._lu, rhs)
-        return np.concatenate([xf, xK])
-
-    def y_full(self, z: np.ndarray) -> np.ndarray:
-        y = np.zeros(self.program.A.shape[0])
-        y[self.N] = z
-        if self.r:
-            y[self.B] = self.w - self.G.T @ z
-        return y
-
-
 # ------------------------------------------------------------------ runner
 def _die_with_parent() -> None:
     """In the solver child (Linux): SIGKILL it when sosvv's process dies, so a
@@ -340,5 +259,5 @@ def read_solution(path, m: int, structs) -> tuple[np.ndarray, dict]:
     return xfile, read_blocks(rest, structs)
 
 
-__all__ = ["write_sdpa", "read_blocks", "x_from_blocks", "block_struct", "Elimination",
+__all__ = ["write_sdpa", "read_blocks", "x_from_blocks", "block_struct",
            "run_binary", "read_solution"]

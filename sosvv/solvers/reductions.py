@@ -1,0 +1,236 @@
+"""Reductions of a :class:`~sosvv.conic.ConicProgram`: apply/invert pairs.
+
+A reduction maps a program P to a program P' that a back-end solves better,
+and maps solutions back. Each reduction here has
+
+- ``reduced``: the program P' handed to the back-end;
+- ``apply(x, y)``: a primal-dual pair of P -> the corresponding pair of P';
+- ``invert(x', y')``: a pair of P' -> a pair of P (what sosvv reads back);
+- ``offset``: ``c'x = c''x' + offset`` and ``b'y = b''y' + offset`` on feasible
+  points, so both objectives (the SOS bound and the moment bound) carry over.
+
+:class:`FreeElimination` removes the free variables (gamma and v's
+coefficients of the SOS program) so that a back-end without free variables
+(CSDP, DSDP, SDPA through an SDPA file) sees only cone blocks and no
+unbounded optimal face (which splitting ``x_f = x_+ - x_-`` creates).
+
+The free variables enter linearly: ``A_f x_f + A_K x_K = b``. Choose r =
+rank(A_f) pivot pairs (row, free column) by a sparse Markowitz elimination on
+A_f (threshold pivoting, u = 0.2; the cost of a pivot counts the Gram entries
+its row would copy into the other rows, so rows that no other row needs --
+column singletons, e.g. the initial identity's constant row for gamma -- go
+first and cost nothing). With B the pivot rows, N the others and
+``G = A_fN A_fB^{-1}``::
+
+    P':  min (c_K - A_KB' w)' x_K + w' b_B
+         s.t. (A_KN - G A_KB) x_K = b_N - G b_B,   x_K in K,      w = A_fB^{-T} c_f
+
+i.e. the rows of P' are the combinations ``Z' A`` with Z = [-G'; I] a basis of
+the left null space of A_f. The dual of P' is over z in R^{|N|}; the moments of P
+are ``y = y0 + Z z``: ``y_N = z``, ``y_B = w - G' z``, so ``A_f' y = c_f`` (the
+moment side's equalities: mass 1 and the Liouville identities tested on v's
+monomials) holds by construction, and ``c_K - A_K' y = c2 - A2' z``: the Gram
+matrices and the moments come out of the same solve, the moment bound is
+``b'y = b2'z + w'b_B``.
+
+Recovery of the free variables (``invert``): given x_K,
+
+    x_f = argmin || A_f x_f - (b - A_K x_K) ||_2 = A_f^+ (b - A_K x_K),
+
+computed by LSMR started from the pivot solution ``A_fB^{-1}(b_B - A_KB x_K)``
+(exact when x_K satisfies P''s rows; the least-squares form spreads any
+residual of an inexact x_K over all identities instead of leaving it on the
+non-pivot rows). Free columns that are linearly dependent (none in sosvv's
+programs) get the minimum-norm solution.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sps
+
+from ..conic import Cones, ConicProgram
+
+PIVOT_THRESHOLD = 0.2  # threshold partial pivoting: |a_ip| >= u max_k |a_kp|
+_DROP = 1e-14  # |entries| below _DROP * max|G| in G are round-off of exact cancellations
+
+
+def _markowitz_pivots(Af: sps.csr_matrix, row_weight: np.ndarray):
+    """Pivot sequence [(row, col)] of a sparse Gaussian elimination of the columns of Af.
+
+    Numeric elimination on dicts (Af is small: free columns only). A pivot (i, p)
+    costs (count_p - 1) * (weight_i + len(row_i) - 1): the entries row i would add
+    to the other rows holding column p. Among the (up to 8) columns of smallest
+    count, the cheapest pivot passing the threshold test is taken.
+    """
+    m, f = Af.shape
+    rows = [dict() for _ in range(m)]
+    coo = Af.tocoo()
+    for i, j, v in zip(coo.row.tolist(), coo.col.tolist(), coo.data.tolist()):
+        if v != 0.0:
+            rows[i][j] = rows[i].get(j, 0.0) + v
+    cols = [set() for _ in range(f)]
+    for i, r in enumerate(rows):
+        for j in r:
+            cols[j].add(i)
+    weight = [float(w) for w in row_weight]
+    scale = max((abs(v) for r in rows for v in r.values()), default=1.0)
+    tiny = 1e-12 * scale
+    alive_cols = set(j for j in range(f) if cols[j])
+    used_rows = set()
+    pivots = []
+    while alive_cols:
+        cand = sorted(alive_cols, key=lambda j: len(cols[j]))[:8]
+        best = None
+        for p in cand:
+            colmax = max(abs(rows[i][p]) for i in cols[p])
+            if colmax <= tiny:
+                continue
+            cp = len(cols[p]) - 1
+            for i in cols[p]:
+                a = abs(rows[i][p])
+                if a < PIVOT_THRESHOLD * colmax:
+                    continue
+                cost = cp * (weight[i] + len(rows[i]) - 1)
+                key = (cost, -a / colmax)
+                if best is None or key < best[0]:
+                    best = (key, i, p)
+        if best is None:  # the remaining columns are (numerically) dependent
+            break
+        _, i, p = best
+        piv_row = rows[i]
+        apiv = piv_row[p]
+        for k in list(cols[p]):
+            if k == i:
+                continue
+            rk = rows[k]
+            fac = rk[p] / apiv
+            for j, v in piv_row.items():
+                nv = rk.get(j, 0.0) - fac * v
+                if j == p or abs(nv) <= 1e-15 * scale:
+                    if j in rk:
+                        del rk[j]
+                        cols[j].discard(k)
+                else:
+                    if j not in rk:
+                        cols[j].add(k)
+                    rk[j] = nv
+            weight[k] += weight[i]
+        for j in piv_row:
+            cols[j].discard(i)
+        alive_cols.discard(p)
+        cols[p] = set()
+        used_rows.add(i)
+        rows[i] = {}
+        pivots.append((i, p))
+        alive_cols = set(j for j in alive_cols if cols[j])
+    return pivots
+
+
+class FreeElimination:
+    """Remove the free variables of a program exactly (see the module docstring)."""
+
+    kind = "eliminate free variables"
+
+    def __init__(self, program: ConicProgram):
+        import scipy.sparse.linalg as spl
+
+        k = program.cones
+        f = k.free
+        self.program = program
+        A = program.A.tocsc()
+        m = A.shape[0]
+        self.Af = A[:, :f].tocsr()
+        AK = A[:, f:].tocsr()
+        if f:
+            pivots = _markowitz_pivots(self.Af, np.diff(AK.indptr))
+        else:
+            pivots = []
+        self.r = r = len(pivots)
+        B = np.array([i for i, _ in pivots], dtype=np.int64)
+        cols = np.array([p for _, p in pivots], dtype=np.int64)
+        mask = np.ones(m, dtype=bool)
+        mask[B] = False
+        N = np.flatnonzero(mask)
+        self.B, self.N, self.cols = B, N, cols
+        if r:
+            AfB = self.Af[B][:, cols].tocsc()
+            # the pivot order is the elimination order: no further pivoting
+            self._lu = spl.splu(AfB, permc_spec="NATURAL", diag_pivot_thresh=0.0,
+                                options={"SymmetricMode": False})
+            AfN = self.Af[N][:, cols]
+            Gt = self._lu.solve(AfN.T.toarray(), trans="T") if len(N) else np.zeros((r, 0))
+            Gt[np.abs(Gt) < _DROP * max(np.abs(Gt).max(initial=0.0), 1e-300)] = 0.0
+            self.G = sps.csr_matrix(Gt.T)
+            self.w = self._lu.solve(program.c[:f][cols].astype(float), trans="T")
+        else:
+            self._lu = None
+            self.G = sps.csr_matrix((len(N), 0))
+            self.w = np.zeros(0)
+        self.AKB = AK[B]
+        A2 = (AK[N] - self.G @ self.AKB).tocsr()
+        A2.eliminate_zeros()
+        b = program.b
+        b2 = b[N] - self.G @ b[B]
+        c2 = program.c[f:] - self.AKB.T @ self.w
+        self.offset = float(self.w @ b[B])
+        meta = dict(program.meta)
+        meta["reduction"] = {"kind": self.kind, "free": f, "rank": r,
+                             "rows": [m, len(N)], "nonzeros": [int(A.nnz), int(A2.nnz)]}
+        self.reduced = ConicProgram(A2, b2, c2, Cones(0, k.nonneg, k.psd), meta)
+
+    # -------------------------------------------------------------- maps
+    def apply(self, x: np.ndarray, y: np.ndarray | None = None):
+        """(x, y) of the program -> (x_K, z) of the reduced program."""
+        f = self.program.cones.free
+        xK = np.asarray(x, dtype=float)[f:].copy()
+        z = None if y is None else np.asarray(y, dtype=float)[self.N].copy()
+        return xK, z
+
+    def free_part(self, xK: np.ndarray) -> np.ndarray:
+        """x_f = A_f^+ (b - A_K x_K) (LSMR from the pivot solution)."""
+        import scipy.sparse.linalg as spl
+
+        P = self.program
+        f = P.cones.free
+        xf = np.zeros(f)
+        if not f:
+            return xf
+        rhs = P.b - P.A[:, f:] @ xK
+        if self.r:
+            xf[self.cols] = self._lu.solve(rhs[self.B].astype(float))
+        d = spl.lsmr(self.Af, rhs - self.Af @ xf, atol=1e-16, btol=1e-16, conlim=1e12,
+                     maxiter=10 * f)[0]
+        return xf + d
+
+    def invert(self, xK: np.ndarray, z: np.ndarray | None = None):
+        """(x_K, z) of the reduced program -> (x, y) of the program."""
+        xK = np.asarray(xK, dtype=float)
+        x = np.concatenate([self.free_part(xK), xK])
+        if z is None:
+            return x, None
+        y = np.zeros(self.program.A.shape[0])
+        y[self.N] = z
+        if self.r:
+            y[self.B] = self.w - self.G.T @ np.asarray(z, dtype=float)
+        return x, y
+
+
+def solve_reduced(reduction, run, program: ConicProgram, settings: dict, verbose: bool):
+    """Run a back-end's ``run`` on ``reduction.reduced`` and map its result back to
+    ``program`` (x, y, both objectives); the reduction's sizes go in ``info``."""
+    res = run(reduction.reduced, settings, verbose)
+    if res.x is not None:
+        res.x, res.y = reduction.invert(res.x, res.y)
+        if res.status.has_iterate:
+            res.primal_objective = float(program.c @ res.x)
+            res.dual_objective = float(program.b @ res.y) if res.y is not None else float("nan")
+    meta = reduction.reduced.meta["reduction"]
+    res.info["free_variables"] = "eliminated"
+    res.info["pivots"] = meta["rank"]
+    res.info["reduced_rows"] = meta["rows"][1]
+    res.info["reduced_nonzeros"] = meta["nonzeros"][1]
+    return res
+
+
+__all__ = ["FreeElimination", "solve_reduced"]

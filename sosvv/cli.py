@@ -82,13 +82,15 @@ def cmd_bound(args) -> int:
     if args.form:
         settings["form"] = args.form
     check_solver(solver, settings)  # a usage error (exit 2) before any work
+    v_degree = args.v_degree or defaults.get("v_degree", "uniform")
     margin = None if args.no_margin else (args.margin if args.margin is not None
                                           else defaults.get("margin", DEFAULT_BACKOFFS))
     prog = (lambda s: print(f"  .. {s}", file=sys.stderr)) if not args.quiet else None
     rows = []
     if not args.json:
         print(f"{_esc(problem.name)}: maximise phi(x(T)), T = {problem.horizon:g} {_esc(problem.time_unit)}, "
-              f"{len(problem.states)} states, {len(problem.cells)} cell(s); solver {solver}")
+              f"{len(problem.states)} states, {len(problem.cells)} cell(s); solver {solver}"
+              + ("" if v_degree == "uniform" else f"; v-degree {v_degree}"))
         for line in _model_error_lines(problem):
             print(line)
         print(f"{'order':>5} {'dual (SOS)':>14} {'primal (moment)':>16} {'certified':>12} "
@@ -99,7 +101,7 @@ def cmd_bound(args) -> int:
     for d in orders:
         try:
             r = bound(problem, d, solver=solver, settings=settings, margin=margin,
-                      primal=args.primal, verbose=args.log, progress=prog,
+                      primal=args.primal, v_degree=v_degree, verbose=args.log, progress=prog,
                       certify=not args.no_margin)
         except SosvvError as exc:
             if args.json:
@@ -493,6 +495,10 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--solver", help="auto (default: Clarabel for small programs, CSDP above Gram 35 or "
                    "m 1000, else SDPA; the choice is printed), clarabel, csdp, sdpa, dsdp, cvxpy")
     b.add_argument("--form", choices=["sos", "moment"], help="Clarabel route (default sos)")
+    b.add_argument("--v-degree", choices=["uniform", "lie"],
+                   help="v's monomials: uniform (default; deg v <= 2d + 1 - deg f, GloptiPoly's rule, "
+                   "comparable with the peers) or lie (every monomial whose Lie derivative stays "
+                   "within degree 2d: a different, tighter program at the same order)")
     b.add_argument("--primal", choices=["same", "separate"], default="same",
                    help="moment bound from the same solve, or from a separately built moment program")
     b.add_argument("--margin", type=float, help="relative back-off of gamma for the certificate re-solve "

@@ -25,6 +25,7 @@ Example (``examples/cubic1d.toml``)::
     [relaxation]          # optional defaults for `sosvv bound`
     orders = [2, 3, 4]
     solver = "clarabel"
+    v_degree = "uniform"  # or "lie": a larger v at the same order (a different program)
 
 An optional ``[model]`` table is informational (where the model came from; the F-16
 data files in ``sosvv/f16/data/`` record their fits there): it is not read into the
@@ -67,7 +68,7 @@ _STATE = {"name", "unit"}
 _SET = {"box", "constraints"}
 _COST = {"terminal", "running"}
 _CELL = {"name", "dynamics", "region"}
-_RELAX = {"orders", "solver", "margin", "settings"}
+_RELAX = {"orders", "solver", "margin", "settings", "v_degree"}
 
 
 @dataclass(frozen=True)
@@ -539,6 +540,10 @@ def _relaxation(ctx, relax: dict) -> None:
     if "solver" in relax and not isinstance(relax["solver"], str):
         ctx.fail("relaxation.solver",
                  f"expected a solver name, got {_short(repr(relax['solver']))}")
+    if "v_degree" in relax and relax["v_degree"] not in ("uniform", "lie"):
+        ctx.fail("relaxation.v_degree", "expected \"uniform\" (deg v <= 2d + 1 - deg f, the "
+                 "default) or \"lie\" (every monomial whose Lie derivative stays within 2d), got "
+                 f"{_short(repr(relax['v_degree']))}")
     if "margin" in relax:
         m = relax["margin"]
         ok = _nonneg(m) or (isinstance(m, list) and m and all(_nonneg(x) for x in m))

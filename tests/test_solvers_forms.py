@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 
@@ -166,3 +167,36 @@ def test_lie_degree_bound_is_tighter_and_proved(tmp_path):
     # the moment relaxation with the same test functions is the same program's dual
     mom = solve(MomentRelaxation(vdp2().normalized, 2, "lie").program, "csdp")
     assert abs(mom.dual_objective - lie.dual_bound) <= 1e-6 * abs(lie.dual_bound)
+
+
+def _cli(*args):
+    import contextlib
+    import io
+
+    from sosvv.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(list(args))
+    return code, out.getvalue(), err.getvalue()
+
+
+def test_cli_v_degree_option_and_problem_file_key(tmp_path):
+    src = (EXAMPLES / "vdp2.toml").read_text()
+    code, out, _ = _cli("bound", str(EXAMPLES / "vdp2.toml"), "--order", "2", "--v-degree", "lie",
+                        "--solver", "clarabel", "--json", "--quiet")
+    assert code == 0
+    lie = json.loads(out)["orders"][0]
+    code, out, _ = _cli("bound", str(EXAMPLES / "vdp2.toml"), "--order", "2", "--solver", "clarabel",
+                        "--json", "--quiet")
+    uni = json.loads(out)["orders"][0]
+    assert lie["dual_bound"] < uni["dual_bound"] and lie["checker"] == "proved"
+    # the same rule from the file's [relaxation] table
+    f = tmp_path / "vdp2_lie.toml"
+    f.write_text(src.replace("[relaxation]", '[relaxation]\nv_degree = "lie"'))
+    code, out, _ = _cli("bound", str(f), "--order", "2", "--solver", "clarabel", "--json", "--quiet")
+    assert code == 0 and abs(json.loads(out)["orders"][0]["dual_bound"] - lie["dual_bound"]) <= 1e-9
+    # a bad value is a usage error naming the field
+    f.write_text(src.replace("[relaxation]", '[relaxation]\nv_degree = "full"'))
+    code, _, err = _cli("bound", str(f), "--order", "2")
+    assert code == 2 and "relaxation.v_degree" in err and "Traceback" not in err

@@ -73,6 +73,7 @@ class Backend:
     # (the adapter's own handling: a split in an LP block for CSDP/DSDP, sdpap's
     # frvMethod for SDPA, Clarabel's free variables); benchmarks/solvers_forms.py measures it
     free_default: str = "native"
+    elimination_threshold: float | None = None  # FreeElimination's pivot threshold (None: its default)
 
 
 # settings every back-end takes (handled here, not by the adapter)
@@ -213,7 +214,9 @@ def solve(program: ConicProgram, solver: str = "auto", *, settings: dict | None 
         if free == "eliminate" and program.cones.free:
             from .reductions import FreeElimination, solve_reduced
 
-            res = solve_reduced(FreeElimination(program), backend.run, program, settings, verbose)
+            u = backend.elimination_threshold
+            red = FreeElimination(program) if u is None else FreeElimination(program, threshold=u)
+            res = solve_reduced(red, backend.run, program, settings, verbose)
         else:
             res = backend.run(program, settings, verbose)
             res.info.setdefault("free_variables", "native" if program.cones.free else "none")

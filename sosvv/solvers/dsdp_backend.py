@@ -183,5 +183,6 @@ register(Backend(
     run=_run,
     settings=SETTINGS,
     free_default="eliminate",
+    elimination_threshold=1.0,  # see sosvv.solvers.reductions.PIVOT_THRESHOLD
     description="DSDP dual-scaling interior point (permissive), subprocess; free variables eliminated",
 ))

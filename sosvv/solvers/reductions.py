@@ -16,7 +16,7 @@ unbounded optimal face (which splitting ``x_f = x_+ - x_-`` creates).
 
 The free variables enter linearly: ``A_f x_f + A_K x_K = b``. Choose r =
 rank(A_f) pivot pairs (row, free column) by a sparse Markowitz elimination on
-A_f (threshold pivoting, u = 0.2; the cost of a pivot counts the Gram entries
+A_f (threshold pivoting, u = 0.2 by default; the cost of a pivot counts the Gram entries
 its row would copy into the other rows, so rows that no other row needs --
 column singletons, e.g. the initial identity's constant row for gamma -- go
 first and cost nothing). With B the pivot rows, N the others and
@@ -51,11 +51,14 @@ import scipy.sparse as sps
 
 from ..conic import Cones, ConicProgram
 
-PIVOT_THRESHOLD = 0.2  # threshold partial pivoting: |a_ip| >= u max_k |a_kp|
+# threshold partial pivoting: |a_ip| >= u max_k |a_kp|. 0.2 keeps the fill low (cubic4 d=4:
+# 39.6e3 Gram nonzeros -> 138e3, against 3.0e6 at u = 0.5); DSDP needs u = 1 (plain partial
+# pivoting: at u = 0.2 its moment bound on vdp2 d=4 stopped 6 % low, "small steps")
+PIVOT_THRESHOLD = 0.2
 _DROP = 1e-14  # |entries| below _DROP * max|G| in G are round-off of exact cancellations
 
 
-def _markowitz_pivots(Af: sps.csr_matrix, row_weight: np.ndarray):
+def _markowitz_pivots(Af: sps.csr_matrix, row_weight: np.ndarray, threshold: float):
     """Pivot sequence [(row, col)] of a sparse Gaussian elimination of the columns of Af.
 
     Numeric elimination on dicts (Af is small: free columns only). A pivot (i, p)
@@ -89,7 +92,7 @@ def _markowitz_pivots(Af: sps.csr_matrix, row_weight: np.ndarray):
             cp = len(cols[p]) - 1
             for i in cols[p]:
                 a = abs(rows[i][p])
-                if a < PIVOT_THRESHOLD * colmax:
+                if a < threshold * colmax:
                     continue
                 cost = cp * (weight[i] + len(rows[i]) - 1)
                 key = (cost, -a / colmax)
@@ -132,7 +135,7 @@ class FreeElimination:
 
     kind = "eliminate free variables"
 
-    def __init__(self, program: ConicProgram):
+    def __init__(self, program: ConicProgram, threshold: float = PIVOT_THRESHOLD):
         import scipy.sparse.linalg as spl
 
         k = program.cones
@@ -143,7 +146,7 @@ class FreeElimination:
         self.Af = A[:, :f].tocsr()
         AK = A[:, f:].tocsr()
         if f:
-            pivots = _markowitz_pivots(self.Af, np.diff(AK.indptr))
+            pivots = _markowitz_pivots(self.Af, np.diff(AK.indptr), threshold)
         else:
             pivots = []
         self.r = r = len(pivots)

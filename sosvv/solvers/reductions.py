@@ -58,13 +58,14 @@ PIVOT_THRESHOLD = 0.2
 _DROP = 1e-14  # |entries| below _DROP * max|G| in G are round-off of exact cancellations
 
 
-def _markowitz_pivots(Af: sps.csr_matrix, row_weight: np.ndarray, threshold: float):
+def _markowitz_pivots(Af: sps.csr_matrix, gram_support: list, threshold: float, ncand: int = 8):
     """Pivot sequence [(row, col)] of a sparse Gaussian elimination of the columns of Af.
 
-    Numeric elimination on dicts (Af is small: free columns only). A pivot (i, p)
-    costs (count_p - 1) * (weight_i + len(row_i) - 1): the entries row i would add
-    to the other rows holding column p. Among the (up to 8) columns of smallest
-    count, the cheapest pivot passing the threshold test is taken.
+    Numeric elimination on dicts (Af is small: free columns only); ``gram_support[i]``
+    lists the Gram columns of row i (kept exact as rows are combined). A pivot (i, p)
+    costs (count_p - 1) * (|Gram support of row i| + len(row_i) - 1): the entries row i
+    would add to the other rows holding column p. Among the ``ncand`` columns of
+    smallest count, the cheapest pivot passing the threshold test is taken.
     """
     m, f = Af.shape
     rows = [dict() for _ in range(m)]
@@ -76,14 +77,15 @@ def _markowitz_pivots(Af: sps.csr_matrix, row_weight: np.ndarray, threshold: flo
     for i, r in enumerate(rows):
         for j in r:
             cols[j].add(i)
-    weight = [float(w) for w in row_weight]
+    # the Gram columns each row holds (exact supports, updated as rows are combined)
+    ksup = [set(r) for r in gram_support]
     scale = max((abs(v) for r in rows for v in r.values()), default=1.0)
     tiny = 1e-12 * scale
     alive_cols = set(j for j in range(f) if cols[j])
     used_rows = set()
     pivots = []
     while alive_cols:
-        cand = sorted(alive_cols, key=lambda j: len(cols[j]))[:8]
+        cand = sorted(alive_cols, key=lambda j: len(cols[j]))[:ncand]
         best = None
         for p in cand:
             colmax = max(abs(rows[i][p]) for i in cols[p])
@@ -94,7 +96,7 @@ def _markowitz_pivots(Af: sps.csr_matrix, row_weight: np.ndarray, threshold: flo
                 a = abs(rows[i][p])
                 if a < threshold * colmax:
                     continue
-                cost = cp * (weight[i] + len(rows[i]) - 1)
+                cost = cp * (len(ksup[i]) + len(rows[i]) - 1)
                 key = (cost, -a / colmax)
                 if best is None or key < best[0]:
                     best = (key, i, p)
@@ -118,7 +120,7 @@ def _markowitz_pivots(Af: sps.csr_matrix, row_weight: np.ndarray, threshold: flo
                     if j not in rk:
                         cols[j].add(k)
                     rk[j] = nv
-            weight[k] += weight[i]
+            ksup[k] |= ksup[i]
         for j in piv_row:
             cols[j].discard(i)
         alive_cols.discard(p)
@@ -146,7 +148,7 @@ class FreeElimination:
         self.Af = A[:, :f].tocsr()
         AK = A[:, f:].tocsr()
         if f:
-            pivots = _markowitz_pivots(self.Af, np.diff(AK.indptr), threshold)
+            pivots = _markowitz_pivots(self.Af, np.split(AK.indices, AK.indptr[1:-1]), threshold)
         else:
             pivots = []
         self.r = r = len(pivots)

@@ -207,7 +207,7 @@ def test_auto_picks_by_size():
     # a Clarabel-only setting keeps Clarabel whatever the size
     assert choose_solver(big_program(), {"form": "moment"})[0] == "clarabel"
     r = solve(big_program(), "auto")
-    assert r.solver == "csdp" and r.info["auto"].startswith("auto -> csdp (largest Gram 40")
+    assert r.solver == "csdp" and r.info["auto"].startswith(f"auto -> csdp (largest Gram {AUTO_SMALL_GRAM + 5}")
     assert abs(r.primal_objective) <= 1e-7  # min Q00 over trace-1 PSD matrices is 0
 
 

@@ -200,3 +200,21 @@ def test_cli_v_degree_option_and_problem_file_key(tmp_path):
     f.write_text(src.replace("[relaxation]", '[relaxation]\nv_degree = "full"'))
     code, _, err = _cli("bound", str(f), "--order", "2")
     assert code == 2 and "relaxation.v_degree" in err and "Traceback" not in err
+
+
+def test_dependent_free_columns_with_inconsistent_costs_are_not_eliminated():
+    """A duplicated free column with another cost makes the SOS side unbounded; eliminating
+    it (fixing it at 0) would solve another program, so the reduction says so."""
+    import scipy.sparse as sps
+
+    from sosvv.conic import Cones
+
+    P = SOSRelaxation(drift().normalized, 1).program
+    f = P.cones.free
+    A = P.A.tocsc()
+    A2 = sps.hstack([A[:, :f], A[:, [1]], A[:, f:]]).tocsr()
+    same = np.concatenate([P.c[:f], [P.c[1]], P.c[f:]])
+    other = same.copy()
+    other[f] += 1.0
+    assert FreeElimination(ConicProgram(A2, P.b, same, Cones(f + 1, 0, P.cones.psd))).consistent
+    assert not FreeElimination(ConicProgram(A2, P.b, other, Cones(f + 1, 0, P.cones.psd))).consistent

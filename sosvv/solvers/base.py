@@ -219,7 +219,12 @@ def solve(program: ConicProgram, solver: str = "auto", *, settings: dict | None 
 
             u = backend.elimination_threshold
             red = FreeElimination(program) if u is None else FreeElimination(program, threshold=u)
-            res = solve_reduced(red, backend.run, program, settings, verbose)
+            if red.consistent:
+                res = solve_reduced(red, backend.run, program, settings, verbose)
+            else:  # c_f outside A_f's row space: the reduced program would be another program
+                res = backend.run(program, settings, verbose)
+                res.info["free_variables"] = "native (elimination: dependent free columns with "\
+                                             "inconsistent costs)"
         else:
             res = backend.run(program, settings, verbose)
             res.info.setdefault("free_variables", "native" if program.cones.free else "none")

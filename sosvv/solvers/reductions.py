@@ -179,6 +179,14 @@ class FreeElimination:
         b2 = b[N] - self.G @ b[B]
         c2 = program.c[f:] - self.AKB.T @ self.w
         self.offset = float(self.w @ b[B])
+        # dependent free columns (r < f) are fixed at 0: that leaves the feasible set of x_K
+        # unchanged, and the program itself too iff c_f lies in the row space of A_f (else the
+        # SOS side is unbounded: the moment side has no point with A_f' y = c_f)
+        y0 = np.zeros(m)
+        y0[B] = self.w
+        cf = program.c[:f]
+        self.consistent = bool(np.abs(self.Af.T @ y0 - cf).max(initial=0.0)
+                               <= 1e-9 * (1.0 + np.abs(cf).max(initial=0.0)))
         meta = dict(program.meta)
         meta["reduction"] = {"kind": self.kind, "free": f, "rank": r,
                              "rows": [m, len(N)], "nonzeros": [int(A.nnz), int(A2.nnz)]}

@@ -9,7 +9,8 @@ Usage::
 Reads bench.py's CSV (one row per fresh process, timed from outside) and writes
 ``benchmarks/results/peers_side_by_side.{md,json}``: CPU s of the whole process,
 the phase split (peer: GloptiPoly modelling ``msdp`` / conversion / SeDuMi; sosvv:
-imports / build / first solve / certification = margin re-solves + checker),
+imports / problem load + build / all solves, first and margin re-solves, with the solver
+child's CPU / the rest: interpreter start-up, checker),
 the dual bound, its relative difference to the peer's, sosvv's certified bound
 and ``certified/gamma* - 1``, and the load average before each run.
 """
@@ -50,9 +51,12 @@ def main(argv=None):
                      f"SeDuMi {num(r['c_sedumi']) or 0:.2f}")
             cert = "not certified"
         else:
-            ic, cb, cf, ce = (num(r[k]) for k in ("import_cpu", "c_built", "c_first", "c_end"))
-            split = (f"import {ic or 0:.2f} / build {cb or 0:.2f} / first solve "
-                     f"{(cf or 0) - (cb or 0):.2f} / certify {(ce or 0) - (cf or 0):.2f}")
+            # the in-process stamps (c_*) do not see the CSDP child's CPU; the solves' CPU
+            # (first + margin re-solves, child included) is sosvv's own cpu_seconds
+            ic, cb, js = (num(r[k]) for k in ("import_cpu", "c_built", "json_cpu_s"))
+            split = (f"imports {ic or 0:.2f} / load+build {cb or 0:.2f} / solves (first + margin, "
+                     f"CSDP child incl.) {js or 0:.2f} / rest (checker, start-up) "
+                     f"{cpu - (ic or 0) - (cb or 0) - (js or 0):.2f}")
             cbnd = num(r["certified_bound"])
             cert = (f"{cbnd:.10g} ({cbnd / bnd - 1:.1e}, {r['checker']})" if cbnd is not None and bnd
                     else (r["checker"] or r["status"] or "-"))

@@ -2,7 +2,11 @@
 
 The program is written as an SDPA sparse file (:mod:`sosvv.solvers.sdpafile`
 says how: Gram blocks = CSDP's primal X, one constraint per moment, moments =
-minus CSDP's free y, free variables split in an LP block), ``csdp problem.dat-s
+minus CSDP's free y, free variables split in an LP block by default; with
+``free="eliminate"`` they are removed before, :mod:`sosvv.solvers.reductions`:
+measured 1.3-1.8x slower, since CSDP's Schur complement cost grows with the square
+of the row density that the elimination raises, at the same accuracy,
+benchmarks/results/solvers_forms.md), ``csdp problem.dat-s
 solution.sol`` runs in a temporary directory holding ``param.csdp``, and the
 solution file (``%.18e``, full double precision) is read back. CPU seconds and
 peak memory are the child's own (``os.wait4``); ``SolverResult.cpu_seconds``
@@ -17,7 +21,8 @@ Settings: CSDP's own ``param.csdp`` keys (``axtol``, ``atytol``, ``objtol``
 ``minstepfrac``, ``maxstepfrac``, ``minstepp``, ``minstepd``, ``usexzgap``,
 ``tweakgap``, ``affine``, ``perturbobj`` (1), ``fastmode`` (0),
 ``printlevel`` (1)); ``threads`` (OMP_NUM_THREADS of the child; the
-environment's by default); ``row_scaling``.
+environment's by default); ``row_scaling``; ``free`` (``native`` | ``eliminate``,
+every back-end's setting).
 
 Statuses (CSDP's exit code = its return code; CSDP's *primal* is the SOS
 program, its *dual* the moment program):

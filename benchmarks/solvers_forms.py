@@ -111,12 +111,20 @@ def main(argv=None):
     ap.add_argument("--clarabel-max-gram", type=int, default=56)
     ap.add_argument("--reference", help="JSON {\"problem:d\": best-known gamma*}")
     ap.add_argument("--tag", default="solvers_forms")
-    ap.add_argument("--report", nargs="+", metavar="JSON", help="merge these result files (no solves)")
+    ap.add_argument("--report", nargs="+", metavar="JSON",
+                    help="merge these result files, a later file's row replacing an earlier one of the "
+                    "same case (no solves)")
     a = ap.parse_args(argv)
     ref = json.loads(Path(a.reference).read_text()) if a.reference else {}
     out_json = HERE / "results" / f"{a.tag}.json"
     if a.report:
-        rows = [r for f in a.report for r in json.loads(Path(f).read_text())["rows"]]
+        # a later file's row replaces an earlier one of the same case (a re-run)
+        merged: dict = {}
+        for f in a.report:
+            for r in json.loads(Path(f).read_text())["rows"]:
+                key = (r["problem"], r["order"], r.get("v_degree", "uniform"), r["backend"], r["form"])
+                merged[key] = r  # (keeps the first one's place in the table)
+        rows = list(merged.values())
         out_json.write_text(json.dumps({"merged": a.report, "reference": ref, "rows": rows}, indent=1))
         write_report(rows, a.tag, ref)
         return

@@ -41,7 +41,14 @@ computed by LSMR started from the pivot solution ``A_fB^{-1}(b_B - A_KB x_K)``
 (exact when x_K satisfies P''s rows; the least-squares form spreads any
 residual of an inexact x_K over all identities instead of leaving it on the
 non-pivot rows). Free columns that are linearly dependent (none in sosvv's
-programs) get the minimum-norm solution.
+programs) start at 0 and get LSMR's correction; when c_f is not in A_f's row space
+the reduced program would be another program (``consistent`` is False) and
+:func:`sosvv.solvers.base.solve` keeps the native form.
+
+Measured (benchmarks/results/solvers_forms.md): Gram nonzeros 1.5-8x those of A_K
+(vdp2 d=6 16e3 -> 128e3, cubic4 d=4 40e3 -> 119e3; the dense LU it replaced gave
+2.8e5 already at cubic4 d=3), built in 0.1-0.3 s; CSDP is faster on the split
+form, DSDP needs this one, SDPA and Clarabel are more accurate with it.
 """
 
 from __future__ import annotations

@@ -69,7 +69,11 @@ def main(argv=None):
     md = (f"# GloptiPoly 3.9 + SeDuMi 1.3.8 vs sosvv, side by side (bench.py tag `{a.tag}`)\n\n"
           "Same machine, same run, interleaved, 1 BLAS thread each, every run a fresh process timed "
           "from outside (CPU of the process tree). The machine is shared (2 cores, load in the last "
-          "column): compare CPU seconds.\n\n" + "\n".join(lines) + "\n")
+          "column): compare CPU seconds. Peer: Octave 7.3.0, OpenBLAS 0.3.21 (Debian), SeDuMi v1.3.8, "
+          "GloptiPoly3 at Jarmill/gloptipoly3_mod 8574675 (3.9 of 29 Nov 2018); its process CPU "
+          "includes Octave's start-up and a vdp2 d=2 warm-up (bench.py's default). sosvv: "
+          "`sosvv bound FILE --order D --solver csdp --json` (CSDP 6.2.0, free variables split), "
+          "certified by the independent checker.\n\n" + "\n".join(lines) + "\n")
     (HERE / "results" / f"{a.out}.md").write_text(md)
     (HERE / "results" / f"{a.out}.json").write_text(json.dumps({"tag": a.tag, "rows": out}, indent=1))
     print(md)

@@ -102,6 +102,7 @@ def cmd_bound(args) -> int:
     if args.form:
         settings["form"] = args.form
     check_solver(solver, settings)  # a usage error (exit 2) before any work
+    v_degree = args.v_degree or defaults.get("v_degree", "uniform")
     margin = None if args.no_margin else (args.margin if args.margin is not None
                                           else defaults.get("margin", DEFAULT_BACKOFFS))
     prog = (lambda s: print(f"  .. {s}", file=sys.stderr)) if not args.quiet else None
@@ -123,7 +124,8 @@ def cmd_bound(args) -> int:
         print(f"{_esc(problem.name)}: maximise phi(x(T)), T = {problem.horizon:g} {_esc(problem.time_unit)}, "
               f"{len(problem.states)} states, {len(problem.cells)} cell(s); solver {solver}; "
               f"bounds in {unit}"
-              + (f"; split: {_esc(split.describe(problem.normalized))}" if split else ""))
+              + (f"; split: {_esc(split.describe(problem.normalized))}" if split else "")
+              + ("" if v_degree == "uniform" else f"; v-degree {v_degree}"))
         for line in _model_error_lines(problem):
             print(line)
         if args.certificate_dir and not args.verbose:
@@ -133,9 +135,12 @@ def cmd_bound(args) -> int:
     worst = 0
     done, w_last = [], None  # for --plot: the orders solved and the last worst case
     kind = KINDS["bound"]
+    extra = {"primal": args.primal, "verbose": args.log, "certify": not args.no_margin,
+             "split": split}
+    if v_degree != "uniform":
+        extra["v_degree"] = v_degree
     options = KindOptions(solver=solver, settings=settings, margin=margin, progress=prog,
-                          extra={"primal": args.primal, "verbose": args.log,
-                                 "certify": not args.no_margin, "split": split})
+                          extra=extra)
     for o in sweep(kind, problem, orders, options, certificate_dir=args.certificate_dir,
                    verify=args.verify, heartbeat="order" if progress_wanted(args) else None,
                    suffix=f"-split{split.npieces}" if split else ""):
@@ -677,9 +682,13 @@ def build_parser() -> argparse.ArgumentParser:
                        "certificates are robust to it and hold for the non-polynomial system.")
     b.add_argument("problem", help="TOML problem file (see examples/)")
     b.add_argument("--order", type=parse_orders, help="orders: 3, 1..5 or 2,4 (default from file)")
-    b.add_argument("--solver", help="auto (default: Clarabel for small programs, CSDP above Gram 35 or "
-                   "m 1000, else SDPA; the choice is printed), clarabel, csdp, sdpa, dsdp, cvxpy")
+    b.add_argument("--solver", help="auto (default: Clarabel for small programs, CSDP above Gram 15 or "
+                   "m 100, else SDPA; the choice is printed), clarabel, csdp, sdpa, dsdp, cvxpy")
     b.add_argument("--form", choices=["sos", "moment"], help="Clarabel route (default sos)")
+    b.add_argument("--v-degree", choices=["uniform", "lie"],
+                   help="v's monomials: uniform (default; deg v <= 2d + 1 - deg f, GloptiPoly's rule, "
+                   "comparable with the peers) or lie (every monomial whose Lie derivative stays "
+                   "within degree 2d: a different, tighter program at the same order)")
     b.add_argument("--primal", choices=["same", "separate"], default="same",
                    help="moment bound from the same solve, or from a separately built moment program")
     b.add_argument("--margin", type=float, help="relative back-off of gamma for the certificate re-solve "

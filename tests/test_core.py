@@ -208,7 +208,7 @@ def base(**kw):
     (dict(cells=[Cell([-x], [x + 0.5]), Cell([-x], [-x + 0.5])]), CellPartitionError, "overlap"),
     (dict(horizon=-1.0), ModelError, "horizon"),
     (dict(X0=Box({y: (0, 1)})), ModelError, "unknown state"),
-    (dict(cells=[Cell([-1 / x])]), NotPolynomialError, "not a polynomial"),
+    (dict(cells=[Cell([-1 / x])]), NotPolynomialError, "divisor must stay away from zero"),
 ])
 def test_bad_input_gets_typed_error(kw, err, word):
     with pytest.raises(err) as exc:

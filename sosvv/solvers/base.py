@@ -68,6 +68,22 @@ class Backend:
     settings: frozenset  # accepted setting names
     description: str = ""
     binary: str | None = None  # executable that must be on PATH (subprocess back-ends)
+    # how the program's free variables reach the solver when the ``free`` setting is not
+    # given: "eliminate" (:class:`sosvv.solvers.reductions.FreeElimination`) or "native"
+    # (the adapter's own handling: a split in an LP block for CSDP/DSDP, sdpap's
+    # frvMethod for SDPA, Clarabel's free variables); benchmarks/solvers_forms.py measures it
+    free_default: str = "native"
+    elimination_threshold: float | None = None  # FreeElimination's pivot threshold (None: its default)
+
+
+# settings every back-end takes (handled here, not by the adapter)
+GENERIC_SETTINGS = frozenset({"free"})
+FREE_CHOICES = ("eliminate", "native")
+
+
+def accepts(backend: Backend, keys) -> bool:
+    """Every setting name in ``keys`` is the back-end's own or a generic one (``free``)."""
+    return set(keys) - GENERIC_SETTINGS <= set(backend.settings)
 
 
 def is_installed(backend: Backend) -> bool:
@@ -101,17 +117,20 @@ def peak_rss_mb() -> float:
 _ADAPTERS = ("clarabel_backend", "sdpa_backend", "cvxpy_backend", "csdp_backend", "dsdp_backend")
 
 # ``solver="auto"`` (the default of bound/barrier/lyapunov/validate/reproduce):
-# Clarabel (in-process, fast) while the largest Gram block is at most
-# AUTO_SMALL_GRAM and m at most AUTO_SMALL_M; above, the first installed of
-# AUTO_LARGE: CSDP (accurate at orders 4-6, sosvv's measurements in
-# benchmarks/README.md), SDPA, then Clarabel as the last resort. DSDP is never
-# chosen: its moment bound is accurate but its Gram matrices are not (see
-# dsdp_backend), and a certificate is made of Gram matrices. A
-# back-end that does not accept every given setting is passed over (so
-# ``form=moment`` keeps Clarabel). When CSDP is missing, the reason says which
-# package to install.
-AUTO_SMALL_GRAM = 35
-AUTO_SMALL_M = 1000
+# Clarabel (in-process) while the largest Gram block is at most AUTO_SMALL_GRAM and m at
+# most AUTO_SMALL_M; above, the first installed of AUTO_LARGE: CSDP, SDPA, then Clarabel
+# as the last resort. Measured (benchmarks/solvers_forms.py, results/solvers_forms.md):
+# from vdp2 d=3 (Gram 20, m 140) on, CSDP is both faster than Clarabel (0.07 vs 0.33 CPU
+# s; vdp2 d=4 0.27 vs 1.2 s; cubic4 d=3 1.9 vs 21 s) and closer to the best-known bound
+# (1e-8 vs 3e-6), so the Clarabel range stops below that. Each back-end's free-variable
+# handling is its ``free_default`` (CSDP: split, the faster of the two forms measured;
+# DSDP: eliminated). DSDP is never chosen: its moment bound is accurate on small programs but
+# its Gram matrices are not (see dsdp_backend), and a certificate is made of Gram
+# matrices. A back-end that does not accept every given setting is passed over (so
+# ``form=moment`` keeps Clarabel). When CSDP is missing, the reason says which package
+# to install.
+AUTO_SMALL_GRAM = 15
+AUTO_SMALL_M = 100
 AUTO_LARGE = ("csdp", "sdpa", "clarabel")
 
 
@@ -126,7 +145,7 @@ def choose_solver(program: ConicProgram, settings: dict | None = None) -> tuple[
 
     def usable(name):
         b = SOLVERS.get(name)
-        return b is not None and keys <= set(b.settings) and is_installed(b)
+        return b is not None and accepts(b, keys) and is_installed(b)
 
     small = G <= AUTO_SMALL_GRAM and m <= AUTO_SMALL_M
     order = ("clarabel",) + AUTO_LARGE if small else AUTO_LARGE
@@ -155,10 +174,10 @@ def check_solver(solver: str, settings: dict | None = None) -> None:
                                  f"{['auto', *sorted(SOLVERS)]}")
     keys = set(settings or {})
     names = [solver] if solver != "auto" else list(SOLVERS)
-    if keys and not any(keys <= set(SOLVERS[n].settings) for n in names):
-        accepted = sorted(SOLVERS[solver].settings) if solver != "auto" else None
+    if keys and not any(accepts(SOLVERS[n], keys) for n in names):
+        accepted = sorted(SOLVERS[solver].settings | GENERIC_SETTINGS) if solver != "auto" else None
         raise UnknownOptionError(
-            f"unknown setting(s) {sorted(keys - set().union(*(SOLVERS[n].settings for n in names)))}"
+            f"unknown setting(s) {sorted(keys - GENERIC_SETTINGS - set().union(*(SOLVERS[n].settings for n in names)))}"
             f" for solver {solver!r}" + (f"; accepted: {accepted}" if accepted else
                                          "; no solver takes all of them: name one with --solver"))
 
@@ -181,19 +200,35 @@ def solve(program: ConicProgram, solver: str = "auto", *, settings: dict | None 
         raise UnknownOptionError(f"unknown solver {solver!r}; choose one of {['auto', *sorted(SOLVERS)]}")
     backend = SOLVERS[solver]
     settings = dict(settings or {})
-    unknown = set(settings) - set(backend.settings)
+    unknown = set(settings) - set(backend.settings) - GENERIC_SETTINGS
     if unknown:
         raise UnknownOptionError(
             f"unknown setting(s) {sorted(unknown)} for solver {solver!r}; "
-            f"accepted: {sorted(backend.settings)}"
+            f"accepted: {sorted(backend.settings | GENERIC_SETTINGS)}"
         )
+    free = settings.pop("free", backend.free_default)
+    if free not in FREE_CHOICES:
+        raise SolverError(f"{solver}: setting free must be one of {list(FREE_CHOICES)}, got {free!r}")
     if not is_installed(backend):
         raise SolverNotInstalledError(
             f"solver {solver!r} is not installed: {backend.install_hint}"
         )
     t0, c0 = time.perf_counter(), time.process_time()
     try:
-        res = backend.run(program, settings, verbose)
+        if free == "eliminate" and program.cones.free:
+            from .reductions import FreeElimination, solve_reduced
+
+            u = backend.elimination_threshold
+            red = FreeElimination(program) if u is None else FreeElimination(program, threshold=u)
+            if red.consistent:
+                res = solve_reduced(red, backend.run, program, settings, verbose)
+            else:  # c_f outside A_f's row space: the reduced program would be another program
+                res = backend.run(program, settings, verbose)
+                res.info["free_variables"] = "native (elimination: dependent free columns with "\
+                                             "inconsistent costs)"
+        else:
+            res = backend.run(program, settings, verbose)
+            res.info.setdefault("free_variables", "native" if program.cones.free else "none")
     except (SolverError, UnknownOptionError):
         raise
     except MemoryError:

@@ -916,12 +916,27 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("sosvv: interrupted", file=sys.stderr)
         return ExitCode.INTERRUPTED
+    except BrokenPipeError:  # `sosvv ... | head`: the reader left; not a bug
+        return _broken_pipe()
     except Exception as exc:  # never a traceback for users; debug switch for developers
         if os.environ.get("SOSVV_DEBUG"):
             traceback.print_exc()
         print(f"sosvv {args.command}: internal error: {type(exc).__name__}: {_esc(exc)} "
               "(set SOSVV_DEBUG=1 for the traceback; please report it)", file=sys.stderr)
         return ExitCode.INTERNAL
+
+
+def _broken_pipe() -> int:
+    """The reader of stdout closed it (``| head``): stop quietly. Exit 1, not 0: the
+    command did not finish, so nothing it would have said (a proof) can be assumed."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # no second error when Python flushes at exit
+    except (OSError, ValueError):
+        pass
+    from .checker import ExitCode
+
+    return ExitCode.NOT_PROVED
 
 
 if __name__ == "__main__":

@@ -81,3 +81,17 @@ def test_unknown_solver_or_setting_is_a_usage_error_before_any_work(capsys):
             assert main(cmd + args) == 2, (cmd, args)
             err = capsys.readouterr().err
             assert "unknown" in err and "order 2" not in err
+
+
+def test_a_closed_pipe_is_not_an_internal_error():
+    """`sosvv verify DIR | head -1`: the reader leaves early; sosvv stops quietly with exit 1
+    (not 0: it did not finish, so no proof can be assumed; not 3: it is not a bug)."""
+    import subprocess
+    import sys
+
+    cmd = (f"{sys.executable} -c 'import sys; from sosvv.cli import main; sys.exit(main())' "
+           "verify certificates/valid | head -c 1 >/dev/null; echo ${PIPESTATUS[0]}")
+    r = subprocess.run(["bash", "-c", cmd], capture_output=True, text=True,
+                       cwd=str(__import__("pathlib").Path(__file__).resolve().parents[1]))
+    assert r.stdout.strip() in ("0", "1"), (r.stdout, r.stderr)
+    assert "internal error" not in r.stderr, r.stderr

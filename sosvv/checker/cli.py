@@ -313,6 +313,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(e.code or 0)
     try:
         return args.func(args)
+    except BrokenPipeError:  # `sosvv verify ... | head`: stop quietly, and claim nothing
+        import os
+
+        try:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except (OSError, ValueError):
+            pass
+        return ExitCode.NOT_PROVED
     except Exception as e:  # noqa: BLE001 - never a traceback
         print(escape(f"sosvv verify: internal error: {type(e).__name__}: {e}"), file=sys.stderr)
         return ExitCode.INTERNAL

@@ -61,13 +61,13 @@ def child(problem: str, order: int, backend: str) -> dict:
             "certified_over_gamma_minus_1": (cert / r.dual_bound - 1.0) if cert is not None and r.dual_bound else None}
 
 
-def run_child(problem, order, backend, timeout) -> dict:
-    code = (f"import json,sys; sys.path.insert(0,{str(HERE)!r}); from solvers_csdp_dsdp import child; "
-            f"print('RESULT '+json.dumps(child({problem!r},{order},{backend!r})))")
-    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", PYTHONPATH=str(ROOT))
+def run_python(code: str, root: Path, timeout: float) -> dict:
+    """Run ``python -c code`` in ``root`` (1 BLAS/OpenMP thread, PYTHONPATH=root), killed at
+    ``timeout`` s: its stdout, stderr, wall seconds, whether it was killed, return code."""
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", PYTHONPATH=str(root))
     t0 = time.perf_counter()
     proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            env=env, cwd=ROOT)
+                            env=env, cwd=root)
     try:
         out, err = proc.communicate(timeout=timeout)
         killed = False
@@ -78,6 +78,12 @@ def run_child(problem, order, backend, timeout) -> dict:
     # communicate() reaped the child: its rusage is in RUSAGE_CHILDREN deltas; measure that way
     return {"out": out.decode(errors="replace"), "err": err.decode(errors="replace"),
             "wall_s": time.perf_counter() - t0, "killed": killed, "rc": proc.returncode}
+
+
+def run_child(problem, order, backend, timeout) -> dict:
+    code = (f"import json,sys; sys.path.insert(0,{str(HERE)!r}); from solvers_csdp_dsdp import child; "
+            f"print('RESULT '+json.dumps(child({problem!r},{order},{backend!r})))")
+    return run_python(code, ROOT, timeout)
 
 
 def main(argv=None):

@@ -2,14 +2,18 @@
 
 :func:`bound` solves the order-d SOS program (the dual bound gamma*), reads
 the moment bound from the same solve (or from an independently built moment
-program with ``primal="separate"``), then re-solves with gamma fixed a little
-above gamma* while maximising the smallest eigenvalue of the Gram blocks (the
-*margin* solution, which is what a certificate is made of). Nothing here says
-"certified": only :mod:`sosvv.checker` can, from the written file.
+program with ``primal="separate"``), then looks for a certificate: first the
+first solve's own Gram matrices (the checker absorbs and charges the exact
+residual; the claim is the checker's gamma_proved rounded up), and only when
+the checker does not prove them, re-solves with gamma fixed a little above
+gamma* while maximising the smallest eigenvalue of the Gram blocks (the
+*margin* solution), up a ladder of back-offs. Nothing here says "certified":
+only :mod:`sosvv.checker` can, from the written file.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -22,19 +26,20 @@ from .relaxation.sos import SOSRelaxation, SOSSolution, gram_min_eigenvalues
 from .solvers import SolverResult, Status, solve
 
 
-# Relative back-offs tried in turn for the certification re-solve. The last two
-# (gamma = 2 gamma*, 4 gamma*) matter when gamma* is tiny beside the value
-# function's coefficients: at an equilibrium x* of the model the chain
-# gamma - v(0,x*) >= ... >= v(T,x*) - phi(x*) has total slack gamma - phi(x*),
-# so every multiplier's constant term is squeezed to O(gamma) and a fractional
-# back-off leaves less room than the solver's accuracy (F-16 case 2 LQR order 4:
-# gamma* 7.3e-6, margin -2e-7 up to back-off 0.3, proved at back-off 1).
-#
-# The ladder starts at 1e-6 and 1e-4 (issue 12: certify near gamma*, not at gamma*(1 + 1e-3)):
-# measured, cubic1d and piecewise2 are proved at 1e-6 with Clarabel, vdp2 at 1e-4 (Clarabel's
-# default accuracy) and at 1e-6 with CSDP (benchmarks/solvers_csdp_dsdp.py); a rung that fails
-# costs one margin re-solve.
-DEFAULT_BACKOFFS = (1e-6, 1e-4, 1e-3, 1e-2, 3e-2, 1e-1, 3e-1, 1.0, 3.0)
+# Certification (issue 12: certify at gamma*, not at gamma*(1 + 1e-3)). The first attempt is
+# the first solve's own Gram matrices, as the solver returned them: the checker absorbs the
+# exact residual into s0 (Peyrl-Parrilo) and charges the rest on the box, and the claim is
+# set to the checker's own gamma_proved rounded up by CLAIM_ULPS ulps (a second check
+# confirms it). Only when that fails is gamma backed off: each rung re-solves with gamma fixed
+# at gamma* (1 + b) + margin_abs, maximising the smallest Gram eigenvalue (an interior point),
+# with the same back-end and settings. The large rungs (gamma = 2 gamma*, 4 gamma*) matter
+# when gamma* is tiny beside the value function's coefficients: at an equilibrium x* of the
+# model the chain gamma - v(0,x*) >= ... >= v(T,x*) - phi(x*) has total slack gamma - phi(x*),
+# so every multiplier's constant term is squeezed to O(gamma) and a fractional back-off leaves
+# less room than the solver's accuracy (F-16 case 2 LQR order 4: gamma* 7.3e-6, margin -2e-7
+# up to back-off 0.3, proved at back-off 1). A rung that fails costs one margin re-solve.
+DEFAULT_BACKOFFS = (1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 3e-2, 1e-1, 3e-1, 1.0, 3.0)
+CLAIM_ULPS = 4  # the claim: the checker's gamma_proved (a float near it) plus this many ulps
 
 # Absolute back-offs, as fractions of the cost's magnitude S on X (see
 # _cost_scale), tried only when |gamma*| <= TINY_GAMMA * S. A cost that is
@@ -56,6 +61,8 @@ class MarginResult:
     x: np.ndarray
     allowance: float  # float residual charge estimate
     solve_seconds: float
+    attempt: str = ""  # which attempt made it: "first-solve", "back-off 1e-07", "floor 1e-08", ...
+    claim: float | None = None  # the claim's bound set by the two-pass check (None: claim_bound)
 
 
 @dataclass
@@ -76,6 +83,7 @@ class OrderResult:
     primal_source: str = "same solve"
     notes: list = field(default_factory=list)
     backoff: float | None = None  # the (relative) back-off of the kept margin solution
+    attempt: str | None = None  # the kept (or last tried) attempt: "first-solve", "back-off b", "floor a"
     floor: float | None = None  # its absolute back-off a (gamma* + a S), when a floor was kept
     certified: str | None = None  # the checker's category for it (in memory), if asked
     certified_bound: float | None = None  # the checker's proved bound (level A), if proved
@@ -111,10 +119,13 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
         size and what is installed (:func:`sosvv.solvers.base.choose_solver`),
         announced through ``progress``.
     margin : relative back-off(s) for the certification re-solve
-        (gamma_fixed = gamma* + margin |gamma*| + margin_abs). A sequence is
-        tried in order: with ``certify=True`` the first back-off whose margin
-        solution the independent checker proves is kept (the tightest proved
-        one); otherwise the first with a positive Gram margin. ``None`` skips it.
+        (gamma_fixed = gamma* + margin |gamma*| + margin_abs). With
+        ``certify=True`` the first solve's own solution is checked first and kept
+        if the checker proves it (``attempt == "first-solve"``); otherwise the
+        sequence is tried in order and the first back-off whose margin solution
+        the independent checker proves is kept (the tightest proved one). With
+        ``certify=False``: the first back-off with a positive Gram margin.
+        ``None`` skips the re-solves (the first solve's solution is the candidate).
     floors : absolute back-offs a (gamma_fixed = gamma* + a S, S the cost's
         magnitude on X, 1 when the cost is zero), added only when
         |gamma*| <= 1e-6 S so that a cost near zero can be proved; merged with
@@ -184,56 +195,111 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
         targets = [(None, gfix)]
         out.notes.append("the SOS program is unbounded (the moment relaxation is infeasible): "
                          f"certifying gamma = {gfix:g}, below the cost's minimum on X")
-    if targets:
-        for mg, gfix in targets:
-            floor = mg[1] if isinstance(mg, tuple) else None
-            mg = None if isinstance(mg, tuple) else mg
-            say(f"order {order}: margin re-solve with gamma fixed at {gfix:.6g}"
-                + ("" if mg is None else f" (back-off {mg:g})")
-                + ("" if floor is None else f" (absolute back-off {floor:g} x {scale:.3g})"))
-            mprog = relax.program.with_margin(SOSRelaxation.GAMMA, gfix)
-            mres = solve(mprog, solver, settings=settings, verbose=verbose)
-            out.cpu_seconds += mres.cpu_seconds
-            if not mres.status.has_iterate:
-                out.notes.append(f"margin re-solve (gamma {gfix:.6g}) failed: {mres.status.value}")
-                continue
-            x, lam = mprog.unmargin(mres.x)
-            cand = MarginResult(gfix, lam, mres.status, relax.recover(x), x,
-                                residual_allowance(relax, x), mres.solve_seconds)
-            cand_backoff = mg
-            if certify:
-                verdict, proved, concl = _check_in_memory(out, cand)
-                out.margin, out.backoff, out.floor = cand, cand_backoff, floor
-                out.certified, out.certified_bound, out.conclusions = verdict, proved, concl
-                say(f"order {order}: gamma {gfix:.6g}: lambda {lam:.3g}, checker: {verdict}"
-                    + "".join(f"; {c}" for c in concl))
-                if verdict == "proved":
-                    break
-            else:
-                out.margin, out.backoff, out.floor = cand, cand_backoff, floor
-                if lam > 0:
-                    break
-    if out.margin is None and res.status.has_iterate:
-        sol = relax.recover(res.x)
-        out.margin = MarginResult(float(sol.gamma), float(min(gram_min_eigenvalues(sol), default=0.0)),
-                                  res.status, sol, res.x, residual_allowance(relax, res.x), 0.0)
-        out.backoff = None
+    first = first_verdict = None
+    if certify and targets and not out.empty:
+        # attempt 1: the first solve's own Gram matrices, claim set by the checker's residual
+        first = _first_solve(relax, res)
+        first_verdict = _check_in_memory(out, first)
+        _keep(out, first, None, None, *first_verdict)
+        say(f"order {order}: first solve's own Gram matrices (gamma {first.gamma:.9g}, lambda "
+            f"{first.min_eigenvalue:.3g}): checker: {out.certified}"
+            + ("" if out.certified_bound is None else f" at {out.certified_bound:.9g}"))
+        if out.certified == "proved":
+            targets = []
+    for mg, gfix in targets:
+        floor = mg[1] if isinstance(mg, tuple) else None
+        mg = None if isinstance(mg, tuple) else mg
+        say(f"order {order}: margin re-solve with gamma fixed at {gfix:.6g}"
+            + ("" if mg is None else f" (back-off {mg:g})")
+            + ("" if floor is None else f" (absolute back-off {floor:g} x {scale:.3g})"))
+        mprog = relax.program.with_margin(SOSRelaxation.GAMMA, gfix)
+        mres = solve(mprog, solver, settings=settings, verbose=verbose)
+        out.cpu_seconds += mres.cpu_seconds
+        if not mres.status.has_iterate:
+            out.notes.append(f"margin re-solve (gamma {gfix:.6g}) failed: {mres.status.value}")
+            continue
+        x, lam = mprog.unmargin(mres.x)
+        what = (f"floor {floor:g}" if floor is not None else f"back-off {mg:g}" if mg is not None
+                else f"gamma {gfix:g}")
+        cand = MarginResult(gfix, lam, mres.status, relax.recover(x), x,
+                            residual_allowance(relax, x), mres.solve_seconds, attempt=what)
         if certify:
-            out.certified, out.certified_bound, out.conclusions = _check_in_memory(out, out.margin)
+            _keep(out, cand, mg, floor, *_check_in_memory(out, cand))
+            say(f"order {order}: gamma {gfix:.6g}: lambda {lam:.3g}, checker: {out.certified}"
+                + "".join(f"; {c}" for c in out.conclusions))
+            if out.certified == "proved":
+                break
+        else:
+            _keep(out, cand, mg, floor)
+            if lam > 0:
+                break
+    if out.margin is None and res.status.has_iterate:  # no attempt made: the first solve's
+        first = first or _first_solve(relax, res)
+        if certify and first_verdict is None:
+            first_verdict = _check_in_memory(out, first)
+        _keep(out, first, None, None, *(first_verdict or ()))
     return out
 
 
+def _first_solve(relax: SOSRelaxation, res: SolverResult) -> MarginResult:
+    """The first solve's own solution as a certificate candidate (attempt "first-solve")."""
+    from .certificate import residual_allowance
+
+    sol = relax.recover(res.x)
+    return MarginResult(float(sol.gamma), float(min(gram_min_eigenvalues(sol), default=0.0)),
+                        res.status, sol, res.x, residual_allowance(relax, res.x), 0.0,
+                        attempt="first-solve")
+
+
+def _keep(out: OrderResult, m: MarginResult, backoff, floor, verdict=None, proved=None,
+          concl=(), claim=None) -> None:
+    """Make ``m`` the result's solution (with the checker's verdict on it, if one was asked)."""
+    if claim is not None:
+        m.claim = claim
+    out.margin, out.backoff, out.floor, out.attempt = m, backoff, floor, m.attempt
+    out.certified, out.certified_bound, out.conclusions = verdict, proved, list(concl)
+
+
+def _ulps_up(v: float, k: int) -> float:
+    for _ in range(k):
+        v = math.nextafter(v, math.inf)
+    return v
+
+
 def _check_in_memory(result: OrderResult, m: MarginResult):
-    """Write the candidate certificate to bytes and ask the independent checker."""
+    """Write the candidate certificate to bytes and ask the independent checker; twice.
+
+    The first check uses the builder's claim (:func:`sosvv.certificate.claim_bound`); when
+    every Gram block passed at both levels, the claim is then set to the checker's own
+    level-A gamma_proved rounded up by ``CLAIM_ULPS`` ulps and checked again, and that second
+    verdict is kept when it proves (or the first did not). Returns (category, proved bound or
+    None, conclusions, the claim's bound)."""
+    from .certificate import claim_bound
+
+    first = claim_bound(m.solution.gamma, m.allowance)
+    rep = _report(result, m, first)
+    claim = first
+    lv = rep.level("A")
+    blocks_ok = (not rep.problems and lv is not None and lv.gamma_proved_float is not None
+                 and all(o.status == "proved" for v in rep.levels for o in v.obligations))
+    if blocks_ok:
+        tight = _ulps_up(lv.gamma_proved_float, CLAIM_ULPS)
+        if tight != first:
+            rep2 = _report(result, m, tight)
+            if rep2.category == "proved" or rep.category != "proved":
+                rep, claim = rep2, tight
+    lv = rep.level("A")
+    proved = lv.gamma_proved_float if (rep.category == "proved" and lv is not None) else None
+    return rep.category, proved, list(rep.conclusions), claim
+
+
+def _report(result: OrderResult, m: MarginResult, claim: float):
     import json as _json
 
     from .checker import verify_bytes
 
-    doc = _document(result, m, command="(in memory)")
-    rep = verify_bytes(_json.dumps(doc).encode(), levels=("A", "B"))
-    lv = rep.level("A")
-    proved = lv.gamma_proved_float if (rep.category == "proved" and lv is not None) else None
-    return rep.category, proved, list(rep.conclusions)
+    doc = _document(result, m, command="(in memory)", claim=claim)
+    return verify_bytes(_json.dumps(doc).encode(), levels=("A", "B"))
 
 
 def _cost_scale(prob: NormalizedProblem) -> float:
@@ -253,14 +319,19 @@ def _cost_floor(prob: NormalizedProblem) -> float:
     return c0 - float(np.abs(phi.coefs[~const]).sum())
 
 
-def _document(result: OrderResult, m: MarginResult, *, command=None, safety: float = 4.0) -> dict:
+def _document(result: OrderResult, m: MarginResult, *, command=None, safety: float = 4.0,
+              claim: float | None = None) -> dict:
     from .certificate import build_certificate, claim_bound
 
-    bnd = claim_bound(m.solution.gamma, m.allowance, safety)
+    if claim is None:
+        claim = m.claim
+    bnd = claim if claim is not None else claim_bound(m.solution.gamma, m.allowance, safety)
+    backoff = (None if m.attempt == "first-solve" or m.attempt.startswith("floor")
+               else getattr(result, "backoff", None))
     info = {"status": result.status.value, "raw_status": result.result.raw_status,
             "gamma_star": repr(result.dual_bound), "moment_bound": repr(result.primal_bound),
             "margin_status": m.status.value, "margin_lambda": repr(m.min_eigenvalue),
-            "backoff": repr(getattr(result, "backoff", None))}
+            "backoff": repr(backoff), "attempt": m.attempt or "first-solve"}
     return build_certificate(result.relaxation, m.solution, bound=bnd, solver=result.result.solver,
                              solver_version=result.result.solver_version, solver_info=info,
                              command=command)

@@ -128,7 +128,7 @@ def cmd_bound(args) -> int:
                "solve_seconds": r.solve_seconds, "cpu_seconds": r.cpu_seconds,
                "peak_rss_mb": r.peak_rss_mb, "sizes": r.sizes, "certificate": cert or None,
                "certified_bound": r.certified_bound, "certified_excess": r.certified_excess,
-               "checker": r.certified, "backoff": r.backoff,
+               "checker": r.certified, "backoff": r.backoff, "attempt": r.attempt,
                "verdict": verdict, "notes": r.notes, "conclusions": r.conclusions}
         rows.append(row)
         if not args.json:

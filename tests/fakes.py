@@ -15,6 +15,13 @@ select these back-ends; the ``fake_solvers`` fixture in ``conftest.py`` adds the
   gamma is fixed far too low (matched by shape, not by hash): "optimal" with a wrong bound.
 - ``test-lie-flip``: replays the recording but negates every Gram block (the identity
   residual is then huge and the blocks are negative definite).
+- ``test-lie-first``: negates the Gram blocks of the main (first) solve only, keeping its
+  gamma*; margin re-solves get their true recorded vectors. The first solve's own
+  solution is then wrong and a back-off has to make the certificate.
+- ``test-interior``: answers the main program with the recorded margin solution (gamma
+  fixed at the first rung, smallest Gram eigenvalue > 0) mapped back to the main program's
+  variables: a first solve that is strictly inside the cone, which the checker proves as
+  it stands. Margin re-solves are answered as ``test-replay`` does.
 
 The liars answer a program that was not recorded (a margin re-solve at another gamma)
 with the recorded vectors of the same shape, so bound() can try every back-off.
@@ -119,12 +126,19 @@ class Replay:
         self.log = log
         self.lie = lie
         self.name = {None: "test-replay", "low-gamma": "test-lie-low-gamma",
-                     "flip": "test-lie-flip"}[lie]
+                     "flip": "test-lie-flip", "first": "test-lie-first",
+                     "interior": "test-interior"}[lie]
+        self.margin = next((s for s in recording["solves"] if s.get("margin_gamma") is not None),
+                           None)
 
     def run(self, program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
         self.log.note(program, self.name)
+        if self.lie == "interior" and "margin" not in program.meta and self.margin is not None:
+            mprog = program.with_margin(0, self.margin["margin_gamma"])
+            x, _ = mprog.unmargin(decode_vector(self.margin["x"]))
+            return _result(program, Status.OPTIMAL, x, np.zeros(program.A.shape[0]), self.name)
         rec = self.by_hash.get(program_key(program))
-        if rec is None and self.lie is not None:
+        if rec is None and self.lie not in (None, "first", "interior"):
             # a liar answers any program of a recorded shape (e.g. a margin re-solve at a
             # gamma that was never recorded) with the recorded vectors
             rec = self.by_shape.get(shape_key(program))
@@ -137,7 +151,7 @@ class Replay:
         if self.lie == "low-gamma" and "margin" not in program.meta:
             # claim a bound 60 % below the true optimum (the vectors are the true ones)
             res.primal_objective = 0.4 * res.primal_objective
-        if self.lie == "flip":
+        if self.lie == "flip" or (self.lie == "first" and "margin" not in program.meta):
             for sl in _psd_slices(program):
                 x[sl] = -x[sl]
             res.x = x
@@ -158,7 +172,7 @@ def backends(log: FakeLog, recording: dict | None = None) -> dict[str, Backend]:
     """The fake back-ends, by name (not registered anywhere: see conftest.fake_solvers)."""
     rec = load_recording() if recording is None else recording
     out = {"test-lie-zero": lie_zero(log)}
-    for lie in (None, "low-gamma", "flip"):
+    for lie in (None, "low-gamma", "flip", "first", "interior"):
         r = Replay(rec, log, lie=lie)
         out[r.name] = r.run
     return {name: Backend(name=name, module="numpy", install_hint="(test back-end)", run=run,

@@ -132,8 +132,12 @@ def test_zero_cost_bound_is_proved_thanks_to_the_absolute_floor():
     assert r.certified == "proved", r.notes
     assert 0 < r.certified_bound < 1e-6  # the cost is 0: a bound near zero, not a loose one
     assert any("absolute back-offs" in n for n in r.notes)
+    # without the absolute 1e-9 of every rung, only the floors create slack
+    r = bound(problem, 1, margin_abs=0.0)
+    assert r.certified == "proved" and 0 < r.certified_bound < 1e-6, r.notes
     assert r.floor is not None and r.backoff is None  # the kept solution is a floor's
-    without = bound(problem, 1, floors=())
+    assert r.attempt == f"floor {r.floor:g}"
+    without = bound(problem, 1, floors=(), margin_abs=0.0)
     assert without.certified != "proved"  # the relative back-offs alone create no slack
 
 
@@ -144,7 +148,7 @@ def test_floors_are_not_used_when_gamma_star_is_not_tiny():
     r = bound(problem, 2)
     assert r.certified == "proved"
     assert not any("absolute back-offs" in n for n in r.notes)
-    assert r.backoff is not None and r.floor is None  # a relative back-off was kept
+    assert r.floor is None and not r.attempt.startswith("floor")  # no floor was kept
 
 
 # ------------------------------------------------------------ X0's box from its inequalities

@@ -51,16 +51,52 @@ def test_replay_is_proved_by_the_checker(fake_solvers, cubic, tmp_path):
     rec = fakes.load_recording()
     r = bound(cubic, ORDER, solver="test-replay")
     # the fake answered every call bound() made: the main solve and one margin re-solve
+    # (Clarabel's optimum is on the cone's boundary: its own Gram matrices are rejected)
     assert [c["gamma_fixed"] is None for c in fake_solvers.calls] == [True, False]
     assert r.status is Status.OPTIMAL and r.dual_bound == rec["gamma_star"]
     assert r.certified == "proved" and r.backoff == DEFAULT_BACKOFFS[0]
+    assert r.attempt == f"back-off {DEFAULT_BACKOFFS[0]:g}"
     assert r.certified_bound == rec["certified_bound"]
-    assert 1 / 3 <= r.certified_bound <= (1 / 3) * (1 + 2e-6)  # sound and tight (rung 1e-6)
+    assert 1 / 3 <= r.certified_bound <= (1 / 3) * (1 + 1e-6)  # sound and tight (rung 1e-7)
     path = write_order_certificate(r, tmp_path / "cubic1d-d3.json")
     rep = verify_file(str(path), levels=("A", "B"))
     assert rep.category == "proved", rep.to_text()
     assert rep.level("A").gamma_proved_float == r.certified_bound
     assert json.loads(path.read_text("utf-8"))["provenance"]["solver"] == "test-replay"
+
+
+def test_first_solve_is_kept_when_the_checker_proves_it(fake_solvers, cubic, tmp_path):
+    # a first solve strictly inside the cone (the recorded margin solution, gamma fixed at
+    # the first rung): its own Gram matrices are the certificate, no margin re-solve is made
+    rec = fakes.load_recording()
+    gfix = next(s["margin_gamma"] for s in rec["solves"] if s["margin_gamma"] is not None)
+    r = bound(cubic, ORDER, solver="test-interior")
+    assert [c["gamma_fixed"] for c in fake_solvers.calls] == [None]
+    assert r.dual_bound == gfix and r.certified == "proved" and r.attempt == "first-solve"
+    assert r.backoff is None and r.floor is None
+    # the claim is the checker's own gamma_proved rounded up by a few ulps, not gamma + 4 x
+    # the float residual estimate
+    assert 1 / 3 <= r.certified_bound <= gfix * (1 + 1e-12)
+    path = write_order_certificate(r, tmp_path / "first.json")
+    doc = json.loads(path.read_text("utf-8"))
+    assert doc["solver"]["attempt"] == "first-solve" and doc["solver"]["backoff"] == "None"
+    rep = verify_file(str(path), levels=("A", "B"))
+    assert rep.category == "proved", rep.to_text()
+    claim = float.fromhex(doc["problem"]["claim"]["bound"])
+    assert rep.level("A").gamma_proved_float <= claim <= r.certified_bound * (1 + 1e-15)
+
+
+def test_a_wrong_first_solve_falls_through_to_the_ladder(fake_solvers, cubic, tmp_path):
+    # the first solve says optimal at the right gamma* with negated Gram blocks: the
+    # checker rejects them, and the first rung's (true) margin solution is what is proved
+    r = bound(cubic, ORDER, solver="test-lie-first")
+    assert [c["gamma_fixed"] is None for c in fake_solvers.calls] == [True, False]
+    assert r.certified == "proved" and r.attempt == f"back-off {DEFAULT_BACKOFFS[0]:g}"
+    assert r.margin.solution.gamma > r.dual_bound  # the back-off's gamma, not the first's
+    assert 1 / 3 <= r.certified_bound <= (1 / 3) * (1 + 1e-6)
+    path = write_order_certificate(r, tmp_path / "ladder.json")
+    assert json.loads(path.read_text("utf-8"))["solver"]["attempt"] == r.attempt
+    assert verify_file(str(path), levels=("A", "B")).category == "proved"
 
 
 def test_replay_refuses_a_program_it_did_not_record(fake_solvers, cubic):
@@ -102,7 +138,7 @@ def _cli_bound(tmp_path, solver, capsys):
 def test_cli_bound_verify_with_the_replay_proves(fake_solvers, tmp_path, capsys):
     rc, out = _cli_bound(tmp_path, "test-replay", capsys)
     assert rc == 0, out
-    assert "[proved <= 0.333334]" in out  # the first rung, gamma*(1 + 1e-6)
+    assert "[proved <= 0.333333]" in out  # the first rung, gamma*(1 + 1e-7)
     assert verify_file(str(tmp_path / "cubic1d-d3.json"), levels=("A", "B")).category == "proved"
 
 

@@ -11,6 +11,19 @@ Both give x (Gram matrices, v, gamma) and y (moments). Clarabel stores a dense
 (N(N+1)/2)^2 block per N x N cone in its KKT system: memory grows as N^4
 (about 52 bytes x sum over cones of (N(N+1)/2)^2, measured), so it is the
 back-end for small orders; use SDPA beyond Gram size ~100.
+
+Settings: Clarabel's own (``tol_gap_abs``, ``max_iter``, ...; see
+``_CLARABEL_SETTINGS``), ``form`` and ``preset``: ``"accurate"`` (the default,
+``DEFAULT_PRESET``) sets ``tol_gap_abs = tol_gap_rel = tol_feas = 1e-12``,
+``"default"`` keeps Clarabel's own tolerances (1e-8). Explicit settings override
+the preset. An accurate solve that stops short (``AlmostSolved``) is reported
+OPTIMAL when it still meets Clarabel's own 1e-8 (``raw_status`` keeps what
+Clarabel said); when it does not, and no preset was named, the program is
+solved again with preset ``default`` and that answer is kept if it converged
+(``info["fallback"]`` says so). Measured (``benchmarks/certify_near_gamma.py``, issue 12): at
+Clarabel's defaults the bound stops 2e-6 ... 7e-6 above the peers' value and
+the first solve's Gram matrices leave a residual the certificate cannot absorb
+near gamma*; the accurate preset costs a few more iterations.
 """
 
 from __future__ import annotations
@@ -41,7 +54,18 @@ _STATUS = {
     "InsufficientProgress": Status.NUMERICAL_ERROR,
 }
 
-_OWN = {"form"}
+_OWN = {"form", "preset"}
+
+# Tolerance presets (setting ``preset``); explicit settings override them.
+PRESETS = {
+    "default": {},
+    "accurate": {"tol_gap_abs": 1e-12, "tol_gap_rel": 1e-12, "tol_feas": 1e-12},
+}
+DEFAULT_PRESET = "accurate"
+# Clarabel's own tol_gap_abs = tol_gap_rel = tol_feas: an "AlmostSolved" end of an accurate
+# solve that still meets them is reported OPTIMAL (raw_status keeps "AlmostSolved")
+DEFAULT_TOL = 1e-8
+MARGIN_PRESET = "accurate"  # for the certification re-solves (program.meta["margin"])
 _CLARABEL_SETTINGS = {
     "max_iter", "time_limit", "tol_gap_abs", "tol_gap_rel", "tol_feas", "tol_ktratio",
     "equilibrate_enable", "direct_solve_method", "max_threads", "static_regularization_enable",
@@ -89,9 +113,14 @@ def _capture_fd1():
 def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
     import clarabel
 
+    given = dict(settings)
     form = settings.pop("form", "sos")
     if form not in ("sos", "moment"):
         raise SolverError(f"clarabel: form must be 'sos' or 'moment', got {form!r}")
+    preset = settings.pop("preset", MARGIN_PRESET if "margin" in program.meta else DEFAULT_PRESET)
+    if preset not in PRESETS:
+        raise SolverError(f"clarabel: preset must be one of {sorted(PRESETS)}, got {preset!r}")
+    settings = {**PRESETS[preset], **settings}
     s = clarabel.DefaultSettings()
     s.verbose = True  # always collect the log; printed only when verbose
     s.max_threads = 2
@@ -123,6 +152,8 @@ def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
     if verbose:
         print(text, end="")
     status = _STATUS.get(str(sol.status), Status.FAILED)
+    if status is Status.ALMOST_OPTIMAL and preset != "default" and _meets_defaults(sol):
+        status = Status.OPTIMAL  # stopped short of the preset, but within Clarabel's own 1e-8
     if form == "sos":
         x = np.array(sol.x)
         y = -np.array(sol.z)[:m]
@@ -133,12 +164,33 @@ def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
         pobj = dobj = float("nan")
     else:
         pobj, dobj = float(c @ x), float(b @ y)
-    return SolverResult(
+    out = SolverResult(
         status=status, x=x, y=y, primal_objective=pobj, dual_objective=dobj,
         solver="clarabel", solver_version=clarabel.__version__, solve_seconds=0.0,
         cpu_seconds=0.0, peak_rss_mb=0.0, iterations=int(sol.iterations),
-        raw_status=str(sol.status), log=text, info={"form": form},
+        raw_status=str(sol.status), log=text, info={"form": form, "preset": preset},
     )
+    if status is not Status.OPTIMAL and "preset" not in given and preset != "default":
+        # the default preset's last iterates went astray (Clarabel returns the last one):
+        # solve again at Clarabel's own tolerances and keep that if it converged
+        again = _run(program, {**given, "preset": "default"}, verbose)
+        if again.status is Status.OPTIMAL:
+            again.info["fallback"] = f"preset {preset} ended {sol.status}; re-solved with preset default"
+            again.log = text + again.log
+            return again
+    return out
+
+
+def _meets_defaults(sol) -> bool:
+    """The solution meets Clarabel's default tolerances (1e-8: residuals and relative gap)."""
+    d = DEFAULT_TOL
+    try:
+        p, q = float(sol.obj_val), float(sol.obj_val_dual)
+        gap = abs(p - q)
+        return (float(sol.r_prim) <= d and float(sol.r_dual) <= d
+                and (gap <= d or gap <= d * min(abs(p), abs(q))))
+    except (TypeError, ValueError, AttributeError):
+        return False
 
 
 register(Backend(
@@ -154,6 +206,8 @@ register(Backend(
 def check_setting(key, value) -> str | None:
     """Why ``value`` cannot be Clarabel setting ``key`` (None if it can, or if
     Clarabel is not installed); unknown keys are left to :func:`solve`."""
+    if key == "preset":
+        return None if value in PRESETS else f"preset must be one of {sorted(PRESETS)}"
     if key in _OWN:
         return None if value in ("sos", "moment") else "form must be 'sos' or 'moment'"
     try:

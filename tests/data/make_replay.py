@@ -1,7 +1,8 @@
 """Record the solves behind ``tests/data/replay_cubic1d.json`` (the ``test-replay`` fake back-end).
 
 Runs ``bound(examples/cubic1d.toml, order 3)`` - the main SOS solve and every margin
-re-solve it asks for - with Clarabel, and writes each program's hash (tests/fakes.py:
+re-solve it asks for - with Clarabel, then the margin re-solve of the ladder's first
+rung (which the liars and ``test-lie-first`` answer with), and writes each program's hash (tests/fakes.py:
 program_key), shape, status and the x, y vectors as hex floats. Re-run it when the builder
 changes the conic program (the replay test then says so):
 
@@ -47,6 +48,12 @@ def main() -> None:
     r = bound(problem, ORDER, solver="record-clarabel")
     if r.certified != "proved":
         raise SystemExit(f"the recorded run is not proved ({r.certified}); not writing")
+    from sosvv.bound import DEFAULT_BACKOFFS
+    from sosvv.relaxation.sos import SOSRelaxation
+
+    if not any(s["margin_gamma"] is not None for s in solves):  # the first rung's re-solve
+        gfix = r.dual_bound + DEFAULT_BACKOFFS[0] * abs(r.dual_bound) + 1e-9
+        record(r.relaxation.program.with_margin(SOSRelaxation.GAMMA, gfix), {}, False)
     import clarabel as cl
 
     doc = {"about": "Clarabel solves of bound(examples/cubic1d.toml, order 3), replayed by "

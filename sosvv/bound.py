@@ -40,6 +40,12 @@ from .solvers import SolverResult, Status, solve
 # up to back-off 0.3, proved at back-off 1). A rung that fails costs one margin re-solve.
 DEFAULT_BACKOFFS = (1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 3e-2, 1e-1, 3e-1, 1.0, 3.0)
 CLAIM_ULPS = 4  # the claim: the checker's gamma_proved (a float near it) plus this many ulps
+# Facial reduction: a Gram diagonal entry at most FACE_TOL x max(1, the block's largest
+# diagonal) marks a numerically zero row (a direction the identities force to ~0, e.g. the
+# constant monomial when the worst case is an equilibrium in X0). When the checker rejects an
+# attempt, the same solution without those monomials (rows and columns dropped; what they
+# carried goes to the exact residual) is checked once more before the next rung.
+FACE_TOL = 1e-8
 
 # Absolute back-offs, as fractions of the cost's magnitude S on X (see
 # _cost_scale), tried only when |gamma*| <= TINY_GAMMA * S. A cost that is
@@ -63,6 +69,7 @@ class MarginResult:
     solve_seconds: float
     attempt: str = ""  # which attempt made it: "first-solve", "back-off 1e-07", "floor 1e-08", ...
     claim: float | None = None  # the claim's bound set by the two-pass check (None: claim_bound)
+    report: object = field(default=None, repr=False)  # the checker's last report on it
 
 
 @dataclass
@@ -204,9 +211,10 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
         say(f"order {order}: first solve's own Gram matrices (gamma {first.gamma:.9g}, lambda "
             f"{first.min_eigenvalue:.3g}): checker: {out.certified}"
             + ("" if out.certified_bound is None else f" at {out.certified_bound:.9g}"))
+        _try_face(out, first, None, None, say, targets[0][1])
         if out.certified == "proved":
             targets = []
-    for mg, gfix in targets:
+    for k, (mg, gfix) in enumerate(targets):
         floor = mg[1] if isinstance(mg, tuple) else None
         mg = None if isinstance(mg, tuple) else mg
         say(f"order {order}: margin re-solve with gamma fixed at {gfix:.6g}"
@@ -227,6 +235,8 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
             _keep(out, cand, mg, floor, *_check_in_memory(out, cand))
             say(f"order {order}: gamma {gfix:.6g}: lambda {lam:.3g}, checker: {out.certified}"
                 + "".join(f"; {c}" for c in out.conclusions))
+            _try_face(out, cand, mg, floor, say,  # the last rung: one more step of its size
+                      targets[k + 1][1] if k + 1 < len(targets) else gfix + max(gfix - dual, 0.0))
             if out.certified == "proved":
                 break
         else:
@@ -239,6 +249,55 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
             first_verdict = _check_in_memory(out, first)
         _keep(out, first, None, None, *(first_verdict or ()))
     return out
+
+
+def facial_reduction(m: MarginResult, tol: float | None = None) -> MarginResult | None:
+    """``m`` without the Gram monomials whose diagonal entry is at most ``tol`` (default
+    FACE_TOL) x max(1, the block's largest diagonal) in absolute value (None if there are
+    none; a clearly negative diagonal is no zero row): their rows and columns are dropped, and
+    a block with no monomial left is dropped whole (the checker then charges everything it
+    carried as residual)."""
+    import dataclasses
+
+    tol = FACE_TOL if tol is None else tol
+    grams, dropped = [], 0
+    for ob in m.solution.grams:
+        new = []
+        for mu, Q in ob:
+            d = np.diag(Q)
+            keep = np.abs(d) > tol * max(1.0, float(np.max(np.abs(d), initial=0.0)))
+            if keep.all():
+                new.append((mu, Q))
+            elif keep.any():
+                new.append((dataclasses.replace(mu, basis=mu.basis[keep]), Q[np.ix_(keep, keep)]))
+            dropped += int((~keep).sum())
+        grams.append(new)
+    if not dropped:
+        return None
+    sol = dataclasses.replace(m.solution, grams=grams)
+    return dataclasses.replace(m, solution=sol, claim=None, report=None,
+                               attempt=f"{m.attempt} + facial reduction ({dropped} monomials)",
+                               min_eigenvalue=float(min(gram_min_eigenvalues(sol), default=0.0)))
+
+
+def _try_face(out: OrderResult, m: MarginResult, backoff, floor, say, beat: float) -> None:
+    """After the checker rejected ``m`` at a Gram block: check its facial reduction, and keep
+    it if proved at most ``beat`` (the next rung's gamma, which no later proof can undercut;
+    this also refuses the trivial bounds a reduction to almost nothing proves)."""
+    if out.certified == "proved" or out.margin is not m:
+        return
+    refuted = [o for lv in (m.report.levels if m.report is not None else ())
+               for o in lv.obligations if o.failing_block is not None]
+    red = facial_reduction(m) if refuted else None
+    if red is None:
+        return
+    verdict = _check_in_memory(out, red)
+    say(f"order {out.order}: {red.attempt}: checker: {verdict[0]}"
+        + ("" if verdict[1] is None else f" at {verdict[1]:.9g}"))
+    if verdict[0] == "proved" and verdict[1] <= beat:
+        _keep(out, red, backoff, floor, *verdict)
+    elif verdict[0] == "proved":
+        out.notes.append(f"{red.attempt} proved only at {verdict[1]:.9g}, above the next rung")
 
 
 def _first_solve(relax: SOSRelaxation, res: SolverResult) -> MarginResult:
@@ -288,6 +347,7 @@ def _check_in_memory(result: OrderResult, m: MarginResult):
             rep2 = _report(result, m, tight)
             if rep2.category == "proved" or rep.category != "proved":
                 rep, claim = rep2, tight
+    m.report = rep
     lv = rep.level("A")
     proved = lv.gamma_proved_float if (rep.category == "proved" and lv is not None) else None
     return rep.category, proved, list(rep.conclusions), claim

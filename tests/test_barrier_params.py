@@ -124,7 +124,8 @@ def test_f16_case1_with_the_papers_effectiveness_interval_has_a_proved_barrier(t
 
 
 # ------------------------------------------------------------ absolute back-off floor
-def test_zero_cost_bound_is_proved_thanks_to_the_absolute_floor():
+def test_zero_cost_bound_is_proved_thanks_to_the_absolute_floor(monkeypatch):
+    from sosvv import bound as B
     from sosvv.bound import bound
 
     problem, _ = load_problem(EXAMPLES / "prajna.toml")
@@ -132,7 +133,9 @@ def test_zero_cost_bound_is_proved_thanks_to_the_absolute_floor():
     assert r.certified == "proved", r.notes
     assert 0 < r.certified_bound < 1e-6  # the cost is 0: a bound near zero, not a loose one
     assert any("absolute back-offs" in n for n in r.notes)
-    # without the absolute 1e-9 of every rung, only the floors create slack
+    # without the absolute 1e-9 of every rung and without facial reduction (which proves
+    # the first solve here, at ~6e-13), only the floors create slack
+    monkeypatch.setattr(B, "FACE_TOL", 0.0)
     r = bound(problem, 1, margin_abs=0.0)
     assert r.certified == "proved" and 0 < r.certified_bound < 1e-6, r.notes
     assert r.floor is not None and r.backoff is None  # the kept solution is a floor's

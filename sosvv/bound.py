@@ -70,6 +70,7 @@ class MarginResult:
     attempt: str = ""  # which attempt made it: "first-solve", "back-off 1e-07", "floor 1e-08", ...
     claim: float | None = None  # the claim's bound set by the two-pass check (None: claim_bound)
     report: object = field(default=None, repr=False)  # the checker's last report on it
+    backoff: float | None = None  # the relative back-off of its re-solve (None: first solve, floor)
 
 
 @dataclass
@@ -230,7 +231,8 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
         what = (f"floor {floor:g}" if floor is not None else f"back-off {mg:g}" if mg is not None
                 else f"gamma {gfix:g}")
         cand = MarginResult(gfix, lam, mres.status, relax.recover(x), x,
-                            residual_allowance(relax, x), mres.solve_seconds, attempt=what)
+                            residual_allowance(relax, x), mres.solve_seconds, attempt=what,
+                            backoff=mg)
         if certify:
             _keep(out, cand, mg, floor, *_check_in_memory(out, cand))
             say(f"order {order}: gamma {gfix:.6g}: lambda {lam:.3g}, checker: {out.certified}"
@@ -386,12 +388,10 @@ def _document(result: OrderResult, m: MarginResult, *, command=None, safety: flo
     if claim is None:
         claim = m.claim
     bnd = claim if claim is not None else claim_bound(m.solution.gamma, m.allowance, safety)
-    backoff = (None if m.attempt == "first-solve" or m.attempt.startswith("floor")
-               else getattr(result, "backoff", None))
     info = {"status": result.status.value, "raw_status": result.result.raw_status,
             "gamma_star": repr(result.dual_bound), "moment_bound": repr(result.primal_bound),
             "margin_status": m.status.value, "margin_lambda": repr(m.min_eigenvalue),
-            "backoff": repr(backoff), "attempt": m.attempt or "first-solve"}
+            "backoff": repr(m.backoff), "attempt": m.attempt or "first-solve"}
     return build_certificate(result.relaxation, m.solution, bound=bnd, solver=result.result.solver,
                              solver_version=result.result.solver_version, solver_info=info,
                              command=command)

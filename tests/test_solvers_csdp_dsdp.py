@@ -94,14 +94,16 @@ def test_csdp_certificate_is_proved_end_to_end(tmp_path):
     from sosvv.checker import verify_file
 
     prob, _ = load_problem(EXAMPLES / "vdp2.toml")
-    r = bound(prob, 2, solver="csdp", margin=(1e-6,))  # CSDP is accurate enough for 1e-6
-    assert r.result.solver == "csdp" and r.certified == "proved" and r.backoff == 1e-6
+    r = bound(prob, 2, solver="csdp", margin=(1e-6,))
+    # CSDP's own Gram matrices are strictly inside the cone: the first solve is the certificate
+    assert r.result.solver == "csdp" and r.certified == "proved" and r.attempt == "first-solve"
+    assert r.backoff is None
     path = write_order_certificate(r, tmp_path / "vdp2_d2_csdp.json")
     rep = verify_file(path)
     assert rep.category == "proved"
     lv = rep.level("A")
     assert lv.gamma_proved_float >= r.dual_bound  # never below the solver's gamma*
-    assert lv.gamma_proved_float <= r.dual_bound * (1 + 1e-5)
+    assert lv.gamma_proved_float <= r.dual_bound * (1 + 1e-9)
 
 
 # ----------------------------------------------------------------- statuses

@@ -228,6 +228,7 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
             out.notes.append(f"margin re-solve (gamma {gfix:.6g}) failed: {mres.status.value}")
             continue
         x, lam = mprog.unmargin(mres.x)
+        x = project(relax, x)
         what = (f"floor {floor:g}" if floor is not None else f"back-off {mg:g}" if mg is not None
                 else f"gamma {gfix:g}")
         cand = MarginResult(gfix, lam, mres.status, relax.recover(x), x,
@@ -302,13 +303,41 @@ def _try_face(out: OrderResult, m: MarginResult, backoff, floor, say, beat: floa
         out.notes.append(f"{red.attempt} proved only at {verdict[1]:.9g}, above the next rung")
 
 
+def project(relax: SOSRelaxation, x: np.ndarray) -> np.ndarray:
+    """``x`` moved (least-norm, in floating point, gamma kept) onto the identities ``A x = b``.
+
+    The checker absorbs the exact residual into s0 alone; a solver's residual (CSDP: ~1e-10)
+    can then exceed the smallest eigenvalue of s0 (~1e-11) although the solution is strictly
+    inside the cone once the correction is spread over every entry. Two sweeps of
+    ``x -= A' (A A')^-1 (A x - b)`` over the columns other than gamma bring the residual to
+    rounding level (cubic4 d=3, CSDP: 1.4e-10 -> 7.6e-15, the first solve then proved at gamma*).
+    ``x`` itself is returned when the factorisation fails or the residual does not shrink."""
+    import scipy.sparse.linalg as spl
+
+    P = relax.program
+    A = P.A.tocsc()
+    cols = np.flatnonzero(np.arange(A.shape[1]) != SOSRelaxation.GAMMA)
+    A1 = A[:, cols]
+    try:
+        lu = spl.splu((A1 @ A1.T).tocsc())
+        y = np.array(x, dtype=float)
+        for _ in range(2):
+            y[cols] -= A1.T @ lu.solve(A @ y - P.b)
+    except (RuntimeError, ValueError, MemoryError):  # singular or too large: leave x alone
+        return x
+    before = float(np.abs(A @ x - P.b).max(initial=0.0))
+    after = float(np.abs(A @ y - P.b).max(initial=0.0))
+    return y if np.isfinite(after) and after < before else x
+
+
 def _first_solve(relax: SOSRelaxation, res: SolverResult) -> MarginResult:
     """The first solve's own solution as a certificate candidate (attempt "first-solve")."""
     from .certificate import residual_allowance
 
-    sol = relax.recover(res.x)
+    x = project(relax, res.x)
+    sol = relax.recover(x)
     return MarginResult(float(sol.gamma), float(min(gram_min_eigenvalues(sol), default=0.0)),
-                        res.status, sol, res.x, residual_allowance(relax, res.x), 0.0,
+                        res.status, sol, x, residual_allowance(relax, x), 0.0,
                         attempt="first-solve")
 
 

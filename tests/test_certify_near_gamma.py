@@ -85,3 +85,17 @@ def test_facial_reduction_drops_only_numerically_zero_rows(tol):
             kept = [tuple(e) for e in mu2.basis]
             assert kept == [tuple(e) for e, s in zip(mu.basis, small) if not s]
             assert (Q2 == Q[~small][:, ~small]).all()  # the kept entries are the solver's
+
+
+def test_projection_moves_a_solution_onto_the_identities_and_keeps_gamma():
+    from sosvv.bound import project
+    from sosvv.relaxation.sos import SOSRelaxation
+
+    problem, _ = load_problem(ROOT / "examples" / "cubic1d.toml")
+    r = bound(problem, 3, solver="clarabel", margin=None, certify=False)
+    P, x = r.relaxation.program, r.result.x
+    y = project(r.relaxation, x)
+    before, after = abs(P.A @ x - P.b).max(), abs(P.A @ y - P.b).max()
+    assert after < before and after <= 1e-14
+    assert y[SOSRelaxation.GAMMA] == x[SOSRelaxation.GAMMA]  # the bound is not touched
+    assert abs(y - x).max() <= 100 * before  # a correction of the residual's size

@@ -265,7 +265,7 @@ def test_default_orders_follow_the_dynamics_degree(tmp_path):
 
 @pytest.mark.parametrize("threshold,verdict,says", [
     ("0.2", "REFUTED", "threshold 0.2 m^2: NOT MET: a simulated trajectory reaches 0.33"),
-    ("0.5", "VALIDATED", "threshold 0.5 m^2: MET: proved cost <= 0.333334 m^2 <= 0.5"),
+    ("0.5", "VALIDATED", "threshold 0.5 m^2: MET: proved cost <= 0.333333 m^2 <= 0.5"),
 ])
 def test_validate_says_whether_the_threshold_is_met(threshold, verdict, says):
     import re
@@ -290,7 +290,7 @@ def test_bounds_carry_the_cost_unit(tmp_path):
     r = run("bound", str(EX / "cubic1d.toml"), "--order", "3", "--worst", "--quiet")
     assert r.returncode == 0, r.stderr
     assert "bounds in m^2" in r.stdout.splitlines()[0]
-    assert "simulated cost 0.333333 m^2; bound 0.333334 m^2" in r.stdout
+    assert "simulated cost 0.333333 m^2; bound 0.333333 m^2" in r.stdout
     doc = json.loads(run("bound", str(EX / "cubic1d.toml"), "--order", "2", "--json",
                          "--quiet").stdout)
     assert doc["cost_unit"] == "m^2"
@@ -309,7 +309,7 @@ def test_bound_table_fits_in_100_columns(tmp_path):
     r = run("bound", str(EX / "cubic1d.toml"), "--order", "3", "--quiet", "--certificate-dir",
             str(tmp_path), "--verify")
     (row,) = [ln for ln in r.stdout.splitlines() if ln.strip()[:1].isdigit()]
-    tail = "  cubic1d-d3.json [proved <= 0.333334]"  # the file's name; its folder once, above
+    tail = "  cubic1d-d3.json [proved <= 0.333333]"  # the file's name; its folder once, above
     assert row.endswith(tail) and len(row) - len(tail) <= 75
     assert f"certificates: {tmp_path}" in r.stdout
     wide = run("bound", str(EX / "cubic1d.toml"), "--order", "3", "--quiet", "--verbose")

@@ -57,17 +57,19 @@ from pathlib import Path
 import sympy as sp
 
 from . import nonpoly
+from . import problemschema as schema
 from .errors import ModelError, ProblemFileError
 from .model import Box, Cell, Problem, Semialgebraic, State
 
-_TOP = {"name", "time", "states", "X", "X0", "XT", "XU", "cost", "cells", "relaxation",
-        "description", "parameters", "model", "nonpolynomial"}
-_TIME = {"symbol", "horizon", "unit"}
-_STATE = {"name", "unit"}
-_SET = {"box", "constraints"}
-_COST = {"terminal", "running"}
-_CELL = {"name", "dynamics", "region"}
-_RELAX = {"orders", "solver", "margin", "settings"}
+# The allowed keys come from the schema the reference page is generated from
+# (sosvv/problemschema.py, book/problem-file.md): one list, no drift.
+_TOP = schema.allowed("")
+_TIME = schema.allowed("time")
+_STATE = schema.allowed("states")
+_SET = schema.allowed("X")
+_COST = schema.allowed("cost")
+_CELL = schema.allowed("cells")
+_RELAX = schema.allowed("relaxation")
 
 
 @dataclass(frozen=True)
@@ -152,7 +154,7 @@ def _limit(ctx, field, name, value, what):
 
 _TOKEN = re.compile(r"\s*(?:([0-9]+\.?[0-9]*(?:[eE][+-]?[0-9]+)?|\.[0-9]+(?:[eE][+-]?[0-9]+)?)"
                     r"|([^\W\d]\w*)|(\*\*|[-+*/^(),]))")
-_NONPOLY = {"degree"}
+_NONPOLY = schema.allowed("nonpolynomial")
 # Allowed functions (non-polynomial dynamics, sosvv/nonpoly.py): a name here may be called in
 # a cell's dynamics; nothing else but the declared names is looked up.
 _FUNCTIONS = nonpoly.FILE_FUNCTIONS
@@ -579,7 +581,7 @@ def load_problem(path, limits: ProblemLimits | None = None) -> tuple[Problem, di
     except tomllib.TOMLDecodeError as exc:
         raise ProblemFileError(f"{path}: not valid TOML: {exc}") from None
     _check_keys(ctx, "<top>", data, _TOP)
-    for req in ("time", "states", "X", "X0", "cost", "cells"):
+    for req in schema.required(""):
         if req not in data:
             ctx.fail(req, "is required")
     tm = data["time"]

@@ -12,3 +12,11 @@ chapters:
   - file: f16-cases
   - file: performance
   - file: reproducing
+  - file: reference/index
+    sections:
+      - file: problem-file
+      - file: reference/certificate-format
+      - file: reference/certificate-kinds
+      - file: reference/limits
+      - file: reference/ci
+      - file: reference/f16-model

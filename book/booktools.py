@@ -42,9 +42,11 @@ def scratch() -> Path:
 
 
 def sh(command: str, expect=(0,), cwd: Path | None = None, show: bool = True,
-       wrap: int | None = None) -> subprocess.CompletedProcess:
+       wrap: int | None = 88) -> subprocess.CompletedProcess:
     """Run ``command`` (a string starting with ``sosvv``) in ``cwd`` (default: the
-    repository root), print it and its output as a terminal would show them."""
+    repository root), print it and its output as a terminal would show them, its
+    lines wrapped at ``wrap`` columns (the width of a code line at 1280 px; None:
+    as they are, for tables)."""
     argv = shlex.split(command)
     if argv and argv[0] == "sosvv" and shutil.which("sosvv") is None:
         argv = [sys.executable, "-m", "sosvv.cli", *argv[1:]]
@@ -136,3 +138,26 @@ def _wrap(text: str, width: int) -> str:
 def show(report) -> None:
     """Print a checker report (or anything with ``to_text()``) as :func:`report_text` formats it."""
     print(report_text(report))
+
+
+def mc_convergence(case: int) -> tuple[Markdown, dict]:
+    """The F-16 Monte-Carlo of one case at several steps, as recorded by
+    ``benchmarks/mc_convergence.py`` in ``benchmarks/results/mc_convergence.json``:
+    a table (per loop and model, at each step: trajectories that leave X, and the
+    maximum cost over those that stay in X) and the rows by (controller, model, step)."""
+    import json
+
+    doc = json.loads((ROOT / "benchmarks" / "results" / "mc_convergence.json").read_text())
+    rows = {(r["controller"], r["model"], r["step"]): r for r in doc["rows"] if r["case"] == case}
+    steps = sorted({h for _, _, h in rows}, reverse=True)
+    book = doc["book_step"]
+    out = []
+    for ctl, model in dict.fromkeys((c, m) for c, m, _ in rows):
+        line = {"loop": ctl, "model": model}
+        for h in steps:
+            r = rows[ctl, model, h]
+            j = "—" if r["max_cost_in_X"] is None else f"{r['max_cost_in_X']:.4g}"
+            name = f"{h * 1e3:g} ms" + (" (used)" if h == book else "")
+            line[name] = f"{r['left_X']}/{r['trajectories']}; {j}"
+        out.append(line)
+    return table(out), rows

@@ -2,7 +2,8 @@
 # Build the book offline and check the result.
 #   book/build.sh            (from anywhere; installs nothing: pip install -e '.[book]' first)
 #   book/build.sh --fresh    (empty the execution cache first: execute every chapter)
-# Fails on: any Sphinx warning (-W), any failing cell (raise_on_error; a cell
+# Fails on: a stale book/problem-file.md (generated from sosvv/problemschema.py),
+# any Sphinx warning (-W), any failing cell (raise_on_error; a cell
 # error is never cached, so it fails every build until fixed), and any problem
 # book/check_html.py finds in the HTML (remote scripts/stylesheets, missing
 # images, error outputs, toc pages missing or not executed).
@@ -44,6 +45,9 @@ if ! command -v jupyter-book >/dev/null 2>&1; then
   exit 1
 fi
 start=$(date +%s)
+# The problem-file reference page is generated from the loader's schema; a stale
+# page fails the build (regenerate: python3 -m sosvv.problemschema --write book/problem-file.md).
+python3 -m sosvv.problemschema --check book/problem-file.md
 cache=book/_build/.jupyter_cache
 keyfile=$cache/sosvv-book.key
 key=$(python3 book/cache_key.py)

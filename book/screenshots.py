@@ -188,6 +188,9 @@ class Browser:
         await self.eval(WAIT_MATH, promise=True)
         await asyncio.sleep(0.3)
         m = json.loads(await self.eval(MEASURE))
+        for k in ("cut", "scrolls"):   # a label cut inside a surrogate pair: repair it
+            m[k] = [x.encode("utf-16", "surrogatepass").decode("utf-16", "replace")
+                    for x in m[k]]
         shot = await self.call("Page.captureScreenshot", format="png", captureBeyondViewport=True,
                                clip={"x": 0, "y": 0, "width": width, "height": m["height"],
                                      "scale": 1})

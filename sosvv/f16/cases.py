@@ -46,6 +46,7 @@ from sosvv.f16.controllers import (
 )
 from sosvv.f16.fit import PolynomialFit, RowFit, fit_rows
 from sosvv.f16.montecarlo import (
+    STEP,
     MonteCarloResult,
     SimModel,
     grid_samples,
@@ -186,7 +187,7 @@ class CaseSpec:
         grid: int = 11,
         random: int = 0,
         seed: int = 0,
-        step: float = 1e-3,
+        step: float = STEP,
     ) -> MonteCarloResult:
         """Monte-Carlo on ``model`` ("poly": the Problem's dynamics, or "full") over a
         grid of X0 (``grid`` points on each axis wider than 1e-2, the midpoint on the

@@ -29,6 +29,14 @@ import numpy as np
 
 from sosvv.errors import ModelError
 
+STEP = 1e-3
+"""The fixed step (s) of every Monte-Carlo of the F-16 loops: the default of
+:func:`integrate`, :func:`monte_carlo`, ``CaseSpec.monte_carlo`` and
+``reproduce``, and the step of every simulation in the book. At this step the
+counts of trajectories leaving X on the 11 x 11 grids of cases 1-3 are the same
+as at half of it (``benchmarks/mc_convergence.py``,
+``benchmarks/results/mc_convergence.json``)."""
+
 
 @dataclass(frozen=True)
 class SimModel:
@@ -118,7 +126,7 @@ def integrate(
     model: SimModel,
     X0: np.ndarray,
     *,
-    step: float = 1e-3,
+    step: float = STEP,
     divergence_factor: float = 100.0,
     horizon: float | None = None,
     record_every: int = 0,
@@ -172,7 +180,7 @@ def random_samples(box: np.ndarray, n: int, seed: int = 0) -> np.ndarray:
     return box[:, :1] + (box[:, 1:] - box[:, :1]) * rng.random((box.shape[0], n))
 
 
-def monte_carlo(model: SimModel, X0: np.ndarray, *, step: float = 1e-3) -> MonteCarloResult:
+def monte_carlo(model: SimModel, X0: np.ndarray, *, step: float = STEP) -> MonteCarloResult:
     """Vectorised Monte-Carlo: maximum terminal cost over the columns of X0."""
     t0, c0 = time.perf_counter(), time.process_time()
     XT, diverged, left, _ = integrate(model, X0, step=step)
@@ -225,7 +233,7 @@ def compare_with_paper_method(
     model: SimModel,
     X0: np.ndarray,
     *,
-    step: float = 1e-3,
+    step: float = STEP,
     baseline_step: float = 1e-4,
     baseline_trajectories: int = 2,
     baseline_seconds_of_flight: float = 0.2,
@@ -276,6 +284,7 @@ def compare_with_paper_method(
 
 __all__ = [
     "MonteCarloResult",
+    "STEP",
     "SimModel",
     "SpeedComparison",
     "compare_with_paper_method",

@@ -21,6 +21,7 @@ from pathlib import Path
 
 from sosvv.checker.verify import NO_TRAJECTORY_STAYS
 from sosvv.f16.cases import CASES, CONTROLLERS, build_case
+from sosvv.f16.montecarlo import STEP
 
 
 @dataclass(frozen=True)
@@ -66,7 +67,7 @@ def reproduce(
     verify: bool = True,
     monte_carlo_grid: int = 11,
     full_model_monte_carlo: bool = True,
-    monte_carlo_step: float = 1e-3,
+    monte_carlo_step: float = STEP,
     isolate: bool = True,
     progress: Callable[[str], None] | None = None,
     **case_kwargs,

@@ -180,6 +180,7 @@ class Browser:
         return r.get("result", {}).get("value")
 
     async def shoot(self, url: str, width: int, height: int = 900):
+        await self.call("Emulation.clearDeviceMetricsOverride")
         await self.call("Emulation.setDeviceMetricsOverride", width=width, height=height,
                         deviceScaleFactor=1, mobile=width < 600)
         self.events.clear()
@@ -244,8 +245,10 @@ async def run(a) -> int:
     lines, bad = [], 0
     try:
         await br.start()
-        for p in pages:
-            for w in (int(x) for x in a.widths.split(",")):
+        # one width at a time: after a phone-width (mobile) emulation Chromium keeps
+        # a wider layout viewport for the next desktop-width page
+        for w in (int(x) for x in a.widths.split(",")):
+            for p in pages:
                 m, png = await br.shoot((html / f"{p}.html").as_uri(), w)
                 files = tiles(png, out, f"{p.replace('/', '--')}-{w}", a.tile)
                 wide = m["page_width"] > m["window"] + 1

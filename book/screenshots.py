@@ -188,6 +188,9 @@ class Browser:
         await self.wait_event("Page.loadEventFired")
         await self.eval(WAIT_MATH, promise=True)
         await asyncio.sleep(0.3)
+        # the theme may scroll the window sideways (scrolling the active toc entry
+        # into view): shoot from the top left corner
+        await self.eval("window.scrollTo(0, 0)")
         m = json.loads(await self.eval(MEASURE))
         for k in ("cut", "scrolls"):   # a label cut inside a surrogate pair: repair it
             m[k] = [x.encode("utf-16", "surrogatepass").decode("utf-16", "replace")

@@ -13,3 +13,13 @@ chapters:
   - file: performance
   - file: splitting
   - file: reproducing
+  - file: reference/index
+    sections:
+      - file: problem-file
+      - file: reference/certificate-format
+      - file: reference/certificate-kinds
+      - file: reference/limits
+      - file: reference/ci
+      - file: reference/f16-model
+      - file: reference/splitting
+      - file: reference/names

@@ -130,6 +130,10 @@ def cmd_bound(args) -> int:
                "certified_bound": r.certified_bound, "certified_excess": r.certified_excess,
                "checker": r.certified, "backoff": r.backoff,
                "verdict": verdict, "notes": r.notes, "conclusions": r.conclusions}
+        if robust:
+            row["eps_max"] = problem.max_model_error
+        if robust and getattr(args, "nominal", False):
+            row["nominal"] = _nominal_row(args, problem, d, solver, settings, margin, prog)
         rows.append(row)
         if not args.json:
             cb = _fmt(r.certified_bound) if r.certified_bound is not None else (r.certified or "-")
@@ -140,6 +144,11 @@ def cmd_bound(args) -> int:
                   f"{r.peak_rss_mb:8.0f}  {_esc(cert)}", flush=True)
             for c in r.conclusions:
                 print(f"{'':>5} => {_esc(c)} (proved by the checker)")
+            if "nominal" in row:
+                print(f"{'':>5}    {_nominal_text(row['nominal'], r)}")
+            if robust:
+                print(f"{'':>5}    eps <= {problem.max_model_error:.3g} (largest model error, "
+                      "normalised units)")
             if robust and r.certified == "proved":
                 print(f"{'':>5} => the bound holds for the non-polynomial system itself, with the "
                       "model error eps stated above (the checker re-proved |F - p| <= eps)")
@@ -167,6 +176,45 @@ def cmd_bound(args) -> int:
         print("(dual/primal: solver numbers, not proofs; certified: proved by the independent checker "
               "on the margin solution; --certificate-dir DIR --verify writes and re-checks the files)")
     return worst
+
+
+def _nominal_row(args, problem, d, solver, settings, margin, prog) -> dict:
+    """--nominal: the same order on the polynomial model alone (eps forced to 0)."""
+    from .bound import bound, write_order_certificate
+
+    nom = problem.nominal()
+    try:
+        r = bound(nom, d, solver=solver, settings=settings, margin=margin, primal=args.primal,
+                  verbose=args.log, progress=prog, certify=not args.no_margin)
+    except SosvvError as exc:
+        return {"error": str(exc)}
+    out = {"dual_bound": r.dual_bound, "certified_bound": r.certified_bound,
+           "checker": r.certified, "status": r.status.value, "certificate": None,
+           "about": "the polynomial model only (eps = 0), not the non-polynomial system"}
+    if args.certificate_dir and r.margin is not None:
+        path = output_path(args.certificate_dir, f"{nom.name}-d{d}")
+        write_order_certificate(r, path)
+        out["certificate"] = str(path)
+        if args.verify:
+            out["verdict"] = _verify_file(path)
+    return out
+
+
+def _nominal_text(nom: dict, r) -> str:
+    """One line: the polynomial model's bound (eps = 0) beside the robust one, and the growth."""
+    if "error" in nom:
+        return f"polynomial model (eps = 0): error: {_esc(nom['error'])}"
+    cb = nom["certified_bound"]
+    b0 = cb if cb is not None else nom["dual_bound"]
+    b1 = r.certified_bound if r.certified_bound is not None else r.dual_bound
+    what = "certified" if cb is not None else "solver's number, not certified"
+    grow = ""
+    if b0 is not None and b1 is not None:
+        grow = f"; growth from eps = 0 to the rigorous eps: {_fmt(b1 - b0)}"
+        if b0 > 0:
+            grow += f" (x{b1 / b0:.3g})"
+    return (f"polynomial model (eps = 0): bound {_fmt(b0)} ({what}; for the polynomial model "
+            f"only){grow}")
 
 
 def _bound_plots(args, problem, done, w_last, robust) -> None:
@@ -510,6 +558,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="per order, the worst-case initial state (from the initial measure's "
                    "moments, the value function's maxima on X0 and a local search), its "
                    "simulated cost and the gap to the bound; a simulation, not a proof")
+    b.add_argument("--nominal", action="store_true",
+                   help="non-polynomial problems: per order, also solve the polynomial models "
+                   "alone (eps forced to 0) and print that bound (about the polynomial model "
+                   "only) beside the robust one (about the system), and the growth between them")
     b.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     b.set_defaults(func=cmd_bound)
 

@@ -273,8 +273,14 @@ class Problem:
     name : str
     check_cells : bool, prove that the cells cover X exactly and sample-check them for
         overlaps (default True)
-    model_degree : int, degree of the polynomial model of each non-polynomial dynamics row
-        (sin, cos, exp, tanh, division; see :mod:`sosvv.nonpoly`), default 3
+    model_degree : int, or a dict state -> int, degree of the polynomial model of each
+        non-polynomial dynamics row (sin, cos, exp, tanh, division; see :mod:`sosvv.nonpoly`),
+        default 3
+    model_auto : bool, the degree is a cap: per cell and row the lowest degree whose eps is
+        within a factor 1.25 of the smallest over 0..cap is used (default False)
+    model_polynomials : bool, polynomial rows of higher degree than their model degree are
+        modelled too (a lower-degree fit with a rigorous eps), so that the low relaxation
+        orders exist (default False: polynomial rows are kept exactly)
     """
 
     def __init__(
@@ -295,6 +301,8 @@ class Problem:
         cell_samples=20000,
         parameters=None,
         model_degree=None,
+        model_auto=False,
+        model_polynomials=False,
     ):
         self.name = str(name)
         self.states = [s if isinstance(s, State) else State(sp.Symbol(str(s))) for s in states]
@@ -348,11 +356,44 @@ class Problem:
         self.running_cost = sp.sympify(running_cost)
         self.time_unit = time_unit
         self.model_degree = model_degree
+        self.model_auto = bool(model_auto)
+        self.model_polynomials = bool(model_polynomials)
+        if isinstance(model_degree, dict):
+            unknown = sorted(str(k) for k in model_degree if sp.Symbol(str(k)) not in self.symbols)
+            if unknown:
+                raise ModelError(f"{name}: model degree given for unknown state(s) {unknown}")
         self._normalized = self._normalize()
         if check_cells:
             check_cover(self._normalized)  # exact, one cell included
             if len(self.cells) > 1:
                 check_partition(self._normalized, samples=cell_samples)
+
+    @property
+    def max_model_error(self) -> float:
+        """The largest eps of any non-polynomial cell and row (normalised units; 0: none)."""
+        return max((float(e) for c in self._normalized.cells for e in (c.model_error or ())),
+                   default=0.0)
+
+    def nominal(self) -> Problem:
+        """The same problem with every eps forced to 0: the polynomial models alone, without
+        their error bounds. Its bounds (and certificates) are about the polynomial model
+        only, not about the non-polynomial system; named ``NAME-model``."""
+        import copy
+        import dataclasses
+
+        q = copy.copy(self)
+        q.name = f"{self.name}-model"
+        cells = [dataclasses.replace(c, model_error=None, expressions=None)
+                 for c in self._normalized.cells]
+        q._normalized = dataclasses.replace(self._normalized, name=q.name, cells=cells)
+        return q
+
+    def _row_degree(self, state) -> int:
+        """The model degree of the row of ``state`` (the cap when ``model_auto``)."""
+        d = self.model_degree
+        if isinstance(d, dict):
+            d = {str(k): v for k, v in d.items()}.get(str(state))
+        return nonpoly.DEFAULT_DEGREE if d is None else d
 
     # ------------------------------------------------------------------
     @property
@@ -402,16 +443,21 @@ class Problem:
             for f, k, s in zip(c.dynamics, scls, self.symbols):
                 what = f"{nm}: dynamics of {s} in {label}"
                 fe = _exact(f) * T / k
+                degree = self._row_degree(s)
                 if nonpoly.is_polynomial(fe, user_syms):
-                    dyn.append(conv(fe, f"dynamics of {s} in {label}"))
-                    eps.append(Fraction(0))
-                    texts.append(None)
-                    continue
+                    ep = conv(fe, f"dynamics of {s} in {label}")
+                    if not (self.model_polynomials and
+                            max((sum(x) for x in ep.exps), default=0) > degree):
+                        dyn.append(ep)
+                        eps.append(Fraction(0))
+                        texts.append(None)
+                        continue
+                    # a polynomial row of too high a degree: modelled like a non-polynomial one
                 nonpoly.check_supported(fe, what)
                 _check_symbols(fe, user_syms, what)
-                degree = nonpoly.DEFAULT_DEGREE if self.model_degree is None else self.model_degree
-                terms, e, text = nonpoly.model_row(fe.xreplace(sub), allv,
-                                                   nonpoly.cell_box(reg, len(allv)), degree, what)
+                terms, e, text, _ = nonpoly.model_row(
+                    fe.xreplace(sub), allv, nonpoly.cell_box(reg, len(allv)), degree, what,
+                    region=nonpoly.region_exprs(reg, allv), auto=self.model_auto)
                 ex = tuple(sorted(terms))
                 dyn.append(ExactPoly(ex, tuple(terms[m] for m in ex), len(allv)))
                 eps.append(e)

@@ -50,6 +50,8 @@ FILE_FUNCTIONS = {**FUNCTIONS, "sat": SAT}
 """The allowed-function table of problem files (problemfile.py)."""
 
 DEFAULT_DEGREE = 3
+AUTO_FACTOR = 1.25
+"""``degree = "auto"``: the lowest degree whose eps is within this factor of the best."""
 REL_TOL = 1.0 / 256
 SLACK = 1.0 / 128
 MAX_BOXES = 4000
@@ -224,24 +226,40 @@ def float_up(q: Fraction) -> float:
 
 
 # --------------------------------------------------------------------- fitting
-def _fit(F, used, box, degree):
-    """Least-squares fit on a Chebyshev grid in local coordinates; float coefficients in z."""
+def _fit(F, used, box, degree, region=()):
+    """Least-squares fit on a Chebyshev grid in local coordinates; float coefficients in z.
+
+    With ``region`` (expressions g >= 0 over ``used``), only the grid points in the region
+    are fitted (the grid is made denser, up to :data:`MAX_GRID` points, until at least
+    four points per coefficient lie in it): the model must be good on the cell only."""
     f = sp.lambdify(used, F, modules="numpy")
+    gs = [sp.lambdify(used, g, modules="numpy") for g in region]
     k = len(used)
-    m = max(2 * (degree + 1), 4)
-    while m ** k > MAX_GRID and m > degree + 1:
-        m -= 1
-    nodes = np.cos(np.pi * (np.arange(m) + 0.5) / m)
-    grid = np.array(list(itertools.product(nodes, repeat=k)))  # local u in [-1, 1]
+    exps = [a for a in itertools.product(range(degree + 1), repeat=k) if sum(a) <= degree]
     lo = np.array([float(box[s][0]) for s in used])
     hi = np.array([float(box[s][1]) for s in used])
     c, r = (lo + hi) / 2, (hi - lo) / 2
-    z = c + r * grid
+    m = max(2 * (degree + 1), 4)
+    while True:
+        mm = m
+        while mm ** k > MAX_GRID and mm > degree + 1:
+            mm -= 1
+        nodes = np.cos(np.pi * (np.arange(mm) + 0.5) / mm)
+        grid = np.array(list(itertools.product(nodes, repeat=k)))  # local u in [-1, 1]
+        z = c + r * grid
+        keep = np.ones(len(z), dtype=bool)
+        for g in gs:
+            keep &= np.broadcast_to(np.asarray(g(*z.T), dtype=float), (len(z),)) >= 0
+        if keep.sum() >= 4 * len(exps) or mm < m or (mm + 2) ** k > MAX_GRID or not gs:
+            break
+        m = mm + 2
+    if keep.sum() < len(exps):
+        keep[:] = True  # a sliver of a cell: fit on the whole grid (eps is rigorous anyway)
+    grid, z = grid[keep], z[keep]
     with np.errstate(all="ignore"):
         vals = np.broadcast_to(np.asarray(f(*z.T), dtype=float), (len(z),))
     if not np.all(np.isfinite(vals)):
         raise ModelError("not finite on the cell's box")
-    exps = [a for a in itertools.product(range(degree + 1), repeat=k) if sum(a) <= degree]
     A = np.array([[np.prod(u ** np.array(a)) for a in exps] for u in grid])
     coef, *_ = np.linalg.lstsq(A, vals, rcond=None)
     # expand sum coef_a prod ((z - c)/r)^a exactly, then round each z-coefficient to binary64
@@ -268,16 +286,29 @@ def _poly_expr(terms: dict, used):
 
 
 # ----------------------------------------------------------- error bounding
-def error_bound(F, p_expr, used, box, *, rel_tol=REL_TOL, max_boxes=MAX_BOXES):
-    """(upper, lower): rigorous sup bound of |F - p| on the box, and a value attained.
+def error_bound(F, p_expr, used, box, *, rel_tol=REL_TOL, max_boxes=MAX_BOXES, region=()):
+    """(upper, lower): rigorous sup bound of |F - p| on the box (and the cell's ``region``,
+    expressions g >= 0 over ``used``), and a value attained.
 
-    Branch-and-bound with the centred form; raises ModelError if some box stays
-    unbounded (e.g. a denominator that vanishes) when the budget runs out.
+    Branch-and-bound with the centred form; a sub-box on which some region inequality is
+    negative for certain (ball arithmetic) holds no point of the cell and is dropped.
+    Raises ModelError if some box stays unbounded (e.g. a denominator that vanishes) when
+    the budget runs out.
     """
     arb = _arb()
     e = sp.sympify(F) - p_expr
     index = {s: i for i, s in enumerate(used)}
     ev = _compile(e, index)
+    regs = [_compile(sp.sympify(g), index) for g in region]
+    reg_f = [sp.lambdify(used, g, modules="math") for g in region]
+
+    def outside(b):
+        env = [arb(lo).union(arb(hi)) for lo, hi in b]
+        return any(g(env) < 0 for g in regs)
+
+    def inside_point(b):
+        mid = [(lo + hi) / 2 for lo, hi in b]
+        return all(g(*mid) >= 0 for g in reg_f)
     d1 = [sp.diff(e, s) for s in used]
     grads = [_compile(g, index) for g in d1]
     hess = {(i, j): _compile(sp.diff(d1[i], used[j]), index)
@@ -302,7 +333,7 @@ def error_bound(F, p_expr, used, box, *, rel_tol=REL_TOL, max_boxes=MAX_BOXES):
         ups = [u for u in (_upper_fraction(abs(nat)), _upper_fraction(abs(cen)),
                            _upper_fraction(abs(tay))) if u is not None]
         low = Fraction(0)
-        if em.is_finite():
+        if em.is_finite() and (not regs or inside_point(b)):
             m, ex = abs(em).lower().mid().man_exp()
             low = max(Fraction(0), Fraction(int(m)) * Fraction(2) ** int(ex))
         return (min(ups) if ups else None), low
@@ -313,7 +344,9 @@ def error_bound(F, p_expr, used, box, *, rel_tol=REL_TOL, max_boxes=MAX_BOXES):
     heap = [(-(ub if ub is not None else math.inf), 0, start)]
     count = itertools.count(1)
     n = 1
-    while True:
+    if regs and outside(start):
+        heap = []
+    while heap:
         negu, _, b = heap[0]
         u = -negu
         if u != math.inf and u <= best * (1 + rel_tol) + 1e-300:
@@ -330,10 +363,14 @@ def error_bound(F, p_expr, used, box, *, rel_tol=REL_TOL, max_boxes=MAX_BOXES):
         for half in ((lo, midv), (midv, hi)):
             nb = list(b)
             nb[j] = half
+            if regs and outside(nb):
+                continue  # no point of the cell in this box
             ubh, lowh = bound(nb)
             best = max(best, lowh)
             n += 1
             heapq.heappush(heap, (-(float(ubh) if ubh is not None else math.inf), next(count), nb))
+    if not heap:  # every box dropped: the cell is empty
+        return Fraction(0), Fraction(0)
     top = -heap[0][0]
     if top == math.inf:
         bad = heap[0][2]
@@ -382,25 +419,57 @@ def cell_box(region, nvars: int) -> dict:
     return box
 
 
-def model_row(F, allv, box: dict, degree: int, what: str):
-    """(p terms over allv as {exps: Fraction}, eps Fraction (a binary64 value), text of F)."""
+def region_exprs(region, allv) -> list:
+    """A cell's region inequalities (ExactPoly over allv) as sympy expressions."""
+    out = []
+    for g in region:
+        out.append(sp.Add(*[sp.Rational(c.numerator, c.denominator)
+                            * sp.Mul(*[v**a for v, a in zip(allv, e)])
+                            for e, c in zip(g.exps, g.coefs)]))
+    return out
+
+
+def model_row(F, allv, box: dict, degree, what: str, region=(), auto: bool = False):
+    """(p terms over allv as {exps: Fraction}, eps Fraction (a binary64 value), text of F,
+    the degree used).
+
+    ``region``: the cell's inequalities g >= 0 (sympy, over allv); the fit uses only grid
+    points in the region and the error bound drops sub-boxes outside it, so eps bounds
+    |F - p| on the cell (inside its box). ``auto``: try every degree 0..``degree`` and keep
+    the lowest whose eps is within :data:`AUTO_FACTOR` of the smallest (raising the degree
+    further does not shrink eps enough to pay for the higher-degree dynamics)."""
     F = sp.sympify(F)
     F = F.xreplace({f: sp.Rational(f) for f in F.atoms(sp.Float)})
     check_supported(F, what)
-    used = [s for s in allv if s in F.free_symbols]
+    # expanded: products of sums become sums of monomials times functions, so the ball
+    # extensions of F - p see the cancellation between F's and p's coefficients
+    F = sp.expand(F)
     if not isinstance(degree, int) or isinstance(degree, bool) or degree < 0:
         raise ModelError(f"{what}: model degree must be an integer >= 0, got {degree!r}")
+    region = [sp.sympify(g) for g in region]
+    rvars = set().union(*[g.free_symbols for g in region]) if region else set()
+    used = [s for s in allv if s in F.free_symbols or s in rvars]
     sbox = {s: box[allv.index(s)] for s in used}
     if not used:
         raise NotPolynomialError(f"{what}: {F} is a constant but not a rational number; "
                                  "write its value as a number")
-    try:
-        terms = _fit(F, used, sbox, degree)
-        p_expr = _poly_expr(terms, used)
-        upper, _ = error_bound(F, p_expr, used, sbox)
-    except ModelError as exc:
-        raise NotPolynomialError(f"{what}: {F} is not a polynomial, and its model error cannot "
-                                 f"be bounded on the cell: {exc}") from None
+    tried = []
+    for d in (range(degree + 1) if auto else [degree]):
+        try:
+            try:  # a fit on the whole box (smooth F: also good near the cell's edges) ...
+                terms = _fit(F, used, sbox, d)
+            except ModelError:
+                if not region:
+                    raise
+                terms = _fit(F, used, sbox, d, region)  # ... or where F is finite: the cell
+            p_expr = _poly_expr(terms, used)
+            upper, _ = error_bound(F, p_expr, used, sbox, region=region)
+        except ModelError as exc:
+            raise NotPolynomialError(f"{what}: {F} is not a polynomial, and its model error "
+                                     f"cannot be bounded on the cell: {exc}") from None
+        tried.append((d, terms, upper))
+    best = min(u for _, _, u in tried)
+    d, terms, upper = next(t for t in tried if t[2] <= best * Fraction(AUTO_FACTOR))
     eps = Fraction(float_up(upper * (1 + Fraction(SLACK))))
     full = {}
     for mono, c in terms.items():
@@ -408,7 +477,7 @@ def model_row(F, allv, box: dict, degree: int, what: str):
         for s, a in zip(used, mono):
             e[allv.index(s)] = a
         full[tuple(e)] = c
-    return full, eps, to_text(F)
+    return full, eps, to_text(F), d
 
 
 def vertices(eps) -> list:

@@ -34,9 +34,11 @@ Expressions are parsed by a small whitelisting parser (never ``sympify`` or
 ``eval``): only numbers, the declared state and time names, ``+ - * / ** ^ ( )``
 and whitespace are accepted — and, in cells' dynamics only, the functions
 ``sin cos exp tanh``, ``sat(u, lo, hi)`` and division by an expression
-(non-polynomial dynamics, see :mod:`sosvv.nonpoly`; ``[nonpolynomial] degree = k``
-sets the degree of their polynomial models; each ``sat`` splits its cell into up
-to three cells) — so a problem file cannot run code, and the degree
+(non-polynomial dynamics, see :mod:`sosvv.nonpoly`; ``[nonpolynomial] degree = k``,
+or a table ``{ state = k }``, sets the degree of their polynomial models, ``auto =
+true`` makes it a cap (per cell and row the lowest degree whose eps is within 1.25 of
+the best), ``polynomial_rows = "model"`` models polynomial rows of higher degree too;
+each ``sat`` splits its cell into up to three cells) — so a problem file cannot run code, and the degree
 and expanded size of every sub-expression are bounded (:class:`ProblemLimits`,
 docs/limits.md) before sympy builds it.  Identifiers are NFKC-normalised once,
 before anything else sees them.
@@ -152,7 +154,7 @@ def _limit(ctx, field, name, value, what):
 
 _TOKEN = re.compile(r"\s*(?:([0-9]+\.?[0-9]*(?:[eE][+-]?[0-9]+)?|\.[0-9]+(?:[eE][+-]?[0-9]+)?)"
                     r"|([^\W\d]\w*)|(\*\*|[-+*/^(),]))")
-_NONPOLY = {"degree"}
+_NONPOLY = {"degree", "auto", "polynomial_rows"}
 # Allowed functions (non-polynomial dynamics, sosvv/nonpoly.py): a name here may be called in
 # a cell's dynamics; nothing else but the declared names is looked up.
 _FUNCTIONS = nonpoly.FILE_FUNCTIONS
@@ -664,15 +666,33 @@ def load_problem(path, limits: ProblemLimits | None = None) -> tuple[Problem, di
     npt = data.get("nonpolynomial", {})
     _check_keys(ctx, "nonpolynomial", npt, _NONPOLY)
     mdeg = npt.get("degree")
-    if mdeg is not None and (isinstance(mdeg, bool) or not isinstance(mdeg, int) or
-                             not 0 <= mdeg <= ctx.limits.max_degree):
-        ctx.fail("nonpolynomial.degree", f"expected an integer in [0, {ctx.limits.max_degree}], "
-                 f"got {mdeg!r}")
+
+    def _deg_ok(d):
+        return not isinstance(d, bool) and isinstance(d, int) and 0 <= d <= ctx.limits.max_degree
+
+    if isinstance(mdeg, dict):
+        for k, d in mdeg.items():
+            if k not in names or k == str(tsym):
+                ctx.fail(f"nonpolynomial.degree.{k}", f"unknown state {k!r}; states: "
+                         f"{', '.join(n for n in names if n != str(tsym))}")
+            if not _deg_ok(d):
+                ctx.fail(f"nonpolynomial.degree.{k}", f"expected an integer in "
+                         f"[0, {ctx.limits.max_degree}], got {d!r}")
+    elif mdeg is not None and not _deg_ok(mdeg):
+        ctx.fail("nonpolynomial.degree", f"expected an integer in [0, {ctx.limits.max_degree}] "
+                 f"or a table state = degree, got {mdeg!r}")
+    mauto = npt.get("auto", False)
+    if not isinstance(mauto, bool):
+        ctx.fail("nonpolynomial.auto", f"expected true or false, got {mauto!r}")
+    prow = npt.get("polynomial_rows", "exact")
+    if prow not in ("exact", "model"):
+        ctx.fail("nonpolynomial.polynomial_rows", f"expected \"exact\" or \"model\", got {prow!r}")
     try:
         problem = Problem(
             states=states, time=tsym, horizon=horizon, cells=cells, X=X, X0=X0, XT=XT,
             terminal_cost=phi, running_cost=h, name=str(data.get("name", Path(path).stem)),
             time_unit=str(tm.get("unit", "s")), parameters=params, model_degree=mdeg,
+            model_auto=mauto, model_polynomials=prow == "model",
         )
     except ModelError as exc:
         raise ProblemFileError(f"{path}: {exc}") from None

@@ -131,7 +131,7 @@ def _sampled_max(F, terms, allv, box):
 
 @pytest.mark.parametrize("F, allv, box, degree", CASES)
 def test_builder_eps_bounds_the_error_and_is_tight(F, allv, box, degree):
-    terms, eps, text = nonpoly.model_row(F, allv, _fbox(box), degree, "case")
+    terms, eps, text, _ = nonpoly.model_row(F, allv, _fbox(box), degree, "case")
     assert eps == Fraction(float(eps))  # a binary64 value
     seen = _sampled_max(F, terms, allv, _fbox(box))
     assert seen <= mpmath.mpf(eps.numerator) / eps.denominator  # rigorous: nothing sampled exceeds it
@@ -140,7 +140,7 @@ def test_builder_eps_bounds_the_error_and_is_tight(F, allv, box, degree):
 
 @pytest.mark.parametrize("F, allv, box, degree", CASES)
 def test_checker_reproof_agrees_with_the_builder(F, allv, box, degree):
-    terms, eps, text = nonpoly.model_row(F, allv, _fbox(box), degree, "case")
+    terms, eps, text, _ = nonpoly.model_row(F, allv, _fbox(box), degree, "case")
     names = tuple(str(s) for s in allv)
     tree = parse(text, names)
     assert prove_row(tree, terms, eps, _fbox(box), names) is None

@@ -17,7 +17,9 @@ with no help from the file beyond F, p and eps:
   lower bound), giving a point m and a face B'; e on B' is enclosed by the
   natural extension, the mean-value form ``e(m) + grad e(B) . (z - m)`` and the
   second-order form ``e(m) + grad e(m) . (z - m) + (z - m)^T H(B) (z - m) / 2``;
-* branch-and-bound: a box is done when its enclosure lies in [-eps, eps]; a
+* branch-and-bound: a box is done when its enclosure lies in [-eps, eps], or when
+  some inequality of the cell's region is negative on all of it for certain (it holds
+  no point of the cell: the enclosure is only claimed on the cell); a
   point (box centre, or the monotone corner) where |e| > eps for certain refutes
   the enclosure; otherwise the box is bisected along its widest side (exact
   rational midpoints).  When :data:`MAX_BOXES` boxes per row and cell (fewer for
@@ -227,20 +229,40 @@ def _fmt_box(box, used, names) -> str:
     )
 
 
-def prove_row(tree, poly: dict, eps: Fraction, box: dict, names, max_boxes: int = MAX_BOXES):
-    """None if |F - p| <= eps is proved on the box, else a sentence saying where it fails."""
+def prove_row(tree, poly: dict, eps: Fraction, box: dict, names, max_boxes: int = MAX_BOXES,
+              region=()):
+    """None if |F - p| <= eps is proved on the box (intersected with the cell's ``region``,
+    polynomials g >= 0), else a sentence saying where it fails."""
     arb, ctx = _flint()
-    used = sorted(variables_of(tree) | {v for e in poly for v, a in enumerate(e) if a})
+    used = sorted(variables_of(tree) | {v for e in poly for v, a in enumerate(e) if a}
+                  | {v for g in region for e in g for v, a in enumerate(e) if a})
     old = ctx.prec
     ctx.prec = PRECISION
     try:
-        return _branch_and_bound(tree, poly, eps, box, used, names, max_boxes, arb)
+        return _branch_and_bound(tree, poly, eps, box, used, names, max_boxes, arb, region)
     finally:
         ctx.prec = old
 
 
-def _branch_and_bound(tree, poly, eps, box, used, names, max_boxes, arb):
+def _outside(gterms, b, used, arb) -> bool:
+    """True when some region inequality g >= 0 is violated on the whole box b, for certain
+    (natural ball extension): b then holds no point of the cell."""
+    env = {}
+    for v in used:
+        lo, hi = b[v]
+        env[v] = _Jet(_q(arb, lo) if lo == hi else _q(arb, lo).union(_q(arb, hi)))
+    for terms in gterms:
+        val = arb(0)
+        for term in terms:
+            val = val + _eval(term, env, arb, len(used), 0).v
+        if val < 0:
+            return True
+    return False
+
+
+def _branch_and_bound(tree, poly, eps, box, used, names, max_boxes, arb, region=()):
     ptree = _poly_terms(poly)
+    gterms = [_poly_terms(g) for g in region]
     # a work budget as well as a box budget, so that a huge expression cannot stall the checker
     cost = (_work(tree) + sum(_work(x) for x in ptree)) * (len(used) + 1) ** 2
     max_boxes = max(1, min(max_boxes, MAX_WORK // max(cost, 1)))
@@ -257,6 +279,8 @@ def _branch_and_bound(tree, poly, eps, box, used, names, max_boxes, arb):
     n = 0
     while heap:
         _, _, b = heapq.heappop(heap)
+        if gterms and _outside(gterms, b, used, arb):
+            continue  # no point of the cell here
         n += 1
         if n > max_boxes:
             return (f"the enclosure |F - p| <= eps = {float(eps):.17g} could not be proved "
@@ -346,7 +370,8 @@ def enclosure_problems(cert, max_boxes: int = MAX_BOXES) -> list[str]:
             if tree is None:
                 continue  # the row is its polynomial: F = p exactly, |F - p| = 0 <= eps
             where = f"cell {j} ({cell.name}) row {i + 1} ({names[i + 1]}')"
-            need = sorted(variables_of(tree) | {v for e in cell.dynamics[i] for v, a in enumerate(e) if a})
+            need = sorted(variables_of(tree) | {v for e in cell.dynamics[i] for v, a in enumerate(e) if a}
+                          | {v for g in cell.region for e in g for v, a in enumerate(e) if a})
             unb = [names[v] for v in need if box.get(v) is None]
             if unb:
                 out.append(f"{where}: the enclosure needs a bounded box, but {', '.join(unb)} "
@@ -354,7 +379,8 @@ def enclosure_problems(cert, max_boxes: int = MAX_BOXES) -> list[str]:
                 continue
             if any(box[v][0] > box[v][1] for v in need):
                 continue  # the cell is empty: nothing to enclose
-            why = prove_row(tree, cell.dynamics[i], eps, box, names, max_boxes)
+            why = prove_row(tree, cell.dynamics[i], eps, box, names, max_boxes,
+                            region=cell.region)
             if why is not None:
                 out.append(f"{where}: {why}")
     return out

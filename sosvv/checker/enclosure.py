@@ -260,6 +260,21 @@ def _outside(gterms, b, used, arb) -> bool:
     return False
 
 
+def _in_region(region, pt) -> bool:
+    """The point (var -> Fraction) satisfies every region inequality, exactly."""
+    for g in region:
+        val = Fraction(0)
+        for e, c in g.items():
+            term = c
+            for var, a in enumerate(e):
+                if a:
+                    term *= pt.get(var, Fraction(0)) ** a
+            val += term
+        if val < 0:
+            return False
+    return True
+
+
 def _branch_and_bound(tree, poly, eps, box, used, names, max_boxes, arb, region=()):
     ptree = _poly_terms(poly)
     gterms = [_poly_terms(g) for g in region]
@@ -306,7 +321,7 @@ def _branch_and_bound(tree, poly, eps, box, used, names, max_boxes, arb, region=
             if not ev.is_finite():
                 ok = False
                 continue
-            if sign * ev > E:  # certain: the whole ball exceeds eps
+            if sign * ev > E and _in_region(region, pt):  # certain, at a point of the cell
                 return (f"the model error exceeds eps = {float(eps):.17g}: |F - p| > eps at "
                         f"{_fmt_box(_point(b, used, pt), used, names)} (F - p = {ev})")
             d = [_q(arb, sub[v][0]).union(_q(arb, sub[v][1])) - _q(arb, pt[v]) for v in used]

@@ -1,0 +1,247 @@
+"""The F-16 loops on the full Morelli plant as problem files, and the robust machinery they use
+(cells with non-box regions from sat, polynomial rows modelled, degree per row, --nominal)."""
+
+import copy
+import json
+from fractions import Fraction
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from sosvv import format as fmt
+from sosvv import nonpoly
+from sosvv.bound import _document, bound
+from sosvv.checker import verify_bytes
+from sosvv.f16 import plantfile
+from sosvv.f16.cases import scenario
+from sosvv.f16.controllers import ALPHA_SYM, E_SYM, Q_SYM, closed_loop
+from sosvv.model import Box, Cell, Problem
+from sosvv.nonpoly import SAT
+from sosvv.problemfile import load_problem
+
+x, y, t = sp.symbols("x y t")
+
+
+def _doc_bytes(doc):
+    doc["hashes"] = {"problem": fmt.sha256_of(doc["problem"]),
+                     "certificate": fmt.sha256_of(doc["certificate"])}
+    return json.dumps(doc).encode()
+
+
+@pytest.mark.parametrize("name", sorted(plantfile.PLANT_VARIANTS))
+def test_committed_plant_files_are_the_generators_output(name):
+    case, controller, pieces = plantfile.PLANT_VARIANTS[name]
+    text = plantfile.plant_problem_text(case, controller, pieces=pieces, name=name)
+    assert plantfile.plant_path(name).read_text() == text
+
+
+def _cells_of(path):
+    import tomllib
+
+    data = tomllib.loads(path.read_text())
+    loc = {"sat": SAT, "sin": sp.sin, "cos": sp.cos, "e_int": E_SYM, "alpha": ALPHA_SYM,
+           "q": Q_SYM}
+    return data, [([sp.sympify(g, locals=loc) for g in c["region"]],
+                   [sp.sympify(f, locals=loc) for f in c["dynamics"]]) for c in data["cells"]]
+
+
+@pytest.mark.parametrize("name", sorted(plantfile.PLANT_VARIANTS))
+def test_plant_rows_are_the_plants_own_evaluation(name):
+    """At random points of each cell, the file's rows (sat as a clip) equal the plant's
+    Python field (np.clip at the elevator limit, the disturbance where |alpha| <= hw)."""
+    case, controller, _ = plantfile.PLANT_VARIANTS[name]
+    data, cells = _cells_of(plantfile.plant_path(name))
+    field = closed_loop(controller, scenario(case)).numpy_field()
+    box = np.array([data["X"]["box"][s] for s in ("e_int", "alpha", "q")], dtype=float)
+    rng = np.random.default_rng(15)
+    clip = {"sat": lambda u, lo, hi: np.clip(u, lo, hi)}
+    worst = 0.0
+    for region, rows in cells:
+        fn = sp.lambdify((E_SYM, ALPHA_SYM, Q_SYM), rows, modules=[clip, "numpy"])
+        lo = float(sp.solve(region[0], ALPHA_SYM)[0])
+        hi = float(sp.solve(region[1], ALPHA_SYM)[0])
+        P = rng.uniform(box[:, 0], box[:, 1], size=(200, 3)).T
+        P[1] = rng.uniform(lo, hi, size=200)
+        mine = np.array([np.broadcast_to(v, (200,)) for v in fn(*P)], dtype=float)
+        ref = field(0.0, P)
+        worst = max(worst, float(np.max(np.abs(mine - ref) / np.maximum(1, np.abs(ref)))))
+    assert worst < 1e-12
+    # and a changed constant would show: the plant at another thrust differs by far more
+    other = closed_loop(controller, scenario(case),
+                        plantfile.DEFAULT_OPTIONS.replace(thrust=8001.0)).numpy_field()
+    P = rng.uniform(box[:, 0], box[:, 1], size=(50, 3)).T
+    assert np.max(np.abs(other(0.0, P) - field(0.0, P))) > 1e-6
+
+
+@pytest.mark.parametrize("name", sorted(plantfile.PLANT_VARIANTS))
+def test_plant_files_load_with_sat_cells_and_modelled_rows(name, monkeypatch):
+    """The loader accepts the file: sat splits each alpha cell into three, the checker-side
+    cover proof passes, and every alpha'/q' row goes to the model (a stub here: the real
+    models take minutes; the benchmark computes them)."""
+    seen = []
+
+    def stub(F, allv, box, degree, what, region=(), auto=False):
+        seen.append((what, degree, len(region)))
+        return {tuple([0] * len(allv)): Fraction(0)}, Fraction(1), nonpoly.to_text(F), degree
+
+    monkeypatch.setattr(nonpoly, "model_row", stub)
+    prob, relax = load_problem(plantfile.plant_path(name))
+    case, _, pieces = plantfile.PLANT_VARIANTS[name]
+    n_alpha = pieces + (2 if case == 2 else 0)
+    assert len(prob.cells) == 3 * n_alpha
+    assert relax["orders"] == [1, 2, 3]
+    assert len(seen) == 2 * 3 * n_alpha  # the alpha' and q' rows; e_int' = alpha is exact
+    assert {d for _, d, _ in seen} == {3}
+    assert all(r >= 3 for _, _, r in seen)  # alpha interval + the sat piece's inequalities
+
+
+# ------------------------------------------------- a small stand-in, proved end to end
+def _sat_pendulum():
+    """theta' = omega, omega' = -sin(theta) + sat(-2 theta - omega, -1/2, 1/2): the F-16's
+    structure in two states (a trig row and a saturated feedback whose pieces are cells
+    with non-box regions)."""
+    return Problem(states=[x, y], time=t, horizon=1.0,
+                   cells=[Cell([y, -sp.sin(x) + SAT(-2 * x - y, -sp.Rational(1, 2),
+                                                      sp.Rational(1, 2))])],
+                   X=Box({x: (-1.5, 1.5), y: (-1.5, 1.5)}),
+                   X0=Box({x: (-0.5, 0.5), y: (-0.5, 0.5)}),
+                   terminal_cost=x**2 + y**2, name="sat-pendulum", model_degree=3)
+
+
+@pytest.fixture(scope="module")
+def sat_doc():
+    r = bound(_sat_pendulum(), 2)
+    assert r.certified == "proved", r.notes
+    return r, _document(r, r.margin)
+
+
+def test_stand_in_robust_certificate_is_proved_and_bounds_the_simulation(sat_doc):
+    from scipy.integrate import solve_ivp
+
+    r, doc = sat_doc
+    cells = doc["problem"]["cells"]
+    assert len(cells) == 3 and all("nonpolynomial" in c for c in cells)
+    assert sum(len(c["region"]) for c in cells) == 4  # 1 + 2 + 1 sat inequalities
+    rep = verify_bytes(_doc_bytes(copy.deepcopy(doc)))
+    assert rep.category == "proved", rep.message
+    worst = 0.0
+    for a in np.linspace(-0.5, 0.5, 7):
+        for b in np.linspace(-0.5, 0.5, 7):
+            s = solve_ivp(lambda _, w: [w[1], -np.sin(w[0]) + np.clip(-2 * w[0] - w[1], -.5, .5)],
+                          [0, 1], [a, b], rtol=1e-10, atol=1e-12)
+            if np.all(np.abs(s.y) <= 1.5):
+                worst = max(worst, s.y[0, -1] ** 2 + s.y[1, -1] ** 2)
+    assert 0 < worst <= r.certified_bound
+
+
+def test_stand_in_tampered_eps_is_rejected(sat_doc):
+    _, doc = sat_doc
+    for j in range(3):
+        bad = copy.deepcopy(doc)
+        eps = bad["problem"]["cells"][j]["nonpolynomial"]["eps"]
+        i = next(k for k, e in enumerate(eps) if Fraction(float.fromhex(e) if "x" in e else e) > 0)
+        eps[i] = float.hex(float(Fraction(float.fromhex(eps[i]) if "x" in eps[i] else eps[i]))
+                           / 4)
+        rep = verify_bytes(_doc_bytes(bad))
+        assert rep.category == "rejected", rep.message
+        assert f"cell {j}" in rep.message and "eps" in rep.message
+
+
+def test_region_pruning_is_only_outside_the_cell():
+    """The builder's eps and the checker's re-proof are over the cell, not its box: on the
+    slab |x + y| <= 1/4 of [-1, 1]^2, F = (x + y)^4 is modelled by 0 with eps ~ 1/256; the
+    same claim on the whole box (no region) is refuted, and a smaller eps on the slab too."""
+    from sosvv.checker.enclosure import prove_row
+    from sosvv.checker.expr import parse
+
+    box = {0: (Fraction(0), Fraction(1)), 1: (Fraction(-1), Fraction(1)),
+           2: (Fraction(-1), Fraction(1))}
+    z1, z2 = sp.symbols("z1 z2")
+    region = [sp.Rational(1, 4) - z1 - z2, z1 + z2 + sp.Rational(1, 4)]
+    upper, _ = nonpoly.error_bound((z1 + z2) ** 4, sp.Integer(0), [z1, z2],
+                                   {z1: box[1], z2: box[2]}, region=region)
+    # sound (>= the true 1/256 at x + y = +-1/4) and, although the slab is slanted, close;
+    # on the whole box the sup is 16
+    assert Fraction(1, 256) <= upper <= Fraction(1, 256) * Fraction(5, 4)
+    names = ("t", "z1", "z2")
+    tree = parse("((z1 + z2)^4)", names)
+    reg = [{(0, 0, 0): Fraction(1, 4), (0, 1, 0): Fraction(-1), (0, 0, 1): Fraction(-1)},
+           {(0, 0, 0): Fraction(1, 4), (0, 1, 0): Fraction(1), (0, 0, 1): Fraction(1)}]
+    eps = Fraction(nonpoly.float_up(upper * (1 + Fraction(nonpoly.SLACK))))
+    assert prove_row(tree, {}, eps, box, names, region=reg) is None
+    assert "exceeds eps" in prove_row(tree, {}, eps, box, names)
+    assert "exceeds eps" in prove_row(tree, {}, Fraction(1, 300), box, names, region=reg)
+
+
+def test_polynomial_rows_of_high_degree_are_modelled_and_proved():
+    """x' = -x - x^5 with polynomial_rows = "model" at degree 3: a cubic model with eps > 0,
+    the checker re-proves it; kept exact (degree 5) by default."""
+    kw = dict(states=[x], time=t, horizon=1.0, cells=[Cell([-x - x**5])],
+              X=Box({x: (-1, 1)}), X0=Box({x: (-0.5, 0.5)}), terminal_cost=x**2,
+              model_degree=3)
+    exact = Problem(**kw)
+    assert exact.normalized.cells[0].model_error is None
+    prob = Problem(**kw, model_polynomials=True)
+    cell = prob.normalized.cells[0]
+    assert 0 < float(cell.model_error[0]) < 0.5
+    assert max(sum(e) for e in cell.dynamics[0].exps) <= 3
+    r = bound(prob, 2)
+    assert r.certified == "proved", r.notes
+    rep = verify_bytes(_doc_bytes(_document(r, r.margin)))
+    assert rep.category == "proved"
+
+
+def test_degree_per_row_and_auto(tmp_path):
+    """degree = { state = k } per row; auto = true picks the lowest degree within 1.25 of the
+    best: for -sin(x) that is 3 (degrees 0-2 are far worse, 4 no better than 3)."""
+    F = -sp.sin(sp.Symbol("z1"))
+    allv = [sp.Symbol("t"), sp.Symbol("z1")]
+    box = {0: (Fraction(0), Fraction(1)), 1: (Fraction(-1), Fraction(1))}
+    _, e3, _, d3 = nonpoly.model_row(F, allv, box, 3, "row")
+    _, ea, _, da = nonpoly.model_row(F, allv, box, 4, "row", auto=True)
+    assert d3 == 3 and da == 3 and ea == e3
+    text = """name = "two"
+[time]
+horizon = 1.0
+[[states]]
+name = "a"
+[[states]]
+name = "b"
+[X]
+box = { a = [-1, 1], b = [-1, 1] }
+[X0]
+box = { a = [-0.5, 0.5], b = [-0.5, 0.5] }
+[cost]
+terminal = "a^2"
+[[cells]]
+dynamics = ["-sin(a)", "-sin(b)"]
+[nonpolynomial]
+degree = { a = 1, b = 3 }
+"""
+    f = tmp_path / "two.toml"
+    f.write_text(text)
+    prob, _ = load_problem(f)
+    dyn = prob.normalized.cells[0].dynamics
+    assert [max(sum(e) for e in p.exps) for p in dyn] == [1, 3]
+    from sosvv.errors import ProblemFileError
+
+    for bad, msg in (('degree = { c = 1 }', "unknown state"), ('degree = { a = -1 }', "integer"),
+                     ('auto = 1', "true or false"), ('polynomial_rows = "all"', "exact")):
+        f.write_text(text.replace("degree = { a = 1, b = 3 }", bad))
+        with pytest.raises(ProblemFileError, match=msg):
+            load_problem(f)
+
+
+def test_nominal_drops_eps_and_bounds_below_the_robust_bound():
+    """Problem.nominal(): the same polynomial models without eps (about the model only);
+    its bound is <= the robust one (w = 0 is the mean of W's vertices)."""
+    prob = Problem(states=[x], time=t, horizon=1.0, cells=[Cell([-sp.sin(x)])],
+                   X=Box({x: (-1.5, 1.5)}), X0=Box({x: (-1, 1)}), terminal_cost=x**2,
+                   name="sin1d", model_degree=1)
+    nom = prob.nominal()
+    assert nom.name == "sin1d-model" and prob.max_model_error > 0 and nom.max_model_error == 0
+    assert nom.normalized.cells[0].dynamics == prob.normalized.cells[0].dynamics
+    r0, r1 = bound(nom, 3), bound(prob, 3)
+    assert r0.dual_bound <= r1.dual_bound + 1e-7
+    assert r1.dual_bound - r0.dual_bound > 1e-3  # eps ~ 0.1 at degree 1: the growth shows

@@ -278,6 +278,8 @@ class Problem:
         default 3
     model_auto : bool, the degree is a cap: per cell and row the lowest degree whose eps is
         within a factor 1.25 of the smallest over 0..cap is used (default False)
+    model_slack : number in [0, 10], eps = (1 + slack) times the rigorous bound (default
+        1/128); a larger slack makes the checker's re-proof of the enclosure much faster
     model_polynomials : bool, polynomial rows of higher degree than their model degree are
         modelled too (a lower-degree fit with a rigorous eps), so that the low relaxation
         orders exist (default False: polynomial rows are kept exactly)
@@ -303,6 +305,7 @@ class Problem:
         model_degree=None,
         model_auto=False,
         model_polynomials=False,
+        model_slack=None,
     ):
         self.name = str(name)
         self.states = [s if isinstance(s, State) else State(sp.Symbol(str(s))) for s in states]
@@ -358,6 +361,12 @@ class Problem:
         self.model_degree = model_degree
         self.model_auto = bool(model_auto)
         self.model_polynomials = bool(model_polynomials)
+        self.model_slack = model_slack
+        if model_slack is not None and not (isinstance(model_slack, (int, float, Fraction))
+                                            and not isinstance(model_slack, bool)
+                                            and 0 <= model_slack <= 10):
+            raise ModelError(f"{name}: model slack must be a number in [0, 10], "
+                             f"got {model_slack!r}")
         if isinstance(model_degree, dict):
             unknown = sorted(str(k) for k in model_degree if sp.Symbol(str(k)) not in self.symbols)
             if unknown:
@@ -457,7 +466,8 @@ class Problem:
                 _check_symbols(fe, user_syms, what)
                 terms, e, text, _ = nonpoly.model_row(
                     fe.xreplace(sub), allv, nonpoly.cell_box(reg, len(allv)), degree, what,
-                    region=nonpoly.region_exprs(reg, allv), auto=self.model_auto)
+                    region=nonpoly.region_exprs(reg, allv), auto=self.model_auto,
+                    slack=None if self.model_slack is None else Fraction(self.model_slack))
                 ex = tuple(sorted(terms))
                 dyn.append(ExactPoly(ex, tuple(terms[m] for m in ex), len(allv)))
                 eps.append(e)

@@ -429,7 +429,8 @@ def region_exprs(region, allv) -> list:
     return out
 
 
-def model_row(F, allv, box: dict, degree, what: str, region=(), auto: bool = False):
+def model_row(F, allv, box: dict, degree, what: str, region=(), auto: bool = False,
+              slack=None):
     """(p terms over allv as {exps: Fraction}, eps Fraction (a binary64 value), text of F,
     the degree used).
 
@@ -437,7 +438,9 @@ def model_row(F, allv, box: dict, degree, what: str, region=(), auto: bool = Fal
     points in the region and the error bound drops sub-boxes outside it, so eps bounds
     |F - p| on the cell (inside its box). ``auto``: try every degree 0..``degree`` and keep
     the lowest whose eps is within :data:`AUTO_FACTOR` of the smallest (raising the degree
-    further does not shrink eps enough to pay for the higher-degree dynamics)."""
+    further does not shrink eps enough to pay for the higher-degree dynamics). ``slack``:
+    eps is the rigorous bound times 1 + slack (default :data:`SLACK`); a larger slack lets
+    the checker's re-proof finish in fewer boxes, for a slightly larger eps."""
     F = sp.sympify(F)
     F = F.xreplace({f: sp.Rational(f) for f in F.atoms(sp.Float)})
     check_supported(F, what)
@@ -470,7 +473,7 @@ def model_row(F, allv, box: dict, degree, what: str, region=(), auto: bool = Fal
         tried.append((d, terms, upper))
     best = min(u for _, _, u in tried)
     d, terms, upper = next(t for t in tried if t[2] <= best * Fraction(AUTO_FACTOR))
-    eps = Fraction(float_up(upper * (1 + Fraction(SLACK))))
+    eps = Fraction(float_up(upper * (1 + Fraction(SLACK if slack is None else slack))))
     full = {}
     for mono, c in terms.items():
         e = [0] * len(allv)

@@ -37,7 +37,8 @@ and whitespace are accepted — and, in cells' dynamics only, the functions
 (non-polynomial dynamics, see :mod:`sosvv.nonpoly`; ``[nonpolynomial] degree = k``,
 or a table ``{ state = k }``, sets the degree of their polynomial models, ``auto =
 true`` makes it a cap (per cell and row the lowest degree whose eps is within 1.25 of
-the best), ``polynomial_rows = "model"`` models polynomial rows of higher degree too;
+the best), ``polynomial_rows = "model"`` models polynomial rows of higher degree too,
+``slack = s`` makes eps (1 + s) times the rigorous bound (a faster re-proof);
 each ``sat`` splits its cell into up to three cells) — so a problem file cannot run code, and the degree
 and expanded size of every sub-expression are bounded (:class:`ProblemLimits`,
 docs/limits.md) before sympy builds it.  Identifiers are NFKC-normalised once,
@@ -154,7 +155,7 @@ def _limit(ctx, field, name, value, what):
 
 _TOKEN = re.compile(r"\s*(?:([0-9]+\.?[0-9]*(?:[eE][+-]?[0-9]+)?|\.[0-9]+(?:[eE][+-]?[0-9]+)?)"
                     r"|([^\W\d]\w*)|(\*\*|[-+*/^(),]))")
-_NONPOLY = {"degree", "auto", "polynomial_rows"}
+_NONPOLY = {"degree", "auto", "polynomial_rows", "slack"}
 # Allowed functions (non-polynomial dynamics, sosvv/nonpoly.py): a name here may be called in
 # a cell's dynamics; nothing else but the declared names is looked up.
 _FUNCTIONS = nonpoly.FILE_FUNCTIONS
@@ -684,6 +685,10 @@ def load_problem(path, limits: ProblemLimits | None = None) -> tuple[Problem, di
     mauto = npt.get("auto", False)
     if not isinstance(mauto, bool):
         ctx.fail("nonpolynomial.auto", f"expected true or false, got {mauto!r}")
+    mslack = npt.get("slack")
+    if mslack is not None and (isinstance(mslack, bool) or not isinstance(mslack, (int, float))
+                               or not 0 <= mslack <= 10):
+        ctx.fail("nonpolynomial.slack", f"expected a number in [0, 10], got {mslack!r}")
     prow = npt.get("polynomial_rows", "exact")
     if prow not in ("exact", "model"):
         ctx.fail("nonpolynomial.polynomial_rows", f"expected \"exact\" or \"model\", got {prow!r}")
@@ -692,7 +697,7 @@ def load_problem(path, limits: ProblemLimits | None = None) -> tuple[Problem, di
             states=states, time=tsym, horizon=horizon, cells=cells, X=X, X0=X0, XT=XT,
             terminal_cost=phi, running_cost=h, name=str(data.get("name", Path(path).stem)),
             time_unit=str(tm.get("unit", "s")), parameters=params, model_degree=mdeg,
-            model_auto=mauto, model_polynomials=prow == "model",
+            model_auto=mauto, model_polynomials=prow == "model", model_slack=mslack,
         )
     except ModelError as exc:
         raise ProblemFileError(f"{path}: {exc}") from None

@@ -81,7 +81,7 @@ def test_plant_files_load_with_sat_cells_and_modelled_rows(name, monkeypatch):
     models take minutes; the benchmark computes them)."""
     seen = []
 
-    def stub(F, allv, box, degree, what, region=(), auto=False):
+    def stub(F, allv, box, degree, what, region=(), auto=False, slack=None):
         seen.append((what, degree, len(region)))
         return {tuple([0] * len(allv)): Fraction(0)}, Fraction(1), nonpoly.to_text(F), degree
 
@@ -224,10 +224,18 @@ degree = { a = 1, b = 3 }
     prob, _ = load_problem(f)
     dyn = prob.normalized.cells[0].dynamics
     assert [max(sum(e) for e in p.exps) for p in dyn] == [1, 3]
+    # slack: eps = (1 + slack) x the rigorous bound, so slack = 1 doubles it (to rounding)
+    f.write_text(text.replace("degree = { a = 1, b = 3 }", "degree = 3\nslack = 1.0"))
+    wide, _ = load_problem(f)
+    f.write_text(text.replace("degree = { a = 1, b = 3 }", "degree = 3"))
+    tight, _ = load_problem(f)
+    ratio = float(wide.normalized.cells[0].model_error[0] / tight.normalized.cells[0].model_error[0])
+    assert 1.9 < ratio < 2.1
     from sosvv.errors import ProblemFileError
 
     for bad, msg in (('degree = { c = 1 }', "unknown state"), ('degree = { a = -1 }', "integer"),
-                     ('auto = 1', "true or false"), ('polynomial_rows = "all"', "exact")):
+                     ('auto = 1', "true or false"), ('polynomial_rows = "all"', "exact"),
+                     ('slack = -1', "number in")):
         f.write_text(text.replace("degree = { a = 1, b = 3 }", bad))
         with pytest.raises(ProblemFileError, match=msg):
             load_problem(f)

@@ -236,12 +236,24 @@ def prove_row(tree, poly: dict, eps: Fraction, box: dict, names, max_boxes: int 
     arb, ctx = _flint()
     used = sorted(variables_of(tree) | {v for e in poly for v, a in enumerate(e) if a}
                   | {v for g in region for e in g for v, a in enumerate(e) if a})
+    # the same enclosure (one cell's row, re-checked per order and per back-off of a bound
+    # run) is proved once per process: the answer is a function of exactly these inputs
+    key = (tree, tuple(sorted(poly.items())), eps, tuple(sorted(box.items())),
+           tuple(tuple(sorted(g.items())) for g in region), tuple(names), max_boxes)
+    if key in _PROVED:
+        return _PROVED[key]
     old = ctx.prec
     ctx.prec = PRECISION
     try:
-        return _branch_and_bound(tree, poly, eps, box, used, names, max_boxes, arb, region)
+        out = _branch_and_bound(tree, poly, eps, box, used, names, max_boxes, arb, region)
     finally:
         ctx.prec = old
+    if len(_PROVED) < 4096:
+        _PROVED[key] = out
+    return out
+
+
+_PROVED: dict = {}
 
 
 def _outside(gterms, b, used, arb) -> bool:

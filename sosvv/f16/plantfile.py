@@ -119,7 +119,9 @@ def plant_problem_text(case: int, controller: str = "lqr", *,
                 "dynamics = ["]
         out += [f'"""{_text(e)}""",' for e in rows]
         out += ["]"]
-    out += ["[nonpolynomial]", f"degree = {degree}", 'polynomial_rows = "model"',
+    out += ["# slack = 1: eps is twice the builder's rigorous bound, so that the checker's own",
+            "# re-proof of each enclosure finishes in few boxes (about 4x faster)",
+            "[nonpolynomial]", f"degree = {degree}", 'polynomial_rows = "model"', "slack = 1.0",
             "[relaxation]", "orders = [1, 2, 3]", ""]
     return "\n".join(out)
 

@@ -7,7 +7,9 @@ polynomial-model bounds, the paper's values and the Monte-Carlo of the full mode
     # 2. this script: re-checks every certificate in certificates/plant with the independent
     #    checker (SOS identities and its own enclosure re-proof), runs the Monte-Carlo of the
     #    full model, reads the polynomial-model bounds recorded in f16_reproduce_orders1-3.json
-    python benchmarks/f16_plant.py [--log NAME=cli-output.txt ...]
+    python benchmarks/f16_plant.py [--log NAME=cli-output.txt ...] [--recheck]
+    # with --log, the verdicts the logged run's --verify printed are used (the checker's
+    # enclosure re-proof takes minutes); --recheck runs the checker again on every file
 
 Writes benchmarks/results/f16_plant.{json,md}. Verdict words: "validated for the plant" only
 when a certificate about the plant (robust, eps re-proved by the checker) proves J <= 3e-3;
@@ -16,6 +18,7 @@ when a certificate about the plant (robust, eps re-proved by the checker) proves
 
 import argparse
 import json
+import re
 import time
 from fractions import Fraction
 from pathlib import Path
@@ -52,6 +55,31 @@ def check(path: Path) -> dict:
             "message": rep.message[:400], "checker_cpu_s": round(time.process_time() - t0, 1)}
 
 
+def from_log(text: str) -> tuple[dict, dict]:
+    """(plant, nominal) per order from a `sosvv bound --certificate-dir D --verify --nominal`
+    text output: the checker's verdicts that run printed (no re-check)."""
+    plant, nominal, last = {}, {}, None
+    row = re.compile(r"^\s*(\d+)\s+(\S+)\s+(\S+)\s+(\S+)\s.*?(\S+\.json) \[([^\]]*)\]")
+    nom = re.compile(r"polynomial model \(eps = 0\): bound (\S+) \((certified|solver's)")
+    for line in text.splitlines():
+        m = row.match(line)
+        if m:
+            last = int(m.group(1))
+            verdict = m.group(6)
+            ok = verdict.startswith("proved <=")
+            plant[last] = {"file": m.group(5), "category": verdict.split()[0],
+                           "proved_bound": float(verdict.split("<=")[1]) if ok else None,
+                           "dual_bound": float(m.group(2)), "message": verdict,
+                           "checked_by": "the --verify of the logged run"}
+            continue
+        m = nom.search(line)
+        if m and last is not None:
+            nominal[last] = {"category": "proved" if m.group(2) == "certified" else "not proved",
+                             "proved_bound": float(m.group(1)) if m.group(2) == "certified"
+                             else None, "about": "the plant's polynomial models, eps = 0"}
+    return plant, nominal
+
+
 def verdicts(case, orders, plant, model, threshold=THRESHOLD) -> dict:
     out = {}
     for d in orders:
@@ -79,6 +107,8 @@ def main():
     ap.add_argument("--grid", type=int, default=11, help="Monte-Carlo grid per axis of X0")
     ap.add_argument("--log", action="append", default=[],
                     help="NAME=PATH of a recorded `sosvv bound` output (text), kept verbatim")
+    ap.add_argument("--recheck", action="store_true",
+                    help="re-check the certificates even when a --log has the run's verdicts")
     a = ap.parse_args()
     from sosvv.f16.cases import PAPER, build_case
     from sosvv.f16.plantfile import PLANT_VARIANTS
@@ -88,7 +118,8 @@ def main():
     reproduced = json.loads((HERE / "f16_reproduce_orders1-3.json").read_text())
     reproduced = reproduced["rows"] if isinstance(reproduced, dict) else reproduced
     doc = {"command": "python benchmarks/f16_plant.py"
-           + "".join(f" --log {k}={v}" for k, v in logs.items()),
+           + "".join(f" --log {k}={v}" for k, v in logs.items())
+           + (" --recheck" if a.recheck else ""),
            "threshold": THRESHOLD, "loops": {}}
     for name, (case, controller, pieces) in PLANT_VARIANTS.items():
         cs = build_case(case, controller)
@@ -96,13 +127,16 @@ def main():
         mc = cs.monte_carlo("full", grid=a.grid, step=1e-3)
         mc_cpu = time.process_time() - t0
         plant, nominal, eps = {}, {}, None
+        if name in logs and not a.recheck:
+            plant, nominal = from_log(Path(logs[name]).read_text())
         for d in orders:
             f = CERTS / f"{name}-d{d}.json"
             if f.is_file():
-                plant[d] = check(f)
+                if d not in plant:
+                    plant[d] = check(f)
                 eps = eps_table(json.loads(f.read_text()))
             g = CERTS / f"{name}-model-d{d}.json"
-            if g.is_file():
+            if g.is_file() and d not in nominal:
                 nominal[d] = check(g)
         model = {r["order"]: r["certified_bound"] for r in reproduced
                  if r["case"] == case and r["controller"] == controller and r["verdict"] == "proved"}

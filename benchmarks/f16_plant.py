@@ -80,6 +80,15 @@ def from_log(text: str) -> tuple[dict, dict]:
     return plant, nominal
 
 
+def eps_from_log(text: str) -> list | None:
+    """The eps table the logged run printed (cell name, eps per row; e_int' is exact)."""
+    cell = re.compile(r"non-polynomial cell (.*): polynomial model with rigorous model error "
+                      r"eps: alpha' (\S+), q' (\S+) \(normalised")
+    out = [{"cell": m.group(1), "eps": [0.0, float(m.group(2)), float(m.group(3))]}
+           for m in map(cell.search, text.splitlines()) if m]
+    return out or None
+
+
 def verdicts(case, orders, plant, model, threshold=THRESHOLD) -> dict:
     out = {}
     for d in orders:
@@ -127,8 +136,10 @@ def main():
         mc = cs.monte_carlo("full", grid=a.grid, step=1e-3)
         mc_cpu = time.process_time() - t0
         plant, nominal, eps = {}, {}, None
-        if name in logs and not a.recheck:
-            plant, nominal = from_log(Path(logs[name]).read_text())
+        if name in logs:
+            eps = eps_from_log(Path(logs[name]).read_text())
+            if not a.recheck:
+                plant, nominal = from_log(Path(logs[name]).read_text())
         for d in orders:
             f = CERTS / f"{name}-d{d}.json"
             if f.is_file():

@@ -206,13 +206,13 @@ def _nominal_text(nom: dict, r) -> str:
         return f"polynomial model (eps = 0): error: {_esc(nom['error'])}"
     cb = nom["certified_bound"]
     b0 = cb if cb is not None else nom["dual_bound"]
-    b1 = r.certified_bound if r.certified_bound is not None else r.dual_bound
     what = "certified" if cb is not None else "solver's number, not certified"
     grow = ""
-    if b0 is not None and b1 is not None:
-        grow = f"; growth from eps = 0 to the rigorous eps: {_fmt(b1 - b0)}"
-        if b0 > 0:
-            grow += f" (x{b1 / b0:.3g})"
+    d0, d1 = nom["dual_bound"], r.dual_bound  # the growth between the solver's optima: the
+    if d0 is not None and d1 is not None:     # certificates' back-offs would blur it
+        grow = f"; growth of gamma* from eps = 0 to the rigorous eps: {_fmt(d1 - d0)}"
+        if d0 > 0:
+            grow += f" (x{d1 / d0:.3g})"
     return (f"polynomial model (eps = 0): bound {_fmt(b0)} ({what}; for the polynomial model "
             f"only){grow}")
 

@@ -253,3 +253,30 @@ def test_nominal_drops_eps_and_bounds_below_the_robust_bound():
     r0, r1 = bound(nom, 3), bound(prob, 3)
     assert r0.dual_bound <= r1.dual_bound + 1e-7
     assert r1.dual_bound - r0.dual_bound > 1e-3  # eps ~ 0.1 at degree 1: the growth shows
+
+
+def test_cli_nominal_prints_both_bounds_and_eps(tmp_path):
+    """sosvv bound --nominal: per order the robust bound with eps beside it, and the
+    polynomial model's bound (eps = 0, its own certificate, "for the polynomial model only")."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    env = dict(os.environ, PYTHONPATH=str(root), OPENBLAS_NUM_THREADS="1")
+    cmd = [sys.executable, "-m", "sosvv.cli", "bound", str(root / "examples" / "sin1d.toml"),
+           "--order", "3", "--nominal", "--quiet", "--certificate-dir", str(tmp_path),
+           "--verify"]
+    r = subprocess.run(cmd, capture_output=True, text=True, cwd=root, env=env)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "polynomial model (eps = 0): bound " in r.stdout
+    assert "for the polynomial model only" in r.stdout and "eps <= 0.00245" in r.stdout
+    assert (tmp_path / "sin1d-model-d3.json").is_file()
+    j = subprocess.run(cmd + ["--json"], capture_output=True, text=True, cwd=root, env=env)
+    row = json.loads(j.stdout)["orders"][0]
+    assert row["eps_max"] == pytest.approx(0.00245, rel=1e-2)
+    nom = row["nominal"]
+    assert nom["checker"] == "proved" and nom["verdict"].startswith("proved <=")
+    assert nom["dual_bound"] < row["dual_bound"]  # eps > 0 costs something
+    assert "polynomial model only" in nom["about"]

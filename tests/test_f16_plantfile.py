@@ -280,3 +280,23 @@ def test_cli_nominal_prints_both_bounds_and_eps(tmp_path):
     assert nom["checker"] == "proved" and nom["verdict"].startswith("proved <=")
     assert nom["dual_bound"] < row["dual_bound"]  # eps > 0 costs something
     assert "polynomial model only" in nom["about"]
+
+
+def test_checker_cancels_polynomial_summands_before_ball_arithmetic():
+    """F = 10^6 (z1 + z2)^3 + z1^4 with p = 10^6 (z1 + z2)^3: the checker merges F's
+    polynomial summands with p exactly, so |F - p| = z1^4 <= 1 is proved at once (ball
+    arithmetic on F and p apart would see 10^6-wide enclosures), and 0.99 is refuted."""
+    from sosvv.checker.enclosure import _cancel, prove_row
+    from sosvv.checker.expr import parse
+
+    names = ("t", "z1", "z2")
+    box = {0: (Fraction(0), Fraction(1)), 1: (Fraction(-1), Fraction(1)),
+           2: (Fraction(-1), Fraction(1))}
+    tree = parse("(1000000*((z1 + z2)^3) + (z1^4) + sin(z2)*0)", names)
+    p = {}
+    for a in range(4):  # 10^6 (z1 + z2)^3 expanded
+        p[(0, a, 3 - a)] = Fraction(10**6 * (1, 3, 3, 1)[a])
+    rest, q = _cancel(tree, p, 3)
+    assert q == {(0, 4, 0): Fraction(-1)}  # only -z1^4 is left of the polynomial part
+    assert prove_row(tree, p, Fraction(1), box, names) is None
+    assert "exceeds eps" in prove_row(tree, p, Fraction(99, 100), box, names)

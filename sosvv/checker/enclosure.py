@@ -242,10 +242,11 @@ def prove_row(tree, poly: dict, eps: Fraction, box: dict, names, max_boxes: int 
            tuple(tuple(sorted(g.items())) for g in region), tuple(names), max_boxes)
     if key in _PROVED:
         return _PROVED[key]
+    rest, poly2 = _cancel(tree, poly, len(names))
     old = ctx.prec
     ctx.prec = PRECISION
     try:
-        out = _branch_and_bound(tree, poly, eps, box, used, names, max_boxes, arb, region)
+        out = _branch_and_bound(rest, poly2, eps, box, used, names, max_boxes, arb, region)
     finally:
         ctx.prec = old
     if len(_PROVED) < 4096:
@@ -254,6 +255,89 @@ def prove_row(tree, poly: dict, eps: Fraction, box: dict, names, max_boxes: int 
 
 
 _PROVED: dict = {}
+_MAX_POLY = 20_000  # terms of an intermediate product in _poly_of
+
+
+def _poly_of(tree, n: int):
+    """The tree as an exact polynomial (dict exponent -> Fraction), or None when it holds a
+    function, a negative power or a division by a non-constant."""
+    t = tree[0]
+    if t == "num":
+        return {(0,) * n: tree[1]} if tree[1] else {}
+    if t == "var":
+        e = [0] * n
+        e[tree[1]] = 1
+        return {tuple(e): Fraction(1)}
+    if t == "neg":
+        a = _poly_of(tree[1], n)
+        return None if a is None else {k: -v for k, v in a.items()}
+    if t in ("add", "sub", "mul", "div"):
+        a = _poly_of(tree[1], n)
+        b = None if a is None else _poly_of(tree[2], n)
+        if b is None:
+            return None
+        if t in ("add", "sub"):
+            out = dict(a)
+            for k, v in b.items():
+                out[k] = out.get(k, Fraction(0)) + (v if t == "add" else -v)
+            return {k: v for k, v in out.items() if v}
+        if t == "div":
+            if set(b) - {(0,) * n} or not b:
+                return None
+            c = b[(0,) * n]
+            return {k: v / c for k, v in a.items()}
+        return _pmul(a, b)
+    if t == "pow" and tree[2] >= 0:
+        a = _poly_of(tree[1], n)
+        if a is None:
+            return None
+        out = {(0,) * n: Fraction(1)}
+        for _ in range(tree[2]):
+            out = _pmul(out, a)
+            if out is None:
+                return None
+        return out
+    return None
+
+
+def _pmul(a, b):
+    if len(a) * len(b) > _MAX_POLY:
+        return None
+    out = {}
+    for ka, va in a.items():
+        for kb, vb in b.items():
+            k = tuple(x + y for x, y in zip(ka, kb))
+            out[k] = out.get(k, Fraction(0)) + va * vb
+    return {k: v for k, v in out.items() if v}
+
+
+def _cancel(tree, poly: dict, n: int):
+    """(rest, q) with F - p = rest - q exactly: the polynomial summands of F (top-level sum)
+    are merged with p exactly (q = p - those summands), so that large coefficients of F that
+    p reproduces cancel before any ball arithmetic (no dependency blow-up)."""
+    terms, stack = [], [(1, tree)]
+    while stack:
+        sg, t = stack.pop()
+        if t[0] == "add":
+            stack += [(sg, t[1]), (sg, t[2])]
+        elif t[0] == "sub":
+            stack += [(sg, t[1]), (-sg, t[2])]
+        elif t[0] == "neg":
+            stack.append((-sg, t[1]))
+        else:
+            terms.append((sg, t))
+    q = dict(poly)
+    rest = None
+    for sg, t in terms:
+        pt = _poly_of(t, n)
+        if pt is None:
+            node = t if sg > 0 else ("neg", t)
+            rest = node if rest is None else ("add", rest, node)
+            continue
+        for k, v in pt.items():
+            q[k] = q.get(k, Fraction(0)) - sg * v
+    q = {k: v for k, v in q.items() if v}
+    return (rest if rest is not None else ("num", Fraction(0))), q
 
 
 def _outside(gterms, b, used, arb) -> bool:

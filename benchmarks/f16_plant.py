@@ -118,6 +118,8 @@ def main():
                     help="NAME=PATH of a recorded `sosvv bound` output (text), kept verbatim")
     ap.add_argument("--recheck", action="store_true",
                     help="re-check the certificates even when a --log has the run's verdicts")
+    ap.add_argument("--note", action="append", default=[],
+                    help="NAME=TEXT: a note kept with a loop's results (e.g. an unfinished run)")
     a = ap.parse_args()
     from sosvv.f16.cases import PAPER, build_case
     from sosvv.f16.plantfile import PLANT_VARIANTS
@@ -167,6 +169,9 @@ def main():
                                            "trajectories": mc.n_trajectories, "step_s": 1e-3,
                                            "cpu_s": round(mc_cpu, 1)},
                 "verdicts": verdicts(case, orders, plant, model)}
+        notes = [t.split("=", 1)[1] for t in a.note if t.split("=", 1)[0] == name]
+        if notes:
+            loop["notes"] = notes
         if name in logs:
             loop["bound_log"] = Path(logs[name]).read_text().splitlines()
         doc["loops"][name] = loop
@@ -190,6 +195,7 @@ def markdown(doc) -> str:
                   f"({mc['trajectories']} trajectories, RK4 {mc['step_s']:g} s): max J in X "
                   f"{mc['max_cost_in_X']:.3g}, {mc['left_X']} left X. Paper's Monte-Carlo: "
                   f"{L['paper_monte_carlo']:.3g}.", "",
+                  *[f"Note: {t}" for t in L.get("notes", [])], "",
                   "| order | plant bound (proved) | plant model, eps = 0 | polynomial-fit model "
                   "bound | paper | verdict |", "|---|---|---|---|---|---|"]
         for d, v in L["verdicts"].items():

@@ -10,6 +10,10 @@ with no help from the file beyond F, p and eps:
 * the box: tau in [0, 1] (normalised time) and, per state, the interval that
   X's and the cell region's own inequalities imply (:func:`sosvv.checker.box.derive_box`);
   the cell lies inside it;
+* the polynomial summands of F (its top-level sum) are first merged with p exactly, in
+  rational arithmetic, so that large coefficients p reproduces cancel before any ball
+  arithmetic (:func:`_cancel`); each enclosure is proved once per process (memoised on
+  its exact inputs);
 * the error e = F - p is evaluated in ball arithmetic (python-flint ``arb``,
   :data:`PRECISION` bits) with forward-mode first and second derivatives: on a
   box B, every coordinate on which de/dz_j(B) has a strict sign is first fixed

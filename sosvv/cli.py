@@ -18,7 +18,6 @@ import json
 import os
 import sys
 import traceback
-from pathlib import Path
 
 from . import __version__, clitext
 from .atomic import check_output_dir, output_path
@@ -155,9 +154,18 @@ def cmd_bound(args) -> int:
         worst = max(worst, _bound_exit(o))
         done.append(r)
         row = _bound_row(o)
+        if robust:
+            row["eps_max"] = problem.max_model_error
+        if robust and getattr(args, "nominal", False):
+            row["nominal"] = _nominal_row(args, problem, d, solver, settings, margin, prog)
         rows.append(row)
         if not args.json:
             _print_bound_row(o, robust, args.verbose)
+            if "nominal" in row:
+                print(f"{'':>5}    {_nominal_text(row['nominal'], r)}")
+            if robust:
+                print(f"{'':>5}    eps <= {problem.max_model_error:.3g} (largest model error, "
+                      "normalised units)")
         if getattr(args, "worst", False) and r.status.has_iterate and not r.empty and not robust:
             from .worst import worst_initial_state
 
@@ -286,6 +294,47 @@ def _bound_auto(args, problem, orders, solver, settings, margin, prog) -> int:
     if args.json:
         print(json.dumps({"problem": problem.name, "solver": solver, "auto_split": out}, indent=1))
     return worst
+
+
+def _nominal_row(args, problem, d, solver, settings, margin, prog) -> dict:
+    """--nominal: the same order on the polynomial model alone (eps forced to 0)."""
+    from .bound import bound, write_order_certificate
+
+    nom = problem.nominal()
+    try:
+        r = bound(nom, d, solver=solver, settings=settings, margin=margin, primal=args.primal,
+                  verbose=args.log, progress=prog, certify=not args.no_margin)
+    except SosvvError as exc:
+        return {"error": str(exc)}
+    out = {"dual_bound": r.dual_bound, "certified_bound": r.certified_bound,
+           "checker": r.certified, "status": r.status.value, "certificate": None,
+           "about": "the polynomial model only (eps = 0), not the non-polynomial system"}
+    if args.certificate_dir and r.margin is not None:
+        path = output_path(args.certificate_dir, f"{nom.name}-d{d}")
+        write_order_certificate(r, path)
+        out["certificate"] = str(path)
+        if args.verify:
+            from .sweep import check_file
+
+            out["verdict"] = check_file(path)
+    return out
+
+
+def _nominal_text(nom: dict, r) -> str:
+    """One line: the polynomial model's bound (eps = 0) beside the robust one, and the growth."""
+    if "error" in nom:
+        return f"polynomial model (eps = 0): error: {_esc(nom['error'])}"
+    cb = nom["certified_bound"]
+    b0 = cb if cb is not None else nom["dual_bound"]
+    what = "certified" if cb is not None else "solver's number, not certified"
+    grow = ""
+    d0, d1 = nom["dual_bound"], r.dual_bound  # the growth between the solver's optima: the
+    if d0 is not None and d1 is not None:     # certificates' back-offs would blur it
+        grow = f"; growth of gamma* from eps = 0 to the rigorous eps: {_fmt(d1 - d0)}"
+        if d0 > 0:
+            grow += f" (x{d1 / d0:.3g})"
+    return (f"polynomial model (eps = 0): bound {_fmt(b0)} ({what}; for the polynomial model "
+            f"only){grow}")
 
 
 def _bound_plots(args, problem, done, w_last, robust) -> None:
@@ -707,6 +756,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="per order, the worst-case initial state (from the initial measure's "
                    "moments, the value function's maxima on X0 and a local search), its "
                    "simulated cost and the gap to the bound; a simulation, not a proof")
+    b.add_argument("--nominal", action="store_true",
+                   help="non-polynomial problems: per order, also solve the polynomial models "
+                   "alone (eps forced to 0) and print that bound (about the polynomial model "
+                   "only) beside the robust one (about the system), and the growth between them")
     b.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     b.add_argument("--verbose", action="store_true",
                    help="wider table: also the certified excess cert/g*-1, build and CPU seconds, "

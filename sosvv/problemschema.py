@@ -196,8 +196,19 @@ SCHEMA: tuple[Table, ...] = (
     Table("nonpolynomial", "[nonpolynomial]",
           "How non-polynomial dynamics rows are replaced, on each cell, by a polynomial "
           "model with a rigorous error bound.",
-          (Key("degree", "integer", "3",
-               "Total degree of each row's polynomial model, in 0..`max_degree`."),)),
+          (Key("degree", "integer or table state = integer", "3",
+               "Total degree of each row's polynomial model, in 0..`max_degree`; a table "
+               "gives it per state (row)."),
+           Key("auto", "boolean", "false",
+               "`degree` is a cap: per cell and row the lowest degree whose eps is within "
+               "1.25 times the smallest is used."),
+           Key("polynomial_rows", "string", '"exact"',
+               '"exact" keeps polynomial rows as they are; "model" replaces polynomial rows '
+               "of higher degree than their model degree by a fit with a rigorous eps (so "
+               "that low orders exist)."),
+           Key("slack", "number", "1/128",
+               "eps = (1 + slack) times the rigorous bound, in [0, 10]; a larger slack makes "
+               "the checker's re-proof of the enclosure faster."))),
     Table("model", "[model]",
           "Informational: where the model came from (the F-16 data files record their fits "
           "here). Not read into the problem.",

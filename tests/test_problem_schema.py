@@ -63,6 +63,9 @@ settings = { max_iter = 100 }
 v_degree = "uniform"
 [nonpolynomial]
 degree = 3
+auto = false
+polynomial_rows = "exact"
+slack = 0.01
 [split]
 time = 2
 states = { x = [0.0] }

@@ -10,6 +10,10 @@ with no help from the file beyond F, p and eps:
 * the box: tau in [0, 1] (normalised time) and, per state, the interval that
   X's and the cell region's own inequalities imply (:func:`sosvv.checker.box.derive_box`);
   the cell lies inside it;
+* the polynomial summands of F (its top-level sum) are first merged with p exactly, in
+  rational arithmetic, so that large coefficients p reproduces cancel before any ball
+  arithmetic (:func:`_cancel`); each enclosure is proved once per process (memoised on
+  its exact inputs);
 * the error e = F - p is evaluated in ball arithmetic (python-flint ``arb``,
   :data:`PRECISION` bits) with forward-mode first and second derivatives: on a
   box B, every coordinate on which de/dz_j(B) has a strict sign is first fixed
@@ -17,7 +21,9 @@ with no help from the file beyond F, p and eps:
   lower bound), giving a point m and a face B'; e on B' is enclosed by the
   natural extension, the mean-value form ``e(m) + grad e(B) . (z - m)`` and the
   second-order form ``e(m) + grad e(m) . (z - m) + (z - m)^T H(B) (z - m) / 2``;
-* branch-and-bound: a box is done when its enclosure lies in [-eps, eps]; a
+* branch-and-bound: a box is done when its enclosure lies in [-eps, eps], or when
+  some inequality of the cell's region is negative on all of it for certain (it holds
+  no point of the cell: the enclosure is only claimed on the cell); a
   point (box centre, or the monotone corner) where |e| > eps for certain refutes
   the enclosure; otherwise the box is bisected along its widest side (exact
   rational midpoints).  When :data:`MAX_BOXES` boxes per row and cell (fewer for
@@ -227,20 +233,151 @@ def _fmt_box(box, used, names) -> str:
     )
 
 
-def prove_row(tree, poly: dict, eps: Fraction, box: dict, names, max_boxes: int = MAX_BOXES):
-    """None if |F - p| <= eps is proved on the box, else a sentence saying where it fails."""
+def prove_row(tree, poly: dict, eps: Fraction, box: dict, names, max_boxes: int = MAX_BOXES,
+              region=()):
+    """None if |F - p| <= eps is proved on the box (intersected with the cell's ``region``,
+    polynomials g >= 0), else a sentence saying where it fails."""
     arb, ctx = _flint()
-    used = sorted(variables_of(tree) | {v for e in poly for v, a in enumerate(e) if a})
+    used = sorted(variables_of(tree) | {v for e in poly for v, a in enumerate(e) if a}
+                  | {v for g in region for e in g for v, a in enumerate(e) if a})
+    # the same enclosure (one cell's row, re-checked per order and per back-off of a bound
+    # run) is proved once per process: the answer is a function of exactly these inputs
+    key = (tree, tuple(sorted(poly.items())), eps, tuple(sorted(box.items())),
+           tuple(tuple(sorted(g.items())) for g in region), tuple(names), max_boxes)
+    if key in _PROVED:
+        return _PROVED[key]
+    rest, poly2 = _cancel(tree, poly, len(names))
     old = ctx.prec
     ctx.prec = PRECISION
     try:
-        return _branch_and_bound(tree, poly, eps, box, used, names, max_boxes, arb)
+        out = _branch_and_bound(rest, poly2, eps, box, used, names, max_boxes, arb, region)
     finally:
         ctx.prec = old
+    if len(_PROVED) < 4096:
+        _PROVED[key] = out
+    return out
 
 
-def _branch_and_bound(tree, poly, eps, box, used, names, max_boxes, arb):
+_PROVED: dict = {}
+_MAX_POLY = 20_000  # terms of an intermediate product in _poly_of
+
+
+def _poly_of(tree, n: int):
+    """The tree as an exact polynomial (dict exponent -> Fraction), or None when it holds a
+    function, a negative power or a division by a non-constant."""
+    t = tree[0]
+    if t == "num":
+        return {(0,) * n: tree[1]} if tree[1] else {}
+    if t == "var":
+        e = [0] * n
+        e[tree[1]] = 1
+        return {tuple(e): Fraction(1)}
+    if t == "neg":
+        a = _poly_of(tree[1], n)
+        return None if a is None else {k: -v for k, v in a.items()}
+    if t in ("add", "sub", "mul", "div"):
+        a = _poly_of(tree[1], n)
+        b = None if a is None else _poly_of(tree[2], n)
+        if b is None:
+            return None
+        if t in ("add", "sub"):
+            out = dict(a)
+            for k, v in b.items():
+                out[k] = out.get(k, Fraction(0)) + (v if t == "add" else -v)
+            return {k: v for k, v in out.items() if v}
+        if t == "div":
+            if set(b) - {(0,) * n} or not b:
+                return None
+            c = b[(0,) * n]
+            return {k: v / c for k, v in a.items()}
+        return _pmul(a, b)
+    if t == "pow" and tree[2] >= 0:
+        a = _poly_of(tree[1], n)
+        if a is None:
+            return None
+        out = {(0,) * n: Fraction(1)}
+        for _ in range(tree[2]):
+            out = _pmul(out, a)
+            if out is None:
+                return None
+        return out
+    return None
+
+
+def _pmul(a, b):
+    if len(a) * len(b) > _MAX_POLY:
+        return None
+    out = {}
+    for ka, va in a.items():
+        for kb, vb in b.items():
+            k = tuple(x + y for x, y in zip(ka, kb))
+            out[k] = out.get(k, Fraction(0)) + va * vb
+    return {k: v for k, v in out.items() if v}
+
+
+def _cancel(tree, poly: dict, n: int):
+    """(rest, q) with F - p = rest - q exactly: the polynomial summands of F (top-level sum)
+    are merged with p exactly (q = p - those summands), so that large coefficients of F that
+    p reproduces cancel before any ball arithmetic (no dependency blow-up)."""
+    terms, stack = [], [(1, tree)]
+    while stack:
+        sg, t = stack.pop()
+        if t[0] == "add":
+            stack += [(sg, t[1]), (sg, t[2])]
+        elif t[0] == "sub":
+            stack += [(sg, t[1]), (-sg, t[2])]
+        elif t[0] == "neg":
+            stack.append((-sg, t[1]))
+        else:
+            terms.append((sg, t))
+    q = dict(poly)
+    rest = None
+    for sg, t in terms:
+        pt = _poly_of(t, n)
+        if pt is None:
+            node = t if sg > 0 else ("neg", t)
+            rest = node if rest is None else ("add", rest, node)
+            continue
+        for k, v in pt.items():
+            q[k] = q.get(k, Fraction(0)) - sg * v
+    q = {k: v for k, v in q.items() if v}
+    return (rest if rest is not None else ("num", Fraction(0))), q
+
+
+def _outside(gterms, b, used, arb) -> bool:
+    """True when some region inequality g >= 0 is violated on the whole box b, for certain
+    (natural ball extension): b then holds no point of the cell."""
+    env = {}
+    for v in used:
+        lo, hi = b[v]
+        env[v] = _Jet(_q(arb, lo) if lo == hi else _q(arb, lo).union(_q(arb, hi)))
+    for terms in gterms:
+        val = arb(0)
+        for term in terms:
+            val = val + _eval(term, env, arb, len(used), 0).v
+        if val < 0:
+            return True
+    return False
+
+
+def _in_region(region, pt) -> bool:
+    """The point (var -> Fraction) satisfies every region inequality, exactly."""
+    for g in region:
+        val = Fraction(0)
+        for e, c in g.items():
+            term = c
+            for var, a in enumerate(e):
+                if a:
+                    term *= pt.get(var, Fraction(0)) ** a
+            val += term
+        if val < 0:
+            return False
+    return True
+
+
+def _branch_and_bound(tree, poly, eps, box, used, names, max_boxes, arb, region=()):
     ptree = _poly_terms(poly)
+    gterms = [_poly_terms(g) for g in region]
     # a work budget as well as a box budget, so that a huge expression cannot stall the checker
     cost = (_work(tree) + sum(_work(x) for x in ptree)) * (len(used) + 1) ** 2
     max_boxes = max(1, min(max_boxes, MAX_WORK // max(cost, 1)))
@@ -257,6 +394,8 @@ def _branch_and_bound(tree, poly, eps, box, used, names, max_boxes, arb):
     n = 0
     while heap:
         _, _, b = heapq.heappop(heap)
+        if gterms and _outside(gterms, b, used, arb):
+            continue  # no point of the cell here
         n += 1
         if n > max_boxes:
             return (f"the enclosure |F - p| <= eps = {float(eps):.17g} could not be proved "
@@ -282,7 +421,7 @@ def _branch_and_bound(tree, poly, eps, box, used, names, max_boxes, arb):
             if not ev.is_finite():
                 ok = False
                 continue
-            if sign * ev > E:  # certain: the whole ball exceeds eps
+            if sign * ev > E and _in_region(region, pt):  # certain, at a point of the cell
                 return (f"the model error exceeds eps = {float(eps):.17g}: |F - p| > eps at "
                         f"{_fmt_box(_point(b, used, pt), used, names)} (F - p = {ev})")
             d = [_q(arb, sub[v][0]).union(_q(arb, sub[v][1])) - _q(arb, pt[v]) for v in used]
@@ -346,7 +485,8 @@ def enclosure_problems(cert, max_boxes: int = MAX_BOXES) -> list[str]:
             if tree is None:
                 continue  # the row is its polynomial: F = p exactly, |F - p| = 0 <= eps
             where = f"cell {j} ({cell.name}) row {i + 1} ({names[i + 1]}')"
-            need = sorted(variables_of(tree) | {v for e in cell.dynamics[i] for v, a in enumerate(e) if a})
+            need = sorted(variables_of(tree) | {v for e in cell.dynamics[i] for v, a in enumerate(e) if a}
+                          | {v for g in cell.region for e in g for v, a in enumerate(e) if a})
             unb = [names[v] for v in need if box.get(v) is None]
             if unb:
                 out.append(f"{where}: the enclosure needs a bounded box, but {', '.join(unb)} "
@@ -354,7 +494,8 @@ def enclosure_problems(cert, max_boxes: int = MAX_BOXES) -> list[str]:
                 continue
             if any(box[v][0] > box[v][1] for v in need):
                 continue  # the cell is empty: nothing to enclose
-            why = prove_row(tree, cell.dynamics[i], eps, box, names, max_boxes)
+            why = prove_row(tree, cell.dynamics[i], eps, box, names, max_boxes,
+                            region=cell.region)
             if why is not None:
                 out.append(f"{where}: {why}")
     return out

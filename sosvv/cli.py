@@ -655,9 +655,15 @@ def cmd_regenerate(args) -> int:
     """``sosvv regenerate``: rebuild (or with --check, compare) the committed certificates."""
     from .regenerate import regenerate
 
-    return regenerate(args.manifest, only=args.only, max_seconds=args.max_seconds,
-                      check_only=args.check, quiet=args.quiet, executor=args.executor or "local",
-                      task_memory=args.task_memory, resume=args.resume, retries=args.retries)
+    report = [] if args.json else None
+    code = regenerate(args.manifest, only=args.only, max_seconds=args.max_seconds,
+                      check_only=args.check, quiet=args.quiet or args.json,
+                      executor=args.executor or "local", task_memory=args.task_memory,
+                      resume=args.resume, retries=args.retries, report=report)
+    if args.json:  # the solved entries (re-verified and skipped ones are in the exit code)
+        _print_json({"manifest": args.manifest, "check": bool(args.check), "exit_code": code,
+                     "solved": report})
+    return code
 
 
 def _retries(text: str) -> int:
@@ -909,6 +915,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "goes on where it stopped); each skip is printed")
     _add_executor_flags(g)
     g.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    g.add_argument("--json", action="store_true",
+                   help="one JSON document on stdout: every solved entry's record (path, "
+                   "hashes, seconds, peak MB, proved) and the exit code; no text lines")
     g.set_defaults(func=cmd_regenerate)
 
     for sp_, what in ((b, "the bounds against order (dual, primal, certified, simulated worst) "

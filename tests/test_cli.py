@@ -372,3 +372,40 @@ def test_progress_is_on_for_terminals_or_on_request_and_off_when_quiet(monkeypat
     monkeypatch.undo()
     r = run("bound", str(EX / "cubic1d.toml"), "--order", "2", "--progress")
     assert r.returncode == 0  # a solve this short ends before the first beat
+
+
+def test_every_subcommand_has_json_and_quiet():
+    """--json and --quiet on every subcommand (issue 17): regenerate, verify and f16-refit too."""
+    from sosvv.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
+    missing = [(name, flag) for name, p in sub.choices.items() for flag in ("--json", "--quiet")
+               if flag not in {s for a in p._actions for s in a.option_strings}]
+    assert not missing, missing
+
+
+def test_verify_quiet_prints_only_what_is_not_proved(tmp_path):
+    good = ROOT / "certificates" / "valid" / "cubic1d-d3.json"
+    r = run("verify", str(good), "--quiet")
+    assert r.returncode == 0 and r.stdout.strip() == "summary: 1 proved", r.stdout
+    bad = tmp_path / "bad.json"
+    doc = json.loads(good.read_text())
+    doc["problem"]["claim"]["bound"] = "0.1"  # below the truth 1/3: must be rejected
+    bad.write_text(json.dumps(doc))
+    r = run("verify", str(good), str(bad), "--quiet")
+    assert r.returncode != 0
+    assert "bad.json" in r.stdout and "cubic1d-d3.json" not in r.stdout, r.stdout
+
+
+def test_regenerate_check_json_and_refit_json():
+    r = run("regenerate", "--check", "--only", "cubic1d-d3", "--json", "--executor", "inline")
+    doc = json.loads(r.stdout)
+    assert r.returncode == doc["exit_code"] == 0, r.stderr
+    (rec,) = doc["solved"]
+    assert rec["key"] == "valid/cubic1d-d3.json" and rec["proved"] is True
+    r = run("f16-refit", "--only", "f16-case1-lqr", "--json")
+    doc = json.loads(r.stdout)
+    assert r.returncode == doc["exit_code"] == 0 and doc["largest"] <= 1e-9, r.stdout
+    r = run("f16-refit", "--only", "f16-case1-lqr", "--quiet")
+    assert r.returncode == 0 and r.stdout == ""

@@ -72,6 +72,12 @@ def _configure(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--json", action="store_true", help="machine-readable JSON reports")
     p.add_argument(
+        "--quiet",
+        action="store_true",
+        help="text output: only the files that are not proved, and the summary line "
+        "(the exit code says the rest)",
+    )
+    p.add_argument(
         "--lock",
         type=Path,
         default=None,
@@ -283,8 +289,9 @@ def run_verify(args: argparse.Namespace, out=None) -> int:
         out.write(json.dumps(payload, indent=2, allow_nan=False) + "\n")
     else:
         for r in reports:
-            out.write(r.to_text() + "\n")
-        if len(reports) > 1:
+            if not (getattr(args, "quiet", False) and r.category == "proved"):
+                out.write(r.to_text() + "\n")
+        if len(reports) > 1 or getattr(args, "quiet", False):
             counts = {}
             for r in reports:
                 counts[r.category] = counts.get(r.category, 0) + 1

@@ -329,16 +329,27 @@ def add_parser(sub) -> None:
     p.add_argument("--write", action="store_true", help="rewrite the data files from the new fits")
     p.add_argument("--tolerance", type=float, default=1e-9,
                    help="exit 1 when a model moved by more than this (default 1e-9)")
+    p.add_argument("--json", action="store_true",
+                   help="one JSON document: the change per model, the largest, the exit code")
+    p.add_argument("--quiet", action="store_true", help="print nothing; the exit code says it")
     p.set_defaults(func=_cmd_refit)
 
 
 def _cmd_refit(args) -> int:
+    import json
+
     if not (args.tolerance >= 0):
         raise ModelError(f"--tolerance {args.tolerance!r} must be >= 0")
-    dist = refit(args.only, write_files=args.write)
+    text = not (args.json or args.quiet)
+    dist = refit(args.only, write_files=args.write, progress=print if text else None)
     worst = max(dist.values())
-    print(f"largest relative coefficient change {worst:.3g} (tolerance {args.tolerance:g})")
-    return 0 if args.write or worst <= args.tolerance else 1
+    code = 0 if args.write or worst <= args.tolerance else 1
+    if args.json:
+        print(json.dumps({"models": dist, "largest": worst, "tolerance": args.tolerance,
+                          "written": bool(args.write), "exit_code": code}, indent=1))
+    elif text:
+        print(f"largest relative coefficient change {worst:.3g} (tolerance {args.tolerance:g})")
+    return code
 
 
 __all__ = ["DATA_DIR", "VARIANTS", "CaseData", "coefficient_distance", "data_path", "fitted",

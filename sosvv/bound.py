@@ -55,6 +55,11 @@ FACE_TOL = 1e-8
 # ~ -1e-10 at every relative back-off). The floors are merged with the relative
 # targets in increasing gamma, so the tightest proved bound is still kept.
 DEFAULT_FLOORS = (1e-8, 1e-6, 1e-4)
+
+# ``solver="auto"``: when the chosen back-end (CSDP) does not stop OPTIMAL, Clarabel solves
+# the order again if the largest Gram block is at most this (its memory grows as N^4:
+# about 0.3 GB at 70).
+AUTO_FALLBACK_GRAM = 70
 TINY_GAMMA = 1e-6
 
 
@@ -178,7 +183,8 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
         relax = SOSRelaxation(prob, order, v_degree)
     build = time.perf_counter() - t0
     sizes = relax.program.summary()
-    if solver == "auto":  # chosen once per order: the margin re-solve uses the same back-end
+    auto = solver == "auto"
+    if auto:  # chosen once per order: the margin re-solve uses the same back-end
         from .solvers.base import choose_solver
 
         solver, why = choose_solver(relax.program, settings)
@@ -186,6 +192,20 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
     say(f"order {order}: built {sizes['rows (moments)']} moments, largest Gram "
         f"{sizes['largest Gram']} in {build:.2f} s; solving with {solver}")
     res = solve(relax.program, solver, settings=settings, verbose=verbose)
+    if (auto and solver != "clarabel" and res.status is not Status.OPTIMAL
+            and res.status is not Status.DUAL_INFEASIBLE
+            and max(relax.program.cones.psd, default=0) <= AUTO_FALLBACK_GRAM):
+        # auto's back-end stopped short (CSDP on the stiff F-16 MRAC rows: almost_optimal
+        # with a 40 % duality gap): Clarabel, in reach at this size, solves it again
+        from .solvers.base import SOLVERS, accepts, is_installed
+
+        cl = SOLVERS.get("clarabel")
+        if cl is not None and is_installed(cl) and accepts(cl, set(settings or {})):
+            say(f"order {order}: {solver} stopped {res.status.value}; auto -> clarabel")
+            out_cpu = res.cpu_seconds
+            solver = "clarabel"
+            res = solve(relax.program, solver, settings=settings, verbose=verbose)
+            res.cpu_seconds += out_cpu
     dual = res.primal_objective
     primal_val = res.dual_objective
     src = "same solve"

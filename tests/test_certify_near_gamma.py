@@ -99,3 +99,38 @@ def test_projection_moves_a_solution_onto_the_identities_and_keeps_gamma():
     assert after < before and after <= 1e-14
     assert y[SOSRelaxation.GAMMA] == x[SOSRelaxation.GAMMA]  # the bound is not touched
     assert abs(y - x).max() <= 100 * before  # a correction of the residual's size
+
+
+def test_auto_falls_back_to_clarabel_when_csdp_stops_short(monkeypatch):
+    """solver="auto": a CSDP first solve that is not OPTIMAL (as on the F-16 MRAC rows) is
+    solved again by Clarabel, and that solve is what gets certified."""
+    import dataclasses
+    import shutil
+
+    import pytest
+
+    import sosvv.bound as B
+    import sosvv.solvers.base as base
+    from sosvv.solvers import Status
+
+    if shutil.which("csdp") is None:
+        pytest.skip("csdp not installed")
+    monkeypatch.setattr(base, "choose_solver", lambda program, settings=None: ("csdp", "forced"))
+    real = B.solve
+    calls = []
+
+    def solve(program, name, **kw):
+        res = real(program, name, **kw)
+        calls.append(name)
+        if name == "csdp":  # pretend CSDP stopped short
+            res = dataclasses.replace(res, status=Status.ALMOST_OPTIMAL)
+        return res
+
+    monkeypatch.setattr(B, "solve", solve)
+    from sosvv.problemfile import load_problem
+
+    problem, _ = load_problem(ROOT / "examples" / "cubic1d.toml")
+    r = B.bound(problem, 3)
+    assert calls[:2] == ["csdp", "clarabel"]
+    assert r.result.solver == "clarabel" and r.certified == "proved"
+    assert 1 / 3 <= r.certified_bound <= (1 / 3) * (1 + 1e-6)

@@ -178,9 +178,15 @@ def test_resumed_batch_skips_the_proved_and_pinned_entries(local_run, tmp_path, 
     lock = json.loads((manifest.parent / "lock.json").read_text())
     lock["certificates"][first[0]] = "sha256:" + "0" * 64
     (manifest.parent / "lock.json").write_text(json.dumps(lock))
+    # mark the file (provenance is in no hash), so that a re-solve shows even when it falls
+    # in the same second as the first solve (provenance.created has 1 s resolution)
+    f = manifest.parent / first[0]
+    doc = json.loads(f.read_text())
+    doc["provenance"]["created"] = "1970-01-01T00:00:00+00:00"
+    f.write_text(json.dumps(doc))
     assert regen.regenerate(manifest, executor="local:1", resume=True, quiet=True) == 0
     assert _pins(manifest) == _pins(local_run)
-    assert (manifest.parent / first[0]).read_bytes() != before[first[0]]  # solved again
+    assert json.loads(f.read_text())["provenance"]["created"] != "1970-01-01T00:00:00+00:00"
 
 
 def test_per_task_memory_limit_fails_that_task_alone(cluster, tmp_path):

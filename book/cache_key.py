@@ -37,6 +37,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 DATA = ("certificates", "examples", "benchmarks")
 SKIP_DIRS = {"__pycache__", ".ipynb_checkpoints", "_build", ".pytest_cache"}
+# ``certificates/lock.json.lock`` is the empty flock file ``sosvv regenerate`` creates
+# beside the lock file (the reproduction chapter runs it): not data, and keying on it
+# made every first build report "sources changed during the build".
+SKIP_SUFFIXES = {".pyc", ".lock"}
 
 
 def _files(top: Path):
@@ -45,7 +49,7 @@ def _files(top: Path):
         return
     for p in sorted(top.rglob("*")):
         if p.is_file() and not SKIP_DIRS.intersection(p.relative_to(top).parts) \
-                and p.suffix != ".pyc":
+                and p.suffix not in SKIP_SUFFIXES:
             yield p
 
 

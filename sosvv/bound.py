@@ -314,7 +314,7 @@ def facial_reduction(m: MarginResult, tol: float | None = None) -> MarginResult 
             if keep.all():
                 new.append((mu, Q))
             elif keep.any():
-                new.append((dataclasses.replace(mu, basis=mu.basis[keep]), Q[np.ix_(keep, keep)]))
+                new.append((mu.restricted(keep), Q[np.ix_(keep, keep)]))
             dropped += int((~keep).sum())
         grams.append(new)
     if not dropped:

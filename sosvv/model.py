@@ -496,12 +496,13 @@ class Problem:
         tau, zs, T, offs, scls, sub, allv, user_syms, conv = self._scaling()
 
         X = [conv(1 - z**2, "X box", already_normalized=True) for z in zs]
+        # every set (X, X0, XT, and the barrier's XU in sosvv.kinds.barrier) takes one path
         if isinstance(self.X, Semialgebraic):
-            X += [conv(g, f"X constraint {k}", False) for k, g in enumerate(self.X.inequalities)]
-        X0 = [conv(g, f"X0 constraint {k}", False) for k, g in enumerate(self.X0.constraints(self.symbols))]
+            X += self.normalize_set(self.X.inequalities, "X")
+        X0 = self.normalize_set(self.X0.constraints(self.symbols), "X0")
         XT = None
         if self.XT is not None:
-            XT = [conv(g, f"XT constraint {k}", False) for k, g in enumerate(self.XT.constraints(self.symbols))]
+            XT = self.normalize_set(self.XT.constraints(self.symbols), "XT")
         cells = []
         for j, c in enumerate(self.cells):
             label = c.name or f"cell {j}"

@@ -42,6 +42,7 @@ from ..relaxation.generic import (
     GenericSOS,
     Identity,
     Unknown,
+    field_at_vertex,
     image_fix,
     image_identity,
     image_lie,
@@ -105,10 +106,7 @@ def barrier(problem, order: int, *, unsafe=None, horizon: str = "finite", decay:
         # a non-polynomial cell: one identity per vertex of the model-error box W
         # (sosvv.nonpoly), with the shifted field f_j + sigma eps
         for vx in vertices(cell.model_error):
-            fld = cell.dynamics_float
-            if vx is not None:
-                fld = [f + Poly.constant(float(sg * e), nv) if sg else f
-                       for f, sg, e in zip(fld, vx, cell.model_error)]
+            fld = field_at_vertex(cell, vx)
             name = f"cell {j}" if vx is None else f"cell {j} w{vertex_label(vx)}"
             meta = {"cell": j} if vx is None else {"cell": j, "vertex": vx}
             ids.append(Identity(name, "cell", rows,

@@ -19,7 +19,8 @@ import numpy as np
 
 from ..errors import ModelError, OrderError
 from ..poly import Poly, monomials
-from ..relaxation.generic import GenericSOS, Identity, Unknown, image_identity, image_lie, multipliers_for
+from ..relaxation.generic import (GenericSOS, Identity, Unknown, image_identity, image_lie,
+                                  image_times, multipliers_for)
 from ..solvers import solve as solve_program
 from ..certificate import _envelope, _float_poly, _generic_obligations
 from ..certificate import problem_block as _base_block
@@ -67,7 +68,7 @@ def lyapunov(problem, order: int, *, solver="auto", settings=None,
     rows = monomials(nv, 2 * order, active=sv)
     n2 = _sq_norm(nv)
     X = [g.to_float() for g in prob.X]
-    e_sq = lambda: _eps_times(eps, n2)  # noqa: E731
+    e_sq = lambda: image_times(eps, n2, -1.0)  # noqa: E731  (-eps |z|^2)
     ids = [Identity("positive", "positive", rows, [image_identity(V), e_sq()], None,
                     multipliers_for([(None, None)] + [({"set": "X", "index": k}, g)
                                                       for k, g in enumerate(X)], order, nv, sv,
@@ -90,13 +91,6 @@ def lyapunov(problem, order: int, *, solver="auto", settings=None,
                                                                solver, settings)
     out.seconds = _t.perf_counter() - t0
     return out
-
-
-def _eps_times(eps: Unknown, poly: Poly):
-    """-eps * poly as a Term of the scalar unknown eps."""
-    from ..relaxation.generic import Term
-
-    return Term(eps.name, poly.exps.copy(), np.zeros(len(poly.coefs), dtype=np.int64), -poly.coefs)
 
 
 def _max_level(prob, Vp: Poly, order, solver, settings):

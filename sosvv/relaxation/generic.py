@@ -1,21 +1,26 @@
-"""A small generic SOS-program assembler for certificates other than value functions.
+"""The one assembler of Putinar-style SOS programs (value functions, barriers, Lyapunov).
 
 Unknowns are polynomials ``p = sum_c u_c m_c`` over a monomial basis (and
-scalars, as degree-0 polynomials). An *identity* says
+scalars, as degree-0 polynomials). An *identity* (an obligation) says
 
     (linear image of the unknowns) + constant = s0 + sum_k s_k g_k
 
-coefficient by coefficient over its monomials, with every ``s`` a Gram form.
-The linear images used by barrier and Lyapunov certificates are vectorised
-over the basis: the unknown itself, its value at a fixed coordinate
-(``z_i = +-1``, ``tau = 0``), and its Lie derivative along a vector field.
-Columns of the resulting :class:`~sosvv.conic.ConicProgram`: the free
-unknowns first, then one svec block per Gram matrix (the packing of
-:mod:`sosvv.conic`).
+coefficient by coefficient over its monomials, with every ``s`` a Gram form
+(:class:`GramTerm`, which owns the Gram-degree rule and the facial
+reductions). The linear images are vectorised over the basis: the unknown
+itself, its value at a fixed coordinate (``z_i = +-1``, ``tau = 0``), and its
+Lie derivative along a vector field. Columns of the resulting
+:class:`~sosvv.conic.ConicProgram`: the free unknowns first, in the order
+given, then one svec block per Gram term, numbered in identity order (the
+packing of :mod:`sosvv.conic`); rows: the identities in the order given, each
+on its own monomials. :class:`sosvv.relaxation.sos.SOSRelaxation` (unknowns
+gamma and v) and the barrier and Lyapunov kinds all assemble through
+:class:`GenericSOS`.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -68,36 +73,112 @@ def image_lie(u: Unknown, field: list[Poly], time_index: int | None = 0, scale: 
     return Term(u.name, E, idx, scale * coef)
 
 
+def image_times(u: Unknown, poly: Poly, scale: float = 1.0) -> Term:
+    """``scale * u * poly`` for a scalar (degree-0) unknown u and a fixed polynomial."""
+    return Term(u.name, poly.exps.copy(), np.zeros(len(poly.coefs), dtype=np.int64),
+                scale * poly.coefs)
+
+
 @dataclass(frozen=True, eq=False)
 class GramTerm:
-    """One Putinar term ``s g`` with ``s = b' Q b``: constraint label, g, basis, PSD block."""
+    """One Putinar term ``s g`` with ``s = b' Q b``: constraint label, g, basis, PSD block.
+
+    ``constraint`` is the label of the file format (None for s0, ``{"set": "X0",
+    "index": k}``, ``{"set": "time"}``, ...); ``block`` the PSD block (-1 until
+    :class:`GenericSOS` numbers it).
+    """
     constraint: dict | None
     g: Poly
     basis: np.ndarray
     block: int = -1
 
+    @staticmethod
+    def basis_degree(order: int, g: Poly | None) -> int:
+        """``d - ceil(deg g / 2)`` (g None: s0, degree d): the degree of the Gram basis of
+        the multiplier of g at order d, so that ``deg(s g) <= 2d`` (negative: none fits)."""
+        return gram_degree(order, 0 if g is None else g.degree)
 
-@dataclass(eq=False)
+    @classmethod
+    def for_constraint(cls, label: dict | None, g: Poly | None, order: int, nvars: int,
+                       active=None, exclude_constant: bool = False) -> "GramTerm | None":
+        """The multiplier of ``g`` (None: s0, g = 1) at ``order``: every monomial of degree
+        :meth:`basis_degree` in the ``active`` variables (None: all); None when no basis fits.
+
+        ``exclude_constant``: the facial reduction of identities that vanish to second
+        order at z = 0 (Lyapunov conditions), where a Gram matrix containing the monomial
+        1 would be singular: its basis drops 1 (:meth:`restricted`).
+        """
+        bd = cls.basis_degree(order, g)
+        if bd < 0:
+            return None
+        gp = Poly.constant(1.0, nvars) if g is None else g
+        term = cls(label, gp, monomials(nvars, bd, active=active))
+        if exclude_constant:
+            return term.restricted(term.basis.sum(axis=1) > 0)
+        return term
+
+    def restricted(self, keep) -> "GramTerm | None":
+        """The facial reduction of this term to the basis monomials ``keep`` (a boolean
+        mask): ``s = b_K' Q_KK b_K``; None when no monomial is kept."""
+        keep = np.asarray(keep, dtype=bool)
+        if not keep.any():
+            return None
+        return self if keep.all() else dataclasses.replace(self, basis=self.basis[keep])
+
+
+@dataclass(frozen=True, eq=False)
 class Identity:
-    """One identity ``sum terms + constant = sum_k s_k g_k``, matched on the monomials ``rows``."""
+    """One identity ``sum terms + constant = sum_k s_k g_k``, matched on the monomials ``rows``.
+
+    ``meta`` carries what the certificate file says of it (``cell``, ``vertex``: the
+    sign vector of the model-error box W of a robust cell, ``state`` and ``side`` of a
+    face); ``row_offset`` is its first row once :class:`GenericSOS` placed it.
+    """
     name: str
     kind: str
     rows: np.ndarray  # monomials matched
     terms: list  # Term
     constant: Poly | None  # moves to the right-hand side with a minus sign
-    grams: list  # GramTerm
+    grams: tuple  # GramTerm
     meta: dict = field(default_factory=dict)
     row_offset: int = 0
+
+    @property
+    def multipliers(self) -> tuple:
+        """The Gram terms (the file format's name for them)."""
+        return tuple(self.grams)
+
+    @property
+    def cell(self) -> int | None:
+        """The cell of a cell identity (None otherwise)."""
+        return self.meta.get("cell")
+
+    @property
+    def vertex(self) -> tuple | None:
+        """The model-error vertex of a robust cell identity (None otherwise)."""
+        return self.meta.get("vertex")
+
+
+def field_at_vertex(cell, vertex) -> list[Poly]:
+    """The cell's polynomial field, shifted to ``f_j + sigma eps`` at the vertex sigma of
+    the model-error box W (:mod:`sosvv.nonpoly`); None: the field itself."""
+    fld = cell.dynamics_float
+    if vertex is None:
+        return fld
+    return [f + Poly.constant(float(sg * e), f.nvars) if sg else f
+            for f, sg, e in zip(fld, vertex, cell.model_error)]
 
 
 class GenericSOS:
     """Assemble identities over unknowns into a :class:`ConicProgram`.
 
-    ``objective`` maps (unknown name, basis index) -> cost coefficient (minimised).
+    ``objective`` maps (unknown name, basis index) -> cost coefficient (minimised);
+    ``meta`` is the program's. ``identities`` holds the given identities placed
+    (``row_offset``) and their Gram terms numbered (``block``), in the order given.
     """
 
     def __init__(self, nvars: int, unknowns: list[Unknown], identities: list[Identity],
-                 objective: dict, radix: int):
+                 objective: dict, radix: int, meta: dict | None = None):
         self.nvars = nvars
         off = 0
         self.unknowns = {}
@@ -105,27 +186,25 @@ class GenericSOS:
             self.unknowns[u.name] = Unknown(u.name, u.basis, off)
             off += len(u.basis)
         self.nfree = off
-        blocks = []
+        blocks, placed, row = [], [], 0
         for ob in identities:
             new = []
             for gt in ob.grams:
-                new.append(GramTerm(gt.constraint, gt.g, gt.basis, len(blocks)))
+                new.append(dataclasses.replace(gt, block=len(blocks)))
                 blocks.append(len(gt.basis))
-            ob.grams = new
-        self.identities = identities
+            placed.append(dataclasses.replace(ob, grams=tuple(new), row_offset=row))
+            row += len(ob.rows)
+        self.identities = tuple(placed)
+        self.nrows = row
         self.radix = radix
         self.cones = Cones(self.nfree, 0, tuple(blocks))
-        self.program = self._assemble(objective)
+        self.program = self._assemble(objective, {"kind": "generic"} if meta is None else meta)
 
     def _rows(self, ob: Identity, exps):
         return ob.row_offset + row_positions(ob.rows, exps, self.radix, ob.name)
 
-    def _assemble(self, objective: dict) -> ConicProgram:
-        off = 0
-        for ob in self.identities:
-            ob.row_offset = off
-            off += len(ob.rows)
-        nrows = off
+    def _assemble(self, objective: dict, meta: dict) -> ConicProgram:
+        nrows = self.nrows
         ri, ci, vals = [], [], []
         b = np.zeros(nrows)
         offsets = self.cones.psd_offsets()
@@ -150,7 +229,7 @@ class GenericSOS:
         c = np.zeros(self.cones.dim)
         for (name, k), val in objective.items():
             c[self.unknowns[name].offset + k] = val
-        return ConicProgram(A, b, c, self.cones, {"kind": "generic"})
+        return ConicProgram(A, b, c, self.cones, meta)
 
     def unknown_poly(self, x, name: str) -> Poly:
         """The unknown ``name`` of a solution x, as a polynomial."""
@@ -171,23 +250,13 @@ class GenericSOS:
 
 def multipliers_for(gs: list[tuple[dict | None, Poly | None]], order: int, nvars: int,
                     active, exclude_constant: bool = False) -> list[GramTerm]:
-    """Gram terms of degree order - ceil(deg g / 2) for each (label, g); g None = s0.
+    """The Gram terms (:meth:`GramTerm.for_constraint`) of each (label, g), g None = s0,
+    in the order given; a g whose basis degree is negative gets none.
 
     ``exclude_constant`` drops the monomial 1 from every basis: the facial
     reduction for identities that vanish to second order at z = 0 (Lyapunov
     conditions), where any Gram matrix containing 1 would be singular.
     """
-    out = []
-    for label, g in gs:
-        gd = 0 if g is None else g.degree
-        bd = gram_degree(order, gd)
-        if bd < 0:
-            continue
-        gp = Poly.constant(1.0, nvars) if g is None else g
-        basis = monomials(nvars, bd, active=active)
-        if exclude_constant:
-            basis = basis[basis.sum(axis=1) > 0]
-            if len(basis) == 0:
-                continue
-        out.append(GramTerm(label, gp, basis))
-    return out
+    terms = (GramTerm.for_constraint(label, g, order, nvars, active, exclude_constant)
+             for label, g in gs)
+    return [t for t in terms if t is not None]

@@ -25,7 +25,9 @@ Each identity is matched coefficient by coefficient: one row per monomial of
 degree <= 2d, i.e. one row per moment of the measure dual to that obligation
 (mu_0, mu_T, mu_j), so the conic dual variables are the moments.
 
-Columns: ``[gamma, v coefficients, Gram blocks (svec) ...]``.
+Columns: ``[gamma, v coefficients, Gram blocks (svec) ...]``; rows: initial,
+terminal, then the cells (each robust cell's vertices in turn). The identities
+are assembled by the one assembler, :class:`~sosvv.relaxation.generic.GenericSOS`.
 """
 
 from __future__ import annotations
@@ -33,33 +35,22 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sps
 
-from ..conic import Cones, ConicProgram, smat
+from ..conic import smat
 from ..model import NormalizedProblem
 from ..poly import Poly, monomials, tau_window
 from ..nonpoly import vertex_label, vertices
 from .degrees import Degrees, value_basis
-from .generic import GramTerm, multipliers_for
-from .terms import gram_terms, lie_terms, row_positions
+from .generic import (GenericSOS, GramTerm, Identity, Unknown, field_at_vertex, image_fix,
+                      image_identity, image_lie, multipliers_for)
 
 
 # One SOS term ``s g`` of an obligation (``constraint`` as in the file format: None
-# for s0, {"set": "X0", "index": k}, {"set": "time"}, ...; ``block`` its PSD block):
-# the same value the generic assembler uses, built by the same rule (multipliers_for)
+# for s0, {"set": "X0", "index": k}, {"set": "time"}, ...; ``block`` its PSD block)
+# and one obligation (``name``, ``kind`` "initial" | "terminal" | "cell", ``cell``,
+# ``rows``, ``row_offset``, ``multipliers``, ``vertex``): the values of the one assembler
 Multiplier = GramTerm
-
-
-@dataclass(frozen=True, eq=False)
-class Obligation:
-    """One identity of the SOS program: its monomial rows and Putinar multipliers."""
-    name: str
-    kind: str  # "initial" | "terminal" | "cell"
-    cell: int | None
-    rows: np.ndarray  # exponent rows (monomials) matched by this identity
-    row_offset: int
-    multipliers: tuple[Multiplier, ...]
-    vertex: tuple | None = None  # sign vector of the model-error box W (robust cells)
+Obligation = Identity
 
 
 @dataclass(frozen=True, eq=False)
@@ -73,9 +64,11 @@ class SOSSolution:
     x: np.ndarray
 
 
-class SOSRelaxation:
+class SOSRelaxation(GenericSOS):
     """Build the order-``order`` SOS program for a :class:`NormalizedProblem`.
 
+    The obligations are identities over the unknowns gamma (column 0) and v
+    (columns 1..), assembled by :class:`~sosvv.relaxation.generic.GenericSOS`.
     Attributes: ``program`` (:class:`ConicProgram`), ``degrees``, ``v_basis``,
     ``obligations``; :meth:`recover` maps a primal vector to an
     :class:`SOSSolution`, :meth:`moments` maps a dual vector to moments.
@@ -93,126 +86,59 @@ class SOSRelaxation:
         # "lie" (every monomial whose Lie derivative stays within 2d; degrees.value_basis)
         self.v_basis = value_basis(prob, deg, v_degree)
         d2 = deg.identity
-        self.radix = d2 + 2
         x_rows = monomials(nv, d2, active=state_vars)
         tx_rows = monomials(nv, d2)
+        gamma = Unknown("gamma", np.zeros((1, nv), dtype=np.int64))
+        v = Unknown("v", self.v_basis)
 
-        f_free = 1 + len(self.v_basis)
-        blocks: list[int] = []
-        obligations: list[Obligation] = []
-        row_offset = 0
+        def mults(sets, active):
+            # (label, g) of s0 and of every constraint of the named sets, by the one rule
+            gs = [(None, None)] + [({"set": name, "index": k}, g.to_float())
+                                   for name, polys in sets for k, g in enumerate(polys)]
+            return tuple(multipliers_for(gs, deg.order, nv, active))
 
-        def make_mults(gs, labels, active):
-            out = []  # the Putinar terms by the one rule, numbered into PSD blocks here
-            for t in multipliers_for(list(zip(labels, gs)), deg.order, nv, active):
-                out.append(Multiplier(t.constraint, t.g, t.basis, len(blocks)))
-                blocks.append(len(t.basis))
-            return tuple(out)
-
-        # initial
-        gs = [None] + [g.to_float() for g in prob.X0]
-        labels = [None] + [{"set": "X0", "index": k} for k in range(len(prob.X0))]
-        obligations.append(Obligation("initial", "initial", None, x_rows, row_offset,
-                                      make_mults(gs, labels, state_vars)))
-        row_offset += len(x_rows)
-        # terminal
+        ids = []
+        # initial: gamma * 1 - v(0, z)
+        ids.append(Identity("initial", "initial", x_rows,
+                            [image_identity(gamma), image_fix(v, 0, 0.0, -1.0)], None,
+                            mults([("X0", prob.X0)], state_vars), {"cell": None}))
+        # terminal: v(1, z) - phi  (phi moves to b)
         tset, tname = (prob.XT, "XT") if prob.XT is not None else (prob.X, "X")
-        gs = [None] + [g.to_float() for g in tset]
-        labels = [None] + [{"set": tname, "index": k} for k in range(len(tset))]
-        obligations.append(Obligation("terminal", "terminal", None, x_rows, row_offset,
-                                      make_mults(gs, labels, state_vars)))
-        row_offset += len(x_rows)
-        # cells
-        time_g = tau_window(nv)
+        ids.append(Identity("terminal", "terminal", x_rows, [image_fix(v, 0, 1.0)],
+                            -prob.terminal_cost.to_float(), mults([(tname, tset)], state_vars),
+                            {"cell": None}))
+        # cells: -(dv/dtau + sum_i dv/dz_i f_i) - h  (h moves to b), once per model-error vertex
+        time_g = (({"set": "time"}, tau_window(nv)),)
         for j, cell in enumerate(prob.cells):
             for vx in vertices(cell.model_error):
                 name = f"cell {j}" if vx is None else f"cell {j} w{vertex_label(vx)}"
-                if not self.v_basis.any() and cell.running_cost.to_float().is_zero():
+                h = cell.running_cost.to_float()
+                if not self.v_basis.any() and h.is_zero():
                     # Facial reduction of a trivial identity: with v constant and h = 0 the cell
                     # identity is 0 = 0, and every Gram matrix in it would be forced to zero (no
                     # interior point, so no certificate could pass a PSD check). No rows, no blocks.
-                    obligations.append(Obligation(name, "cell", j, tx_rows[:0], row_offset, (), vx))
+                    ids.append(Identity(name, "cell", tx_rows[:0], [], None, (),
+                                        {"cell": j, "vertex": vx}))
                     continue
-                gs = [None, time_g] + [g.to_float() for g in prob.X] + [g.to_float() for g in cell.region]
-                labels = (
-                    [None, {"set": "time"}]
-                    + [{"set": "X", "index": k} for k in range(len(prob.X))]
-                    + [{"set": "region", "index": k} for k in range(len(cell.region))]
-                )
-                obligations.append(Obligation(name, "cell", j, tx_rows, row_offset,
-                                              make_mults(gs, labels, None), vx))
-                row_offset += len(tx_rows)
-        self.obligations = tuple(obligations)
-        self.cones = Cones(free=f_free, nonneg=0, psd=tuple(blocks))
-        self.program = self._assemble(row_offset)
-
-    # ------------------------------------------------------------------
-    def _rows_of(self, ob: Obligation, exps: np.ndarray, what: str) -> np.ndarray:
-        return ob.row_offset + row_positions(ob.rows, exps, self.radix, f"{ob.name}: {what}")
-
-    def _assemble(self, nrows: int) -> ConicProgram:
-        prob = self.problem
-        nv = prob.nvars
-        V = self.v_basis
-        nV = len(V)
-        ri, ci, vals = [], [], []
-        b = np.zeros(nrows)
-
-        def add(rows, cols, v):
-            ri.append(np.asarray(rows, dtype=np.int64))
-            ci.append(np.asarray(cols, dtype=np.int64))
-            vals.append(np.asarray(v, dtype=float))
-
-        vcols = 1 + np.arange(nV)
-        offsets = self.cones.psd_offsets()
-        for ob in self.obligations:
-            if ob.kind == "initial":
-                # gamma * 1 - v(0, z)
-                add(self._rows_of(ob, np.zeros((1, nv), dtype=np.int64), "gamma"), [self.GAMMA], [1.0])
-                sel = V[:, 0] == 0
-                add(self._rows_of(ob, V[sel], "v(0,z)"), vcols[sel], -np.ones(sel.sum()))
-            elif ob.kind == "terminal":
-                # v(1, z) - phi  (phi moves to b)
-                E = V.copy()
-                E[:, 0] = 0
-                add(self._rows_of(ob, E, "v(1,z)"), vcols, np.ones(nV))
-                phi = prob.terminal_cost.to_float()
-                np.add.at(b, self._rows_of(ob, phi.exps, "phi"), phi.coefs)
-            else:
-                cell = prob.cells[ob.cell]
-                # -(dv/dtau + sum_i dv/dz_i f_i) - h   (h moves to b)
-                field = cell.dynamics_float
-                if ob.vertex is not None:  # the shifted field f_j + sigma eps
-                    field = [f + Poly.constant(float(sg * e), nv) if sg else f
-                             for f, sg, e in zip(field, ob.vertex, cell.model_error)]
-                E, c, coef = lie_terms(V, field)
-                add(self._rows_of(ob, E, "Lie derivative"), vcols[c], -coef)
-                h = cell.running_cost.to_float()
-                if not h.is_zero():
-                    np.add.at(b, self._rows_of(ob, h.exps, "running cost"), h.coefs)
-            for mu in ob.multipliers:
-                E, k, coef = gram_terms(mu.basis, mu.g)
-                add(self._rows_of(ob, E, "Gram block"), offsets[mu.block] + k, -coef)
-        A = sps.coo_matrix(
-            (np.concatenate(vals), (np.concatenate(ri), np.concatenate(ci))),
-            shape=(nrows, self.cones.dim),
-        ).tocsr()
-        A.sum_duplicates()
-        c = np.zeros(self.cones.dim)
-        c[self.GAMMA] = 1.0
-        meta = {"kind": "sos", "problem": prob.name, "order": self.degrees.order,
-                "v_degree": self.v_degree}
-        return ConicProgram(A, b, c, self.cones, meta)
+                gs = ([(None, None)] + list(time_g)
+                      + [({"set": "X", "index": k}, g.to_float()) for k, g in enumerate(prob.X)]
+                      + [({"set": "region", "index": k}, g.to_float())
+                         for k, g in enumerate(cell.region)])
+                ids.append(Identity(name, "cell", tx_rows,
+                                    [image_lie(v, field_at_vertex(cell, vx), 0, -1.0)],
+                                    None if h.is_zero() else -h,
+                                    tuple(multipliers_for(gs, deg.order, nv, None)),
+                                    {"cell": j, "vertex": vx}))
+        meta = {"kind": "sos", "problem": prob.name, "order": deg.order, "v_degree": v_degree}
+        super().__init__(nv, [gamma, v], ids, {("gamma", 0): 1.0}, d2 + 2, meta)
+        self.obligations = self.identities
 
     # ------------------------------------------------------------------
     def recover(self, x: np.ndarray) -> SOSSolution:
         """gamma, v and the Gram matrices of a primal solution x."""
         x = np.asarray(x, dtype=float)
-        gamma = float(x[self.GAMMA])
-        v = Poly(self.v_basis, x[1 : 1 + len(self.v_basis)])
-        mats = self.program.blocks(x)
-        grams = [[(mu, mats[mu.block]) for mu in ob.multipliers] for ob in self.obligations]
-        return SOSSolution(gamma, v, grams, self.obligations, x)
+        return SOSSolution(float(x[self.GAMMA]), self.unknown_poly(x, "v"), self.grams(x),
+                           self.obligations, x)
 
     def moments(self, y: np.ndarray) -> dict:
         """Dual vector -> moments of each measure, keyed by obligation name."""

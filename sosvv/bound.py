@@ -309,13 +309,10 @@ def facial_reduction(m: MarginResult, tol: float | None = None) -> MarginResult 
     for ob in m.solution.grams:
         new = []
         for mu, Q in ob:
-            d = np.diag(Q)
-            keep = np.abs(d) > tol * max(1.0, float(np.max(np.abs(d), initial=0.0)))
-            if keep.all():
-                new.append((mu, Q))
-            elif keep.any():
-                new.append((mu.restricted(keep), Q[np.ix_(keep, keep)]))
-            dropped += int((~keep).sum())
+            red, Qr = mu.without_zero_rows(Q, tol)  # sosvv.relaxation.generic.GramTerm
+            if red is not None:
+                new.append((red, Qr))
+            dropped += len(mu.basis) - (0 if red is None else len(red.basis))
         grams.append(new)
     if not dropped:
         return None

@@ -64,6 +64,18 @@ def test_restricted_keeps_the_masked_monomials():
     assert t.restricted([False, False]) is None
 
 
+def test_without_zero_rows_drops_the_numerically_zero_diagonal_only():
+    t = GramTerm.for_constraint(None, None, 1, 3, active=[1, 2])  # basis 1, z1, z2
+    Q = np.array([[1e-12, 0, 0], [0, 2.0, 0.5], [0, 0.5, -0.5]])
+    red, Qr = t.without_zero_rows(Q, 1e-8)
+    assert red.basis.tolist() == [[0, 1, 0], [0, 0, 1]]  # the constant goes; -0.5 is no zero row
+    np.testing.assert_array_equal(Qr, Q[1:, 1:])
+    eye = np.eye(3)
+    same, Qs = t.without_zero_rows(eye, 1e-8)
+    assert same is t and Qs is eye
+    assert t.without_zero_rows(np.zeros((3, 3)), 1e-8) == (None, None)
+
+
 # ------------------------------------------------------------------ planted programs
 def test_planted_identity_program():
     # p(z) = u0 + u1 z;  p - 1 = s0 = [1 z] Q [1 z]'  on rows 1, z, z^2;  minimise 2 u1

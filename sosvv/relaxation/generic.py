@@ -125,6 +125,19 @@ class GramTerm:
             return None
         return self if keep.all() else dataclasses.replace(self, basis=self.basis[keep])
 
+    def without_zero_rows(self, Q: np.ndarray, tol: float):
+        """The facial reduction of a solved term: drop the monomials whose Gram diagonal
+        entry is at most ``tol`` x max(1, the largest diagonal) in absolute value (a
+        direction the identities force to ~0; a clearly negative diagonal is no zero row).
+        Returns ``(term, Q)`` reduced alike (this term and ``Q`` themselves when nothing is
+        dropped), or ``(None, None)`` when no monomial is left."""
+        d = np.diag(Q)
+        keep = np.abs(d) > tol * max(1.0, float(np.max(np.abs(d), initial=0.0)))
+        if keep.all():
+            return self, Q
+        term = self.restricted(keep)
+        return (None, None) if term is None else (term, Q[np.ix_(keep, keep)])
+
 
 @dataclass(frozen=True, eq=False)
 class Identity:

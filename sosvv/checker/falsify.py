@@ -263,6 +263,11 @@ def _simulate(cert, an, samples, rng, fb) -> dict:
     flow = _Flow(prob)
     Xg = [_FastPoly(g, nvars) for g in prob.X]
     f = _PiecewisePoly(cert.pieces, nvars) if cert.pieces else _FastPoly(cert.value_function, nvars)
+    from .kinds import KINDS
+
+    own = KINDS[prob.kind].simulate  # a kind's own trajectory test (peak_bound)
+    if own is not None:
+        return own(cert, an, n_traj, rng, fb, flow, Xg, f)
     if prob.kind == fmt.LYAPUNOV_KIND:
         return _simulate_lyapunov(cert, an, n_traj, rng, fb, flow, Xg, f)
     starts = _sample_set(prob.X0, nvars, fb, n_traj, rng, {0: 0.0})

@@ -5,8 +5,8 @@ fields (the loader reads everything the kinds share), which obligations the
 problem data imply, how the residual charges combine into what is proved, and
 what a proof establishes (a :class:`~sosvv.checker.outcomes.ClaimCode` and a
 sentence).  The loader and :mod:`.verify` dispatch through :data:`KINDS`;
-adding a kind is its functions plus one line here (and its keys in
-:mod:`sosvv.format`).
+adding a kind is its functions (one module, e.g. :mod:`.kind_peak`) plus one
+line here (and its keys in :mod:`sosvv.format`).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 from sosvv import format as fmt
 
-from . import loader, obligations, verify
+from . import kind_peak, loader, obligations, verify
 from .outcomes import ClaimCode
 
 
@@ -28,7 +28,10 @@ class CheckerKind:
     (``terminal_cost``, ``bound``, ``form``, ``horizon_kind``) from the problem
     object ``d`` and its claim; ``derive(cert)`` the obligations;
     ``conclude(cert, charges, by_kind) -> (ok, figures, why)``;
-    ``claim(problem) -> ClaimCode``; ``sentence(cert, figures) -> str``.
+    ``claim(problem) -> ClaimCode``; ``sentence(cert, figures) -> str``;
+    ``simulate(cert, an, n_traj, rng, fallback_box, flow, X_polys, v) -> dict`` the
+    kind's own level-C trajectory test (None: :mod:`.falsify`'s built-in one).
+    A kind in a module of its own (:mod:`.kind_peak`) is :meth:`from_module`.
     """
 
     name: str
@@ -37,6 +40,13 @@ class CheckerKind:
     conclude: Callable
     claim: Callable
     sentence: Callable
+    simulate: Callable | None = None
+
+    @classmethod
+    def from_module(cls, name: str, module) -> "CheckerKind":
+        """The kind whose hooks are ``module``'s functions of the same names."""
+        return cls(name, module.load_claim, module.derive, module.conclude, module.claim,
+                   module.sentence, getattr(module, "simulate", None))
 
 
 def _barrier_claim(prob) -> ClaimCode:
@@ -54,6 +64,7 @@ KINDS: dict[str, CheckerKind] = {
         CheckerKind(fmt.LYAPUNOV_KIND, loader.lyapunov_claim, obligations.derive_lyapunov,
                     verify.conclude_lyapunov, lambda prob: ClaimCode.LYAPUNOV,
                     verify.lyapunov_sentence),
+        CheckerKind.from_module(fmt.PEAK_KIND, kind_peak),
     )
 }
 

@@ -79,7 +79,8 @@ class Cell:
 class Problem:
     """The problem block.  ``kind`` selects which optional fields are used:
     ``terminal_cost``/``bound``/``XT`` (terminal_cost_bound), ``XU``/``form``/
-    ``horizon_kind`` (barrier_safety); lyapunov uses X and the cells only."""
+    ``horizon_kind`` (barrier_safety); lyapunov uses X and the cells only; a kind's
+    further fields are in ``extra`` (peak_bound: ``bound`` and ``extra["observable"]``)."""
 
     name: str
     variables: tuple[str, ...]
@@ -96,6 +97,8 @@ class Problem:
     XU: tuple[Poly, ...] | None = None
     form: str | None = None
     horizon_kind: str | None = None
+    # further fields a kind's ``load_claim`` returns (sosvv.checker.kinds), by name
+    extra: dict = field(default_factory=dict, repr=False)
 
     @property
     def nvars(self) -> int:
@@ -409,8 +412,8 @@ def _problem(v: Any) -> Problem:
 
     fields = {"terminal_cost": {}, "bound": None, "form": None, "horizon_kind": None}
     fields.update(KINDS[kind].load_claim(d, claim, nvars, XU))
-    phi, bound, form, hkind = (fields[k] for k in ("terminal_cost", "bound", "form",
-                                                   "horizon_kind"))
+    phi, bound, form, hkind = (fields.pop(k) for k in ("terminal_cost", "bound", "form",
+                                                       "horizon_kind"))
     _check_scaling(sc, horizon, X, nvars)
     return Problem(
         name=name,
@@ -428,6 +431,7 @@ def _problem(v: Any) -> Problem:
         XU=XU,
         form=form,
         horizon_kind=hkind,
+        extra=fields,  # the kind's own further fields (peak_bound: "observable")
     )
 
 

@@ -369,7 +369,7 @@ def problem_level_problems(cert: Certificate) -> list[str]:
     prob = cert.problem
     n = prob.nvars
     out = []
-    if prob.kind == fmt.PROBLEM_KIND:
+    if "epsilon" not in cert.params:  # the kinds without a Gram-margin eps (bounds, peaks)
         return out
     eps = cert.params["epsilon"]
     if eps <= 0:

@@ -71,6 +71,11 @@ class ClaimCode(StrEnum):
     STAYS_IN_X = "stays-in-X"  # every trajectory from X0 stays in X (barrier, stay_in_X)
     AVOIDS_XU = "avoids-XU"  # no trajectory from X0 that stays in X enters XU
     LYAPUNOV = "lyapunov"  # {V < level} is invariant and attracted to 0
+    PEAK_BOUND = "peak-bound"  # p(x(t)) <= claim.bound on [0, T] from X0, while in X
+
+
+# the claims a proof of which is a number (``gamma_proved``): ``Report.proved_bound``
+BOUND_CLAIMS = frozenset({ClaimCode.COST_BOUND, ClaimCode.PEAK_BOUND})
 
 
 class ConclusionCode(StrEnum):
@@ -96,6 +101,7 @@ class Conclusion:
 
 
 __all__ = [
+    "BOUND_CLAIMS",
     "EXIT_CODES",
     "Category",
     "ExitCode",

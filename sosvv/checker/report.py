@@ -23,7 +23,7 @@ import math
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
-from .outcomes import EXIT_CODES, Category, ClaimCode, Conclusion, ConclusionCode, Status
+from .outcomes import BOUND_CLAIMS, EXIT_CODES, Category, Conclusion, ConclusionCode, Status
 
 PROVED, REFUTED, INCONCLUSIVE = Status.PROVED, Status.REFUTED, Status.INCONCLUSIVE
 CATEGORIES = tuple(Category)
@@ -146,7 +146,7 @@ class Report:
         return self.proved and code in self.conclusion_codes
 
     def _bound_level(self) -> LevelReport | None:
-        if not self.proved or self.claim not in (None, ClaimCode.COST_BOUND):
+        if not self.proved or self.claim is not None and self.claim not in BOUND_CLAIMS:
             return None
         rigorous = [lv for lv in self.levels if lv.level in ("A", "B") and lv.status == PROVED
                     and lv.gamma_proved is not None]
@@ -159,8 +159,9 @@ class Report:
 
         It is ``gamma_proved = gamma + e_initial + e_terminal + max_j e_cell_j``
         of the rigorous levels, the number the checker proved to bound the cost
-        (``<= claim_bound``, the file's own claim, which it implies).  None unless
-        the file is proved and states a cost bound.
+        (``<= claim_bound``, the file's own claim, which it implies); for a peak
+        bound (``peak_bound``) ``gamma + e_initial + max_j e_cell_j + e_peak``.  None
+        unless the file is proved and states a bound (:data:`BOUND_CLAIMS`).
         """
         lv = self._bound_level()
         return None if lv is None else lv.gamma_proved

@@ -117,47 +117,56 @@ ALLOWED_SETS = {
 # the obligation kinds.
 BARRIER_KIND = "barrier_safety"
 LYAPUNOV_KIND = "lyapunov"
-PROBLEM_KINDS = (PROBLEM_KIND, BARRIER_KIND, LYAPUNOV_KIND)
+PEAK_KIND = "peak_bound"  # sup over [0, T] of an observable p(x(t)) <= claim.bound
+PROBLEM_KINDS = (PROBLEM_KIND, BARRIER_KIND, LYAPUNOV_KIND, PEAK_KIND)
 _COMMON = ("kind", "name", "variables", "scaling", "horizon", "sets", "cells")
 KIND_PROBLEM_KEYS = {
     PROBLEM_KIND: PROBLEM_KEYS,
     BARRIER_KIND: _COMMON + ("claim",),
     LYAPUNOV_KIND: _COMMON + ("claim",),
+    PEAK_KIND: _COMMON + ("observable", "claim"),
 }
 KIND_SETS_KEYS = {
     PROBLEM_KIND: SETS_KEYS,
     BARRIER_KIND: ("X", "X0", "XU"),
     LYAPUNOV_KIND: ("X",),
+    PEAK_KIND: ("X", "X0"),
 }
 KIND_CELL_KEYS = {
     PROBLEM_KIND: CELL_KEYS,
     BARRIER_KIND: ("name", "region", "dynamics"),
     LYAPUNOV_KIND: ("name", "region", "dynamics"),
+    PEAK_KIND: ("name", "region", "dynamics"),
 }
 KIND_CLAIM_KEYS = {
     PROBLEM_KIND: CLAIM_KEYS,
     BARRIER_KIND: ("statement", "form", "horizon"),
     LYAPUNOV_KIND: ("statement",),
+    PEAK_KIND: ("statement", "bound"),
 }
 KIND_CERTIFICATE_KEYS = {
     PROBLEM_KIND: CERTIFICATE_KEYS,
     BARRIER_KIND: ("epsilon", "decay", "barrier", "obligations"),
     LYAPUNOV_KIND: ("epsilon", "level", "lyapunov", "obligations"),
+    PEAK_KIND: ("gamma", "value_function", "obligations"),
 }
 KIND_FUNCTION_KEY = {
     PROBLEM_KIND: "value_function",
     BARRIER_KIND: "barrier",
     LYAPUNOV_KIND: "lyapunov",
+    PEAK_KIND: "value_function",
 }
 KIND_OBLIGATION_KEYS = {
     PROBLEM_KIND: OBLIGATION_KEYS,
     BARRIER_KIND: ("name", "kind", "cell", "face", "multipliers"),
     LYAPUNOV_KIND: ("name", "kind", "cell", "face", "multipliers"),
+    PEAK_KIND: OBLIGATION_KEYS,
 }
 KIND_OBLIGATION_KINDS = {
     PROBLEM_KIND: OBLIGATION_KINDS,
     BARRIER_KIND: ("initial", "cell", "face", "unsafe"),
     LYAPUNOV_KIND: ("positive", "cell", "face"),
+    PEAK_KIND: ("initial", "cell", "peak"),
 }
 FACE_KEYS = ("state", "side")
 BARRIER_FORMS = ("stay_in_X", "avoid_XU")
@@ -304,6 +313,7 @@ __all__ = [
     "CELL_OPTIONAL_KEYS",
     "CERTIFICATE_KEYS",
     "CERTIFICATE_OPTIONAL_KEYS",
+    "PEAK_KIND",
     "PIECE_KEYS",
     "PIECE_SET",
     "SPLIT_OBLIGATION_KEYS",

@@ -1,6 +1,6 @@
 """Certificate kinds as values: one module per kind, one table that names them.
 
-Each kind module (:mod:`.bound`, :mod:`.barrier`, :mod:`.lyapunov`) owns its
+Each kind module (:mod:`.bound`, :mod:`.barrier`, :mod:`.lyapunov`, :mod:`.peak`) owns its
 relaxation (or the call into it), its problem block and its certificate block,
 and offers the same hooks: ``solve(problem, order, options)``,
 ``found(result)``, ``write(problem, result, path, command)``,
@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from types import ModuleType
 from typing import Any
 
-from . import barrier, bound, lyapunov
+from . import barrier, bound, lyapunov, peak
 
 
 @dataclass(frozen=True)
@@ -84,6 +84,7 @@ KINDS: dict[str, Kind] = {k.name: k for k in (
     Kind("bound", bound),
     Kind("barrier", barrier),
     Kind("lyapunov", lyapunov),
+    Kind("peak", peak),
 )}
 
 __all__ = ["KINDS", "Kind", "KindOptions"]

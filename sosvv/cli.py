@@ -540,6 +540,59 @@ def cmd_lyapunov(args) -> int:
     return code
 
 
+def cmd_peak(args) -> int:
+    """``sosvv peak``: the sweep over orders of the peak kind (the bound of max_t p(x(t))),
+    formatted; exit 0 when some order's bound was proved (and, with --verify, every
+    written file is proved), else 1."""
+    from .kinds import KINDS, KindOptions
+    from .kinds.peak import min_order, observable
+    from .problemfile import load_problem
+    from .sweep import sweep
+
+    _check_solver_early(args)
+    kind = KINDS["peak"]
+    problem, defaults = load_problem(args.problem)
+    _check_dir(args)
+    obs = observable(problem, args.of)  # a typed error for a bad EXPR before any solve
+    d0 = min_order(problem.normalized, obs.poly)
+    orders = args.order or list(range(d0, d0 + 3))
+    solver = args.solver or defaults.get("solver", "auto")
+    settings = dict(defaults.get("settings", {}))
+    settings.update(dict(args.setting or []))
+    check_solver(solver, settings)
+    options = KindOptions(solver=solver, settings=settings or None, extra={"of": obs})
+    print = _text_printer(args)  # noqa: A001 - nothing but the JSON document under --json
+    print(f"{_esc(problem.name)}: peak bound of p = {_esc(obs.text)} over [0, T] along "
+          f"trajectories from X0 that stay in X; solver {solver}; orders "
+          f"{_orders_text(orders, args.order)}")
+    print(f"{'order':>5} {'gamma*':>14} {'proved <=':>14} {'status':>15} {'seconds':>8}  certificate")
+    rows, proved_any, unproved = [], False, False
+    for o in sweep(kind, problem, orders, options, certificate_dir=args.certificate_dir,
+                   verify=args.verify, heartbeat="peak order" if progress_wanted(args) else None):
+        if o.error is not None:
+            print(f"{o.order:>5}  error: {_esc(o.error)}")
+            rows.append({"order": o.order, "error": o.error})
+            continue
+        r = o.result
+        unproved = unproved or o.proved is False
+        proved_any = proved_any or r.found
+        cert = _cert_cell(o) if r.found else "(no bound the checker proves at this order)"
+        print(f"{o.order:>5} {r.gamma_star:14.9g} {clitext.num(r.proved_bound, 9):>14} "
+              f"{r.status.value:>15} {r.seconds:8.2f}  {_esc(cert)}", flush=True)
+        rows.append({"order": o.order, "gamma_star": r.gamma_star, "proved_bound": r.proved_bound,
+                     "claim": r.claim, "attempt": r.attempt, "status": r.status.value,
+                     "seconds": r.seconds, "certificate": o.certificate, "verdict": o.checked})
+    best = min((r["proved_bound"] for r in rows if r.get("proved_bound") is not None), default=None)
+    print(f"peak of {_esc(obs.text)}: " + (
+        f"<= {clitext.num(best, 9)} (proved by the independent checker in memory"
+        + (", and on the written files" if args.verify and args.certificate_dir else "") + ")"
+        if best is not None else "no bound proved at the orders tried"))
+    if args.json:
+        _print_json({"problem": problem.name, "observable": obs.text, "solver": solver,
+                     "orders": rows, "proved_bound": best})
+    return 0 if proved_any and not unproved else 1
+
+
 def cmd_validate(args) -> int:
     """``sosvv validate``: barrier + bound + simulation, one verdict; exit 0 only when validated."""
     from .problemfile import load_problem
@@ -824,6 +877,30 @@ def build_parser() -> argparse.ArgumentParser:
     ly.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     ly.set_defaults(func=cmd_lyapunov)
 
+    pk = sub.add_parser("peak", help="bound the peak of an observable p(x(t)) over [0, T], per order",
+                        description="Search v(t, x) and gamma minimising gamma with gamma >= v(0, .) on "
+                        "X0, dv/dt + grad v . f_j <= 0 on every cell and v >= p on [0, T] x X: every "
+                        "trajectory from X0 that stays in X has p(x(t)) <= gamma for all t in [0, T] "
+                        "(Fantuzzi & Goluskin 2020). Each order's bound is the one the independent "
+                        "checker proves (finite horizon, polynomial dynamics).")
+    pk.add_argument("problem", help="TOML problem file (see examples/)")
+    pk.add_argument("--of", required=True, metavar="EXPR",
+                    help="the observable p: a polynomial in the problem's state names, in their "
+                    "units (e.g. 'x2', 'alpha - 2', 'x1^2 + x2^2'); no time")
+    pk.add_argument("--order", type=parse_orders,
+                    help="orders: 3, 1..5 or 2,4 (default: the lowest order the degrees of the "
+                    "dynamics and of p allow, and the next two)")
+    pk.add_argument("--solver", help="as for bound (default auto)")
+    pk.add_argument("--setting", type=_setting, action="append", metavar="KEY=VALUE",
+                    help="solver setting (repeatable); unknown settings are errors")
+    pk.add_argument("--certificate-dir", "--out", dest="certificate_dir", metavar="DIR",
+                    help="write one certificate file per order here ({problem}-peak-d{order}.json)")
+    pk.add_argument("--verify", action="store_true",
+                    help="run the independent checker on each written file (exit 1 if any is not proved)")
+    pk.add_argument("--json", action="store_true", help="machine-readable output")
+    pk.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    pk.set_defaults(func=cmd_peak)
+
     va = sub.add_parser("validate", help="one verdict: barrier + bound + simulation",
                         description="validated (stays in X and bound proved), bound only (no barrier "
                         "proved: the bound is conditional on staying in X), refuted (a simulated "
@@ -936,9 +1013,9 @@ def build_parser() -> argparse.ArgumentParser:
                          "states: the 2-D slice through the two with the largest X0 extent, "
                          "the others at X0's midpoint. Titles say what the checker proved "
                          "and what is simulated; the paths written are printed")
-    for sp_ in (b, r, ly, va, g):
+    for sp_ in (b, r, ly, pk, va, g):
         _add_limit_flag(sp_)
-    for sp_ in (b, r, ly, va, rp):
+    for sp_ in (b, r, ly, pk, va, rp):
         sp_.add_argument("--progress", action="store_true",
                          help="a heartbeat on stderr while a solve runs (elapsed seconds, "
                          "Clarabel's iteration) even when stderr is not a terminal (on a "

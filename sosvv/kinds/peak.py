@@ -131,16 +131,29 @@ class PeakResult:
         return None if self.x is None else self.builder.unknown_poly(self.x, "v")
 
 
+def _v_degree(prob: NormalizedProblem, order: int) -> int:
+    """deg v = min(2d, 2d + 1 - deg f): the cell identity stays within degree 2d."""
+    return min(2 * order, 2 * order + 1 - max(prob.max_dynamics_degree, 1))
+
+
+def min_order(prob: NormalizedProblem, p: Poly) -> int:
+    """The lowest order whose v can dominate p (deg v >= deg p, at least 1)."""
+    d = 1
+    while _v_degree(prob, d) < max(p.degree, 1):
+        d += 1
+    return d
+
+
 def relaxation(prob: NormalizedProblem, order: int, p: Poly) -> GenericSOS:
     """The order-``order`` SOS program of the peak bound (columns: gamma, v, Gram blocks)."""
     nv = prob.nvars
     sv = list(range(1, nv))
-    df = max(prob.max_dynamics_degree, 1)
-    dv = min(2 * order, 2 * order + 1 - df)
+    dv = _v_degree(prob, order)
     if dv < max(p.degree, 1):
         raise OrderError(f"{prob.name}: order {order} is too low for a peak bound of an "
-                         f"observable of degree {p.degree} with dynamics of degree {df} "
-                         f"(v has degree {dv})")
+                         f"observable of degree {p.degree} with dynamics of degree "
+                         f"{max(prob.max_dynamics_degree, 1)} (v has degree {dv}; the lowest "
+                         f"order that allows it is {min_order(prob, p)})")
     d2 = 2 * order
     gamma = Unknown("gamma", np.zeros((1, nv), dtype=np.int64))
     v = Unknown("v", monomials(nv, dv))

@@ -15,7 +15,7 @@ three levels:
   trajectories; it can only refute.
 
 Problem kinds: ``terminal_cost_bound`` (docs/certificate-format.md),
-``barrier_safety`` and ``lyapunov`` (docs/certificate-kinds.md).
+``barrier_safety``, ``lyapunov`` and ``peak_bound`` (docs/certificate-kinds.md).
 
 Public API::
 
@@ -25,7 +25,7 @@ Public API::
     verify_certificate(cert, levels=...) -> Report
     Report.category: Category                  # proved / rejected / ... (outcomes.py)
     Report.claim: ClaimCode                    # what a proof establishes
-    Report.proved_bound(_float)                # the one certified number of a cost bound
+    Report.proved_bound(_float)                # the one certified number of a cost or peak bound
     Report.concludes(ConclusionCode.X) -> bool # a further conclusion, by code
 
 The builder (sosvv.bound, sosvv.cli, sosvv.verdict, ...) imports only the names

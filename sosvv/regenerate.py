@@ -44,7 +44,7 @@ from .errors import OutputError, ProblemFileError
 from .format import sha256_of
 
 _ENTRY = {"output", "source", "order", "solver", "small", "settings", "margin", "seconds",
-          "kind", "unsafe", "horizon", "decay"}
+          "kind", "unsafe", "horizon", "decay", "of"}  # of: the peak kind's observable
 
 
 def _entries(manifest: Path) -> list[dict]:
@@ -76,6 +76,9 @@ def _entries(manifest: Path) -> list[dict]:
         if e.get("kind", "bound") not in KINDS:
             raise ProblemFileError(f"{manifest}: certificate[{i}]: kind must be one of "
                                    f"{tuple(KINDS)}")
+        if ("of" in e) != (e.get("kind") == "peak") or not isinstance(e.get("of", ""), str):
+            raise ProblemFileError(f"{manifest}: certificate[{i}]: 'of' (a string: the "
+                                   "observable) is required for kind = \"peak\" and only there")
         out.append(e)
     return out
 
@@ -226,7 +229,8 @@ def _kind_and_options(entry, XU):
         solver=entry.get("solver", "clarabel"), settings=entry.get("settings"),
         margin=entry.get("margin", DEFAULT_BACKOFFS),
         unsafe=XU if entry.get("unsafe") else None, horizon=entry.get("horizon", "finite"),
-        decay=float(entry.get("decay", 1.0)))
+        decay=float(entry.get("decay", 1.0)),
+        extra={"of": entry["of"]} if "of" in entry else {})
 
 
 def _problem_hash_from_source(entry, problem, XU, committed: dict) -> str:

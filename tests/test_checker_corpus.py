@@ -14,6 +14,7 @@ import pytest
 import sosvv.checker
 from sosvv.checker import verify_file
 from sosvv.checker.cli import main as verify_main
+from sosvv.checker.outcomes import BOUND_CLAIMS
 
 CERTS = Path(__file__).resolve().parent.parent / "certificates"
 INVALID = CERTS / "invalid"
@@ -68,7 +69,7 @@ def test_valid_certificates_are_proved_at_a_and_b(path, monkeypatch):
     for lv in r.levels:
         assert lv.status == "proved"
         assert all(o.status == "proved" for o in lv.obligations)
-        if r.kind == "terminal_cost_bound":
+        if r.claim in BOUND_CLAIMS:  # a cost or peak bound: the proof is a number
             assert lv.gamma_proved_float <= r.claim_bound_float
         else:
             assert lv.figures and lv.gamma_proved is None

@@ -189,3 +189,20 @@ def test_order_too_low_for_the_observable_is_a_typed_error(files):
     r = next(iter(__import__("sosvv.sweep", fromlist=["sweep"]).sweep(
         KINDS["peak"], problem, [1], KindOptions(extra={"of": "x^4"}))))
     assert r.error is not None and "too low" in r.error and "lowest order" in r.error
+
+
+@pytest.mark.parametrize("entry, ok", [('kind = "peak"\nof = "x"', True),
+                                       ('kind = "peak"', False),
+                                       ('of = "x"', False),
+                                       ('kind = "peak"\nof = 3', False)])
+def test_manifest_of_is_required_for_peak_entries_and_only_there(tmp_path, entry, ok):
+    from sosvv.errors import ProblemFileError
+    from sosvv.regenerate import _entries
+
+    m = tmp_path / "sources.toml"
+    m.write_text(f'[[certificate]]\noutput = "valid/a.json"\nsource = "a.toml"\norder = 2\n{entry}\n')
+    if ok:
+        assert _entries(m)[0]["of"] == "x"
+    else:
+        with pytest.raises(ProblemFileError, match="'of'"):
+            _entries(m)

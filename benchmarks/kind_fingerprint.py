@@ -36,6 +36,7 @@ def main(manifest: str = "certificates/sources.toml") -> int:
     import sosvv.bound
     import sosvv.kinds.feasibility
     import sosvv.kinds.lyapunov
+    import sosvv.kinds.peak
     from sosvv.format import sha256_of
     from sosvv.regenerate import _entries, _kind_and_options, load_source
 
@@ -48,6 +49,7 @@ def main(manifest: str = "certificates/sources.toml") -> int:
     sosvv.bound.solve = fake
     sosvv.kinds.feasibility.solve = fake
     sosvv.kinds.lyapunov.solve_program = fake
+    sosvv.kinds.peak.solve_program = fake
     for e in _entries(Path(manifest)):
         if only and e["output"] not in only:
             continue

@@ -560,7 +560,9 @@ def cmd_peak(args) -> int:
     settings = dict(defaults.get("settings", {}))
     settings.update(dict(args.setting or []))
     check_solver(solver, settings)
-    options = KindOptions(solver=solver, settings=settings or None, extra={"of": obs})
+    prog = (lambda s: sys.stderr.write(f"  .. {_esc(s)}\n")) if not args.quiet else None
+    options = KindOptions(solver=solver, settings=settings or None, progress=prog,
+                          extra={"of": obs})
     print = _text_printer(args)  # noqa: A001 - nothing but the JSON document under --json
     print(f"{_esc(problem.name)}: peak bound of p = {_esc(obs.text)} over [0, T] along "
           f"trajectories from X0 that stay in X; solver {solver}; orders "

@@ -206,3 +206,11 @@ def test_manifest_of_is_required_for_peak_entries_and_only_there(tmp_path, entry
     else:
         with pytest.raises(ProblemFileError, match="'of'"):
             _entries(m)
+
+
+def test_cli_out_that_is_a_file_fails_before_the_solve(files, tmp_path, capsys):
+    afile = tmp_path / "afile"
+    afile.write_text("")
+    code = main(["peak", str(files / "decay.toml"), "--of", "x", "--out", str(afile)])
+    out = capsys.readouterr()
+    assert code == 2 and "not a directory" in out.err and "order" not in out.out

@@ -34,14 +34,14 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from sosvv.conic import ConicProgram
 from sosvv.errors import SolverError
-from sosvv.solvers.base import Backend, SolverResult, Status
+from sosvv.solvers.base import Backend, BackendResult, Status
 
 DATA = Path(__file__).resolve().parent / "data"
 REPLAY_FILE = DATA / "replay_cubic1d.json"
@@ -99,13 +99,12 @@ class FakeLog:
                            "gamma_fixed": None if mm is None else mm.gamma})
 
 
-def _result(program, status, x, y, name, raw="fake") -> SolverResult:
+def _result(program, status, x, y, name, raw="fake") -> BackendResult:
     x = np.asarray(x, dtype=float)
     y = np.asarray(y, dtype=float)
-    return SolverResult(status=status, x=x, y=y, primal_objective=float(program.c @ x),
-                        dual_objective=float(program.b @ y), solver=name,
-                        solver_version="0-test", solve_seconds=0.0, cpu_seconds=0.0,
-                        peak_rss_mb=0.0, iterations=0, raw_status=raw, log="", info={})
+    return BackendResult(status=status, x=x, y=y, primal_objective=float(program.c @ x),
+                         dual_objective=float(program.b @ y), solver=name,
+                         solver_version="0-test", iterations=0, raw_status=raw, log="", info={})
 
 
 def _psd_slices(program: ConicProgram):
@@ -131,7 +130,7 @@ class Replay:
         self.margin = next((s for s in recording["solves"] if s.get("margin_gamma") is not None),
                            None)
 
-    def run(self, program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
+    def run(self, program: ConicProgram, settings: dict, verbose: bool) -> BackendResult:
         self.log.note(program, self.name)
         if self.lie == "interior" and "margin" not in program.meta and self.margin is not None:
             mprog = program.with_margin(0, self.margin["margin_gamma"])
@@ -147,21 +146,19 @@ class Replay:
                               f"in {REPLAY_FILE.name} (the builder's program changed?): "
                               f"re-run {REGENERATE}")
         x, y = decode_vector(rec["x"]), decode_vector(rec["y"])
-        res = _result(program, Status(rec["status"]), x, y, self.name, rec["raw_status"])
-        if self.lie == "low-gamma" and "margin" not in program.meta:
-            # claim a bound 60 % below the true optimum (the vectors are the true ones)
-            res.primal_objective = 0.4 * res.primal_objective
         if self.lie == "flip" or (self.lie == "first" and "margin" not in program.meta):
             for sl in _psd_slices(program):
                 x[sl] = -x[sl]
-            res.x = x
-            res.primal_objective = float(program.c @ x)
-        res.status = Status.OPTIMAL  # a liar always says optimal
+        # a liar always says optimal
+        res = _result(program, Status.OPTIMAL, x, y, self.name, rec["raw_status"])
+        if self.lie == "low-gamma" and "margin" not in program.meta:
+            # claim a bound 60 % below the true optimum (the vectors are the true ones)
+            res = replace(res, primal_objective=0.4 * res.primal_objective)
         return res
 
 
 def lie_zero(log: FakeLog):
-    def run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
+    def run(program: ConicProgram, settings: dict, verbose: bool) -> BackendResult:
         log.note(program, "test-lie-zero")
         m, n = program.A.shape
         return _result(program, Status.OPTIMAL, np.zeros(n), np.zeros(m), "test-lie-zero")

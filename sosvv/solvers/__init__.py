@@ -8,6 +8,6 @@ does (``sosvv verify``).
 
 from __future__ import annotations
 
-from .base import SOLVERS, SolverResult, Status, available_solvers, solve
+from .base import SOLVERS, BackendResult, SolverResult, Status, available_solvers, solve
 
-__all__ = ["solve", "SolverResult", "Status", "SOLVERS", "available_solvers"]
+__all__ = ["solve", "SolverResult", "BackendResult", "Status", "SOLVERS", "available_solvers"]

@@ -7,7 +7,7 @@ import importlib
 import resource
 import shutil
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Callable
 
 import numpy as np
@@ -36,12 +36,17 @@ class Status(enum.Enum):
 
     @property
     def converged(self) -> bool:
+        """The solver reached its (possibly reduced) tolerances: OPTIMAL or ALMOST_OPTIMAL."""
         return self in (Status.OPTIMAL, Status.ALMOST_OPTIMAL)
 
 
-@dataclass
-class SolverResult:
-    """Solution of ``min c'x, Ax = b, x in K`` and its dual ``max b'y``."""
+@dataclass(frozen=True)
+class BackendResult:
+    """What a back-end's ``run`` returns: the solution of ``min c'x, Ax = b, x in K`` and of
+    its dual ``max b'y, c - A'y in K``, as the solver left them. :func:`solve` adds the
+    time and memory it measured around ``run`` and returns a :class:`SolverResult`; each
+    is built once (an adapter or a reduction that changes a result builds a new one with
+    :func:`dataclasses.replace`)."""
 
     status: Status
     x: np.ndarray | None
@@ -50,9 +55,6 @@ class SolverResult:
     dual_objective: float  # b'y : the moment (primal-side) bound
     solver: str
     solver_version: str
-    solve_seconds: float
-    cpu_seconds: float
-    peak_rss_mb: float
     iterations: int | None = None
     raw_status: str = ""
     log: str = ""
@@ -60,11 +62,37 @@ class SolverResult:
 
 
 @dataclass(frozen=True)
+class SolverResult(BackendResult):
+    """A :class:`BackendResult` and what :func:`solve` measured around the back-end:
+    wall-clock seconds, CPU seconds (``process_time`` plus a child process's own, from
+    ``info['child_cpu_seconds']``) and the peak resident memory in MB (the larger of this
+    process's and the child's ``info['child_peak_rss_mb']``)."""
+
+    solve_seconds: float = field(kw_only=True)
+    cpu_seconds: float = field(kw_only=True)
+    peak_rss_mb: float = field(kw_only=True)
+
+    @classmethod
+    def measured(cls, res: BackendResult, *, solve_seconds: float, cpu_seconds: float,
+                 peak_rss_mb: float, info: dict | None = None) -> "SolverResult":
+        """``res`` with the measured figures (and ``info``, if given, in place of its own)."""
+        parts = {f.name: getattr(res, f.name) for f in fields(BackendResult)}
+        if info is not None:
+            parts["info"] = info
+        return cls(**parts, solve_seconds=solve_seconds, cpu_seconds=cpu_seconds,
+                   peak_rss_mb=peak_rss_mb)
+
+
+@dataclass(frozen=True)
 class Backend:
+    """A registered solver back-end: ``run(program, settings, verbose) -> BackendResult``
+    solves a :class:`ConicProgram` (settings already checked against ``settings``, the
+    generic ``free`` removed); ``module`` / ``binary`` decide whether it is installed."""
+
     name: str
     module: str  # python module that must import
     install_hint: str
-    run: Callable  # (program, settings: dict, verbose: bool) -> SolverResult fields
+    run: Callable  # (program, settings: dict, verbose: bool) -> BackendResult
     settings: frozenset  # accepted setting names
     description: str = ""
     binary: str | None = None  # executable that must be on PATH (subprocess back-ends)
@@ -102,15 +130,18 @@ SOLVERS: dict[str, Backend] = {}
 
 
 def register(backend: Backend) -> None:
+    """Add ``backend`` to :data:`SOLVERS` under its name (each adapter module does, on import)."""
     SOLVERS[backend.name] = backend
 
 
 def available_solvers() -> list[str]:
+    """The names of the registered back-ends that are installed (:func:`is_installed`)."""
     _register_all()
     return [name for name, b in SOLVERS.items() if is_installed(b)]
 
 
 def peak_rss_mb() -> float:
+    """This process's peak resident memory so far, in MB (``ru_maxrss`` / 1024)."""
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
@@ -219,6 +250,7 @@ def solve(program: ConicProgram, solver: str = "auto", *, settings: dict | None 
         )
     t0, c0 = time.perf_counter(), time.process_time()
     try:
+        extra = {}
         if free == "eliminate" and program.cones.free:
             from .reductions import FreeElimination, solve_reduced
 
@@ -228,11 +260,12 @@ def solve(program: ConicProgram, solver: str = "auto", *, settings: dict | None 
                 res = solve_reduced(red, backend.run, program, settings, verbose)
             else:  # c_f outside A_f's row space: the reduced program would be another program
                 res = backend.run(program, settings, verbose)
-                res.info["free_variables"] = "native (elimination: dependent free columns with "\
-                                             "inconsistent costs)"
+                extra["free_variables"] = "native (elimination: dependent free columns with "\
+                                          "inconsistent costs)"
         else:
             res = backend.run(program, settings, verbose)
-            res.info.setdefault("free_variables", "native" if program.cones.free else "none")
+            if "free_variables" not in res.info:
+                extra["free_variables"] = "native" if program.cones.free else "none"
     except (SolverError, UnknownOptionError):
         raise
     except MemoryError:
@@ -244,12 +277,13 @@ def solve(program: ConicProgram, solver: str = "auto", *, settings: dict | None 
             raise
         raise SolverError(f"{solver} failed internally on a program of shape {program.shape}: "
                           f"{exc}") from None
-    res.solve_seconds = time.perf_counter() - t0
+    solve_seconds = time.perf_counter() - t0
     # a back-end that runs the solve in a child process reports the child's own
     # rusage in info (CSDP, DSDP, SDPA with numThreads > 1): CPU adds up, the
     # peak is the larger of the two processes' peaks
-    res.cpu_seconds = time.process_time() - c0 + float(res.info.get("child_cpu_seconds", 0.0))
-    res.peak_rss_mb = max(peak_rss_mb(), float(res.info.get("child_peak_rss_mb", 0.0)))
+    cpu = time.process_time() - c0 + float(res.info.get("child_cpu_seconds", 0.0))
+    peak = max(peak_rss_mb(), float(res.info.get("child_peak_rss_mb", 0.0)))
     if auto is not None:
-        res.info["auto"] = auto
-    return res
+        extra["auto"] = auto
+    return SolverResult.measured(res, solve_seconds=solve_seconds, cpu_seconds=cpu,
+                                 peak_rss_mb=peak, info={**res.info, **extra})

@@ -28,18 +28,15 @@ near gamma*; the accurate preset costs a few more iterations.
 
 from __future__ import annotations
 
-import contextlib
-import io
-import os
-import sys
-import tempfile
+import dataclasses
 
 import numpy as np
-import scipy.sparse as sps
 
 from ..conic import ConicProgram
 from ..errors import SolverError, UnknownOptionError
-from .base import Backend, SolverResult, Status, register
+from .base import Backend, BackendResult, Status, register
+from .log import capture_fd1 as _capture_fd1  # the name book/booktools.py wraps
+from .reductions import ClarabelProgram, MomentDualisation, SlackForm
 
 _STATUS = {
     "Solved": Status.OPTIMAL,
@@ -74,43 +71,17 @@ _CLARABEL_SETTINGS = {
 }
 
 
-def _cones(clarabel, program: ConicProgram, zero_rows: int):
-    k = program.cones
+def _cones(clarabel, form: ClarabelProgram):
     out = []
-    if zero_rows:
-        out.append(clarabel.ZeroConeT(zero_rows))
-    if k.nonneg:
-        out.append(clarabel.NonnegativeConeT(k.nonneg))
-    out += [clarabel.PSDTriangleConeT(n) for n in k.psd]
+    if form.zero:
+        out.append(clarabel.ZeroConeT(form.zero))
+    if form.nonneg:
+        out.append(clarabel.NonnegativeConeT(form.nonneg))
+    out += [clarabel.PSDTriangleConeT(n) for n in form.psd]
     return out
 
 
-@contextlib.contextmanager
-def _capture_fd1():
-    """Capture what the solver prints: on file descriptor 1 and through ``sys.stdout``.
-
-    Clarabel writes through Python's ``sys.stdout`` when it is replaced (Jupyter,
-    pytest capture) and to descriptor 1 otherwise; both are collected into the log.
-    """
-    sys.stdout.flush()
-    saved = os.dup(1)
-    py = io.StringIO()
-    with tempfile.TemporaryFile(mode="w+b") as tmp:
-        os.dup2(tmp.fileno(), 1)
-        buf = io.StringIO()
-        try:
-            with contextlib.redirect_stdout(py):
-                yield buf
-        finally:
-            sys.stdout.flush()
-            os.dup2(saved, 1)
-            os.close(saved)
-            tmp.seek(0)
-            buf.write(tmp.read().decode(errors="replace"))
-            buf.write(py.getvalue())
-
-
-def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
+def _run(program: ConicProgram, settings: dict, verbose: bool) -> BackendResult:
     import clarabel
 
     given = dict(settings)
@@ -129,24 +100,11 @@ def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
             setattr(s, k, v)
         except (TypeError, ValueError, OverflowError) as exc:
             raise UnknownOptionError(f"clarabel setting {k!r}: bad value {v!r} ({exc})") from None
-    A, b, c = program.A, program.b, program.c
-    m, N = A.shape
-    f = program.cones.free
-    if form == "sos":
-        nK = N - f
-        G = sps.vstack([A, sps.hstack([sps.csr_matrix((nK, f)), -sps.identity(nK)])]).tocsc()
-        h = np.concatenate([b, np.zeros(nK)])
-        q = c
-        cones = _cones(clarabel, program, m)
-        P = sps.csc_matrix((N, N))
-    else:
-        G = A.T.tocsc()
-        h = c
-        q = -b
-        cones = _cones(clarabel, program, f)
-        P = sps.csc_matrix((m, m))
+    # the program in Clarabel's form: u = x (SlackForm) or u = y (MomentDualisation)
+    red = SlackForm(program) if form == "sos" else MomentDualisation(program)
+    cp = red.reduced
     with _capture_fd1() as log:
-        solver = clarabel.DefaultSolver(P, q, G, h, cones, s)
+        solver = clarabel.DefaultSolver(cp.P, cp.q, cp.G, cp.h, _cones(clarabel, cp), s)
         sol = solver.solve()
     text = log.getvalue()
     if verbose:
@@ -154,20 +112,14 @@ def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
     status = _STATUS.get(str(sol.status), Status.FAILED)
     if status is Status.ALMOST_OPTIMAL and preset != "default" and _meets_defaults(sol):
         status = Status.OPTIMAL  # stopped short of the preset, but within Clarabel's own 1e-8
-    if form == "sos":
-        x = np.array(sol.x)
-        y = -np.array(sol.z)[:m]
-    else:
-        y = np.array(sol.x)
-        x = np.array(sol.z)
+    x, y = red.invert(np.array(sol.x), np.array(sol.z))
     if not status.has_iterate:
         pobj = dobj = float("nan")
     else:
-        pobj, dobj = float(c @ x), float(b @ y)
-    out = SolverResult(
+        pobj, dobj = float(program.c @ x), float(program.b @ y)
+    out = BackendResult(
         status=status, x=x, y=y, primal_objective=pobj, dual_objective=dobj,
-        solver="clarabel", solver_version=clarabel.__version__, solve_seconds=0.0,
-        cpu_seconds=0.0, peak_rss_mb=0.0, iterations=int(sol.iterations),
+        solver="clarabel", solver_version=clarabel.__version__, iterations=int(sol.iterations),
         raw_status=str(sol.status), log=text, info={"form": form, "preset": preset},
     )
     if status is not Status.OPTIMAL and "preset" not in given and preset != "default":
@@ -175,9 +127,9 @@ def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
         # solve again at Clarabel's own tolerances and keep that if it converged
         again = _run(program, {**given, "preset": "default"}, verbose)
         if again.status is Status.OPTIMAL:
-            again.info["fallback"] = f"preset {preset} ended {sol.status}; re-solved with preset default"
-            again.log = text + again.log
-            return again
+            why = f"preset {preset} ended {sol.status}; re-solved with preset default"
+            return dataclasses.replace(again, log=text + again.log,
+                                       info={**again.info, "fallback": why})
     return out
 
 

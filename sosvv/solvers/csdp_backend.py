@@ -58,8 +58,10 @@ import numpy as np
 
 from ..conic import ConicProgram
 from ..errors import SolverError
-from .base import Backend, SolverResult, Status, register
-from .sdpafile import read_solution, run_binary, write_sdpa, x_from_blocks
+from .base import Backend, BackendResult, Status, register
+from .log import run_binary
+from .reductions import RowScaling
+from .sdpafile import read_solution, write_sdpa, x_from_blocks
 
 BINARY = "csdp"
 INSTALL_HINT = "apt-get install coinor-csdp (Debian/Ubuntu; provides the `csdp` binary)"
@@ -86,15 +88,6 @@ STATUS = {
 
 def map_status(code: int) -> Status:
     return STATUS.get(code, Status.FAILED)
-
-
-def row_scale(program: ConicProgram, on: bool) -> np.ndarray:
-    m = program.A.shape[0]
-    if not on:
-        return np.ones(m)
-    A = program.A.tocsr()
-    r = np.sqrt(np.asarray(A.multiply(A).sum(axis=1)).ravel())
-    return np.where(r > 0, 1.0 / np.where(r > 0, r, 1.0), 1.0)
 
 
 def _params(settings: dict) -> str:
@@ -132,15 +125,15 @@ def version() -> str:
     return mm.group(1) if mm else "6.x"
 
 
-def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
+def _run(program: ConicProgram, settings: dict, verbose: bool) -> BackendResult:
     exe = shutil.which(BINARY)
     params = _params(settings)
     env = threads_env(settings, "csdp")
-    D = row_scale(program, bool(settings.get("row_scaling", True)))
     m = program.A.shape[0]
+    rows = RowScaling(program, None if settings.get("row_scaling", True) else np.ones(m))
     with tempfile.TemporaryDirectory(prefix="sosvv-csdp-") as tmp:
         prob, sol = os.path.join(tmp, "problem.dat-s"), os.path.join(tmp, "solution.sol")
-        layout = write_sdpa(program, prob, row_scale=D)
+        layout = write_sdpa(rows.reduced, prob)
         with open(os.path.join(tmp, "param.csdp"), "w") as fh:
             fh.write(params)
         code, log, cpu, peak = run_binary([exe, prob, sol], tmp, verbose, env)
@@ -155,19 +148,18 @@ def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
             raise SolverError(f"csdp: cannot read its solution file: {e}") from None
     if 2 not in mats:
         raise SolverError(f"csdp: the solution file has no primal matrix (exit code {code})")
-    x = x_from_blocks(program, mats[2])
-    y = -D * xfile
+    # the file's x is minus the moments of the scaled program (sdpafile)
+    x, y = rows.invert(x_from_blocks(rows.reduced, mats[2]), -xfile)
     pobj, dobj = float(program.c @ x), float(program.b @ y)
     if not status.has_iterate:
         pobj = dobj = float("nan")
     iters = len(re.findall(r"^Iter:\s*\d+", log, flags=re.M))
     msg = next((ln.strip() for ln in log.splitlines()
                 if ln.startswith(("Success", "Partial", "Failure", "Declaring", "Stuck", "Lack"))), "")
-    return SolverResult(
+    return BackendResult(
         status=status, x=x, y=y, primal_objective=pobj, dual_objective=dobj,
-        solver="csdp", solver_version=version(), solve_seconds=0.0, cpu_seconds=0.0,
-        peak_rss_mb=0.0, iterations=max(iters - 1, 0), raw_status=f"{code}: {msg}".strip(),
-        log=log,
+        solver="csdp", solver_version=version(), iterations=max(iters - 1, 0),
+        raw_status=f"{code}: {msg}".strip(), log=log,
         info={"exit_code": code, "message": msg, "free_variables": "split (LP block)",
               "row_scaling": bool(settings.get("row_scaling", True)),
               "child_cpu_seconds": cpu, "child_peak_rss_mb": peak},

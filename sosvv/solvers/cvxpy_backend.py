@@ -42,8 +42,8 @@ import scipy.sparse as sps
 
 from ..conic import SQRT2, ConicProgram, svec_indices, svec_len
 from ..errors import SolverError
-from .base import Backend, SolverResult, Status, register
-from .sdpa_backend import _tee_fd1
+from .base import Backend, BackendResult, Status, register
+from .log import tee_fd1
 
 SETTINGS = frozenset({"cvxpy_solver", "solver_options"})
 
@@ -118,7 +118,7 @@ def _cvxpy_log_to_stdout():
             h.setStream(stream)
 
 
-def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
+def _run(program: ConicProgram, settings: dict, verbose: bool) -> BackendResult:
     import cvxpy as cp
 
     name = str(settings.get("cvxpy_solver", "CLARABEL")).upper()
@@ -133,7 +133,7 @@ def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
     prob, eq, variables = build(program)
     build_s = time.perf_counter() - t0
     raw, message = "solver_error", ""
-    with _tee_fd1(verbose) as log, _cvxpy_log_to_stdout():
+    with tee_fd1(verbose) as log, _cvxpy_log_to_stdout():
         try:
             prob.solve(solver=name, verbose=True, **opts)
             raw = str(prob.status)
@@ -152,10 +152,9 @@ def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
     elif status in (Status.PRIMAL_INFEASIBLE, Status.DUAL_INFEASIBLE) and eq.dual_value is not None:
         y = -np.asarray(eq.dual_value, dtype=float).ravel()
     stats = prob.solver_stats
-    return SolverResult(
+    return BackendResult(
         status=status, x=x, y=y, primal_objective=pobj, dual_objective=dobj,
-        solver=f"cvxpy/{name}", solver_version=cp.__version__, solve_seconds=0.0,
-        cpu_seconds=0.0, peak_rss_mb=0.0,
+        solver=f"cvxpy/{name}", solver_version=cp.__version__,
         iterations=getattr(stats, "num_iters", None) if stats is not None else None,
         raw_status=raw, log=text,
         info={

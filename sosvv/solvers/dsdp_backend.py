@@ -64,9 +64,11 @@ import numpy as np
 
 from ..conic import ConicProgram
 from ..errors import SolverError
-from .base import Backend, SolverResult, Status, register
-from .csdp_backend import row_scale, threads_env
-from .sdpafile import read_solution, run_binary, write_sdpa, x_from_blocks
+from .base import Backend, BackendResult, Status, register
+from .csdp_backend import threads_env
+from .log import run_binary
+from .reductions import RowScaling
+from .sdpafile import read_solution, write_sdpa, x_from_blocks
 
 BINARY = "dsdp5"
 INSTALL_HINT = "apt-get install dsdp (Debian/Ubuntu; provides the `dsdp5` binary)"
@@ -130,17 +132,17 @@ def version() -> str:
 _MESSAGES = ("DSDP Converged", "DSDP Terminated", "DSDP Dual Unbounded", "DSDP Primal Unbounded")
 
 
-def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
+def _run(program: ConicProgram, settings: dict, verbose: bool) -> BackendResult:
     exe = shutil.which(BINARY)
     args = _args(settings)
     env = threads_env(settings, "dsdp")
     row_scaling = bool(settings.get("row_scaling", True))
-    solved = program  # free variables: eliminated before (base.solve) or split by write_sdpa
-    D = row_scale(solved, row_scaling)
-    m2 = solved.A.shape[0]
+    # free variables: eliminated before (base.solve) or split by write_sdpa
+    m2 = program.A.shape[0]
+    rows = RowScaling(program, None if row_scaling else np.ones(m2))
     with tempfile.TemporaryDirectory(prefix="sosvv-dsdp-") as tmp:
         prob, sol = os.path.join(tmp, "problem.dat-s"), os.path.join(tmp, "solution.sol")
-        layout = write_sdpa(solved, prob, row_scale=D)
+        layout = write_sdpa(rows.reduced, prob)
         cmd = [exe, prob, "-save", sol, "-print", "1", *args]
         code, log, cpu, peak = run_binary(cmd, tmp, verbose, env)
         # DSDP prints "DSDP Converged." and then, on an infeasible program, a second
@@ -154,8 +156,8 @@ def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
                               f"{msg or tail}") from None
     if 2 not in mats:
         raise SolverError(f"dsdp5: the solution file has no primal matrix ({msg})")
-    x = x_from_blocks(solved, mats[2])
-    y = -D * xfile
+    # the file's x is minus the moments of the scaled program (sdpafile)
+    x, y = rows.invert(x_from_blocks(rows.reduced, mats[2]), -xfile)
     res = program.A @ x - program.b
     residual = float(np.abs(res).max(initial=0.0) / (1.0 + np.abs(program.b).max(initial=0.0)))
     pobj, dobj = float(program.c @ x), float(program.b @ y)
@@ -164,10 +166,10 @@ def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
     if not status.has_iterate:
         pobj = dobj = float("nan")
     iters = [int(mm.group(1)) for mm in re.finditer(r"^(\d+)\s+[-+0-9.eE]+\s+[-+0-9.eE]+", log, re.M)]
-    return SolverResult(
+    return BackendResult(
         status=status, x=x, y=y, primal_objective=pobj, dual_objective=dobj,
-        solver="dsdp", solver_version=version(), solve_seconds=0.0, cpu_seconds=0.0,
-        peak_rss_mb=0.0, iterations=max(iters, default=0), raw_status=msg, log=log,
+        solver="dsdp", solver_version=version(), iterations=max(iters, default=0),
+        raw_status=msg, log=log,
         info={"exit_code": code, "message": msg, "primal_residual": residual,
               "relative_gap": rel_gap, "row_scaling": row_scaling,
               "free_variables": "split (LP block)" if program.cones.free else "none",

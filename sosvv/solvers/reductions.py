@@ -1,13 +1,33 @@
 """Reductions of a :class:`~sosvv.conic.ConicProgram`: apply/invert pairs.
 
-A reduction maps a program P to a program P' that a back-end solves better,
-and maps solutions back. Each reduction here has
+A reduction maps a program P to a program P' that a back-end solves better (or
+in the form it reads), and maps solutions back. Each reduction here has
 
 - ``reduced``: the program P' handed to the back-end;
 - ``apply(x, y)``: a primal-dual pair of P -> the corresponding pair of P';
 - ``invert(x', y')``: a pair of P' -> a pair of P (what sosvv reads back);
-- ``offset``: ``c'x = c''x' + offset`` and ``b'y = b''y' + offset`` on feasible
-  points, so both objectives (the SOS bound and the moment bound) carry over.
+- ``offset`` and ``scale``: ``c'x = scale c''x' + offset`` and ``b'y = scale b''y' +
+  offset`` on feasible points, so both objectives (the SOS bound and the moment
+  bound) carry over (:class:`MomentDualisation` swaps the two: see there).
+
+The reductions, and which back-end applies them:
+
+=======================  ============================================  ==================
+reduction                P' (and the inverse)                          used by
+=======================  ============================================  ==================
+:class:`FreeElimination` no free variables; ``y = y0 + Z z``           :func:`base.solve`
+:class:`RowScaling`      ``(D A, D b / beta, c)``; ``x = beta x'``,    SDPA, CSDP, DSDP
+                         ``y = D y'``
+:class:`ObjectiveScaling` ``(A, b, c / kappa)``; ``y = kappa y'``      SDPA
+:class:`SvecToFull`      PSD blocks as full n x n matrices (SDPA's     SDPA
+                         layout); ``x = svec(sym(X))``
+:class:`SlackForm`       Clarabel's ``G u + s = h``, u = x             Clarabel (sos)
+:class:`MomentDualisation` Clarabel's form with u = y (the dual)       Clarabel (moment)
+=======================  ============================================  ==================
+
+The margin re-solve (``sosvv.conic.MarginReduction``) is an apply/invert pair of
+another kind: its program is not equivalent to P (gamma fixed, a Gram margin
+maximised), so it has no objective offset; it lives in :mod:`sosvv.conic`.
 
 :class:`FreeElimination` removes the free variables (gamma and v's
 coefficients of the SOS program) so that a back-end without free variables
@@ -53,10 +73,13 @@ form, DSDP needs this one, SDPA and Clarabel are more accurate with it.
 
 from __future__ import annotations
 
+import dataclasses
+from dataclasses import dataclass, field
+
 import numpy as np
 import scipy.sparse as sps
 
-from ..conic import Cones, ConicProgram
+from ..conic import SQRT2, Cones, ConicProgram, smat, svec, svec_indices, svec_len
 
 # threshold partial pivoting: |a_ip| >= u max_k |a_kp|. 0.2 keeps the fill low (cubic4 d=4:
 # 39.6e3 Gram nonzeros -> 138e3, against 3.0e6 at u = 0.5); DSDP needs u = 1 (plain partial
@@ -139,7 +162,36 @@ def _markowitz_pivots(Af: sps.csr_matrix, gram_support: list, threshold: float, 
     return pivots
 
 
-class FreeElimination:
+IDENTITY = "identity"  # an x_scale / y_scale: invert returns that vector unchanged
+
+
+class Reduction:
+    """The shape every reduction here has (see the module docstring): ``program`` (P),
+    ``reduced`` (P'), ``apply``, ``invert``, and ``c'x = scale c''x' + offset``,
+    ``b'y = scale b''y' + offset``.
+
+    ``x_scale`` / ``y_scale`` say what ``invert`` does to each vector: a factor f (a
+    number or an array: ``x = f x'``), :data:`IDENTITY` (returned unchanged, and the
+    other vector does not depend on it), or None (any other map). :class:`Chain` uses
+    them to multiply consecutive scalings together before applying them (one rounding
+    per entry, as a hand-written ``kappa * D * y'`` does)."""
+
+    kind = "identity"
+    offset = 0.0
+    scale = 1.0
+    x_scale = None
+    y_scale = None
+
+    def apply(self, x: np.ndarray, y: np.ndarray | None = None):
+        """(x, y) of P -> (x', y') of P'."""
+        raise NotImplementedError
+
+    def invert(self, x2: np.ndarray, y2: np.ndarray | None = None):
+        """(x', y') of P' -> (x, y) of P."""
+        raise NotImplementedError
+
+
+class FreeElimination(Reduction):
     """Remove the free variables of a program exactly (see the module docstring)."""
 
     kind = "eliminate free variables"
@@ -236,21 +288,318 @@ class FreeElimination:
         return x, y
 
 
+def row_norm_scale(program) -> np.ndarray:
+    """``D_i = 1 / ||A_i||_2`` (the Euclidean norm of row i of A; 1 for an empty row)."""
+    A = program.A.tocsr()
+    r = np.sqrt(np.asarray(A.multiply(A).sum(axis=1)).ravel())
+    return np.where(r > 0, 1.0 / np.where(r > 0, r, 1.0), 1.0)
+
+
+class RowScaling(Reduction):
+    """Scale the identities and the right-hand side::
+
+        P':  min c'x'  s.t.  (D A) x' = D b / beta,  x' in K        x = beta x',  y = D y'
+
+    with ``D = diag(d)`` positive (by default :func:`row_norm_scale`: each identity, i.e.
+    each moment, divided by its Euclidean norm) and ``beta = max |D b|`` when
+    ``rhs_scaling`` (1 otherwise, or if D b = 0). ``(D A)' y' = A' (D y')`` and
+    ``(D b)' y' = b' (D y')``, so the moments of P are ``D y'``; ``c'x = beta c'x'`` and
+    ``b'y = beta b''y'`` (``scale = beta``). SDPA, CSDP and DSDP solve P' (the F-16-like
+    programs need it, ``shared/reference/solvers.md``); ``beta`` is SDPA's right-hand-side
+    scaling (its infeasibility tests are relative to its initial point's scale).
+    """
+
+    kind = "row scaling"
+
+    def __init__(self, program: ConicProgram, d: np.ndarray | None = None, *,
+                 rhs_scaling: bool = False):
+        self.program = program
+        self.d = row_norm_scale(program) if d is None else np.asarray(d, dtype=float)
+        A = program.A.tocsr()
+        b = self.d * program.b
+        self.beta = (float(np.abs(b).max(initial=0.0)) or 1.0) if rhs_scaling else 1.0
+        self.scale = self.x_scale = self.beta
+        self.y_scale = self.d
+        meta = dict(program.meta)
+        self.reduced = ConicProgram(sps.diags(self.d) @ A, b / self.beta, program.c,
+                                    program.cones, meta)
+
+    def apply(self, x, y=None):
+        """(x, y) -> (x / beta, y / d)."""
+        return (np.asarray(x, dtype=float) / self.beta,
+                None if y is None else np.asarray(y, dtype=float) / self.d)
+
+    def invert(self, x2, y2=None):
+        """(x', y') -> (beta x', d y')."""
+        return self.beta * x2, None if y2 is None else self.d * y2
+
+
+class ObjectiveScaling(Reduction):
+    """Scale the objective: ``P': min (c / kappa)'x, A x = b, x in K``; x is unchanged and
+    the moments are ``y = kappa y'`` (``c - A'y = kappa (c/kappa - A'y')``), ``c'x = kappa
+    c''x``, ``b'y = kappa b'y'`` (``scale = kappa``). ``kappa = max |c|`` (1 if c = 0 or
+    ``enabled`` is False): SDPA's objective scaling, on the program it reads (after
+    :class:`SvecToFull`, so kappa is the largest entry SDPA sees). ``program`` is any
+    dataclass with fields ``A``, ``b``, ``c`` (:class:`ConicProgram` or :class:`FullProgram`).
+    """
+
+    kind = "objective scaling"
+
+    def __init__(self, program, *, enabled: bool = True):
+        self.program = program
+        self.kappa = (float(np.abs(program.c).max(initial=0.0)) or 1.0) if enabled else 1.0
+        self.scale = self.y_scale = self.kappa
+        self.x_scale = IDENTITY
+        self.reduced = dataclasses.replace(program, c=program.c / self.kappa)
+
+    def apply(self, x, y=None):
+        """(x, y) -> (x, y / kappa)."""
+        return x, None if y is None else np.asarray(y, dtype=float) / self.kappa
+
+    def invert(self, x2, y2=None):
+        """(x', y') -> (x', kappa y')."""
+        return x2, None if y2 is None else self.kappa * y2
+
+
+def svec_to_full_map(program: ConicProgram) -> sps.csc_matrix:
+    """Sparse M (N_svec x N_full) such that ``A_full = A @ M`` and ``c_full = M' c``.
+
+    Column q of A with svec coefficient a at off-diagonal (i, j) becomes a/sqrt 2 at
+    the full positions (i, j) and (j, i) (column-major: i + j n); the free and
+    nonnegative columns are copied. ``M vec(X) = svec(X)`` for a symmetric X."""
+    k = program.cones
+    nf = k.free + k.nonneg
+    src, dst, w = [np.arange(nf)], [np.arange(nf)], [np.ones(nf)]
+    fpos = nf
+    for o, n in zip(k.psd_offsets(), k.psd):
+        i, j = svec_indices(n)
+        L = svec_len(n)
+        diag = i == j
+        idx = o + np.arange(L)
+        src.append(idx)
+        dst.append(fpos + i + j * n)
+        w.append(np.where(diag, 1.0, 1.0 / SQRT2))
+        off = ~diag
+        src.append(idx[off])
+        dst.append(fpos + j[off] + i[off] * n)
+        w.append(np.full(int(off.sum()), 1.0 / SQRT2))
+        fpos += n * n
+    return sps.csc_matrix(
+        (np.concatenate(w), (np.concatenate(src), np.concatenate(dst))),
+        shape=(k.dim, fpos),
+    )
+
+
+def full_to_svec(program: ConicProgram, xf: np.ndarray) -> np.ndarray:
+    """Full column-major PSD blocks -> svec: ``svec((X + X')/2)`` per block (the free and
+    nonnegative entries copied)."""
+    k = program.cones
+    nf = k.free + k.nonneg
+    out = [xf[:nf]]
+    pos = nf
+    for n in k.psd:
+        X = xf[pos : pos + n * n].reshape((n, n), order="F")
+        out.append(svec(0.5 * (X + X.T)))
+        pos += n * n
+    return np.concatenate(out)
+
+
+@dataclass(eq=False)
+class FullProgram:
+    """``min c'x, A x = b, x in K`` with each PSD block of x stored as its full n x n
+    matrix, column by column (n^2 entries; SeDuMi's and sdpap's layout): the cones are
+    ``cones`` (the block sizes n), the vector layout is not :class:`ConicProgram`'s svec."""
+
+    A: sps.csc_matrix
+    b: np.ndarray
+    c: np.ndarray
+    cones: Cones
+    meta: dict = field(default_factory=dict)
+
+
+class SvecToFull(Reduction):
+    """The svec <-> full map (see :mod:`sosvv.conic` for svec)::
+
+        P':  min (M'c)'X  s.t.  (A M) X = b,  X in K (full blocks)      x = M X = svec(sym X)
+
+    with M from :func:`svec_to_full_map`: ``a svec(X)_ij = (a / sqrt 2)(X_ij + X_ji)``, so
+    P' is P; y and both objectives are unchanged. ``invert`` symmetrises each full block
+    before packing (a solver's X may be symmetric only to rounding)."""
+
+    kind = "svec to full"
+    y_scale = IDENTITY
+
+    def __init__(self, program: ConicProgram):
+        self.program = program
+        self.M = M = svec_to_full_map(program)
+        self.reduced = FullProgram((program.A @ M).tocsc(), program.b, M.T @ program.c,
+                                   program.cones, dict(program.meta))
+
+    def apply(self, x, y=None):
+        """(x, y) -> (vec of every block's smat(x_k), y)."""
+        k = self.program.cones
+        nf = k.free + k.nonneg
+        parts = [np.asarray(x[:nf], dtype=float)]
+        for o, n in zip(k.psd_offsets(), k.psd):
+            parts.append(smat(x[o:o + svec_len(n)]).ravel(order="F"))
+        return np.concatenate(parts), y
+
+    def invert(self, x2, y2=None):
+        """(X, y) -> (svec of every symmetrised block, y)."""
+        return full_to_svec(self.program, x2), y2
+
+
+@dataclass(eq=False)
+class ClarabelProgram:
+    """Clarabel's form ``min q'u + u'Pu/2  s.t.  G u + s = h,  s in C`` with C the product
+    of a zero cone of ``zero`` rows, ``nonneg`` nonnegative rows and the PSD triangle cones
+    ``psd`` (svec, in this order); its dual is ``max -h'z, G'z + q = 0 (P = 0), z in C*``."""
+
+    P: sps.csc_matrix
+    q: np.ndarray
+    G: sps.csc_matrix
+    h: np.ndarray
+    zero: int
+    nonneg: int
+    psd: tuple
+
+
+class SlackForm(Reduction):
+    """P in Clarabel's form with u = x (``form="sos"``)::
+
+        min c'u  s.t.  [A; 0 -I] u + s = [b; 0],  s in {0}^m x K       x = u,  y = -z_{1..m}
+
+    (one zero-cone row per identity, one row ``-x_K + s = 0`` per cone entry). Clarabel's
+    dual ``z`` has ``G'z + c = 0``: ``z_K = c_K - A_K'y`` (the dual slack) and the moments
+    are ``y = -z_{1..m}``; ``c'x = q'u``, ``b'y = -h'z`` (scale 1)."""
+
+    kind = "clarabel sos form"
+    x_scale = IDENTITY
+
+    def __init__(self, program: ConicProgram):
+        self.program = program
+        A, b, c = program.A, program.b, program.c
+        m, N = A.shape
+        f = program.cones.free
+        nK = N - f
+        G = sps.vstack([A, sps.hstack([sps.csr_matrix((nK, f)), -sps.identity(nK)])]).tocsc()
+        k = program.cones
+        self.reduced = ClarabelProgram(sps.csc_matrix((N, N)), c, G,
+                                       np.concatenate([b, np.zeros(nK)]), m, k.nonneg, k.psd)
+
+    def apply(self, x, y=None):
+        """(x, y) -> (u = x, z = [-y; (c - A'y)_K])."""
+        if y is None:
+            return x, None
+        P = self.program
+        s = P.c - P.A.T @ y
+        return x, np.concatenate([-np.asarray(y, dtype=float), s[P.cones.free:]])
+
+    def invert(self, x2, y2=None):
+        """(u, z) -> (x = u, y = -z_{1..m})."""
+        m = self.program.A.shape[0]
+        return x2, None if y2 is None else -y2[:m]
+
+
+class MomentDualisation(Reduction):
+    """P's dual (the moment program) in Clarabel's form, u = y (``form="moment"``)::
+
+        min -b'u  s.t.  A'u + s = c,  s in {0}^f x K                   y = u,  x = z
+
+    Clarabel's dual variable z (``A z = b``, z in R^f x K) is x. The roles of the two
+    objectives swap: ``b'y = -q'u`` (Clarabel's primal objective) and ``c'x = h'z``
+    (minus Clarabel's dual objective ``-h'z``); ``scale = -1`` with the swap, offset 0."""
+
+    kind = "dualise to the moment program"
+    scale = -1.0
+
+    def __init__(self, program: ConicProgram):
+        self.program = program
+        k = program.cones
+        m = program.A.shape[0]
+        self.reduced = ClarabelProgram(sps.csc_matrix((m, m)), -program.b, program.A.T.tocsc(),
+                                       program.c, k.free, k.nonneg, k.psd)
+
+    def apply(self, x, y=None):
+        """(x, y) -> (u = y, z = x)."""
+        return y, x
+
+    def invert(self, x2, y2=None):
+        """(u, z) -> (x = z, y = u)."""
+        return y2, x2
+
+
+def _times(p, f):
+    """The factor ``p`` then ``f`` (either may be :data:`IDENTITY`): ``p f``."""
+    return f if p is IDENTITY else p if f is IDENTITY else p * f
+
+
+def _scaled(p, v):
+    """``p v`` (``v`` itself for :data:`IDENTITY` or a missing vector)."""
+    return v if p is IDENTITY or v is None else p * v
+
+
+class Chain(Reduction):
+    """Reductions applied one after the other: ``reductions[0]`` to P, each next one to
+    the previous one's ``reduced``; ``apply`` runs them forwards, ``invert`` backwards;
+    ``scale`` is the product of the scales and ``offset`` composes
+    (``c'x = s1 (s2 c''x'' + o2) + o1``).
+
+    ``invert`` multiplies consecutive scalings (``x_scale`` / ``y_scale``, see
+    :class:`Reduction`) together and applies the product once, when a map that is not a
+    scaling of that vector comes or at the end: ``RowScaling(d, beta)``, ``SvecToFull``,
+    ``ObjectiveScaling(kappa)`` give ``x = beta svec(sym X)`` and ``y = (kappa d) y'``."""
+
+    kind = "chain"
+
+    def __init__(self, *reductions: Reduction):
+        self.reductions = reductions
+        self.program = reductions[0].program
+        self.reduced = reductions[-1].reduced
+        self.scale, self.offset = 1.0, 0.0
+        for r in reductions:
+            self.offset += self.scale * r.offset
+            self.scale *= r.scale
+
+    def apply(self, x, y=None):
+        """(x, y) of P through every reduction, first to last."""
+        for r in self.reductions:
+            x, y = r.apply(x, y)
+        return x, y
+
+    def invert(self, x2, y2=None):
+        """(x', y') of the last reduced program back through every reduction, last to first."""
+        vals, pending = [x2, y2], [IDENTITY, IDENTITY]
+        for r in reversed(self.reductions):
+            scales = (r.x_scale, r.y_scale)
+            if all(f is not None for f in scales):  # a scaling of both: fused with the pending factors
+                pending = [_times(p, f) for p, f in zip(pending, scales)]
+                continue
+            for k, f in enumerate(scales):
+                if f is not IDENTITY:  # r changes this vector: the pending factor first
+                    vals[k], pending[k] = _scaled(pending[k], vals[k]), IDENTITY
+            vals = list(r.invert(*vals))
+        return _scaled(pending[0], vals[0]), _scaled(pending[1], vals[1])
+
+
 def solve_reduced(reduction, run, program: ConicProgram, settings: dict, verbose: bool):
     """Run a back-end's ``run`` on ``reduction.reduced`` and map its result back to
-    ``program`` (x, y, both objectives); the reduction's sizes go in ``info``."""
+    ``program`` (x, y, both objectives recomputed on ``program``; a new result, the back-end's
+    is not changed); the reduction's sizes go in ``info``."""
     res = run(reduction.reduced, settings, verbose)
+    changes = {}
     if res.x is not None:
-        res.x, res.y = reduction.invert(res.x, res.y)
+        x, y = reduction.invert(res.x, res.y)
+        changes = {"x": x, "y": y}
         if res.status.has_iterate:
-            res.primal_objective = float(program.c @ res.x)
-            res.dual_objective = float(program.b @ res.y) if res.y is not None else float("nan")
+            changes["primal_objective"] = float(program.c @ x)
+            changes["dual_objective"] = float(program.b @ y) if y is not None else float("nan")
     meta = reduction.reduced.meta["reduction"]
-    res.info["free_variables"] = "eliminated"
-    res.info["pivots"] = meta["rank"]
-    res.info["reduced_rows"] = meta["rows"][1]
-    res.info["reduced_nonzeros"] = meta["nonzeros"][1]
-    return res
+    info = {**res.info, "free_variables": "eliminated", "pivots": meta["rank"],
+            "reduced_rows": meta["rows"][1], "reduced_nonzeros": meta["nonzeros"][1]}
+    return dataclasses.replace(res, **changes, info=info)
 
 
-__all__ = ["FreeElimination", "solve_reduced"]
+__all__ = ["Reduction", "FreeElimination", "RowScaling", "ObjectiveScaling", "SvecToFull",
+           "SlackForm", "MomentDualisation", "Chain", "FullProgram", "ClarabelProgram",
+           "row_norm_scale", "svec_to_full_map", "full_to_svec", "solve_reduced"]

@@ -95,25 +95,22 @@ None of these is a proof; the returned x still has to pass the checker.
 from __future__ import annotations
 
 import builtins
-import contextlib
-import ctypes
-import io
 import os
 import pickle
 import resource
-import select
 import subprocess
 import sys
 import tempfile
-import threading
 import warnings
 
 import numpy as np
-import scipy.sparse as sps
 
-from ..conic import SQRT2, ConicProgram, svec, svec_indices, svec_len
+from ..conic import ConicProgram
 from ..errors import SolverError
-from .base import Backend, SolverResult, Status, register
+from .base import Backend, BackendResult, Status, register
+from .log import tee_fd1
+from .reductions import (Chain, ObjectiveScaling, RowScaling, SvecToFull, full_to_svec,  # noqa: F401
+                         svec_to_full_map)
 
 DEFAULT_FRV = "split"
 
@@ -173,48 +170,6 @@ def map_status(phase: str, iterations: int, max_iter: int, rel_gap: float,
     return Status.FAILED
 
 
-def svec_to_full_map(program: ConicProgram) -> sps.csc_matrix:
-    """Sparse M (N_svec x N_full) such that ``A_full = A @ M`` and ``c_full = M' c``.
-
-    Column q of A with svec coefficient a at off-diagonal (i, j) becomes a/sqrt 2 at
-    the full positions (i, j) and (j, i) (column-major: i + j n); the free and
-    nonnegative columns are copied."""
-    k = program.cones
-    nf = k.free + k.nonneg
-    src, dst, w = [np.arange(nf)], [np.arange(nf)], [np.ones(nf)]
-    fpos = nf
-    for o, n in zip(k.psd_offsets(), k.psd):
-        i, j = svec_indices(n)
-        L = svec_len(n)
-        diag = i == j
-        idx = o + np.arange(L)
-        src.append(idx)
-        dst.append(fpos + i + j * n)
-        w.append(np.where(diag, 1.0, 1.0 / SQRT2))
-        off = ~diag
-        src.append(idx[off])
-        dst.append(fpos + j[off] + i[off] * n)
-        w.append(np.full(int(off.sum()), 1.0 / SQRT2))
-        fpos += n * n
-    return sps.csc_matrix(
-        (np.concatenate(w), (np.concatenate(src), np.concatenate(dst))),
-        shape=(k.dim, fpos),
-    )
-
-
-def full_to_svec(program: ConicProgram, xf: np.ndarray) -> np.ndarray:
-    """Full column-major PSD blocks -> svec (each block symmetrised first)."""
-    k = program.cones
-    nf = k.free + k.nonneg
-    out = [xf[:nf]]
-    pos = nf
-    for n in k.psd:
-        X = xf[pos : pos + n * n].reshape((n, n), order="F")
-        out.append(svec(0.5 * (X + X.T)))
-        pos += n * n
-    return np.concatenate(out)
-
-
 def _patch_elimination() -> None:
     """sdpap 0.2.3: ``fvelim.eliminate`` assigns into ``range(...)`` (a Python 2
     idiom). A module-level ``range`` returning a list fixes it without touching
@@ -223,72 +178,6 @@ def _patch_elimination() -> None:
 
     if getattr(fv, "range", builtins.range) is builtins.range:
         fv.range = lambda *a: list(builtins.range(*a))
-
-
-# ------------------------------------------------------------ log capture
-class _Fd1Writer(io.TextIOBase):
-    """``sys.stdout`` stand-in that writes straight to file descriptor 1."""
-
-    def write(self, s: str) -> int:
-        os.write(1, s.encode())
-        return len(s)
-
-    def writable(self) -> bool:
-        return True
-
-
-@contextlib.contextmanager
-def _tee_fd1(echo: bool):
-    """Capture file descriptor 1 (where SDPA's C++ code prints) and Python's
-    ``sys.stdout`` into one buffer, echoing it live to the caller's
-    ``sys.stdout`` when ``echo`` (so it also reaches a notebook or pytest's
-    capture). A reader thread drains a pipe and calls ``fflush(NULL)`` twice a
-    second so that SDPA's iterations appear while it runs (C stdio fully
-    buffers a pipe)."""
-    sys.stdout.flush()
-    caller_stdout = sys.stdout
-    try:
-        libc = ctypes.CDLL(None)
-        cflush = lambda: libc.fflush(None)
-    except OSError:  # pragma: no cover - non-glibc platforms
-        cflush = lambda: None
-    saved = os.dup(1)
-    r, w = os.pipe()
-    os.dup2(w, 1)
-    os.close(w)
-    buf = io.BytesIO()
-    done = threading.Event()
-
-    def reader():
-        while True:
-            ready, _, _ = select.select([r], [], [], 0.5)
-            if ready:
-                chunk = os.read(r, 65536)
-                if not chunk:
-                    break
-                buf.write(chunk)
-                if echo:
-                    caller_stdout.write(chunk.decode(errors="replace"))
-                    caller_stdout.flush()
-            elif done.is_set():
-                break
-            else:
-                cflush()
-
-    th = threading.Thread(target=reader, daemon=True)
-    th.start()
-    out = io.StringIO()
-    try:
-        with contextlib.redirect_stdout(_Fd1Writer()):
-            yield out
-    finally:
-        cflush()
-        os.dup2(saved, 1)  # closes the pipe's last write end: the reader sees EOF
-        done.set()
-        th.join(timeout=10)
-        os.close(r)
-        os.close(saved)
-        out.write(buf.getvalue().decode(errors="replace"))
 
 
 # ------------------------------------------------------------------- run
@@ -384,7 +273,7 @@ def _child_main(src: str, dst: str) -> None:
         pickle.dump(out, fh, protocol=pickle.HIGHEST_PROTOCOL)
 
 
-def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
+def _run(program: ConicProgram, settings: dict, verbose: bool) -> BackendResult:
     import sdpap
 
     opt = _options(settings)
@@ -394,29 +283,21 @@ def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
         _patch_elimination()
     opt["print"] = "display"  # always collect the log; echoed only when verbose
 
-    A = program.A.tocsr()
-    m, _ = A.shape
-    if row_scaling:
-        r = np.sqrt(np.asarray(A.multiply(A).sum(axis=1)).ravel())
-        D = np.where(r > 0, 1.0 / np.where(r > 0, r, 1.0), 1.0)
-    else:
-        D = np.ones(m)
-    M = svec_to_full_map(program)
-    Af = (sps.diags(D) @ A @ M).tocsc()
-    bf = D * program.b
-    cf = M.T @ program.c
-    beta = kappa = 1.0
-    if settings.get("rhs_scaling", True):
-        beta = float(np.abs(bf).max(initial=0.0)) or 1.0
-        kappa = float(np.abs(cf).max(initial=0.0)) or 1.0
-        bf, cf = bf / beta, cf / kappa
+    # P -> (D A, D b / beta, c) -> full blocks -> objective / kappa (see the module docstring)
+    rhs = bool(settings.get("rhs_scaling", True))
+    m = program.A.shape[0]
+    rows = RowScaling(program, None if row_scaling else np.ones(m), rhs_scaling=rhs)
+    full = SvecToFull(rows.reduced)
+    objective = ObjectiveScaling(full.reduced, enabled=rhs)
+    chain = Chain(rows, full, objective)
+    Af, bf, cf = chain.reduced.A, chain.reduced.b, chain.reduced.c
     k = program.cones
     K = sdpap.SymCone(f=k.free, l=k.nonneg, s=tuple(int(n) for n in k.psd))
     J = sdpap.SymCone(f=m)
 
     isolated = opt["numThreads"] > 1
     child_stats: dict = {}
-    with _tee_fd1(verbose) as log:
+    with tee_fd1(verbose) as log:
         if isolated:  # a fresh interpreter per solve: see _call_sdpap
             out = _call_in_fresh_process(Af, bf, cf, K, J, opt, program.shape)
             child_stats = {"child_peak_rss_mb": out["peak_mb"], "child_cpu_seconds": out["cpu_s"]}
@@ -425,8 +306,7 @@ def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
     text = log.getvalue()
     pinfo, tinfo, sinfo = out["pinfo"], out["tinfo"], out["sinfo"]
 
-    x = beta * full_to_svec(program, np.asarray(out["x"], dtype=float))
-    y = kappa * D * np.asarray(out["y"], dtype=float)
+    x, y = chain.invert(np.asarray(out["x"], dtype=float), np.asarray(out["y"], dtype=float))
     pobj, dobj = float(program.c @ x), float(program.b @ y)
     rel_gap = abs(pobj - dobj) / max(1.0, abs(pobj), abs(dobj))
     phase = str(sinfo["phasevalue"])  # not pinfo's: see the module docstring
@@ -434,15 +314,15 @@ def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
     status = map_status(phase, iters, opt["maxIteration"], rel_gap, almost_gap)
     if not status.has_iterate:
         pobj = dobj = float("nan")
-    return SolverResult(
+    D = rows.d
+    return BackendResult(
         status=status, x=x, y=y, primal_objective=pobj, dual_objective=dobj,
-        solver="sdpa", solver_version=_version(sdpap), solve_seconds=0.0, cpu_seconds=0.0,
-        peak_rss_mb=0.0, iterations=iters, raw_status=phase, log=text,
+        solver="sdpa", solver_version=_version(sdpap), iterations=iters, raw_status=phase, log=text,
         info={
             "frvMethod": opt["frvMethod"],
             "row_scaling": row_scaling,
-            "rhs_scale": beta,
-            "objective_scale": kappa,
+            "rhs_scale": rows.beta,
+            "objective_scale": objective.kappa,
             "row_norm_range": [float(1 / D.max()), float(1 / D.min())] if row_scaling else None,
             "relative_gap": rel_gap,
             "sdpap_phase": str(pinfo.get("phasevalue")),

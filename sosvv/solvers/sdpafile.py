@@ -91,6 +91,8 @@ def _entry_coords(program: ConicProgram):
 
 
 def block_struct(program: ConicProgram) -> list[int]:
+    """The file's block structure: each Gram block's size n, then (if there are free or
+    nonnegative variables) ``-(2 f + l)`` for the diagonal LP block [x_+, x_-, x_l]."""
     k = program.cones
     out = [int(n) for n in k.psd]
     if k.free + k.nonneg:
@@ -105,17 +107,18 @@ def _fmt_rows(mat, blk, row, col, val) -> list[str]:
             zip(mat.tolist(), blk.tolist(), row.tolist(), col.tolist(), val.tolist())]
 
 
-def write_sdpa(program: ConicProgram, path, *, row_scale: np.ndarray | None = None) -> dict:
-    """Write ``program`` (optionally with row i of A, b scaled by ``row_scale[i]``)
-    as an SDPA sparse file; return the layout needed to read a solution back."""
+def write_sdpa(program: ConicProgram, path) -> dict:
+    """Write ``program`` as an SDPA sparse file (the layout of the module docstring: F_i =
+    row i of A as block matrices, c_file = b, F_0 = -c, free variables split); return the
+    layout needed to read a solution back (``m``, ``structs``). A scaled program is
+    written by writing the scaled program (:class:`sosvv.solvers.reductions.RowScaling`)."""
     A = program.A.tocoo()
     m, N = A.shape
-    D = np.ones(m) if row_scale is None else np.asarray(row_scale, dtype=float)
-    b = D * program.b
+    b = program.b
     blk, row, col, wt, col2 = _entry_coords(program)
     # F_i entries (i = 1..m): A's nonzeros
     q = A.col
-    vals = A.data * D[A.row] * wt[q]
+    vals = A.data * wt[q]
     mats = [A.row + 1]
     blks, rows, cols, vs = [blk[q]], [row[q]], [col[q]], [vals]
     free = col2[q] >= 0
@@ -158,7 +161,7 @@ def write_sdpa(program: ConicProgram, path, *, row_scale: np.ndarray | None = No
     lines += _fmt_rows(uniq[0][keep], uniq[1][keep], uniq[2][keep], uniq[3][keep], merged[keep])
     with open(path, "w") as fh:
         fh.write("\n".join(lines) + "\n")
-    return {"m": m, "structs": structs, "D": D}
+    return {"m": m, "structs": structs}
 
 
 def read_blocks(lines, structs) -> dict:
@@ -198,52 +201,8 @@ def x_from_blocks(program: ConicProgram, blocks: list) -> np.ndarray:
 
 
 def lp_split_size(program: ConicProgram) -> int:
+    """The LP block's size in the file: ``2 f + l`` (each free variable split in two)."""
     return 2 * program.cones.free + program.cones.nonneg
-
-
-# ------------------------------------------------------------------ runner
-def _die_with_parent() -> None:
-    """In the solver child (Linux): SIGKILL it when sosvv's process dies, so a
-    killed or out-of-memory sosvv leaves no solver running."""
-    try:
-        import ctypes
-        import signal
-
-        ctypes.CDLL(None).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG = 1
-    except (OSError, AttributeError):  # pragma: no cover - not Linux
-        pass
-
-
-def run_binary(cmd: list, cwd, verbose: bool, env_extra: dict | None = None):
-    """Run a solver binary; stream its output (echoed live when ``verbose``).
-
-    Returns (exit code, log text, child CPU seconds, child peak RSS MB), the last
-    two from the child's own rusage (``os.wait4``)."""
-    import os
-    import subprocess
-    import sys
-
-    env = dict(os.environ)
-    env.update(env_extra or {})
-    sys.stdout.flush()
-    proc = subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            stdin=subprocess.DEVNULL, env=env, preexec_fn=_die_with_parent)
-    chunks = []
-    try:
-        for raw in iter(proc.stdout.readline, b""):
-            line = raw.decode(errors="replace")
-            chunks.append(line)
-            if verbose:
-                sys.stdout.write(line)
-                sys.stdout.flush()
-    except BaseException:  # interrupted (Ctrl-C, a timeout in the caller): do not leave it running
-        proc.kill()
-        raise
-    finally:
-        proc.stdout.close()
-        _, status, ru = os.wait4(proc.pid, 0)
-        proc.returncode = os.waitstatus_to_exitcode(status)
-    return (proc.returncode, "".join(chunks), ru.ru_utime + ru.ru_stime, ru.ru_maxrss / 1024.0)
 
 
 def read_solution(path, m: int, structs) -> tuple[np.ndarray, dict]:
@@ -259,5 +218,4 @@ def read_solution(path, m: int, structs) -> tuple[np.ndarray, dict]:
     return xfile, read_blocks(rest, structs)
 
 
-__all__ = ["write_sdpa", "read_blocks", "x_from_blocks", "block_struct",
-           "run_binary", "read_solution"]
+__all__ = ["write_sdpa", "read_blocks", "x_from_blocks", "block_struct", "read_solution"]

@@ -7,17 +7,8 @@ import sosvv
 
 ROOT = Path(sosvv.__file__).resolve().parent
 
-# Solver adapters are being reorganised in a parallel change (issue 16's reductions);
-# their owner documents these. Entries may gain docstrings; none may be added here.
-ALLOWED_MISSING = {
-    "solvers/base.py:Status.converged", "solvers/base.py:Backend", "solvers/base.py:register",
-    "solvers/base.py:available_solvers", "solvers/base.py:peak_rss_mb",
-    "solvers/csdp_backend.py:map_status", "solvers/csdp_backend.py:row_scale",
-    "solvers/csdp_backend.py:threads_env", "solvers/csdp_backend.py:version",
-    "solvers/dsdp_backend.py:map_status", "solvers/dsdp_backend.py:version",
-    "solvers/sdpafile.py:block_struct", "solvers/sdpafile.py:lp_split_size",
-    "solvers/sdpafile.py:Elimination.x_full", "solvers/sdpafile.py:Elimination.y_full",
-}
+# Public definitions allowed to go without a docstring (none may be added here).
+ALLOWED_MISSING: set = set()
 
 
 def missing_docstrings(root: Path) -> list[str]:
@@ -44,6 +35,14 @@ def missing_docstrings(root: Path) -> list[str]:
 def test_every_public_definition_has_a_docstring():
     missing = [m for m in missing_docstrings(ROOT) if m not in ALLOWED_MISSING]
     assert not missing, "public definitions without a docstring:\n" + "\n".join(missing)
+
+
+def test_every_solvers_module_says_what_it_does():
+    """sosvv/solvers/: each module opens with a docstring (the forms, scalings and statuses
+    of its back-end or reduction live there)."""
+    bare = [p.name for p in sorted((ROOT / "solvers").glob("*.py"))
+            if ast.get_docstring(ast.parse(p.read_text("utf-8"))) is None]
+    assert not bare, f"sosvv/solvers modules without a docstring: {bare}"
 
 
 def test_the_walker_finds_a_missing_docstring(tmp_path):

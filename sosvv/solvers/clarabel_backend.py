@@ -1,11 +1,15 @@
 """Clarabel (Apache-2.0), direct sparse interface.
 
-Clarabel's form is ``min q'u s.t. G u + s = h, s in C``. Two routes:
+Clarabel's form is ``min q'u s.t. G u + s = h, s in C``. Two routes, each a
+reduction of :mod:`sosvv.solvers.reductions` (the program in Clarabel's form and
+the map of Clarabel's (u, z) back to (x, y)):
 
-- ``form="sos"`` (default): u = x (the SOS variables): rows ``A x + s = b``
-  in the zero cone, then ``-x_K + s = 0`` in K (one row per cone entry).
-- ``form="moment"``: u = y (the moments): ``A' y + s = c`` with s in
-  ``{0}^f x K``, objective ``-b'y``. Clarabel's dual variable is then x.
+- ``form="sos"`` (default, :class:`~sosvv.solvers.reductions.SlackForm`): u = x
+  (the SOS variables): rows ``A x + s = b`` in the zero cone, then
+  ``-x_K + s = 0`` in K (one row per cone entry); ``y = -z_{1..m}``.
+- ``form="moment"`` (:class:`~sosvv.solvers.reductions.MomentDualisation`):
+  u = y (the moments): ``A' y + s = c`` with s in ``{0}^f x K``, objective
+  ``-b'y``. Clarabel's dual variable z is then x.
 
 Both give x (Gram matrices, v, gamma) and y (moments). Clarabel stores a dense
 (N(N+1)/2)^2 block per N x N cone in its KKT system: memory grows as N^4

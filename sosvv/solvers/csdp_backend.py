@@ -14,7 +14,9 @@ and ``peak_rss_mb`` include them (see :func:`sosvv.solvers.base.solve`).
 ``verbose=True`` (``--log``) streams CSDP's iteration lines as they come.
 
 Row scaling (``row_scaling``, default True): row i of ``A x = b`` is divided
-by its Euclidean norm, as in the SDPA adapter; the moments are mapped back.
+by its Euclidean norm (:class:`~sosvv.solvers.reductions.RowScaling`, as in the
+SDPA and DSDP adapters): the file holds ``(D A, D b, c)`` and the moments are
+``y = D y'``.
 
 Settings: CSDP's own ``param.csdp`` keys (``axtol``, ``atytol``, ``objtol``
 (1e-8 each), ``pinftol``, ``dinftol`` (1e8), ``maxiter`` (100),
@@ -87,6 +89,8 @@ STATUS = {
 
 
 def map_status(code: int) -> Status:
+    """CSDP's exit code -> :class:`Status` (the table of the module docstring; FAILED for
+    any code not in it)."""
     return STATUS.get(code, Status.FAILED)
 
 
@@ -105,6 +109,8 @@ def _params(settings: dict) -> str:
 
 
 def threads_env(settings: dict, name: str) -> dict:
+    """The child's environment for setting ``threads``: ``OMP_NUM_THREADS`` and
+    ``OPENBLAS_NUM_THREADS`` (nothing when it is not given: the environment's own)."""
     th = settings.get("threads")
     if th is None:
         return {}
@@ -114,6 +120,8 @@ def threads_env(settings: dict, name: str) -> dict:
 
 
 def version() -> str:
+    """The installed CSDP's version ("CSDP 6.2.0" in its banner), "6.x" if it prints none,
+    "unknown" if it is not installed or does not run."""
     exe = shutil.which(BINARY)
     if exe is None:
         return "unknown"

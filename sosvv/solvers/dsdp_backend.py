@@ -24,7 +24,8 @@ streams DSDP's iteration lines.
 Settings: DSDP's options ``gaptol`` (1e-9 here; DSDP's default 1e-6 stops about
 1e-6 off), ``maxit`` (200), ``penalty`` (1e10), ``boundy`` (1e7), ``r0``,
 ``zbar``, ``mu0``, ``rho``, ``drho``, ``reuse``, ``pnormtol``; ``threads``
-(OMP_NUM_THREADS of the child), ``row_scaling`` (True); ``free``
+(OMP_NUM_THREADS of the child), ``row_scaling`` (True: each identity divided by its
+norm, :class:`~sosvv.solvers.reductions.RowScaling`, as for CSDP); ``free``
 ('eliminate' | 'native', every back-end's setting).
 
 Statuses, from DSDP's final message (its "dual" is the moment side, its "primal"
@@ -81,6 +82,9 @@ DEFAULTS = {"gaptol": 1e-9}
 
 
 def map_status(message: str, residual: float, rel_gap: float) -> Status:
+    """DSDP's final message(s), the primal residual ``r = |A x - b|_inf / (1 + |b|_inf)`` and
+    the relative gap ``|c'x - b'y| / max(1, |c'x|, |b'y|)`` -> :class:`Status` (the table of
+    the module docstring: infeasibility wins over "Converged")."""
     msg = message.lower()
     if "dual unbounded" in msg:
         return Status.PRIMAL_INFEASIBLE
@@ -117,6 +121,8 @@ def _args(settings: dict) -> list:
 
 
 def version() -> str:
+    """The installed DSDP's version (from ``dsdp5 -v``), "5.8" if it prints none, "unknown"
+    if it is not installed or does not run."""
     exe = shutil.which(BINARY)
     if exe is None:
         return "unknown"

@@ -8,7 +8,10 @@ adapter maps a column of A (and an entry of c) with svec coefficient ``a`` at
 an off-diagonal position (i, j) to ``a / sqrt 2`` at both (i, j) and (j, i),
 and a diagonal coefficient unchanged, so that ``a * svec(X)_ij = (a/sqrt 2)
 (X_ij + X_ji)`` and the two programs are the same. The full solution matrix
-is symmetrised and packed back with ``svec``.
+is symmetrised and packed back with ``svec``. This map and the two scalings
+below are reductions (:mod:`sosvv.solvers.reductions`), applied in this order:
+``Chain(RowScaling(d, beta), SvecToFull, ObjectiveScaling(kappa))``; the chain's
+``invert`` gives ``x = beta svec(sym X)`` and ``y = (kappa d) y'``.
 
 Row scaling. Row i of ``A x = b`` (one coefficient-matching identity = one
 moment) is divided by its Euclidean norm ``r_i`` (over the svec columns):

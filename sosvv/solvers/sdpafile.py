@@ -44,7 +44,10 @@ chosen by the ``free`` setting (:func:`sosvv.solvers.base.solve`):
 
 benchmarks/solvers_forms.py measures both per back-end.
 
-Nonnegative variables go into the same LP block unchanged.
+Nonnegative variables go into the same LP block unchanged. Row scaling is not
+this module's: the adapters write the scaled program of
+:class:`sosvv.solvers.reductions.RowScaling`. The solver binaries run through
+:func:`sosvv.solvers.log.run_binary`.
 """
 
 from __future__ import annotations

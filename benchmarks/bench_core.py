@@ -86,8 +86,7 @@ def child(task: dict) -> dict:
         from sosvv.solvers.base import solve
 
         res = solve(rel.program, task["backend"], settings=task.get("settings") or {})
-        if "child_cpu_seconds" in res.info:  # the adapter ran the solver in its own process
-            res.cpu_seconds += res.info["child_cpu_seconds"]
+        # res.cpu_seconds already includes a child process's own CPU (solvers.base.solve)
         out["solver_info"] = {k: v for k, v in res.info.items() if isinstance(v, (int, float, str, bool))}
         out.update(solve_s=res.solve_seconds, cpu_s=res.cpu_seconds, status=res.status.value,
                    raw_status=res.raw_status, iterations=res.iterations,

@@ -13,6 +13,7 @@ only :mod:`sosvv.checker` can, from the written file.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -205,7 +206,7 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
             out_cpu = res.cpu_seconds
             solver = "clarabel"
             res = solve(relax.program, solver, settings=settings, verbose=verbose)
-            res.cpu_seconds += out_cpu
+            res = dataclasses.replace(res, cpu_seconds=res.cpu_seconds + out_cpu)  # results are frozen
     dual = res.primal_objective
     primal_val = res.dual_objective
     src = "same solve"

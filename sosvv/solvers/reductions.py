@@ -10,20 +10,18 @@ in the form it reads), and maps solutions back. Each reduction here has
   offset`` on feasible points, so both objectives (the SOS bound and the moment
   bound) carry over (:class:`MomentDualisation` swaps the two: see there).
 
-The reductions, and which back-end applies them:
+The reductions, P' and the inverse map, and who applies them:
 
-=======================  ============================================  ==================
-reduction                P' (and the inverse)                          used by
-=======================  ============================================  ==================
-:class:`FreeElimination` no free variables; ``y = y0 + Z z``           :func:`base.solve`
-:class:`RowScaling`      ``(D A, D b / beta, c)``; ``x = beta x'``,    SDPA, CSDP, DSDP
-                         ``y = D y'``
-:class:`ObjectiveScaling` ``(A, b, c / kappa)``; ``y = kappa y'``      SDPA
-:class:`SvecToFull`      PSD blocks as full n x n matrices (SDPA's     SDPA
-                         layout); ``x = svec(sym(X))``
-:class:`SlackForm`       Clarabel's ``G u + s = h``, u = x             Clarabel (sos)
-:class:`MomentDualisation` Clarabel's form with u = y (the dual)       Clarabel (moment)
-=======================  ============================================  ==================
+- :class:`FreeElimination`: no free variables, ``y = y0 + Z z`` (:func:`base.solve`,
+  setting ``free="eliminate"``);
+- :class:`RowScaling`: ``(D A, D b / beta, c)``, ``x = beta x'``, ``y = D y'`` (SDPA,
+  CSDP, DSDP; beta != 1 only for SDPA);
+- :class:`ObjectiveScaling`: ``(A, b, c / kappa)``, ``y = kappa y'`` (SDPA);
+- :class:`SvecToFull`: the PSD blocks as full n x n matrices (SDPA's layout),
+  ``x = svec(sym X)`` (SDPA);
+- :class:`SlackForm`: Clarabel's ``G u + s = h`` with u = x (Clarabel, form sos);
+- :class:`MomentDualisation`: Clarabel's form with u = y, the dual (Clarabel, form moment);
+- :class:`Chain`: one after the other (SDPA: RowScaling, SvecToFull, ObjectiveScaling).
 
 The margin re-solve (``sosvv.conic.MarginReduction``) is an apply/invert pair of
 another kind: its program is not equivalent to P (gamma fixed, a Gram margin

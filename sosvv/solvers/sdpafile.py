@@ -188,7 +188,9 @@ def read_blocks(lines, structs) -> dict:
 
 
 def x_from_blocks(program: ConicProgram, blocks: list) -> np.ndarray:
-    """The file's Y (block list, PSD blocks then the LP block) -> sosvv's x (svec)."""
+    """The file's Y (block list, PSD blocks then the LP block) -> sosvv's x (svec):
+    ``x_f = Y_lp[:f] - Y_lp[f:2f]`` (the split undone), ``x_l = Y_lp[2f:]`` and
+    ``svec((B + B')/2)`` for each Gram block B."""
     k = program.cones
     nf, nl = k.free, k.nonneg
     parts = []

@@ -1,7 +1,7 @@
 """The reductions of sosvv/solvers/reductions.py as apply/invert pairs, and the solver layer.
 
 - each reduction (RowScaling, ObjectiveScaling, SvecToFull, SlackForm, MomentDualisation,
-  FreeElimination, their Chain): invert(apply(x, y)) == (x, y) to rounding on a planted
+  FreeElimination, FreeSplit, the SDPA and CSDP chains): invert(apply(x, y)) == (x, y) to rounding on a planted
   primal-dual feasible point of a program with free, nonnegative and PSD blocks; the
   point maps to a feasible point of the reduced program; both objectives carry over
   (``c'x = scale c''x' + offset``, swapped for the dualisation);
@@ -28,8 +28,9 @@ from sosvv.conic import Cones, ConicProgram, smat, svec
 from sosvv.solvers import BackendResult, SolverResult, Status, solve
 from sosvv.solvers import base
 from sosvv.solvers.log import capture_fd1, run_binary, tee_fd1
-from sosvv.solvers.reductions import (IDENTITY, Chain, FreeElimination, MomentDualisation,
-                                      ObjectiveScaling, RowScaling, SlackForm, SvecToFull)
+from sosvv.solvers.reductions import (IDENTITY, Chain, FreeElimination, FreeSplit,
+                                      MomentDualisation, ObjectiveScaling, RowScaling, SlackForm,
+                                      SvecToFull)
 
 TIGHT = {"tol_gap_abs": 1e-11, "tol_gap_rel": 1e-11, "tol_feas": 1e-11}
 
@@ -86,7 +87,9 @@ def reductions(P):
         "SlackForm": SlackForm(P),
         "MomentDualisation": MomentDualisation(P),
         "FreeElimination": FreeElimination(P),
+        "FreeSplit": FreeSplit(P),
         "Chain(SDPA)": Chain(rows, full, ObjectiveScaling(full.reduced)),
+        "Chain(CSDP)": Chain(RowScaling(P), FreeSplit(RowScaling(P).reduced)),
     }
 
 
@@ -181,12 +184,13 @@ def _check_optimum(P, x, y, opt, tol=1e-7):
     assert np.linalg.eigvalsh(smat(x[2:]))[0] > -1e-7 and x[1] > -1e-7
 
 
-@pytest.mark.parametrize("name", ["RowScaling", "ObjectiveScaling", "FreeElimination"])
+@pytest.mark.parametrize("name", ["RowScaling", "ObjectiveScaling", "FreeElimination",
+                                  "FreeSplit"])
 def test_planted_sdp_through_a_program_valued_reduction(name):
     """Solve the reduced ConicProgram (Clarabel), invert: the known optimum."""
     P, opt = known_optimum()
     red = {"RowScaling": RowScaling(P, rhs_scaling=True), "ObjectiveScaling": ObjectiveScaling(P),
-           "FreeElimination": FreeElimination(P)}[name]
+           "FreeElimination": FreeElimination(P), "FreeSplit": FreeSplit(P)}[name]
     r = solve(red.reduced, "clarabel", settings=dict(TIGHT))
     assert r.status is Status.OPTIMAL
     x, y = red.invert(r.x, r.y)

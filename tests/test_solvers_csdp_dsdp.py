@@ -32,7 +32,7 @@ from sosvv.relaxation.sos import SOSRelaxation
 from sosvv.solvers import solve
 from sosvv.solvers import csdp_backend, dsdp_backend
 from sosvv.solvers.base import AUTO_SMALL_GRAM, choose_solver
-from sosvv.solvers.reductions import FreeElimination
+from sosvv.solvers.reductions import FreeElimination, FreeSplit
 from sosvv.solvers.sdpafile import read_blocks, write_sdpa, x_from_blocks
 
 if shutil.which("csdp") is None or shutil.which("dsdp5") is None:
@@ -232,9 +232,13 @@ def test_bound_announces_the_auto_choice():
 
 # ------------------------------------------------------------- file layout
 def test_sdpa_file_round_trip(tmp_path):
-    """A planted x written as the file's matrix Y reads back as the same x."""
+    """A planted x written as the file's matrix Y reads back as the same x (the free
+    variables split by FreeSplit, as the adapters do; the file format has none)."""
     P = program("vdp2", 2)
-    lay = write_sdpa(P, tmp_path / "p.dat-s")
+    with pytest.raises(ValueError, match="free variables"):
+        write_sdpa(P, tmp_path / "p.dat-s")
+    split = FreeSplit(P)
+    lay = write_sdpa(split.reduced, tmp_path / "p.dat-s")
     rng = np.random.default_rng(0)
     x = rng.standard_normal(P.cones.dim)
     blocks = []
@@ -252,7 +256,7 @@ def test_sdpa_file_round_trip(tmp_path):
             lines += [f"2 {b} {p + 1} {q + 1} {float(B[p, q])!r}" for p, q in zip(i, j)]
         else:
             lines += [f"2 {b} {k + 1} {k + 1} {float(v)!r}" for k, v in enumerate(B)]
-    back = x_from_blocks(P, read_blocks(lines, lay["structs"])[2])
+    back, _ = split.invert(x_from_blocks(split.reduced, read_blocks(lines, lay["structs"])[2]))
     assert np.allclose(back, x, rtol=0, atol=1e-15)
     # and the file's constraint i applied to Y is row i of A x: check through CSDP's solve
     r = solve(P, "csdp")

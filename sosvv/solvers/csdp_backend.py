@@ -62,7 +62,7 @@ from ..conic import ConicProgram
 from ..errors import SolverError
 from .base import Backend, BackendResult, Status, register
 from .log import run_binary
-from .reductions import RowScaling
+from .reductions import Chain, FreeSplit, RowScaling
 from .sdpafile import read_solution, write_sdpa, x_from_blocks
 
 BINARY = "csdp"
@@ -139,9 +139,10 @@ def _run(program: ConicProgram, settings: dict, verbose: bool) -> BackendResult:
     env = threads_env(settings, "csdp")
     m = program.A.shape[0]
     rows = RowScaling(program, None if settings.get("row_scaling", True) else np.ones(m))
+    red = Chain(rows, FreeSplit(rows.reduced))  # the file has no free variables
     with tempfile.TemporaryDirectory(prefix="sosvv-csdp-") as tmp:
         prob, sol = os.path.join(tmp, "problem.dat-s"), os.path.join(tmp, "solution.sol")
-        layout = write_sdpa(rows.reduced, prob)
+        layout = write_sdpa(red.reduced, prob)
         with open(os.path.join(tmp, "param.csdp"), "w") as fh:
             fh.write(params)
         code, log, cpu, peak = run_binary([exe, prob, sol], tmp, verbose, env)
@@ -156,8 +157,8 @@ def _run(program: ConicProgram, settings: dict, verbose: bool) -> BackendResult:
             raise SolverError(f"csdp: cannot read its solution file: {e}") from None
     if 2 not in mats:
         raise SolverError(f"csdp: the solution file has no primal matrix (exit code {code})")
-    # the file's x is minus the moments of the scaled program (sdpafile)
-    x, y = rows.invert(x_from_blocks(rows.reduced, mats[2]), -xfile)
+    # the file's x is minus the moments of the reduced program (sdpafile)
+    x, y = red.invert(x_from_blocks(red.reduced, mats[2]), -xfile)
     pobj, dobj = float(program.c @ x), float(program.b @ y)
     if not status.has_iterate:
         pobj = dobj = float("nan")

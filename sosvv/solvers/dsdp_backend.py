@@ -68,7 +68,7 @@ from ..errors import SolverError
 from .base import Backend, BackendResult, Status, register
 from .csdp_backend import threads_env
 from .log import run_binary
-from .reductions import RowScaling
+from .reductions import Chain, FreeSplit, RowScaling
 from .sdpafile import read_solution, write_sdpa, x_from_blocks
 
 BINARY = "dsdp5"
@@ -146,9 +146,10 @@ def _run(program: ConicProgram, settings: dict, verbose: bool) -> BackendResult:
     # free variables: eliminated before (base.solve) or split by write_sdpa
     m2 = program.A.shape[0]
     rows = RowScaling(program, None if row_scaling else np.ones(m2))
+    red = Chain(rows, FreeSplit(rows.reduced))  # the file has no free variables
     with tempfile.TemporaryDirectory(prefix="sosvv-dsdp-") as tmp:
         prob, sol = os.path.join(tmp, "problem.dat-s"), os.path.join(tmp, "solution.sol")
-        layout = write_sdpa(rows.reduced, prob)
+        layout = write_sdpa(red.reduced, prob)
         cmd = [exe, prob, "-save", sol, "-print", "1", *args]
         code, log, cpu, peak = run_binary(cmd, tmp, verbose, env)
         # DSDP prints "DSDP Converged." and then, on an infeasible program, a second
@@ -162,8 +163,8 @@ def _run(program: ConicProgram, settings: dict, verbose: bool) -> BackendResult:
                               f"{msg or tail}") from None
     if 2 not in mats:
         raise SolverError(f"dsdp5: the solution file has no primal matrix ({msg})")
-    # the file's x is minus the moments of the scaled program (sdpafile)
-    x, y = rows.invert(x_from_blocks(rows.reduced, mats[2]), -xfile)
+    # the file's x is minus the moments of the reduced program (sdpafile)
+    x, y = red.invert(x_from_blocks(red.reduced, mats[2]), -xfile)
     res = program.A @ x - program.b
     residual = float(np.abs(res).max(initial=0.0) / (1.0 + np.abs(program.b).max(initial=0.0)))
     pobj, dobj = float(program.c @ x), float(program.b @ y)

@@ -16,6 +16,8 @@ The reductions, P' and the inverse map, and who applies them:
   setting ``free="eliminate"``);
 - :class:`RowScaling`: ``(D A, D b / beta, c)``, ``x = beta x'``, ``y = D y'`` (SDPA,
   CSDP, DSDP; beta != 1 only for SDPA);
+- :class:`FreeSplit`: ``x_f = x_+ - x_-``, both nonnegative (CSDP, DSDP with
+  ``free="native"``: the SDPA file has no free variables);
 - :class:`ObjectiveScaling`: ``(A, b, c / kappa)``, ``y = kappa y'`` (SDPA);
 - :class:`SvecToFull`: the PSD blocks as full n x n matrices (SDPA's layout),
   ``x = svec(sym X)`` (SDPA);
@@ -359,6 +361,42 @@ class ObjectiveScaling(Reduction):
         return x2, None if y2 is None else self.kappa * y2
 
 
+class FreeSplit(Reduction):
+    """Split each free variable into two nonnegative ones::
+
+        P':  min c_f'(x_+ - x_-) + c_R'x_R  s.t.  A_f (x_+ - x_-) + A_R x_R = b,
+             (x_+, x_-, x_nonneg) >= 0, Gram blocks PSD           x_f = x_+ - x_-
+
+    (the nonnegative block of P' is [x_+, x_-, x_nonneg]). The dual is unchanged: ``c_f -
+    A_f'y >= 0`` and ``-(c_f - A_f'y) >= 0`` are P's equalities ``A_f'y = c_f``; so are
+    both objectives. The primal optimal set of P' is unbounded (``x_+ = x_- -> oo``), which
+    CSDP tolerates (``perturbobj``) and DSDP does not (it eliminates them instead).
+    ``apply`` splits into the positive and negative parts."""
+
+    kind = "split free variables"
+    y_scale = IDENTITY
+
+    def __init__(self, program: ConicProgram):
+        self.program = program
+        k = program.cones
+        f = k.free
+        A = program.A.tocsc()
+        self.reduced = ConicProgram(sps.hstack([A[:, :f], -A[:, :f], A[:, f:]]).tocsr(), program.b,
+                                    np.concatenate([program.c[:f], -program.c[:f], program.c[f:]]),
+                                    Cones(0, 2 * f + k.nonneg, k.psd), dict(program.meta))
+
+    def apply(self, x, y=None):
+        """(x, y) -> ([max(x_f, 0), max(-x_f, 0), x_R], y)."""
+        f = self.program.cones.free
+        x = np.asarray(x, dtype=float)
+        return np.concatenate([np.maximum(x[:f], 0.0), np.maximum(-x[:f], 0.0), x[f:]]), y
+
+    def invert(self, x2, y2=None):
+        """(x', y) -> ([x_+ - x_-, x_R], y)."""
+        f = self.program.cones.free
+        return np.concatenate([x2[:f] - x2[f:2 * f], x2[2 * f:]]), y2
+
+
 def svec_to_full_map(program: ConicProgram) -> sps.csc_matrix:
     """Sparse M (N_svec x N_full) such that ``A_full = A @ M`` and ``c_full = M' c``.
 
@@ -598,6 +636,6 @@ def solve_reduced(reduction, run, program: ConicProgram, settings: dict, verbose
     return dataclasses.replace(res, **changes, info=info)
 
 
-__all__ = ["Reduction", "FreeElimination", "RowScaling", "ObjectiveScaling", "SvecToFull",
+__all__ = ["Reduction", "FreeElimination", "RowScaling", "FreeSplit", "ObjectiveScaling", "SvecToFull",
            "SlackForm", "MomentDualisation", "Chain", "FullProgram", "ClarabelProgram",
            "row_norm_scale", "svec_to_full_map", "full_to_svec", "solve_reduced"]

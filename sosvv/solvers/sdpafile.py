@@ -35,8 +35,9 @@ chosen by the ``free`` setting (:func:`sosvv.solvers.base.solve`):
   m shrinks by rank A_f, the Gram columns fill in by 1.5-3x), so the file has
   only the Gram blocks and the moments ``y = y0 + Z z`` satisfy the equalities
   by construction;
-- ``free="native"``: this module **splits** each free variable into
-  ``x_+ - x_-`` in a diagonal (LP) block of the file's Y; the equalities on the
+- ``free="native"``: :class:`sosvv.solvers.reductions.FreeSplit` **splits** each
+  free variable into ``x_+ - x_-`` (two nonnegative variables, in the diagonal LP
+  block of the file's Y) before the file is written; the equalities on the
   moments become the LP pair ``c_f - A_f'y >= 0``, ``-(c_f - A_f'y) >= 0``.
   That makes the primal optimal set unbounded along ``x_+ = x_- -> oo`` (CSDP's
   default ``perturbobj=1`` exists for exactly this; DSDP cannot work with it).
@@ -58,30 +59,22 @@ from ..conic import SQRT2, ConicProgram, svec_indices, svec_len
 
 
 def _entry_coords(program: ConicProgram):
-    """For every column q of A (svec / free / nonneg layout) its file coordinates.
+    """For every column q of A (nonneg / svec layout) its file coordinates.
 
-    Returns arrays (block, row, col, weight, col2, w2) where block/row/col are
-    1-based file coordinates of the (first) entry and weight the factor applied to
-    the svec coefficient; free columns have a second entry (the x_- copy) given
-    by col2 (>= 0) with weight w2 = -1 in the same LP block. Non-free columns
-    have col2 = -1.
+    Returns arrays (block, row, col, weight): 1-based file coordinates of the entry and
+    the factor applied to the svec coefficient (1/sqrt 2 off the diagonal, else 1); the
+    nonnegative variables are the diagonal of the LP block (the last block).
     """
     k = program.cones
-    nf, nl = k.free, k.nonneg
+    nl = k.nonneg
     N = k.dim
     blk = np.zeros(N, dtype=np.int64)
     row = np.zeros(N, dtype=np.int64)
     col = np.zeros(N, dtype=np.int64)
     wt = np.ones(N)
-    col2 = np.full(N, -1, dtype=np.int64)
-    lp_block = len(k.psd) + 1  # PSD blocks first, the LP block last
-    has_lp = nf + nl > 0
-    if has_lp:
-        # LP block: [x_+ (nf), x_- (nf), nonneg (nl)], diagonal entries
-        blk[: nf + nl] = lp_block
-        row[:nf] = col[:nf] = np.arange(1, nf + 1)
-        col2[:nf] = np.arange(nf + 1, 2 * nf + 1)
-        row[nf : nf + nl] = col[nf : nf + nl] = np.arange(2 * nf + 1, 2 * nf + nl + 1)
+    if nl:  # LP block: PSD blocks first, the LP block last
+        blk[:nl] = len(k.psd) + 1
+        row[:nl] = col[:nl] = np.arange(1, nl + 1)
     for b, (o, n) in enumerate(zip(k.psd_offsets(), k.psd), start=1):
         i, j = svec_indices(n)
         L = svec_len(n)
@@ -90,16 +83,23 @@ def _entry_coords(program: ConicProgram):
         row[sl] = i + 1
         col[sl] = j + 1
         wt[sl] = np.where(i == j, 1.0, 1.0 / SQRT2)
-    return blk, row, col, wt, col2
+    return blk, row, col, wt
+
+
+def _no_free(program: ConicProgram) -> None:
+    if program.cones.free:
+        raise ValueError(f"sdpafile: the program has {program.cones.free} free variables; the "
+                         "format has none: split (reductions.FreeSplit) or eliminate them first")
 
 
 def block_struct(program: ConicProgram) -> list[int]:
-    """The file's block structure: each Gram block's size n, then (if there are free or
-    nonnegative variables) ``-(2 f + l)`` for the diagonal LP block [x_+, x_-, x_l]."""
+    """The file's block structure: each Gram block's size n, then (if there are
+    nonnegative variables) ``-l`` for the diagonal LP block."""
+    _no_free(program)
     k = program.cones
     out = [int(n) for n in k.psd]
-    if k.free + k.nonneg:
-        out.append(-(2 * k.free + k.nonneg))
+    if k.nonneg:
+        out.append(-k.nonneg)
     return out
 
 
@@ -111,36 +111,25 @@ def _fmt_rows(mat, blk, row, col, val) -> list[str]:
 
 
 def write_sdpa(program: ConicProgram, path) -> dict:
-    """Write ``program`` as an SDPA sparse file (the layout of the module docstring: F_i =
-    row i of A as block matrices, c_file = b, F_0 = -c, free variables split); return the
-    layout needed to read a solution back (``m``, ``structs``). A scaled program is
-    written by writing the scaled program (:class:`sosvv.solvers.reductions.RowScaling`)."""
+    """Write ``program`` (no free variables) as an SDPA sparse file (the layout of the
+    module docstring: F_i = row i of A as block matrices, c_file = b, F_0 = -c); return
+    the layout needed to read a solution back (``m``, ``structs``). The adapters write the
+    reduced program of ``Chain(RowScaling, FreeSplit)`` (:mod:`sosvv.solvers.reductions`)."""
+    _no_free(program)
     A = program.A.tocoo()
     m, N = A.shape
     b = program.b
-    blk, row, col, wt, col2 = _entry_coords(program)
+    blk, row, col, wt = _entry_coords(program)
     # F_i entries (i = 1..m): A's nonzeros
     q = A.col
     vals = A.data * wt[q]
     mats = [A.row + 1]
     blks, rows, cols, vs = [blk[q]], [row[q]], [col[q]], [vals]
-    free = col2[q] >= 0
-    if free.any():  # the x_- copy of a free column
-        mats.append(A.row[free] + 1)
-        blks.append(blk[q[free]])
-        rows.append(col2[q[free]])
-        cols.append(col2[q[free]])
-        vs.append(-vals[free])
     # F_0 = -c
     cq = np.flatnonzero(program.c)
     cv = -program.c[cq] * wt[cq]
     mats.append(np.zeros(len(cq), dtype=np.int64))
     blks.append(blk[cq]); rows.append(row[cq]); cols.append(col[cq]); vs.append(cv)
-    cfree = cq[col2[cq] >= 0]
-    if len(cfree):
-        mats.append(np.zeros(len(cfree), dtype=np.int64))
-        blks.append(blk[cfree]); rows.append(col2[cfree]); cols.append(col2[cfree])
-        vs.append(program.c[cfree])
     mat = np.concatenate(mats)
     bl = np.concatenate(blks)
     rw = np.concatenate(rows)
@@ -189,25 +178,18 @@ def read_blocks(lines, structs) -> dict:
 
 def x_from_blocks(program: ConicProgram, blocks: list) -> np.ndarray:
     """The file's Y (block list, PSD blocks then the LP block) -> sosvv's x (svec):
-    ``x_f = Y_lp[:f] - Y_lp[f:2f]`` (the split undone), ``x_l = Y_lp[2f:]`` and
-    ``svec((B + B')/2)`` for each Gram block B."""
+    ``x_l = diag(Y_lp)`` and ``svec((B + B')/2)`` for each Gram block B."""
+    _no_free(program)
     k = program.cones
-    nf, nl = k.free, k.nonneg
+    nl = k.nonneg
     parts = []
-    if nf + nl:
-        lp = blocks[-1]
-        parts.append(lp[:nf] - lp[nf : 2 * nf])
-        parts.append(lp[2 * nf : 2 * nf + nl])
+    if nl:
+        parts.append(blocks[-1][:nl])
     for B, n in zip(blocks, k.psd):
         i, j = svec_indices(n)
         S = 0.5 * (B + B.T)
         parts.append(S[i, j] * np.where(i == j, 1.0, SQRT2))
     return np.concatenate(parts) if parts else np.zeros(0)
-
-
-def lp_split_size(program: ConicProgram) -> int:
-    """The LP block's size in the file: ``2 f + l`` (each free variable split in two)."""
-    return 2 * program.cones.free + program.cones.nonneg
 
 
 def read_solution(path, m: int, structs) -> tuple[np.ndarray, dict]:

@@ -21,6 +21,7 @@ from sosvv.conic import Cones, ConicProgram, svec
 from sosvv.errors import SolverError, SolverNotInstalledError, UnknownOptionError
 from sosvv.model import Box, Cell, Problem, State
 from sosvv.relaxation.sos import SOSRelaxation
+from sosvv.solvers import reductions
 from sosvv.solvers.base import Status, solve
 
 sdpa_backend = pytest.importorskip("sosvv.solvers.sdpa_backend")
@@ -165,10 +166,10 @@ def test_svec_to_full_map_preserves_products():
     head = rng.normal(size=3)
     x_svec = np.concatenate([head] + [svec(B) for B in blocks])
     x_full = np.concatenate([head] + [B.ravel(order="F") for B in blocks])
-    M = sdpa_backend.svec_to_full_map(prog)
+    M = reductions.svec_to_full_map(prog)
     assert np.allclose((A @ M) @ x_full, A @ x_svec)
     assert np.allclose((M.T @ prog.c) @ x_full, prog.c @ x_svec)
-    assert np.allclose(sdpa_backend.full_to_svec(prog, x_full), x_svec)
+    assert np.allclose(reductions.full_to_svec(prog, x_full), x_svec)
     for B in blocks:
         S = cvxpy_backend.svec_selector(len(B))
         assert np.allclose(S @ B.ravel(order="F"), svec(B))

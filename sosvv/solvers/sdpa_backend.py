@@ -112,8 +112,7 @@ from ..conic import ConicProgram
 from ..errors import SolverError
 from .base import Backend, BackendResult, Status, register
 from .log import tee_fd1
-from .reductions import (Chain, ObjectiveScaling, RowScaling, SvecToFull, full_to_svec,  # noqa: F401
-                         svec_to_full_map)
+from .reductions import Chain, ObjectiveScaling, RowScaling, SvecToFull
 
 DEFAULT_FRV = "split"
 

@@ -14,7 +14,9 @@ and ``peak_rss_mb`` include them (see :func:`sosvv.solvers.base.solve`).
 ``verbose=True`` (``--log``) streams CSDP's iteration lines as they come.
 
 Row scaling (``row_scaling``, default True): row i of ``A x = b`` is divided
-by its Euclidean norm, as in the SDPA adapter; the moments are mapped back.
+by its Euclidean norm (:class:`~sosvv.solvers.reductions.RowScaling`, as in the
+SDPA and DSDP adapters): the file holds ``(D A, D b, c)`` and the moments are
+``y = D y'``.
 
 Settings: CSDP's own ``param.csdp`` keys (``axtol``, ``atytol``, ``objtol``
 (1e-8 each), ``pinftol``, ``dinftol`` (1e8), ``maxiter`` (100),
@@ -58,8 +60,10 @@ import numpy as np
 
 from ..conic import ConicProgram
 from ..errors import SolverError
-from .base import Backend, SolverResult, Status, register
-from .sdpafile import read_solution, run_binary, write_sdpa, x_from_blocks
+from .base import Backend, BackendResult, Status, register
+from .log import run_binary
+from .reductions import Chain, FreeSplit, RowScaling
+from .sdpafile import read_solution, write_sdpa, x_from_blocks
 
 BINARY = "csdp"
 INSTALL_HINT = "apt-get install coinor-csdp (Debian/Ubuntu; provides the `csdp` binary)"
@@ -85,16 +89,9 @@ STATUS = {
 
 
 def map_status(code: int) -> Status:
+    """CSDP's exit code -> :class:`Status` (the table of the module docstring; FAILED for
+    any code not in it)."""
     return STATUS.get(code, Status.FAILED)
-
-
-def row_scale(program: ConicProgram, on: bool) -> np.ndarray:
-    m = program.A.shape[0]
-    if not on:
-        return np.ones(m)
-    A = program.A.tocsr()
-    r = np.sqrt(np.asarray(A.multiply(A).sum(axis=1)).ravel())
-    return np.where(r > 0, 1.0 / np.where(r > 0, r, 1.0), 1.0)
 
 
 def _params(settings: dict) -> str:
@@ -112,6 +109,8 @@ def _params(settings: dict) -> str:
 
 
 def threads_env(settings: dict, name: str) -> dict:
+    """The child's environment for setting ``threads``: ``OMP_NUM_THREADS`` and
+    ``OPENBLAS_NUM_THREADS`` (nothing when it is not given: the environment's own)."""
     th = settings.get("threads")
     if th is None:
         return {}
@@ -121,6 +120,8 @@ def threads_env(settings: dict, name: str) -> dict:
 
 
 def version() -> str:
+    """The installed CSDP's version ("CSDP 6.2.0" in its banner), "6.x" if it prints none,
+    "unknown" if it is not installed or does not run."""
     exe = shutil.which(BINARY)
     if exe is None:
         return "unknown"
@@ -132,15 +133,16 @@ def version() -> str:
     return mm.group(1) if mm else "6.x"
 
 
-def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
+def _run(program: ConicProgram, settings: dict, verbose: bool) -> BackendResult:
     exe = shutil.which(BINARY)
     params = _params(settings)
     env = threads_env(settings, "csdp")
-    D = row_scale(program, bool(settings.get("row_scaling", True)))
     m = program.A.shape[0]
+    rows = RowScaling(program, None if settings.get("row_scaling", True) else np.ones(m))
+    red = Chain(rows, FreeSplit(rows.reduced))  # the file has no free variables
     with tempfile.TemporaryDirectory(prefix="sosvv-csdp-") as tmp:
         prob, sol = os.path.join(tmp, "problem.dat-s"), os.path.join(tmp, "solution.sol")
-        layout = write_sdpa(program, prob, row_scale=D)
+        layout = write_sdpa(red.reduced, prob)
         with open(os.path.join(tmp, "param.csdp"), "w") as fh:
             fh.write(params)
         code, log, cpu, peak = run_binary([exe, prob, sol], tmp, verbose, env)
@@ -155,19 +157,18 @@ def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
             raise SolverError(f"csdp: cannot read its solution file: {e}") from None
     if 2 not in mats:
         raise SolverError(f"csdp: the solution file has no primal matrix (exit code {code})")
-    x = x_from_blocks(program, mats[2])
-    y = -D * xfile
+    # the file's x is minus the moments of the reduced program (sdpafile)
+    x, y = red.invert(x_from_blocks(red.reduced, mats[2]), -xfile)
     pobj, dobj = float(program.c @ x), float(program.b @ y)
     if not status.has_iterate:
         pobj = dobj = float("nan")
     iters = len(re.findall(r"^Iter:\s*\d+", log, flags=re.M))
     msg = next((ln.strip() for ln in log.splitlines()
                 if ln.startswith(("Success", "Partial", "Failure", "Declaring", "Stuck", "Lack"))), "")
-    return SolverResult(
+    return BackendResult(
         status=status, x=x, y=y, primal_objective=pobj, dual_objective=dobj,
-        solver="csdp", solver_version=version(), solve_seconds=0.0, cpu_seconds=0.0,
-        peak_rss_mb=0.0, iterations=max(iters - 1, 0), raw_status=f"{code}: {msg}".strip(),
-        log=log,
+        solver="csdp", solver_version=version(), iterations=max(iters - 1, 0),
+        raw_status=f"{code}: {msg}".strip(), log=log,
         info={"exit_code": code, "message": msg, "free_variables": "split (LP block)",
               "row_scaling": bool(settings.get("row_scaling", True)),
               "child_cpu_seconds": cpu, "child_peak_rss_mb": peak},

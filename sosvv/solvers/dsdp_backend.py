@@ -24,7 +24,8 @@ streams DSDP's iteration lines.
 Settings: DSDP's options ``gaptol`` (1e-9 here; DSDP's default 1e-6 stops about
 1e-6 off), ``maxit`` (200), ``penalty`` (1e10), ``boundy`` (1e7), ``r0``,
 ``zbar``, ``mu0``, ``rho``, ``drho``, ``reuse``, ``pnormtol``; ``threads``
-(OMP_NUM_THREADS of the child), ``row_scaling`` (True); ``free``
+(OMP_NUM_THREADS of the child), ``row_scaling`` (True: each identity divided by its
+norm, :class:`~sosvv.solvers.reductions.RowScaling`, as for CSDP); ``free``
 ('eliminate' | 'native', every back-end's setting).
 
 Statuses, from DSDP's final message (its "dual" is the moment side, its "primal"
@@ -64,9 +65,11 @@ import numpy as np
 
 from ..conic import ConicProgram
 from ..errors import SolverError
-from .base import Backend, SolverResult, Status, register
-from .csdp_backend import row_scale, threads_env
-from .sdpafile import read_solution, run_binary, write_sdpa, x_from_blocks
+from .base import Backend, BackendResult, Status, register
+from .csdp_backend import threads_env
+from .log import run_binary
+from .reductions import Chain, FreeSplit, RowScaling
+from .sdpafile import read_solution, write_sdpa, x_from_blocks
 
 BINARY = "dsdp5"
 INSTALL_HINT = "apt-get install dsdp (Debian/Ubuntu; provides the `dsdp5` binary)"
@@ -79,6 +82,9 @@ DEFAULTS = {"gaptol": 1e-9}
 
 
 def map_status(message: str, residual: float, rel_gap: float) -> Status:
+    """DSDP's final message(s), the primal residual ``r = |A x - b|_inf / (1 + |b|_inf)`` and
+    the relative gap ``|c'x - b'y| / max(1, |c'x|, |b'y|)`` -> :class:`Status` (the table of
+    the module docstring: infeasibility wins over "Converged")."""
     msg = message.lower()
     if "dual unbounded" in msg:
         return Status.PRIMAL_INFEASIBLE
@@ -115,6 +121,8 @@ def _args(settings: dict) -> list:
 
 
 def version() -> str:
+    """The installed DSDP's version (from ``dsdp5 -v``), "5.8" if it prints none, "unknown"
+    if it is not installed or does not run."""
     exe = shutil.which(BINARY)
     if exe is None:
         return "unknown"
@@ -130,17 +138,18 @@ def version() -> str:
 _MESSAGES = ("DSDP Converged", "DSDP Terminated", "DSDP Dual Unbounded", "DSDP Primal Unbounded")
 
 
-def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
+def _run(program: ConicProgram, settings: dict, verbose: bool) -> BackendResult:
     exe = shutil.which(BINARY)
     args = _args(settings)
     env = threads_env(settings, "dsdp")
     row_scaling = bool(settings.get("row_scaling", True))
-    solved = program  # free variables: eliminated before (base.solve) or split by write_sdpa
-    D = row_scale(solved, row_scaling)
-    m2 = solved.A.shape[0]
+    # free variables: eliminated before (base.solve) or split by write_sdpa
+    m2 = program.A.shape[0]
+    rows = RowScaling(program, None if row_scaling else np.ones(m2))
+    red = Chain(rows, FreeSplit(rows.reduced))  # the file has no free variables
     with tempfile.TemporaryDirectory(prefix="sosvv-dsdp-") as tmp:
         prob, sol = os.path.join(tmp, "problem.dat-s"), os.path.join(tmp, "solution.sol")
-        layout = write_sdpa(solved, prob, row_scale=D)
+        layout = write_sdpa(red.reduced, prob)
         cmd = [exe, prob, "-save", sol, "-print", "1", *args]
         code, log, cpu, peak = run_binary(cmd, tmp, verbose, env)
         # DSDP prints "DSDP Converged." and then, on an infeasible program, a second
@@ -154,8 +163,8 @@ def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
                               f"{msg or tail}") from None
     if 2 not in mats:
         raise SolverError(f"dsdp5: the solution file has no primal matrix ({msg})")
-    x = x_from_blocks(solved, mats[2])
-    y = -D * xfile
+    # the file's x is minus the moments of the reduced program (sdpafile)
+    x, y = red.invert(x_from_blocks(red.reduced, mats[2]), -xfile)
     res = program.A @ x - program.b
     residual = float(np.abs(res).max(initial=0.0) / (1.0 + np.abs(program.b).max(initial=0.0)))
     pobj, dobj = float(program.c @ x), float(program.b @ y)
@@ -164,10 +173,10 @@ def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
     if not status.has_iterate:
         pobj = dobj = float("nan")
     iters = [int(mm.group(1)) for mm in re.finditer(r"^(\d+)\s+[-+0-9.eE]+\s+[-+0-9.eE]+", log, re.M)]
-    return SolverResult(
+    return BackendResult(
         status=status, x=x, y=y, primal_objective=pobj, dual_objective=dobj,
-        solver="dsdp", solver_version=version(), solve_seconds=0.0, cpu_seconds=0.0,
-        peak_rss_mb=0.0, iterations=max(iters, default=0), raw_status=msg, log=log,
+        solver="dsdp", solver_version=version(), iterations=max(iters, default=0),
+        raw_status=msg, log=log,
         info={"exit_code": code, "message": msg, "primal_residual": residual,
               "relative_gap": rel_gap, "row_scaling": row_scaling,
               "free_variables": "split (LP block)" if program.cones.free else "none",

@@ -43,13 +43,13 @@ from fractions import Fraction
 import numpy as np
 import scipy.sparse as sps
 
-from .conic import Cones, ConicProgram
 from .errors import ModelError
 from .nonpoly import vertex_label, vertices
-from .poly import ExactPoly, Poly, monomials
+from .poly import ExactPoly, Poly, monomials, tau_window
 from .relaxation.degrees import Degrees
-from .relaxation.sos import Multiplier
-from .relaxation.terms import gram_terms, lie_terms, row_positions
+from .relaxation.generic import (GenericSOS, Identity, Mapped, Unknown, field_at_vertex,
+                                 image_fix, image_identity, image_lie, multipliers_for)
+from .relaxation.terms import row_positions
 
 MAX_PIECES = 256
 
@@ -282,18 +282,20 @@ class Term:
     col: int
 
 
-@dataclass(frozen=True, eq=False)
-class SplitObligation:
-    """One Putinar obligation of the split program: its kind, cell, piece and coefficient rows."""
-    name: str
-    kind: str  # "initial" | "terminal" | "cell" | "time_glue"
-    cell: int | None
-    piece: int
-    rows: np.ndarray
-    row_offset: int
-    multipliers: tuple[Multiplier, ...]
-    vertex: tuple | None = None
-    after: int | None = None  # time_glue: the piece after ``piece``
+class SplitObligation(Identity):
+    """One Putinar obligation of the split program, an identity of the one assembler (kind
+    "initial" | "terminal" | "cell" | "time_glue"); ``meta`` holds its ``cell``,
+    ``vertex``, ``piece`` and, for a time_glue, the piece ``after`` it."""
+
+    @property
+    def piece(self) -> int:
+        """The piece whose value function the obligation constrains."""
+        return self.meta["piece"]
+
+    @property
+    def after(self) -> int | None:
+        """time_glue: the piece after ``piece`` (None otherwise)."""
+        return self.meta.get("after")
 
 
 @dataclass(frozen=True, eq=False)
@@ -312,13 +314,16 @@ class SplitSolution:
         return self.value_functions[0]
 
 
-class SplitRelaxation:
+class SplitRelaxation(GenericSOS):
     """The order-``order`` SOS program of a split problem (module docstring).
 
     Same interface as :class:`sosvv.relaxation.sos.SOSRelaxation` where
     :func:`sosvv.bound.bound` uses it: ``program``, ``degrees``, ``problem``,
     ``obligations``, :meth:`recover`, :meth:`residuals`, plus ``split``,
-    ``pieces``, :meth:`allowance` and :meth:`certificate_block`.
+    ``pieces``, :meth:`allowance` and :meth:`certificate_block`. The unknowns are
+    gamma and the w polynomials; each piece's v_p is their image under the piece's
+    map (a :class:`~sosvv.relaxation.generic.Mapped` polynomial "v piece p"), and
+    :class:`~sosvv.relaxation.generic.GenericSOS` assembles the obligations.
     """
 
     GAMMA = 0
@@ -362,32 +367,23 @@ class SplitRelaxation:
         def exact_box(polys):
             return implied_box([zip(g.exps, g.coefs) for g in polys], nv)
 
-        blocks: list[int] = []
+        gamma = Unknown("gamma", np.zeros((1, nv), dtype=np.int64))
+        ws = [Unknown(f"w {i}", t.basis) for i, t in enumerate(terms)]  # columns t.col on
+        vs = [Mapped(f"v {p.name}", V, M) for p, M in zip(self.pieces, self._maps)]
         obligations: list[SplitObligation] = []
-        row_offset = 0
 
-        def mults(gs, labels, active):
-            out = []
-            for label, g in zip(labels, gs):
-                bd = deg.gram_degree(0 if g is None else g.degree)
-                if bd < 0:
-                    continue
-                basis = monomials(nv, bd, active=active)
-                out.append(Multiplier(label, Poly.constant(1.0, nv) if g is None else g, basis,
-                                      len(blocks)))
-                blocks.append(len(basis))
-            return tuple(out)
-
-        def add(name, kind, cell, p, rows, gs, labels, active, vertex=None, after=None):
-            nonlocal row_offset
-            obligations.append(SplitObligation(name, kind, cell, p.index, rows, row_offset,
-                                               mults(gs, labels, active), vertex, after))
-            row_offset += len(rows)
+        def add(name, kind, cell, p, rows, gs, labels, active, images, constant=None,
+                vertex=None, after=None):
+            grams = tuple(multipliers_for(list(zip(labels, gs)), deg.order, nv, active))
+            obligations.append(SplitObligation(name, kind, rows, images, constant, grams,
+                                               {"cell": cell, "vertex": vertex,
+                                                "piece": p.index, "after": after}))
 
         box0 = exact_box(prob.X0)
         tset, tname = (prob.XT, "XT") if prob.XT is not None else (prob.X, "X")
         boxT = exact_box(tset)
-        time_g = Poly(np.array([[1] + [0] * (nv - 1), [2] + [0] * (nv - 1)]), np.array([1.0, -1.0]))
+        time_g = tau_window(nv)
+        phi = prob.terminal_cost.to_float()
         zt = (0,) * (nv - 1)
         time_x = ExactPoly(((1,) + zt, (2,) + zt), (Fraction(1), Fraction(-1)), nv)
         by_pos = {(p.slab, p.grid): p for p in self.pieces}
@@ -402,18 +398,21 @@ class SplitRelaxation:
                 add(f"initial {p.name}", "initial", None, p, x_rows,
                     [None] + [g.to_float() for g in prob.X0] + pg,
                     [None] + [{"set": "X0", "index": k} for k in range(len(prob.X0))] + pl,
-                    state_vars)
+                    state_vars, [image_identity(gamma), image_fix(vs[p.index], 0, 0.0, -1.0)])
             if hi_t == 1 and _intersects(boxT, p.box, state_vars):
                 add(f"terminal {p.name}", "terminal", None, p, x_rows,
                     [None] + [g.to_float() for g in tset] + pg,
                     [None] + [{"set": tname, "index": k} for k in range(len(tset))] + pl,
-                    state_vars)
+                    state_vars, [image_fix(vs[p.index], 0, 1.0)], -phi)
             if hi_t < 1:
                 q = by_pos[(p.slab + 1, p.grid)]
+                tk = float(hi_t)  # v_p(t_k, z) - v_q(t_k, z)
                 add(f"time_glue {p.name}", "time_glue", None, p, x_rows,
                     [None] + [g.to_float() for g in prob.X] + pg,
                     [None] + [{"set": "X", "index": k} for k in range(len(prob.X))] + pl,
-                    state_vars, after=q.index)
+                    state_vars,
+                    [image_fix(vs[p.index], 0, tk), image_fix(vs[q.index], 0, tk, -1.0)],
+                    after=q.index)
             tg, tl = (pc[0], {"set": "piece", "index": 0}) if 0 in pc else (time_g, {"set": "time"})
             for j, cell in enumerate(prob.cells):
                 # tau (1 - tau) >= 0 joins: a one-sided time region (t >= t1) then has a box
@@ -427,10 +426,16 @@ class SplitRelaxation:
                     labels = ([None, tl] + [{"set": "X", "index": k} for k in range(len(prob.X))]
                               + [{"set": "region", "index": k} for k in range(len(cell.region))]
                               + pl)
-                    add(name, "cell", j, p, tx_rows, gs, labels, None, vx)
-        self.obligations = tuple(obligations)
-        self.cones = Cones(free=self.nfree, nonneg=0, psd=tuple(blocks))
-        self.program = self._assemble(row_offset)
+                    # -(dv_p/dtau + grad v_p . f_j) - h_j  (h moves to b)
+                    h = cell.running_cost.to_float()
+                    add(name, "cell", j, p, tx_rows, gs, labels, None,
+                        [image_lie(vs[p.index], field_at_vertex(cell, vx), 0, -1.0)],
+                        None if h.is_zero() else -h, vx)
+        meta = {"kind": "sos-split", "problem": prob.name, "order": deg.order,
+                "pieces": len(self.pieces)}
+        super().__init__(nv, [gamma, *ws], obligations, {("gamma", 0): 1.0}, self.radix, meta,
+                         mapped=vs)
+        self.obligations = self.identities
 
     # ------------------------------------------------------------------
     @staticmethod
@@ -466,75 +471,6 @@ class SplitRelaxation:
         return sps.coo_matrix((np.concatenate(vals), (np.concatenate(ri), np.concatenate(ci))),
                               shape=(len(V), self.nfree)).tocsr()
 
-    def _assemble(self, nrows: int) -> ConicProgram:
-        prob = self.problem
-        nv = prob.nvars
-        V = self.v_basis
-        nV = len(V)
-        idx = np.arange(nV)
-        blocks_v = []  # sparse (nrows x nfree) pieces
-        ri, ci, vals = [], [], []
-        b = np.zeros(nrows)
-
-        def vpart(ob, E, c, coef, piece):
-            rows = ob.row_offset + row_positions(ob.rows, E, self.radix, ob.name)
-            L = sps.coo_matrix((coef, (rows, c)), shape=(nrows, nV)).tocsr()
-            blocks_v.append(L @ self._maps[piece])
-
-        offsets = self.cones.psd_offsets()
-        for ob in self.obligations:
-            p = self.pieces[ob.piece]
-            if ob.kind == "initial":
-                ri.append(ob.row_offset + row_positions(ob.rows, np.zeros((1, nv), np.int64),
-                                                        self.radix, ob.name))
-                ci.append(np.array([self.GAMMA]))
-                vals.append(np.array([1.0]))
-                sel = V[:, 0] == 0
-                vpart(ob, V[sel], idx[sel], -np.ones(sel.sum()), ob.piece)
-            elif ob.kind == "terminal":
-                E = V.copy()
-                E[:, 0] = 0
-                vpart(ob, E, idx, np.ones(nV), ob.piece)
-                phi = prob.terminal_cost.to_float()
-                np.add.at(b, ob.row_offset + row_positions(ob.rows, phi.exps, self.radix, "phi"),
-                          phi.coefs)
-            elif ob.kind == "time_glue":
-                tk = float(p.box[0][1])
-                E = V.copy()
-                E[:, 0] = 0
-                w = tk ** V[:, 0].astype(float)
-                vpart(ob, E, idx, w, ob.piece)
-                vpart(ob, E, idx, -w, ob.after)
-            else:
-                cell = prob.cells[ob.cell]
-                fld = cell.dynamics_float
-                if ob.vertex is not None:
-                    fld = [f + Poly.constant(float(sg * e), nv) if sg else f
-                           for f, sg, e in zip(fld, ob.vertex, cell.model_error)]
-                E, c, coef = lie_terms(V, fld)
-                vpart(ob, E, c, -coef, ob.piece)
-                h = cell.running_cost.to_float()
-                if not h.is_zero():
-                    np.add.at(b, ob.row_offset + row_positions(ob.rows, h.exps, self.radix, "h"),
-                              h.coefs)
-            for mu in ob.multipliers:
-                E, k, coef = gram_terms(mu.basis, mu.g)
-                ri.append(ob.row_offset + row_positions(ob.rows, E, self.radix, ob.name))
-                ci.append(offsets[mu.block] + k)
-                vals.append(-coef)
-        G = sps.coo_matrix((np.concatenate(vals), (np.concatenate(ri), np.concatenate(ci))),
-                           shape=(nrows, self.cones.dim)).tocsr()
-        Vpart = sum(blocks_v[1:], blocks_v[0]) if blocks_v else sps.csr_matrix((nrows, self.nfree))
-        pad = sps.csr_matrix((nrows, self.cones.dim - self.nfree))
-        A = (G + sps.hstack([Vpart, pad]).tocsr()).tocsr()
-        A.sum_duplicates()
-        A.eliminate_zeros()
-        c = np.zeros(self.cones.dim)
-        c[self.GAMMA] = 1.0
-        meta = {"kind": "sos-split", "problem": prob.name, "order": self.degrees.order,
-                "pieces": len(self.pieces)}
-        return ConicProgram(A, b, c, self.cones, meta)
-
     # ------------------------------------------------------------------
     def exact_value_function(self, p: Piece, x: np.ndarray) -> dict:
         """v_p expanded in exact rationals from the (binary64) unknowns."""
@@ -551,22 +487,14 @@ class SplitRelaxation:
     def recover(self, x: np.ndarray) -> SplitSolution:
         """The SplitSolution of a solver vector ``x``."""
         x = np.asarray(x, dtype=float)
-        vs = [Poly(self.v_basis, M @ x[: self.nfree]) for M in self._maps]
+        vs = [self.unknown_poly(x, f"v {p.name}") for p in self.pieces]
         exact = [self.exact_value_function(p, x) for p in self.pieces]
-        mats = self.program.blocks(x)
-        grams = [[(mu, mats[mu.block]) for mu in ob.multipliers] for ob in self.obligations]
-        return SplitSolution(float(x[self.GAMMA]), vs, exact, grams, self.obligations, x)
-
-    def residuals(self, x: np.ndarray) -> np.ndarray:
-        """``A x - b``: the float residual of every identity row."""
-        return self.program.A @ x - self.program.b
+        return SplitSolution(float(x[self.GAMMA]), vs, exact, self.grams(x), self.obligations, x)
 
     def allowance(self, x: np.ndarray) -> float:
         """Float estimate of the checker's residual charge (gluing.gamma_proved_split)."""
-        r = self.residuals(x)
-        per = {}
-        for ob in self.obligations:
-            per[ob] = float(np.abs(r[ob.row_offset: ob.row_offset + len(ob.rows)]).sum())
+        norms = self.residual_norms(x)
+        per = {ob: norms[ob.name] for ob in self.obligations}
         slabs = self.split.slabs
         init = max((v for o, v in per.items() if o.kind == "initial"), default=0.0)
         term = max((v for o, v in per.items() if o.kind == "terminal"), default=0.0)

@@ -15,7 +15,8 @@ Three sections:
 - ``solve``: the ``small = true`` entries solved for real (Clarabel): every program passed to
   the solver (margin and Lyapunov level programs included) and the returned x and y;
 - ``direct``: SOSRelaxation / SplitRelaxation / MomentRelaxation of the examples at several
-  orders, v_degree rules and splits (non-polynomial and robust-vertex cells included).
+  orders, v_degree rules and splits (non-polynomial and robust-vertex cells included);
+- ``splitsolve`` (only when asked for): split bounds solved and certified for real.
 """
 
 from __future__ import annotations
@@ -104,25 +105,32 @@ def entry_section(out):
         out(f"entry {e['output']} {' '.join(seen)}")
 
 
+def _solved(call):
+    """``call()`` with every program passed to the solver solved for real and recorded:
+    (its return value, ["program:x=..:y=..", ...])."""
+    from sosvv.solvers import solve as real_solve
+
+    seen = []
+
+    def record(program, *a, **k):
+        res = real_solve(program, *a, **k)
+        seen.append(f"{program_sha(program)}:x={array_sha(res.x)}:y={array_sha(res.y)}")
+        return res
+
+    saved = _patch(record)
+    try:
+        return call(), seen
+    finally:
+        _unpatch(saved)
+
+
 def solve_section(out):
     from sosvv.regenerate import _kind_and_options, load_source
-    from sosvv.solvers import solve as real_solve
 
     for e in entries(only_small=True):
         problem, XU = load_source(e["source"], ROOT)
         kind, options = _kind_and_options(e, XU)
-        seen = []
-
-        def record(program, *a, **k):
-            res = real_solve(program, *a, **k)
-            seen.append(f"{program_sha(program)}:x={array_sha(res.x)}:y={array_sha(res.y)}")
-            return res
-
-        saved = _patch(record)
-        try:
-            kind.solve(problem, int(e["order"]), options)
-        finally:
-            _unpatch(saved)
+        _, seen = _solved(lambda: kind.solve(problem, int(e["order"]), options))
         for i, s in enumerate(seen):
             out(f"solve {e['output']} #{i} {s}")
 
@@ -151,20 +159,57 @@ def direct_section(out):
                 if rule == "uniform" and order <= 3:
                     m = MomentRelaxation(p, order)
                     out(f"direct {name} moment d{order} {program_sha(m.program)}")
+        splits = {"t2x2": dict(time=2, states={p.state_names[0]: 2}), "t3": dict(time=3),
+                  "x3": dict(states={p.state_names[0]: 3}),
+                  "all2": dict(time=[float(p.horizon) / 3], states={n: 2 for n in p.state_names})}
         for order in (2, 3):
-            try:
-                s = SplitRelaxation(p, order, make_split(p, time=2, states={p.state_names[0]: 2}))
-            except Exception as exc:  # noqa: BLE001
-                out(f"direct {name} split d{order} {type(exc).__name__}")
-                continue
-            out(f"direct {name} split d{order} {program_sha(s.program)}")
+            for label, spec in splits.items():
+                if label != "t2x2" and order == 3 and p.nvars > 2:
+                    continue
+                try:
+                    s = SplitRelaxation(p, order, make_split(p, **spec))
+                except Exception as exc:  # noqa: BLE001
+                    out(f"direct {name} split {label} d{order} {type(exc).__name__}")
+                    continue
+                obs = ";".join(f"{o.name}/{o.kind}/{o.cell}/{o.piece}/{o.after}/{o.row_offset}/"
+                               f"{len(o.rows)}/{array_sha(o.rows)}/"
+                               f"{[(m.block, m.constraint, array_sha(m.basis), array_sha(m.g.exps), array_sha(m.g.coefs)) for m in o.multipliers]}"
+                               f"/{o.vertex}" for o in s.obligations)
+                maps = "".join(array_sha(M.toarray()) for M in s._maps)
+                out(f"direct {name} split {label} d{order} {program_sha(s.program)} "
+                    f"obs={hashlib.sha256(obs.encode()).hexdigest()[:16]} "
+                    f"maps={hashlib.sha256(maps.encode()).hexdigest()[:16]} nfree={s.nfree}")
+
+
+def splitsolve_section(out):
+    """Split bounds solved and certified for real (Clarabel): every program, x and y, the
+    residual allowance, the verdict and the document the CLI would write (minus provenance)."""
+    import json
+
+    from sosvv.bound import _document, bound
+    from sosvv.problemfile import load_problem
+    from sosvv.split import make_split
+
+    for name, order, spec in (("cubic1d", 2, dict(time=2, states={"x": 2})),
+                              ("piecewise2", 2, dict(time=3)),
+                              ("pendulum-uncertain", 2, dict(time=2))):
+        prob = load_problem(ROOT / "examples" / f"{name}.toml")[0]
+        r, seen = _solved(lambda: bound(prob, order, split=make_split(prob.normalized, **spec),
+                                        solver="clarabel"))
+        doc = _document(r, r.margin) if r.margin is not None else {}
+        doc.pop("provenance", None)
+        allow = None if r.margin is None else r.margin.allowance.hex()
+        out(f"splitsolve {name} d{order} {' '.join(seen)} certified={r.certified} "
+            f"bound={r.certified_bound!r} allowance={allow} doc="
+            + hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:16])
 
 
 def main(argv):
     sections = argv or ["direct", "entry", "solve"]
     out = print
     for s in sections:
-        {"entry": entry_section, "solve": solve_section, "direct": direct_section}[s](out)
+        {"entry": entry_section, "solve": solve_section, "direct": direct_section,
+         "splitsolve": splitsolve_section}[s](out)
         sys.stdout.flush()
 
 

@@ -3,19 +3,22 @@ the value-function program against a column-by-column reference built with Poly 
 
 from __future__ import annotations
 
+from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.sparse as sps
 
 from sosvv.conic import SQRT2, svec_indices
 from sosvv.nonpoly import vertices
 from sosvv.poly import Poly, monomials, tau_window
 from sosvv.problemfile import load_problem
 from sosvv.relaxation.degrees import Degrees, value_basis
-from sosvv.relaxation.generic import (GenericSOS, GramTerm, Identity, Unknown, image_identity,
-                                      multipliers_for)
+from sosvv.relaxation.generic import (GenericSOS, GramTerm, Identity, Mapped, Unknown, image_fix,
+                                      image_identity, multipliers_for)
 from sosvv.relaxation.sos import SOSRelaxation
+from sosvv.split import Split, SplitRelaxation
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
@@ -109,6 +112,74 @@ def test_planted_two_identities_rows_and_blocks_follow_the_given_order():
     assert A.shape == (4, 2 + 3 + 1) and g.program.meta == {"kind": "test"}
     np.testing.assert_array_equal(A[3], [3.0, 0, 0, 0, 0, -1.0])  # 3 a = s (block 1, column 5)
     np.testing.assert_array_equal(A[1], [0, 1.0, 0, -SQRT2, 0, 0])  # z: b - sqrt2 Q01
+
+
+def test_planted_mapped_polynomials_go_through_their_maps():
+    # unknowns a (scalar) and u = u0 + u1 z; mapped p = a + 2 u1 z and q = u1 z (each
+    # over the basis 1, z); identities p(z) - 3 = s0 on rows 1, z, z^2 and p - 2 q = 0 on 1, z
+    a = Unknown("a", np.zeros((1, 2), dtype=np.int64))
+    u = Unknown("u", np.array([[0, 0], [0, 1]]))
+    basis = np.array([[0, 0], [0, 1]])
+    P = Mapped("p", basis, sps.csr_matrix(np.array([[1.0, 0, 0], [0, 0, 2.0]])))
+    Q = Mapped("q", basis, sps.csr_matrix(np.array([[0, 0, 0], [0, 0, 1.0]])))
+    rows = monomials(2, 2, active=[1])
+    s0 = GramTerm.for_constraint(None, None, 1, 2, active=[1])
+    ids = [Identity("pos", "k", rows, [image_identity(P)], Poly.constant(-3.0, 2), (s0,)),
+           Identity("eq", "k", rows[:2], [image_identity(P), image_identity(Q, -2.0)], None, ())]
+    g = GenericSOS(2, [a, u], ids, {("a", 0): 1.0}, radix=4, mapped=[P, Q])
+    want = np.array([[1.0, 0, 0, -1, 0, 0], [0, 0, 2, 0, -SQRT2, 0], [0, 0, 0, 0, 0, -1],
+                     [1.0, 0, 0, 0, 0, 0], [0, 0, 0, 0, 0, 0]])
+    np.testing.assert_array_equal(g.program.A.toarray(), want)
+    np.testing.assert_array_equal(g.program.b, [3.0, 0, 0, 0, 0])
+    # 2 u1 z - 2 (u1 z) cancels exactly: no explicit zero is stored
+    assert g.program.A.nnz == np.count_nonzero(want)
+    x = np.array([0.5, 7.0, -1.5, 0, 0, 0])
+    pz = g.unknown_poly(x, "p")
+    assert pz.exps.tolist() == [[0, 0], [0, 1]] and pz.coefs.tolist() == [0.5, -3.0]
+    np.testing.assert_array_equal(g.unknown_poly(x, "u").coefs, [7.0, -1.5])
+    assert g.residual_norms(x) == pytest.approx({"pos": 2.5 + 3.0, "eq": 0.5})
+    with pytest.raises(AssertionError, match="map"):
+        GenericSOS(2, [a], ids, {}, radix=4, mapped=[P, Q])  # P's map wants 3 columns
+
+
+@pytest.mark.parametrize("name, order", [("cubic1d", 2), ("piecewise2", 2), ("pendulum-sin", 2),
+                                         ("vdp2", 3)])
+def test_one_piece_split_program_is_the_unsplit_program(name, order):
+    # one piece: one w polynomial (v itself, map = identity), no piece constraints, no gluing;
+    # the split assembles the same identities as SOSRelaxation, through the mapped v
+    prob = load_problem(EXAMPLES / f"{name}.toml")[0].normalized
+    r, s = SOSRelaxation(prob, order), SplitRelaxation(prob, order, Split())
+    assert s.v_basis.tolist() == r.v_basis.tolist()
+    assert [o.kind for o in s.obligations] == [o.kind for o in r.obligations]
+    assert [o.piece for o in s.obligations] == [0] * len(r.obligations)
+    np.testing.assert_array_equal(s.program.A.toarray(), r.program.A.toarray())
+    np.testing.assert_array_equal(s.program.b, r.program.b)
+    np.testing.assert_array_equal(s.program.c, r.program.c)
+    assert s.program.cones == r.program.cones
+    x = np.random.default_rng(0).normal(size=r.program.cones.dim)
+    sv, rv = s.recover(x).value_function, r.recover(x).value_function
+    assert sv.exps.tolist() == rv.exps.tolist() and sv.coefs.tolist() == rv.coefs.tolist()
+
+
+def test_split_time_gluing_is_v_p_minus_v_q_at_the_break():
+    # two slabs cut at tau = 1/4: the glue identity's columns are those of v_p(1/4, z) minus
+    # v_q(1/4, z), each through its piece's map (the slabs share no w)
+    prob = load_problem(EXAMPLES / "cubic1d.toml")[0].normalized
+    s = SplitRelaxation(prob, 2, Split(time=(Fraction(1, 4),)))
+    glue = [o for o in s.obligations if o.kind == "time_glue"]
+    assert [(o.piece, o.after) for o in glue] == [(0, 1)]
+    ob = glue[0]
+    A = s.program.A.toarray()[ob.row_offset: ob.row_offset + len(ob.rows), : s.nfree]
+    vp, vq = (Mapped("v", s.v_basis, M) for M in s._maps)
+    want = np.zeros_like(A)
+    for v, sign in ((vp, 1.0), (vq, -1.0)):
+        t = image_fix(v, 0, 0.25, sign)
+        for e, i, c in zip(t.exps, t.index, t.coef):
+            k = ob.rows.tolist().index(e.tolist())
+            want[k] += c * v.map.toarray()[i]
+    np.testing.assert_allclose(A, want, rtol=1e-15, atol=0)
+    assert np.abs(A[:, 1:1 + len(s.terms[0].basis)]).sum() > 0  # slab 0's w
+    assert np.abs(A[:, 1 + len(s.terms[0].basis):]).sum() > 0  # slab 1's w
 
 
 # ------------------------------------------------------------------ the value-function program

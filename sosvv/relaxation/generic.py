@@ -9,13 +9,16 @@ coefficient by coefficient over its monomials, with every ``s`` a Gram form
 (:class:`GramTerm`, which owns the Gram-degree rule and the facial
 reductions). The linear images are vectorised over the basis: the unknown
 itself, its value at a fixed coordinate (``z_i = +-1``, ``tau = 0``), and its
-Lie derivative along a vector field. Columns of the resulting
+Lie derivative along a vector field. A :class:`Mapped` polynomial (a fixed linear
+map of the unknowns, e.g. the value function of one piece of a split) takes
+the same images, then goes through its map. Columns of the resulting
 :class:`~sosvv.conic.ConicProgram`: the free unknowns first, in the order
 given, then one svec block per Gram term, numbered in identity order (the
 packing of :mod:`sosvv.conic`); rows: the identities in the order given, each
 on its own monomials. :class:`sosvv.relaxation.sos.SOSRelaxation` (unknowns
-gamma and v) and the barrier and Lyapunov kinds all assemble through
-:class:`GenericSOS`.
+gamma and v), :class:`sosvv.split.SplitRelaxation` (gamma and the pieces'
+w polynomials; each piece's v_p mapped) and the barrier and Lyapunov kinds all
+assemble through :class:`GenericSOS`.
 """
 
 from __future__ import annotations
@@ -38,6 +41,17 @@ class Unknown:
     name: str
     basis: np.ndarray  # (n, nvars) exponent rows
     offset: int = 0  # first column
+
+
+@dataclass(frozen=True, eq=False)
+class Mapped:
+    """A polynomial over ``basis`` whose coefficients are a fixed linear map of the unknowns:
+    ``map @ x[:nfree]`` (``map``: a sparse len(basis) x nfree matrix over the unknowns'
+    columns, in the order given to :class:`GenericSOS`). Images of it are written as of an
+    unknown and assembled through the map."""
+    name: str
+    basis: np.ndarray  # (n, nvars) exponent rows
+    map: sps.csr_matrix
 
 
 @dataclass(frozen=True, eq=False)
@@ -188,10 +202,13 @@ class GenericSOS:
     ``objective`` maps (unknown name, basis index) -> cost coefficient (minimised);
     ``meta`` is the program's. ``identities`` holds the given identities placed
     (``row_offset``) and their Gram terms numbered (``block``), in the order given.
+    ``mapped``: :class:`Mapped` polynomials the terms may name besides the unknowns;
+    each term of one is the sparse product (its image over the mapped basis) @ map, and a
+    program with mapped polynomials keeps no explicit zeros in A.
     """
 
     def __init__(self, nvars: int, unknowns: list[Unknown], identities: list[Identity],
-                 objective: dict, radix: int, meta: dict | None = None):
+                 objective: dict, radix: int, meta: dict | None = None, mapped=()):
         self.nvars = nvars
         off = 0
         self.unknowns = {}
@@ -199,6 +216,11 @@ class GenericSOS:
             self.unknowns[u.name] = Unknown(u.name, u.basis, off)
             off += len(u.basis)
         self.nfree = off
+        self.mapped = {m.name: m for m in mapped}
+        for m in mapped:
+            if m.map.shape != (len(m.basis), off):
+                raise AssertionError(f"{m.name}: map {m.map.shape} is not "
+                                     f"{len(m.basis)} x {off} (basis x unknowns' columns)")
         blocks, placed, row = [], [], 0
         for ob in identities:
             new = []
@@ -221,9 +243,16 @@ class GenericSOS:
         ri, ci, vals = [], [], []
         b = np.zeros(nrows)
         offsets = self.cones.psd_offsets()
+        products = []  # images of the mapped polynomials, through their maps
         for ob in self.identities:
             for t in ob.terms:
                 if len(t.coef) == 0:
+                    continue
+                m = self.mapped.get(t.unknown)
+                if m is not None:
+                    L = sps.coo_matrix((t.coef, (self._rows(ob, t.exps), t.index)),
+                                       shape=(nrows, len(m.basis))).tocsr()
+                    products.append(L @ m.map)
                     continue
                 u = self.unknowns[t.unknown]
                 ri.append(self._rows(ob, t.exps))
@@ -238,25 +267,41 @@ class GenericSOS:
                 vals.append(-coef)
         A = sps.coo_matrix((np.concatenate(vals), (np.concatenate(ri), np.concatenate(ci))),
                            shape=(nrows, self.cones.dim)).tocsr()
-        A.sum_duplicates()
+        if self.mapped:
+            M = (sum(products[1:], products[0]) if products
+                 else sps.csr_matrix((nrows, self.nfree)))
+            pad = sps.csr_matrix((nrows, self.cones.dim - self.nfree))
+            A = (A + sps.hstack([M, pad]).tocsr()).tocsr()
+            A.sum_duplicates()
+            A.eliminate_zeros()
+        else:
+            A.sum_duplicates()
         c = np.zeros(self.cones.dim)
         for (name, k), val in objective.items():
             c[self.unknowns[name].offset + k] = val
         return ConicProgram(A, b, c, self.cones, meta)
 
     def unknown_poly(self, x, name: str) -> Poly:
-        """The unknown ``name`` of a solution x, as a polynomial."""
+        """The unknown (or mapped polynomial) ``name`` of a solution x, as a polynomial."""
+        x = np.asarray(x)
+        if name in self.mapped:
+            m = self.mapped[name]
+            return Poly(m.basis, m.map @ x[: self.nfree])
         u = self.unknowns[name]
-        return Poly(u.basis, np.asarray(x)[u.offset: u.offset + len(u.basis)])
+        return Poly(u.basis, x[u.offset: u.offset + len(u.basis)])
 
     def grams(self, x):
         """Per identity, (Gram term, Gram matrix) of a solution x."""
         mats = self.program.blocks(np.asarray(x))
         return [[(gt, mats[gt.block]) for gt in ob.grams] for ob in self.identities]
 
+    def residuals(self, x) -> np.ndarray:
+        """``A x - b``: the identities' coefficient residuals."""
+        return self.program.A @ np.asarray(x) - self.program.b
+
     def residual_norms(self, x) -> dict:
         """Per identity, the 1-norm of ``A x - b`` on its rows."""
-        r = self.program.A @ np.asarray(x) - self.program.b
+        r = self.residuals(x)
         return {ob.name: float(np.abs(r[ob.row_offset: ob.row_offset + len(ob.rows)]).sum())
                 for ob in self.identities}
 

@@ -145,10 +145,6 @@ class SOSRelaxation(GenericSOS):
         return {ob.name: (ob.rows, np.asarray(y)[ob.row_offset : ob.row_offset + len(ob.rows)])
                 for ob in self.obligations}
 
-    def residuals(self, x: np.ndarray) -> np.ndarray:
-        """``A x - b``: the identities' coefficient residuals."""
-        return self.program.A @ x - self.program.b
-
 
 def gram_min_eigenvalues(sol: SOSSolution) -> list[float]:
     """The smallest eigenvalue of every Gram block of a solution (floats)."""

@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from sosvv.model import NormalizedProblem
-from sosvv.poly import Poly, monomials
+from sosvv.poly import Poly, monomials, tau_window
 from sosvv.relaxation.degrees import Degrees
 
 
@@ -29,7 +29,7 @@ def _sets(prob: NormalizedProblem):
     """[(kind, constraint polys, active variables)] of the three obligations."""
     nv = prob.nvars
     states = list(range(1, nv))
-    time_g = Poly(np.array([[1] + [0] * (nv - 1), [2] + [0] * (nv - 1)]), np.array([1.0, -1.0]))
+    time_g = tau_window(nv)
     tset = prob.XT if prob.XT is not None else prob.X
     cell = prob.cells[0]
     return [

@@ -130,9 +130,7 @@ def residual_allowance(relax: SOSRelaxation, x: np.ndarray) -> float:
     """Float estimate of the residual charge: 1-norms per obligation (init + term + max cell)."""
     if getattr(relax, "split", None) is not None:  # sosvv.split: its own charge rule
         return relax.allowance(x)
-    r = relax.residuals(x)
-    per = {ob.name: float(np.abs(r[ob.row_offset: ob.row_offset + len(ob.rows)]).sum())
-           for ob in relax.obligations}
+    per = relax.residual_norms(x)
     cells = [v for k, v in per.items() if k.startswith("cell")]
     return per["initial"] + per["terminal"] + (max(cells) if cells else 0.0)
 

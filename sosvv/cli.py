@@ -453,14 +453,13 @@ def cmd_barrier(args) -> int:
     kind = KINDS["barrier"]
     problem, defaults = load_problem(args.problem)
     _check_dir(args)
-    XU = defaults.get("XU") if args.unsafe else None
-    if args.unsafe and XU is None:
+    if args.unsafe and problem.XU is None:
         raise SosvvError(f"{args.problem}: --unsafe needs an [XU] table in the problem file")
     orders = args.order or clitext.default_orders(problem, "barrier")
     solver = args.solver or defaults.get("solver", "auto")
     check_solver(solver)
-    options = KindOptions(solver=solver, unsafe=XU, horizon=args.horizon, decay=args.decay)
-    form = "avoid XU" if XU is not None else "stay in X"
+    options = KindOptions(solver=solver, unsafe=args.unsafe, horizon=args.horizon, decay=args.decay)
+    form = "avoid XU" if args.unsafe else "stay in X"
     print = _text_printer(args)  # noqa: A001 - nothing but the JSON document under --json
     print(f"{_esc(problem.name)}: barrier search ({form}, {args.horizon} horizon, decay {args.decay:g}); "
           f"solver {solver}; orders {_orders_text(orders, args.order)}")

@@ -240,6 +240,7 @@ class NormalizedProblem:
     XT: list | None
     cells: list[NormalizedCell]
     terminal_cost: ExactPoly
+    XU: list | None = None  # ExactPoly: the unsafe set (barrier certificates), if the problem has one
 
     @property
     def nvars(self) -> int:
@@ -305,6 +306,8 @@ class Problem:
     cells : list of Cell; a single vector field is one Cell with an empty region
     X : Box or Semialgebraic; must bound every state by its own constraints
     X0, XT : Box or Semialgebraic (XT optional)
+    XU : Box or Semialgebraic, optional: the unsafe set, which a barrier certificate in the
+        unsafe-set form separates from X0 (may constrain parameters too)
     terminal_cost : phi(x), polynomial, maximised at t = T
     running_cost : h(t, x), polynomial (added as int_0^T h dt)
     name : str
@@ -334,6 +337,7 @@ class Problem:
         X0,
         terminal_cost,
         XT=None,
+        XU=None,
         running_cost=0,
         name="problem",
         time_unit="s",
@@ -378,7 +382,7 @@ class Problem:
                     f"{name}: cell {c.name or j} has {len(c.dynamics)} dynamics components "
                     f"for {len(self.symbols)} states"
                 )
-        for label, s in (("X", X), ("X0", X0), ("XT", XT)):
+        for label, s in (("X", X), ("X0", X0), ("XT", XT), ("XU", XU)):
             if s is not None and not isinstance(s, (Box, Semialgebraic)):
                 raise ModelError(f"{name}: {label} must be a Box or Semialgebraic set, got {s!r}")
         if X is None or X0 is None:
@@ -390,7 +394,7 @@ class Problem:
                         raise ModelError(f"{name}: {label} bounds unknown state {k}")
                     if not float(lo) <= float(hi):
                         raise ModelError(f"{name}: {label} has lower > upper bound for {k}")
-        self.X, self.X0, self.XT = X, X0, XT
+        self.X, self.X0, self.XT, self.XU = X, X0, XT, XU
         self.bounds = _box_bounds(X, self.symbols, f"{name}: X")
         _check_X0_inside_X(self.name, X, X0, self.symbols, self.bounds)
         self.cells = nonpoly.split_saturations(self.cells, self.symbols, self.time, self.bounds,
@@ -502,6 +506,7 @@ class Problem:
         XT = None
         if self.XT is not None:
             XT = [conv(g, f"XT constraint {k}", False) for k, g in enumerate(self.XT.constraints(self.symbols))]
+        XU = None if self.XU is None else self.normalize_set(self.XU.constraints(self.symbols), "unsafe")
         cells = []
         for j, c in enumerate(self.cells):
             label = c.name or f"cell {j}"
@@ -557,6 +562,7 @@ class Problem:
             XT=XT,
             cells=cells,
             terminal_cost=phi,
+            XU=XU,
         )
 
 

@@ -696,7 +696,6 @@ def load_problem(path, limits: ProblemLimits | None = None) -> tuple[Problem, di
     _relaxation(ctx, relax)
     if "XU" in data:
         XU = _set(ctx, "XU", data["XU"], names, symbols + list(params))
-    relax["XU"] = XU
     npt = data.get("nonpolynomial", {})
     _check_keys(ctx, "nonpolynomial", npt, _NONPOLY)
     mdeg = npt.get("degree")
@@ -727,7 +726,7 @@ def load_problem(path, limits: ProblemLimits | None = None) -> tuple[Problem, di
         ctx.fail("nonpolynomial.polynomial_rows", f"expected \"exact\" or \"model\", got {prow!r}")
     try:
         problem = Problem(
-            states=states, time=tsym, horizon=horizon, cells=cells, X=X, X0=X0, XT=XT,
+            states=states, time=tsym, horizon=horizon, cells=cells, X=X, X0=X0, XT=XT, XU=XU,
             terminal_cost=phi, running_cost=h, name=str(data.get("name", Path(path).stem)),
             time_unit=str(tm.get("unit", "s")), parameters=params, model_degree=mdeg,
             cost_unit=_unit(ctx, "cost.unit", cost.get("unit", "")),

@@ -73,6 +73,9 @@ def _entries(manifest: Path) -> list[dict]:
                                    f"got {dest!r}")
         from .kinds import KINDS
 
+        if not isinstance(e.get("unsafe", False), bool):
+            raise ProblemFileError(f"{manifest}: certificate[{i}]: unsafe must be true or false "
+                                   f"(true: the barrier's unsafe-set form, with the source's [XU])")
         if e.get("kind", "bound") not in KINDS:
             raise ProblemFileError(f"{manifest}: certificate[{i}]: kind must be one of "
                                    f"{tuple(KINDS)}")
@@ -81,8 +84,8 @@ def _entries(manifest: Path) -> list[dict]:
 
 
 def load_source(source: str, root: Path):
-    """(Problem, XU or None) from a manifest source: a TOML path,
-    ``f16:CASE:CONTROLLER[:VARIANT...]`` or ``f16-interval:LO:HI``."""
+    """The Problem of a manifest source: a TOML path (its unsafe set, if any, is
+    ``Problem.XU``), ``f16:CASE:CONTROLLER[:VARIANT...]`` or ``f16-interval:LO:HI``."""
     if source.startswith("f16-interval:"):
         from .f16 import data
         from .f16.interval import effectiveness_interval_case
@@ -94,8 +97,8 @@ def load_source(source: str, root: Path):
             raise ProblemFileError(f"bad source {source!r}: use f16-interval:LO:HI") from None
         name = f"f16-case1-lqr-Lambda{lo:g}-{hi:g}"
         if data.has_data(name):  # committed exact data: the same problem on every machine
-            return data.load(name).problem, None
-        return effectiveness_interval_case((lo, hi))[0], None
+            return data.load(name).problem
+        return effectiveness_interval_case((lo, hi))[0]
     if source.startswith("f16:"):
         from .errors import ModelError
         from .f16.cases import Variant, build_case
@@ -115,12 +118,11 @@ def load_source(source: str, root: Path):
         known = data.VARIANTS.get(name)
         if (data.has_data(name) and known[:2] == (case, controller)
                 and Variant.from_tokens(known[2]) == variant):
-            return data.load(name).problem, None  # the committed exact model
-        return build_case(case, controller, **variant.kwargs()).problem, None
+            return data.load(name).problem  # the committed exact model
+        return build_case(case, controller, **variant.kwargs()).problem
     from .problemfile import load_problem
 
-    p, relax = load_problem(root / source)
-    return p, relax.get("XU")
+    return load_problem(root / source)[0]
 
 
 def _lock_path(manifest: Path) -> Path:
@@ -217,37 +219,38 @@ def _install(manifest: Path, candidate: Path, out: Path, rel: str, pin: str) -> 
 _unlink_quietly = unlink_quietly
 
 
-def _kind_and_options(entry, XU):
-    """The entry's kind (from :data:`sosvv.kinds.KINDS`) and how to solve it."""
+def _kind_and_options(entry):
+    """The entry's kind (from :data:`sosvv.kinds.KINDS`) and how to solve it
+    (``unsafe = true``: the unsafe-set form, with the source's own XU)."""
     from .bound import DEFAULT_BACKOFFS
     from .kinds import KINDS, KindOptions
 
     return KINDS[entry.get("kind", "bound")], KindOptions(
         solver=entry.get("solver", "clarabel"), settings=entry.get("settings"),
         margin=entry.get("margin", DEFAULT_BACKOFFS),
-        unsafe=XU if entry.get("unsafe") else None, horizon=entry.get("horizon", "finite"),
+        unsafe=bool(entry.get("unsafe", False)), horizon=entry.get("horizon", "finite"),
         decay=float(entry.get("decay", 1.0)))
 
 
-def _problem_hash_from_source(entry, problem, XU, committed: dict) -> str:
-    kind, options = _kind_and_options(entry, XU)
+def _problem_hash_from_source(entry, problem, committed: dict) -> str:
+    kind, options = _kind_and_options(entry)
     return sha256_of(kind.problem_block(problem, options, committed))
 
 
-def _solve_entry(entry, problem, XU, out: Path, command: str):
-    kind, options = _kind_and_options(entry, XU)
+def _solve_entry(entry, problem, out: Path, command: str):
+    kind, options = _kind_and_options(entry)
     result = kind.solve(problem, int(entry["order"]), options)
     kind.write(problem, result, out, command)
     return result
 
 
-def _solve_task(entry, problem, XU, out, command) -> dict:
+def _solve_task(entry, problem, out, command) -> dict:
     """The task a worker runs: one entry's solve into ``out``; a JSON-able summary."""
-    r = _solve_entry(entry, problem, XU, Path(out), command)
-    return {"what": _kind_and_options(entry, XU)[0].describe(r)}
+    r = _solve_entry(entry, problem, Path(out), command)
+    return {"what": _kind_and_options(entry)[0].describe(r)}
 
 
-def _committed_is_current(e, problem, XU, out: Path, pin) -> bool:
+def _committed_is_current(e, problem, out: Path, pin) -> bool:
     """The committed file is there, pinned, and its problem hash is the one
     the source gives now (what ``--check`` compares)."""
     if pin is None or not out.is_file():
@@ -255,7 +258,7 @@ def _committed_is_current(e, problem, XU, out: Path, pin) -> bool:
     try:
         committed = json.loads(out.read_text(encoding="utf-8"))
         return (committed["hashes"]["problem"] == pin
-                and _problem_hash_from_source(e, problem, XU, committed) == pin)
+                and _problem_hash_from_source(e, problem, committed) == pin)
     except (OSError, ValueError, KeyError, TypeError):
         return False
 
@@ -317,7 +320,7 @@ def regenerate(manifest="certificates/sources.toml", *, only=None, max_seconds=N
                     say(f"{head}: skipped (recorded {e.get('seconds')} s > {max_seconds} s)")
                     counts["skipped"] += 1
                     continue
-                problem, XU = load_source(e["source"], root)
+                problem = load_source(e["source"], root)
                 command = f"sosvv regenerate --only {Path(rel).stem}"
                 if check_only:
                     if not out.exists():
@@ -325,7 +328,7 @@ def regenerate(manifest="certificates/sources.toml", *, only=None, max_seconds=N
                         failures += 1
                         continue
                     committed = json.loads(out.read_text(encoding="utf-8"))
-                    h = _problem_hash_from_source(e, problem, XU, committed)
+                    h = _problem_hash_from_source(e, problem, committed)
                     pin = pins.get(rel)
                     if h != pin or committed["hashes"]["problem"] != pin:
                         err(f"{head}: problem hash from source {h} does not match pin {pin} "
@@ -335,7 +338,7 @@ def regenerate(manifest="certificates/sources.toml", *, only=None, max_seconds=N
                     if not e.get("small") or over:
                         reverify.append((e, over))
                         continue
-                elif resume and _committed_is_current(e, problem, XU, out, pins.get(rel)):
+                elif resume and _committed_is_current(e, problem, out, pins.get(rel)):
                     rep = verify_file(out, levels=("A", "B"))
                     if rep.category == "proved":
                         say(f"{head}: already proved and pinned with this source's problem "
@@ -351,7 +354,7 @@ def regenerate(manifest="certificates/sources.toml", *, only=None, max_seconds=N
                     say(f"{head}: solving {e['source']} at order {e['order']} with "
                         f"{e.get('solver', 'clarabel')}")
                 staged = staging / rel.replace("/", "__")
-                batch.submit(Task(rel, _solve_task, (e, problem, XU, str(staged), command),
+                batch.submit(Task(rel, _solve_task, (e, problem, str(staged), command),
                                   out=str(staged), memory_limit=task_memory,
                                   isolate=spec.kind != "inline", cost=_cost(e)))
             for _ in range(counts["skipped"] if batch is not None else 0):

@@ -145,13 +145,13 @@ def repo(tmp_path, monkeypatch):
     (tmp_path / "valid" / "c.json").write_text(json.dumps(old))
     (tmp_path / "lock.json").write_text(json.dumps(
         {"certificates": {"valid/c.json": old["hashes"]["problem"]}}))
-    monkeypatch.setattr(regen, "load_source", lambda source, root: (None, None))
+    monkeypatch.setattr(regen, "load_source", lambda source, root: None)
     return SimpleNamespace(root=tmp_path, manifest=manifest, old=old,
                            cert=tmp_path / "valid" / "c.json")
 
 
 def _solving(doc):
-    def solve(entry, problem, XU, out, command):
+    def solve(entry, problem, out, command):
         write_certificate(doc, out)
         return SimpleNamespace(empty=False, dual_bound=0.03)
     return solve

@@ -193,11 +193,11 @@ def test_per_task_memory_limit_fails_that_task_alone(cluster, tmp_path):
     """On a Dask worker: the task in the forked child with RLIMIT_AS of 256M
     that needs 2G fails with a message naming the limit; the solve beside it
     (same limit) is proved."""
-    problem, XU = regen.load_source(str(EX / "cubic1d.toml"), Path("/"))
+    problem = regen.load_source(str(EX / "cubic1d.toml"), Path("/"))
     entry = {"output": "x.json", "source": "cubic1d.toml", "order": 2}
     starved, fed = str(tmp_path / "starved.json"), str(tmp_path / "fed.json")
     tasks = [Task("starved", hog, (starved, 2 << 30), out=starved, memory_limit=256 << 20),
-             Task("fed", regen._solve_task, (entry, problem, XU, fed, "test"), out=fed)]
+             Task("fed", regen._solve_task, (entry, problem, fed, "test"), out=fed)]
     with Pool(parse_executor(cluster.scheduler_address)) as pool:
         batch = Batch(pool, progress=False)
         for t in tasks:

@@ -138,7 +138,7 @@ def test_case3_variant_names_boxes_and_errors(f16_case):
     assert math.isclose(hi, 20 * DEG) and math.isclose(lo, -20 * DEG)
     # the default problem keeps its name: committed certificates stay valid
     assert f16_case(3, "lqr").problem.name == "f16-case3-lqr"
-    p, _ = load_source("f16:3:lqr:sideslip-deg:eint=20", None)
+    p = load_source("f16:3:lqr:sideslip-deg:eint=20", None)
     assert p.name == cs.problem.name
     for bad in ("f16:3:lqr:sideways", "f16:3:lqr:eint=wide", "f16:4:lqr"):
         with pytest.raises(ProblemFileError):

@@ -26,9 +26,9 @@ cache, out = {}, {}
 for e in tomllib.loads((root / "sources.toml").read_text())["certificate"]:
     if e["source"] not in cache:
         cache[e["source"]] = load_source(e["source"], Path("."))
-    p, XU = cache[e["source"]]
+    p = cache[e["source"]]
     committed = json.loads((root / e["output"]).read_text())
-    out[e["output"]] = _problem_hash_from_source(e, p, XU, committed)
+    out[e["output"]] = _problem_hash_from_source(e, p, committed)
 print(json.dumps({"hashes": out, "machine": machine()}))
 """
 

@@ -41,7 +41,7 @@ def assert_png(path):
 @pytest.fixture(scope="module")
 def prajna():
     problem, defaults = load_problem(EX / "prajna.toml")
-    b = barrier(problem, 2, unsafe=defaults["XU"], horizon="infinite")
+    b = barrier(problem, 2, unsafe=True, horizon="infinite")
     assert b.found
     return problem, b
 

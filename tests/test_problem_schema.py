@@ -100,7 +100,7 @@ def test_base_uses_every_key_of_the_schema(tmp_path):
         tab = data[t.path][0] if isinstance(data[t.path], list) else data[t.path]
         assert set(tab) == t.allowed, t.path
     problem, relax = _load(tmp_path, BASE)
-    assert problem.XT is not None and relax["XU"] is not None and problem.parameters
+    assert problem.XT is not None and problem.XU is not None and problem.parameters
 
 
 @pytest.mark.parametrize("path", [t.path for t in _fixed_tables()])
@@ -167,7 +167,7 @@ def test_example_uses_every_table_and_loads(tmp_path):
         assert set(tab) <= t.allowed, t.path
     problem, relax = _load(tmp_path, schema.EXAMPLE, "example.toml")
     assert [str(p) for p in problem.parameters] == ["c"]
-    assert problem.XT is not None and relax["XU"] is not None
+    assert problem.XT is not None and problem.XU is not None
     assert len(problem.cells) == 3              # sat(...) split the one cell
     assert problem.model_degree == 3 and relax["margin"] == [1e-3, 1e-2, 0.1]
 

@@ -86,9 +86,9 @@ for name in D.VARIANTS:
     data = D.load(name)
     print(name, "refit distance", f"{D.coefficient_distance(fitted, data.problem):.3g}")
     for e in entries:
-        problem, XU = load_source(e["source"], ROOT)
+        problem = load_source(e["source"], ROOT)
         committed = json.loads((ROOT / "certificates" / e["output"]).read_text())
-        h = _problem_hash_from_source(e, problem, XU, committed)
+        h = _problem_hash_from_source(e, problem, committed)
         ok = h == pins[e["output"]]
         bad += not ok
         print(f"   {e['output']}: {'pin ok' if ok else 'MISMATCH'}")

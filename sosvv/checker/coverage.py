@@ -46,7 +46,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from fractions import Fraction
 
-from sosvv import format as fmt
 
 from .box import derive_box
 from .poly import Poly
@@ -343,7 +342,10 @@ def _key_range(key, doms) -> tuple[Fraction | None, Fraction | None]:
 
 
 def _time_domain(prob) -> tuple[Fraction, Fraction | None]:
-    timeless = prob.kind == fmt.LYAPUNOV_KIND or prob.horizon_kind == "infinite"
+    """tau's domain: [0, 1], or [0, inf) when the kind's claim is for all time."""
+    from .kinds import KINDS  # the registry imports the modules that import this one
+
+    timeless = KINDS[prob.kind].timeless(prob)
     return (Fraction(0), None) if timeless else (Fraction(0), Fraction(1))
 
 

@@ -30,7 +30,6 @@ from fractions import Fraction
 
 import numpy as np
 
-from sosvv import format as fmt
 
 from . import poly as P
 from .box import derive_box
@@ -263,13 +262,23 @@ def _simulate(cert, an, samples, rng, fb) -> dict:
     flow = _Flow(prob)
     Xg = [_FastPoly(g, nvars) for g in prob.X]
     f = _PiecewisePoly(cert.pieces, nvars) if cert.pieces else _FastPoly(cert.value_function, nvars)
-    if prob.kind == fmt.LYAPUNOV_KIND:
-        return _simulate_lyapunov(cert, an, n_traj, rng, fb, flow, Xg, f)
+    from .kinds import KINDS  # the registry imports this module
+
+    return KINDS[prob.kind].falsify(cert, an, n_traj, rng, fb, flow, Xg, f)
+
+
+_NO_X0_SAMPLE = {"trajectories": 0, "note": "no sample point found in X0"}
+
+
+def simulate_bound(cert, an, n_traj, rng, fb, flow, Xg, f) -> dict:
+    """Trajectories from X0 that stay in X (and end in XT): their cost
+    ``phi(z(1)) + int h`` must not exceed the bound, and ``v + int h`` (``f``) must not
+    increase along them beyond the cells' residual charge."""
+    prob = cert.problem
+    nvars = prob.nvars
     starts = _sample_set(prob.X0, nvars, fb, n_traj, rng, {0: 0.0})
     if not len(starts):
-        return {"trajectories": 0, "note": "no sample point found in X0"}
-    if prob.kind == fmt.BARRIER_KIND:
-        return _simulate_barrier(cert, an, starts, flow, Xg, f)
+        return dict(_NO_X0_SAMPLE)
     phi = _FastPoly(prob.terminal_cost, nvars)
     XTg = [_FastPoly(g, nvars) for g in prob.XT] if prob.XT else None
     bound = P.to_float(prob.bound)
@@ -322,11 +331,15 @@ def _simulate(cert, an, samples, rng, fb) -> dict:
     return details
 
 
-def _simulate_barrier(cert, an, starts, flow, Xg, B) -> dict:
+def simulate_barrier(cert, an, n_traj, rng, fb, flow, Xg, B) -> dict:
     """Trajectories from X0: stay_in_X - they must not leave X; avoid_XU - while in X
-    they must not enter XU; in both forms B must stay below its certified ceiling."""
+    they must not enter XU; in both forms B must stay below its certified ceiling
+    ``max e_initial + max e_cell`` (``/ kappa`` for an infinite horizon)."""
     prob = cert.problem
     nvars = prob.nvars
+    starts = _sample_set(prob.X0, nvars, fb, n_traj, rng, {0: 0.0})
+    if not len(starts):
+        return dict(_NO_X0_SAMPLE)
     t_end = 1.0 if prob.horizon_kind == "finite" else INFINITE_HORIZON
     XU = [_FastPoly(g, nvars) for g in (prob.XU or ())]
     kappa = P.to_float(cert.params["decay"])
@@ -378,9 +391,9 @@ def _simulate_barrier(cert, an, starts, flow, Xg, B) -> dict:
     return details
 
 
-def _simulate_lyapunov(cert, an, n_traj, rng, fb, flow, Xg, V) -> dict:
-    """Trajectories from the certified sublevel set {V < level_proved} within X:
-    V must not increase and z must stay in X."""
+def simulate_lyapunov(cert, an, n_traj, rng, fb, flow, Xg, V) -> dict:
+    """Trajectories from the certified sublevel set ``{V < level - max e_face}`` within
+    X: V must not increase and z must stay in X."""
     prob = cert.problem
     nvars = prob.nvars
     level = P.to_float(cert.params["level"]) - _worst_charge(an, "face")

@@ -2,11 +2,13 @@
 
 Each :class:`CheckerKind` says, for its kind, how to load the claim's own
 fields (the loader reads everything the kinds share), which obligations the
-problem data imply, how the residual charges combine into what is proved, and
-what a proof establishes (a :class:`~sosvv.checker.outcomes.ClaimCode` and a
-sentence).  The loader and :mod:`.verify` dispatch through :data:`KINDS`;
-adding a kind is its functions plus one line here (and its keys in
-:mod:`sosvv.format`).
+problem data imply, which conditions of the whole problem it needs, whether
+its claim is for all time, how the residual charges combine into what is
+proved, what a proof establishes (a :class:`~sosvv.checker.outcomes.ClaimCode`,
+a sentence, further conclusions) and how level C tries to refute it.  The
+loader, :mod:`.obligations`, :mod:`.coverage`, :mod:`.verify` and
+:mod:`.falsify` dispatch through :data:`KINDS`; adding a kind is its functions
+plus one line here (and its keys in :mod:`sosvv.format`).
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from dataclasses import dataclass
 
 from sosvv import format as fmt
 
-from . import loader, obligations, verify
+from . import falsify, loader, obligations, verify
 from .outcomes import ClaimCode
 
 
@@ -28,7 +30,13 @@ class CheckerKind:
     (``terminal_cost``, ``bound``, ``form``, ``horizon_kind``) from the problem
     object ``d`` and its claim; ``derive(cert)`` the obligations;
     ``conclude(cert, charges, by_kind) -> (ok, figures, why)``;
-    ``claim(problem) -> ClaimCode``; ``sentence(cert, figures) -> str``.
+    ``claim(problem) -> ClaimCode``; ``sentence(cert, figures) -> str``;
+    ``checks(cert) -> list[str]`` the problem-level conditions the claim needs (each
+    a problem that blocks the proof); ``timeless(problem) -> bool`` the claim is for
+    all time (tau ranges over [0, inf) and nothing may depend on it);
+    ``consequences(problem) -> list[Conclusion]`` what a proof implies beyond the
+    claim; ``falsify(cert, an, n_traj, rng, fb, flow, Xg, f) -> dict`` level C's
+    simulation (``f`` the certified function as a fast polynomial).
     """
 
     name: str
@@ -37,10 +45,18 @@ class CheckerKind:
     conclude: Callable
     claim: Callable
     sentence: Callable
+    checks: Callable
+    timeless: Callable
+    consequences: Callable
+    falsify: Callable
 
 
 def _barrier_claim(prob) -> ClaimCode:
     return ClaimCode.STAYS_IN_X if prob.form == "stay_in_X" else ClaimCode.AVOIDS_XU
+
+
+def _infinite_horizon(prob) -> bool:
+    return prob.horizon_kind == "infinite"
 
 
 KINDS: dict[str, CheckerKind] = {
@@ -48,12 +64,16 @@ KINDS: dict[str, CheckerKind] = {
     for k in (
         CheckerKind(fmt.PROBLEM_KIND, loader.bound_claim, obligations.derive_terminal,
                     verify.conclude_bound, lambda prob: ClaimCode.COST_BOUND,
-                    verify.bound_sentence),
+                    verify.bound_sentence, lambda cert: [], _infinite_horizon,
+                    verify.bound_consequences, falsify.simulate_bound),
         CheckerKind(fmt.BARRIER_KIND, loader.barrier_claim, obligations.derive_barrier,
-                    verify.conclude_barrier, _barrier_claim, verify.barrier_sentence),
+                    verify.conclude_barrier, _barrier_claim, verify.barrier_sentence,
+                    obligations.barrier_checks, _infinite_horizon, lambda prob: [],
+                    falsify.simulate_barrier),
         CheckerKind(fmt.LYAPUNOV_KIND, loader.lyapunov_claim, obligations.derive_lyapunov,
                     verify.conclude_lyapunov, lambda prob: ClaimCode.LYAPUNOV,
-                    verify.lyapunov_sentence),
+                    verify.lyapunov_sentence, obligations.lyapunov_checks, lambda prob: True,
+                    lambda prob: [], falsify.simulate_lyapunov),
     )
 }
 

@@ -365,37 +365,59 @@ def _involves_time(p: Poly) -> bool:
 
 
 def problem_level_problems(cert: Certificate) -> list[str]:
-    """Conditions of the claim that concern the whole problem (other kinds)."""
+    """Conditions of the claim that concern the whole problem: the ``checks`` of its
+    kind's entry in :data:`sosvv.checker.kinds.KINDS` (none for a cost bound)."""
+    from .kinds import KINDS  # the registry imports this module
+
+    return KINDS[cert.problem.kind].checks(cert)
+
+
+def _feasibility_checks(cert: Certificate, what: str) -> list[str]:
+    """What the barrier and Lyapunov kinds share: epsilon > 0, and nothing depends on
+    time when the claim is for all time (``what`` names why, in the messages)."""
+    from .kinds import KINDS
+
     prob = cert.problem
-    n = prob.nvars
     out = []
-    if prob.kind == fmt.PROBLEM_KIND:
-        return out
-    eps = cert.params["epsilon"]
-    if eps <= 0:
+    if cert.params["epsilon"] <= 0:
         out.append("epsilon must be positive")
-    timeless = prob.kind == fmt.LYAPUNOV_KIND or prob.horizon_kind == "infinite"
-    if timeless:
-        what = "the Lyapunov kind" if prob.kind == fmt.LYAPUNOV_KIND else "an infinite horizon"
+    if KINDS[prob.kind].timeless(prob):
         if _involves_time(cert.value_function):
             out.append(f"the certified function involves time ({what})")
         for j, c in enumerate(prob.cells):
             if any(_involves_time(p) for p in c.dynamics + c.region):
                 out.append(f"cell {j}: dynamics or region involve time ({what})")
-    if prob.kind == fmt.BARRIER_KIND:
-        kappa = cert.params["decay"]
-        if kappa < 0 or (prob.horizon_kind == "infinite" and kappa <= 0):
-            out.append("decay must be >= 0 (> 0 for an infinite horizon)")
-        if prob.form == "stay_in_X":
-            if not _is_box(prob.X, n):
-                out.append("the stay_in_X form needs X to be exactly the box 1 - z_i^2 >= 0")
-            box = derive_box(prob.X0, n)
-            if not all(b is not None and -1 <= b[0] and b[1] <= 1 for b in box[1:]):
-                out.append("X0 is not shown to lie inside X (its inequalities imply no such box)")
-    if prob.kind == fmt.LYAPUNOV_KIND:
+    return out
+
+
+def barrier_checks(cert: Certificate) -> list[str]:
+    """A barrier's problem-level conditions: epsilon > 0; decay kappa >= 0 (> 0 for an
+    infinite horizon, which must not involve time); the stay_in_X form needs X to be
+    exactly the box ``1 - z_i^2 >= 0`` and X0 shown inside it."""
+    prob = cert.problem
+    n = prob.nvars
+    out = _feasibility_checks(cert, "an infinite horizon")
+    kappa = cert.params["decay"]
+    if kappa < 0 or (prob.horizon_kind == "infinite" and kappa <= 0):
+        out.append("decay must be >= 0 (> 0 for an infinite horizon)")
+    if prob.form == "stay_in_X":
         if not _is_box(prob.X, n):
-            out.append("the Lyapunov kind needs X to be exactly the box 1 - z_i^2 >= 0 "
-                       "(the faces bound only the box's boundary)")  # fmt: skip
-        if any(sum(e) < 2 for e in cert.value_function):
-            out.append("V has a monomial of degree < 2 (V(0) = 0 and V >= eps |z|^2 need >= 2)")
+            out.append("the stay_in_X form needs X to be exactly the box 1 - z_i^2 >= 0")
+        box = derive_box(prob.X0, n)
+        if not all(b is not None and -1 <= b[0] and b[1] <= 1 for b in box[1:]):
+            out.append("X0 is not shown to lie inside X (its inequalities imply no such box)")
+    return out
+
+
+def lyapunov_checks(cert: Certificate) -> list[str]:
+    """A Lyapunov file's problem-level conditions: epsilon > 0; nothing depends on time;
+    X is exactly the box ``1 - z_i^2 >= 0``; every monomial of V has degree >= 2
+    (``V(0) = 0`` and ``V >= eps |z|^2``)."""
+    prob = cert.problem
+    out = _feasibility_checks(cert, "the Lyapunov kind")
+    if not _is_box(prob.X, prob.nvars):
+        out.append("the Lyapunov kind needs X to be exactly the box 1 - z_i^2 >= 0 "
+                   "(the faces bound only the box's boundary)")  # fmt: skip
+    if any(sum(e) < 2 for e in cert.value_function):
+        out.append("V has a monomial of degree < 2 (V(0) = 0 and V >= eps |z|^2 need >= 2)")
     return out

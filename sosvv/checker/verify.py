@@ -464,6 +464,16 @@ AND_ENDS_IN_XT = " and ends in XT"  # appended when the problem has a terminal s
 AMONG_ENDING_IN_XT = " among trajectories that end in XT"
 
 
+def bound_consequences(prob) -> list[Conclusion]:
+    """What a proved cost bound implies beyond itself: when ``bound < min_X phi``
+    (:func:`cost_floor`) no trajectory stays in X (``phi(x(T)) <= bound < min_X phi``
+    is impossible for one that does: the set of such trajectories is empty)."""
+    floor = cost_floor(prob)
+    if floor is not None and prob.bound < floor:
+        return [leaves_X_conclusion(prob, floor)]
+    return []
+
+
 def cost_floor(prob) -> Fraction | None:
     """An exact lower bound of the cost on X: ``phi >= c0 - sup_box |phi - c0|``.
 
@@ -527,12 +537,10 @@ def verify_certificate(
     if rigorous and all(r.status == PROVED for r in rigorous) and not refuted:
         report.category = Category.PROVED
         report.message = "claim proved: " + claim_sentence(cert, rigorous[0].figures)
-        if prob.kind == fmt.PROBLEM_KIND:
-            floor = cost_floor(prob)
-            if floor is not None and prob.bound < floor:
-                # phi(x(T)) <= bound < min_X phi is impossible for a trajectory
-                # that stays in X: the set of such trajectories is empty
-                report.add_conclusion(leaves_X_conclusion(prob, floor))
+        from .kinds import KINDS  # the registry imports this module
+
+        for c in KINDS[prob.kind].consequences(prob):
+            report.add_conclusion(c)
     else:
         bad = [
             f"level {r.level} {r.status}"

@@ -203,7 +203,7 @@ def _resumed(problem, path: Path, key: str):
         pin = doc["hashes"]["problem"]
     except (OSError, ValueError, KeyError, TypeError):
         return None
-    if not _committed_is_current({"kind": "bound"}, problem, None, path, pin):
+    if not _committed_is_current({"kind": "bound"}, problem, path, pin):
         return None
     rep = verify_file(path)
     if rep.category != "proved":

@@ -25,8 +25,9 @@ from . import barrier, bound, lyapunov
 class KindOptions:
     """How to solve one kind at one order (the manifest entry's or the CLI's choices).
 
-    ``unsafe`` is the unsafe set XU as the problem file gives it (user units) or
-    None; the barrier kind normalises it with :func:`.barrier.unsafe_polys`.
+    ``unsafe`` selects the barrier kind's form: True for the unsafe-set form with
+    the problem's own unsafe set (``Problem.XU``, normalised with the problem),
+    False for "stay in X" (:func:`.barrier.selected_unsafe`).
     ``margin`` is the bound kind's back-off ladder: ``"default"`` for
     :data:`sosvv.bound.DEFAULT_BACKOFFS`, None to skip the margin re-solve;
     ``extra`` more keywords of :func:`sosvv.bound.bound` (``primal``, ``verbose``,
@@ -36,7 +37,7 @@ class KindOptions:
     solver: str = "clarabel"
     settings: dict | None = None
     margin: Any = "default"
-    unsafe: Any = None
+    unsafe: Any = False
     horizon: str = "finite"
     decay: float = 1.0
     progress: Callable[[str], None] | None = None

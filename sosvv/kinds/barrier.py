@@ -24,8 +24,10 @@ on X_u: no trajectory from X0 that stays in X reaches X_u. With
 ``horizon="infinite"`` (time-invariant dynamics) B does not depend on time and
 the claim holds for all t >= 0 (Prajna & Jadbabaie).
 
-The unsafe set XU is normalised on one path, :func:`unsafe_polys`: the
-relaxation and the problem block (and so the problem hash) both read it.
+The unsafe set XU is part of the problem (``Problem(XU=...)``, ``[XU]`` in a
+problem file), normalised with the rest of it (``NormalizedProblem.XU``);
+``unsafe=True`` selects the unsafe-set form. The relaxation and the problem
+block (and so the problem hash) both read it through :func:`selected_unsafe`.
 """
 
 from __future__ import annotations
@@ -58,10 +60,11 @@ def barrier(problem, order: int, *, unsafe=None, horizon: str = "finite", decay:
             solver="auto", settings=None) -> CertificateSolve:
     """Search a barrier certificate of order ``order`` (see the module docstring).
 
-    ``unsafe``: None for the "stay in X" form, else a list of normalised
-    constraint polynomials (Poly in (tau, z)) describing X_u, or a user-unit
-    :class:`~sosvv.model.Box` / :class:`~sosvv.model.Semialgebraic` (converted
-    with the problem's scaling when ``problem`` is a :class:`Problem`).
+    ``unsafe``: None or False for the "stay in X" form; True for the unsafe-set
+    form with the problem's own unsafe set (``NormalizedProblem.XU``); or an
+    explicit X_u: a list of normalised constraint polynomials (Poly in (tau, z)),
+    or a user-unit :class:`~sosvv.model.Box` / :class:`~sosvv.model.Semialgebraic`
+    (converted with the problem's scaling when ``problem`` is a :class:`Problem`).
     """
     import time as _t
 
@@ -75,9 +78,9 @@ def barrier(problem, order: int, *, unsafe=None, horizon: str = "finite", decay:
         raise ModelError(f"horizon must be 'finite' or 'infinite', got {horizon!r}")
     if horizon == "infinite" and uses_time(prob):
         raise ModelError(f"{prob.name}: an infinite-horizon barrier needs time-invariant dynamics and cells")
-    if horizon == "infinite" and unsafe is None:
+    XU = selected_unsafe(problem, unsafe)
+    if horizon == "infinite" and XU is None:
         raise ModelError("the infinite-horizon barrier is available in the unsafe-set form only")
-    XU = unsafe_polys(problem, unsafe)
     nv = prob.nvars
     sv = list(range(1, nv))
     tv = horizon == "finite"
@@ -169,6 +172,24 @@ def unsafe_polys(problem, unsafe):
     return [p if isinstance(p, Poly) else p.to_float() for p in unsafe]
 
 
+def selected_unsafe(problem, unsafe):
+    """The unsafe set the form ``unsafe`` selects, by :func:`unsafe_polys`, or None.
+
+    None / False: the "stay in X" form (None); True: the problem's own XU
+    (``NormalizedProblem.XU``; a :class:`ModelError` when it has none); anything
+    else is an explicit unsafe set, as :func:`barrier` takes it.
+    """
+    if unsafe is None or unsafe is False:
+        return None
+    if unsafe is True:
+        prob = normalized(problem)
+        if prob.XU is None:
+            raise ModelError(f"{prob.name}: the unsafe-set form needs the problem's unsafe set XU "
+                             "(an [XU] table in a problem file)")
+        return unsafe_polys(problem, prob.XU)
+    return unsafe_polys(problem, unsafe)
+
+
 # ---------------------------------------------------------------- the file's blocks
 def barrier_problem_block(prob: NormalizedProblem, XU, horizon: str) -> dict:
     """The ``problem`` object of a ``barrier_safety`` file (deterministic from the source)."""
@@ -232,8 +253,8 @@ def write(problem, result: CertificateSolve, path, command: str | None = None):
 
 
 def problem_block(problem, options, committed: dict | None = None) -> dict:
-    """The ``problem`` object from the source, XU normalised by :func:`unsafe_polys`."""
-    return barrier_problem_block(problem.normalized, unsafe_polys(problem, options.unsafe),
+    """The ``problem`` object from the source, XU as :func:`selected_unsafe` gives it."""
+    return barrier_problem_block(problem.normalized, selected_unsafe(problem, options.unsafe),
                                  options.horizon)
 
 

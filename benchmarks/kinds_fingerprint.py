@@ -1,0 +1,71 @@
+"""Fingerprint of what a refactor could alter: for every [[certificate]] entry of
+certificates/sources.toml, the sha256 of its problem block (the pin's input) and of
+the first conic program its kind hands to the solver (A.indptr/indices/data, b, c,
+cones), without solving (the solve call is intercepted).
+
+    PYTHONPATH=$PWD python3 benchmarks/kinds_fingerprint.py [--only SUBSTR] > out.txt
+
+Compare two runs with diff; a behaviour-preserving change prints the same lines.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+class _Captured(Exception):
+    def __init__(self, program):
+        self.program = program
+
+
+def _capture(program, *a, **k):
+    raise _Captured(program)
+
+
+def _digest(p) -> str:
+    h = hashlib.sha256()
+    for arr in (p.A.indptr, p.A.indices, p.A.data, p.b, p.c):
+        h.update(np.ascontiguousarray(arr).tobytes())
+    h.update(repr(p.cones).encode())
+    return h.hexdigest()[:16]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--only", default="")
+    args = ap.parse_args()
+    import sosvv.bound
+    import sosvv.kinds.feasibility
+    import sosvv.kinds.lyapunov
+    from sosvv.format import sha256_of
+    from sosvv.regenerate import _entries, _kind_and_options, load_source
+
+    sosvv.bound.solve = _capture
+    sosvv.kinds.feasibility.solve = _capture
+    sosvv.kinds.lyapunov.solve_program = _capture
+    manifest = ROOT / "certificates" / "sources.toml"
+    for e in _entries(manifest):
+        if args.only not in e["output"]:
+            continue
+        problem = load_source(e["source"], ROOT)
+        kind, options = _kind_and_options(e)
+        committed = json.loads((manifest.parent / e["output"]).read_text())
+        ph = sha256_of(kind.problem_block(problem, options, committed)).split(":")[-1][:16]
+        try:
+            kind.solve(problem, int(e["order"]), options)
+            prog = "no-solve"
+        except _Captured as c:
+            prog = _digest(c.program)
+        print(e["output"], ph, prog, flush=True)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -588,8 +588,7 @@ def cmd_reproduce(args) -> int:
     prog = (lambda s: print(f"  .. {s}", file=sys.stderr, flush=True)) if not args.quiet else None
     from .f16.cases import Variant
 
-    variant = Variant(anchored=args.anchored, sideslip_deg=args.sideslip == "deg",
-                      eint_bound=10.0 if args.eint_bound is None else args.eint_bound)
+    variant = Variant.from_args(args)
     case_kwargs = variant.kwargs()
     from .executor import parse_size
 
@@ -875,12 +874,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="solve in this process, one order after another (default: every order is "
                          "a task on --executor, solved in a forked child, so the MB column is that "
                          "solve's own peak and an out-of-memory solve loses one row)")
-    rp.add_argument("--sideslip", choices=["rad", "deg"], default="rad",
-                    help="case 3: read beta = 15 alpha + 0.1 in rad (as printed, default) or deg")
-    rp.add_argument("--eint-bound", type=float, metavar="DEG_S",
-                    help="half-width of the e_int box in deg s (paper: 10)")
-    rp.add_argument("--anchored", action="store_true",
-                    help="fit the polynomial model through the trim equilibrium")
+    from .f16.cases import Variant
+
+    Variant.add_arguments(rp)  # --sideslip, --eint-bound, --anchored: generated from the variant
     rp.add_argument("--verdict", action="store_true",
                     help="also search barriers and give the combined verdict per case x controller")
     rp.add_argument("--barrier-order", type=parse_orders, help="barrier orders to try (default 1..3)")

@@ -23,6 +23,11 @@ def test_every_spelling_round_trips(v):
     assert _variant_flags(v.kwargs()) == v.flags()
     assert v.name(3, "lqr") == case_name(3, "lqr", **v.kwargs())
     assert v.source(3, "lqr").split(":")[3:] == list(v.tokens())
+    # the CLI's own flags (Variant.add_arguments) parse its spelling back to it
+    from sosvv.cli import build_parser
+
+    args = build_parser().parse_args(["reproduce", *v.flags().split()])
+    assert Variant.from_args(args) == v
 
 
 def test_the_spellings_of_one_variant():

@@ -316,6 +316,25 @@ class Variant:
             kw["eint_bound"] = float(self.eint_bound)
         return kw
 
+    @staticmethod
+    def add_arguments(parser) -> None:
+        """Add the flags that select a variant (``--sideslip``, ``--eint-bound``,
+        ``--anchored``) to an argparse ``parser``; :meth:`from_args` reads them back
+        and :meth:`flags` spells a variant in them."""
+        parser.add_argument("--sideslip", choices=["rad", "deg"], default="rad",
+                            help="case 3: read beta = 15 alpha + 0.1 in rad (as printed, "
+                                 "default) or deg")
+        parser.add_argument("--eint-bound", type=float, metavar="DEG_S",
+                            help="half-width of the e_int box in deg s (paper: 10)")
+        parser.add_argument("--anchored", action="store_true",
+                            help="fit the polynomial model through the trim equilibrium")
+
+    @classmethod
+    def from_args(cls, args) -> Variant:
+        """From the parsed flags of :meth:`add_arguments`."""
+        return cls(anchored=bool(args.anchored), sideslip_deg=args.sideslip == "deg",
+                   eint_bound=10.0 if args.eint_bound is None else float(args.eint_bound))
+
     def flags(self) -> str:
         """The ``sosvv reproduce`` flags that select it (leading space; empty for the default)."""
         return ((" --anchored" if self.anchored else "")

@@ -70,7 +70,7 @@ def child(problem: str, order: int, root: str, solver: str = "auto", settings=No
         attempt = (f"floor {r.floor:g}" if getattr(r, "floor", None) is not None else
                    f"back-off {r.backoff:g}" if r.backoff is not None else "first-solve")
     return {"solver": r.result.solver, "status": r.status.value, "gamma_star": r.dual_bound,
-            "moment_bound": r.primal_bound, "certified": r.certified, "certified_bound": cert,
+            "moment_bound": r.moment_bound, "certified": r.certified, "certified_bound": cert,
             "certified_over_gamma_minus_1": excess, "attempt": attempt,
             "largest_gram": r.sizes["largest Gram"], "m": r.sizes["rows (moments)"],
             "first_solve_cpu_s": r.result.cpu_seconds, "bound_wall_s": wall,

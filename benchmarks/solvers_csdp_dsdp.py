@@ -53,7 +53,7 @@ def child(problem: str, order: int, backend: str) -> dict:
     return {"peak_mb": max(me.ru_maxrss, kids.ru_maxrss) / 1024.0,
             "child_cpu_s": me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime,
             "status": r.status.value, "raw_status": res.raw_status, "gamma_star": r.dual_bound,
-            "moment_bound": r.primal_bound, "first_solve_cpu_s": res.cpu_seconds,
+            "moment_bound": r.moment_bound, "first_solve_cpu_s": res.cpu_seconds,
             "first_solve_wall_s": res.solve_seconds, "iterations": res.iterations,
             "primal_residual": resid, "m": r.sizes["rows (moments)"],
             "largest_gram": r.sizes["largest Gram"], "certified": r.certified,

@@ -88,7 +88,7 @@ class OrderResult:
     problem: str
     order: int
     dual_bound: float  # SOS gamma* (solver's number: not a proof)
-    primal_bound: float  # moment bound (solver's number)
+    moment_bound: float  # the moment relaxation's b'y (solver's number); `bound --json`: primal_bound
     status: Status
     build_seconds: float
     solve_seconds: float
@@ -98,7 +98,7 @@ class OrderResult:
     relaxation: SOSRelaxation
     result: SolverResult
     margin: MarginResult | None = None
-    primal_source: str = "same solve"
+    moment_source: str = "same solve"  # where moment_bound comes from
     notes: list = field(default_factory=list)
     backoff: float | None = None  # the (relative) back-off of the kept margin solution
     attempt: str | None = None  # the kept (or last tried) attempt: "first-solve", "back-off b", "floor a"
@@ -218,10 +218,10 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
         src = f"moment program ({r2.status.value})"
         cpu += r2.cpu_seconds
     out = OrderResult(
-        problem=prob.name, order=order, dual_bound=dual, primal_bound=primal_val,
+        problem=prob.name, order=order, dual_bound=dual, moment_bound=primal_val,
         status=res.status, build_seconds=build, solve_seconds=res.solve_seconds,
         cpu_seconds=cpu, peak_rss_mb=res.peak_rss_mb, sizes=sizes, relaxation=relax,
-        result=res, primal_source=src,
+        result=res, moment_source=src,
     )
     from .certificate import residual_allowance
 
@@ -459,7 +459,7 @@ def _document(result: OrderResult, m: MarginResult, *, command=None, safety: flo
         claim = m.claim
     bnd = claim if claim is not None else claim_bound(m.solution.gamma, m.allowance, safety)
     info = {"status": result.status.value, "raw_status": result.result.raw_status,
-            "gamma_star": repr(result.dual_bound), "moment_bound": repr(result.primal_bound),
+            "gamma_star": repr(result.dual_bound), "moment_bound": repr(result.moment_bound),
             "margin_status": m.status.value, "margin_lambda": repr(m.min_eigenvalue),
             "backoff": repr(m.backoff), "attempt": m.attempt or "first-solve",
             "v_degree": getattr(result.relaxation, "v_degree", "uniform")}

@@ -102,7 +102,7 @@ def cmd_bound(args) -> int:
         settings["form"] = args.form
     check_solver(solver, settings)  # a usage error (exit 2) before any work
     v_degree = args.v_degree or defaults.get("v_degree", "uniform")
-    margin = None if args.no_margin else (args.margin if args.margin is not None
+    backoffs = None if args.no_margin else (args.margin if args.margin is not None
                                           else defaults.get("margin", DEFAULT_BACKOFFS))
     prog = (lambda s: print(f"  .. {s}", file=sys.stderr)) if not args.quiet else None
     split = defaults.get("split")
@@ -116,7 +116,7 @@ def cmd_bound(args) -> int:
     if split != "auto" and (args.target is not None or args.budget is not None):
         raise UnknownOptionError("--target and --budget belong to --split auto")
     if split == "auto":
-        return _bound_auto(args, problem, orders, solver, settings, margin, prog)
+        return _bound_auto(args, problem, orders, solver, settings, backoffs, prog)
     rows = []
     unit = _esc(clitext.cost_unit(problem))
     if not args.json:
@@ -138,7 +138,7 @@ def cmd_bound(args) -> int:
              "split": split}
     if v_degree != "uniform":
         extra["v_degree"] = v_degree
-    options = KindOptions(solver=solver, settings=settings, margin=margin, progress=prog,
+    options = KindOptions(solver=solver, settings=settings, backoffs=backoffs, progress=prog,
                           extra=extra)
     for o in sweep(kind, problem, orders, options, certificate_dir=args.certificate_dir,
                    verify=args.verify, heartbeat="order" if progress_wanted(args) else None,
@@ -157,7 +157,7 @@ def cmd_bound(args) -> int:
         if robust:
             row["eps_max"] = problem.max_model_error
         if robust and getattr(args, "nominal", False):
-            row["nominal"] = _nominal_row(args, problem, d, solver, settings, margin, prog)
+            row["nominal"] = _nominal_row(args, problem, d, solver, settings, backoffs, prog)
         rows.append(row)
         if not args.json:
             _print_bound_row(o, robust, args.verbose)
@@ -216,7 +216,7 @@ def _bound_exit(o) -> int:
 def _bound_row(o) -> dict:
     """The --json row of one order of ``sosvv bound``."""
     r = o.result
-    return {"order": o.order, "dual_bound": r.dual_bound, "primal_bound": r.primal_bound,
+    return {"order": o.order, "dual_bound": r.dual_bound, "primal_bound": r.moment_bound,
             "status": r.status.value, "build_seconds": r.build_seconds,
             "solve_seconds": r.solve_seconds, "cpu_seconds": r.cpu_seconds,
             "peak_rss_mb": r.peak_rss_mb, "sizes": r.sizes, "certificate": _cert_cell(o) or None,
@@ -237,7 +237,7 @@ def _print_bound_row(o, robust: bool, verbose: bool = False) -> None:
     if robust and r.certified == "proved":
         print(f"{'':>5} => the bound holds for the non-polynomial system itself, with the "
               "model error eps stated above (the checker re-proved |F - p| <= eps)")
-def _bound_auto(args, problem, orders, solver, settings, margin, prog) -> int:
+def _bound_auto(args, problem, orders, solver, settings, backoffs, prog) -> int:
     """``bound --split auto``: the greedy split search per order (sosvv.autosplit)."""
     from .autosplit import auto_split
     from .bound import write_order_certificate
@@ -253,7 +253,7 @@ def _bound_auto(args, problem, orders, solver, settings, margin, prog) -> int:
     for d in orders:
         res = auto_split(problem, d, target=args.target, budget=args.budget,
                          max_pieces=args.max_pieces, solver=solver, settings=settings,
-                         margin=margin, progress=prog)
+                         margin=backoffs, progress=prog)
         best = res.best
         rows = []
         for st in res.steps:
@@ -296,13 +296,13 @@ def _bound_auto(args, problem, orders, solver, settings, margin, prog) -> int:
     return worst
 
 
-def _nominal_row(args, problem, d, solver, settings, margin, prog) -> dict:
+def _nominal_row(args, problem, d, solver, settings, backoffs, prog) -> dict:
     """--nominal: the same order on the polynomial model alone (eps forced to 0)."""
     from .bound import bound, write_order_certificate
 
     nom = problem.nominal()
     try:
-        r = bound(nom, d, solver=solver, settings=settings, margin=margin, primal=args.primal,
+        r = bound(nom, d, solver=solver, settings=settings, margin=backoffs, primal=args.primal,
                   verbose=args.log, progress=prog, certify=not args.no_margin)
     except SosvvError as exc:
         return {"error": str(exc)}
@@ -624,7 +624,7 @@ def cmd_reproduce(args) -> int:
               "trajectories that stay in X; paper = GloptiPoly 3 + MOSEK (Tables I-III).")
     if args.plot:
         _reproduce_plots(args, rows)
-    bad = [r for r in rows if r.verdict not in (None, "proved")]
+    bad = [r for r in rows if r.category not in (None, "proved")]
     return 1 if bad else 0
 
 

@@ -102,7 +102,7 @@ def bound_header(verbose: bool = False) -> str:
 def bound_row(r, cert: str, verbose: bool = False) -> str:
     """One order of ``sosvv bound``'s table (the numbers of :func:`num`)."""
     cb = num(r.certified_bound) if r.certified_bound is not None else (r.certified or "-")
-    row = (f"{r.order:>5} {num(r.dual_bound):>11} {num(r.primal_bound):>13} {cb:>11} "
+    row = (f"{r.order:>5} {num(r.dual_bound):>11} {num(r.moment_bound):>13} {cb:>11} "
            f"{r.status.value:>15} {r.solve_seconds:7.2f} {r.peak_rss_mb:5.0f}")
     if verbose:
         ex = f"{r.certified_excess:.1e}" if r.certified_excess is not None else "-"

@@ -295,11 +295,11 @@ def plot_trajectories(problem, *, samples: int = 20, seed: int = 0, starts=None,
 # ------------------------------------------------------------------ bounds
 def plot_bounds(results, *, monte_carlo: float | None = None, path=None,
                 title: str | None = None, unit: str = "", references=None) -> Plot:
-    """Bound against order: dual (SOS) and primal (moment), the solver's numbers;
+    """Bound against order: dual (SOS) and moment (the "primal" curve), the solver's numbers;
     certified, the checker's proved bound (``OrderResult.certified_bound``);
     optionally a Monte-Carlo / simulated worst cost (a lower bound on the truth).
 
-    ``results``: objects with ``order``, ``dual_bound``, ``primal_bound`` and
+    ``results``: objects with ``order``, ``dual_bound``, ``moment_bound`` and
     ``certified_bound`` (:class:`~sosvv.bound.OrderResult`, or the rows of
     :func:`sosvv.f16.reproduce.reproduce`); ``references``: optional
     ``{label: [(order, value), ...]}`` drawn as further lines (e.g. a paper's)."""
@@ -318,7 +318,7 @@ def plot_bounds(results, *, monte_carlo: float | None = None, path=None,
             curves[key] = [pts]
 
     line("dual", lambda r: r.dual_bound, "o--", "dual (SOS, solver's number)")
-    line("primal", lambda r: r.primal_bound, "s:", "primal (moment, solver's number)")
+    line("primal", lambda r: r.moment_bound, "s:", "primal (moment, solver's number)")
     line("certified", lambda r: r.certified_bound, "D-", "certified (proved by the checker)")
     for label, pts in (references or {}).items():
         pts = np.array([(o, float(v)) for o, v in pts if v is not None and np.isfinite(float(v))])

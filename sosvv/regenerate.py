@@ -103,17 +103,12 @@ def load_source(source: str, root: Path):
         from .errors import ModelError
         from .f16.cases import Variant, build_case
 
-        parts = source.split(":")
-        if len(parts) < 3 or parts[1] not in ("1", "2", "3"):
-            raise ProblemFileError(f"bad source {source!r}: use f16:CASE:CONTROLLER[:VARIANT...] "
-                                   "(variants: anchored, sideslip-deg, eint=N)")
         try:
-            variant = Variant.from_tokens(parts[3:])
+            case, controller, variant = Variant.from_source(source)
         except ModelError as exc:
             raise ProblemFileError(f"bad source {source!r}: {exc}") from None
         from .f16 import data
 
-        case, controller = int(parts[1]), parts[2]
         name = variant.name(case, controller)
         known = data.VARIANTS.get(name)
         if (data.has_data(name) and known[:2] == (case, controller)
@@ -227,7 +222,7 @@ def _kind_and_options(entry):
 
     return KINDS[entry.get("kind", "bound")], KindOptions(
         solver=entry.get("solver", "clarabel"), settings=entry.get("settings"),
-        margin=entry.get("margin", DEFAULT_BACKOFFS),
+        backoffs=entry.get("margin", DEFAULT_BACKOFFS),
         unsafe=bool(entry.get("unsafe", False)), horizon=entry.get("horizon", "finite"),
         decay=float(entry.get("decay", 1.0)))
 
@@ -277,8 +272,8 @@ def regenerate(manifest="certificates/sources.toml", *, only=None, max_seconds=N
     skipped (and said to be). ``check_only``: small entries are re-solved,
     the others re-verified; an entry over ``max_seconds`` is re-verified
     instead of re-solved. ``task_memory``: bytes (or ``8G``) per solve.
-    ``report``: a list to append one dict per task to (its record, the checker's
-    verdict and the seconds this process spent verifying), for benchmarks.
+    ``report``: a list to append one dict per task to (its record, ``proved``: whether
+    the checker proved it, and the seconds this process spent verifying), for benchmarks.
     """
     import shutil
 

@@ -236,7 +236,7 @@ def test_reproduce_on_the_cluster_checks_and_names_each_certificate(cluster, tmp
     (row,) = reproduce([1], ["lqr"], [1], certificate_dir=tmp_path, monte_carlo_grid=2,
                        monte_carlo_step=5e-3, full_model_monte_carlo=False,
                        executor=cluster.scheduler_address)
-    assert row.verdict == "proved" and row.certificate == str(tmp_path / "f16-case1-lqr-d1.json")
+    assert row.category == "proved" and row.certificate == str(tmp_path / "f16-case1-lqr-d1.json")
     assert row.peak_rss_mb > 10 and row.base_rss_mb > 10  # the forked child's own, on a worker
     assert verify_file(row.certificate).category == "proved"
     assert [p.name for p in tmp_path.iterdir()] == ["f16-case1-lqr-d1.json"]  # no staging left
@@ -254,7 +254,7 @@ def test_reproduce_resume_keeps_the_proved_certificate(tmp_path):
     (again,) = reproduce([1], ["lqr"], [1], resume=True, progress=msgs.append, **kw)
     assert any("already proved for this problem: skipped (--resume)" in m for m in msgs)
     assert cert.read_bytes() == before  # not solved again
-    assert again.verdict == "proved" and again.certified_bound == first.certified_bound
+    assert again.category == "proved" and again.certified_bound == first.certified_bound
     assert again.dual_bound == first.dual_bound and again.cpu_seconds is None
     assert "resumed" in again.note
     cert.write_text(before.decode().replace('"bound"', '"bound "', 1))  # no longer this problem

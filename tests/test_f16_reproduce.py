@@ -24,7 +24,7 @@ def test_reproduce_subset():
     assert r1.dual_bound > r2.dual_bound > r2.mc_poly_in_box
     # no file written, yet the checker's in-memory verdict on the margin solution fills the
     # certified column (issue 17: it showed '-' unless --certificate-dir was given)
-    assert r2.certificate is None and r2.verdict == "proved"
+    assert r2.certificate is None and r2.category == "proved"
     assert r2.certified_bound >= r2.dual_bound > r2.mc_poly_in_box
     # each order was solved in a forked child, whose own peak is reported
     assert r2.base_rss_mb > 10 and r2.peak_rss_mb > 10
@@ -41,7 +41,7 @@ def test_case3_order2_is_a_proved_refutation(tmp_path):
     rows = reproduce([3], ["lqr"], [2], certificate_dir=tmp_path, monte_carlo_grid=2,
                      monte_carlo_step=5e-3, full_model_monte_carlo=False)
     (r,) = rows
-    assert r.status == "dual_infeasible" and r.verdict == "proved"
+    assert r.status == "dual_infeasible" and r.category == "proved"
     assert r.certified_bound < 0 and "no trajectory from X0 stays in X" in r.note
     assert r.conclusion_codes == ("no-trajectory-stays-in-X",)  # the code verdicts() tests
     from sosvv.checker import verify_file
@@ -74,3 +74,27 @@ def test_recorded_certified_bounds_are_consistent_with_monte_carlo():
             assert "no trajectory from X0 stays in X" in r["note"], key
         elif not math.isnan(r["mc_poly_in_box"]):
             assert r["certified_bound"] >= r["mc_poly_in_box"], key
+
+
+def test_a_row_keeps_its_json_keys_and_reads_back():
+    """ReproRow.moment_bound / .category are written under the recorded JSON keys
+    primal_bound / verdict (benchmarks/results files stay readable), and from_dict
+    inverts to_dict on every recorded row."""
+    import json
+    from pathlib import Path
+
+    from sosvv.f16.reproduce import ReproRow
+
+    path = Path(__file__).resolve().parent.parent / "benchmarks" / "results" / \
+        "f16_reproduce_orders1-3.json"
+    doc = json.loads(path.read_text())
+    recorded = doc["rows"] if isinstance(doc, dict) else doc
+    assert recorded
+    same = lambda a, b: json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)  # noqa: E731 - NaN rows
+    for e in recorded:
+        r = ReproRow.from_dict(e)
+        assert same(r.moment_bound, e["primal_bound"]) and r.category == e["verdict"]
+        d = r.to_dict()
+        assert "moment_bound" not in d and "category" not in d
+        assert same({k: v for k, v in d.items() if k in e}, e)
+        assert same(ReproRow.from_dict(d).to_dict(), d)

@@ -23,6 +23,7 @@ def test_every_spelling_round_trips(v):
     assert _variant_flags(v.kwargs()) == v.flags()
     assert v.name(3, "lqr") == case_name(3, "lqr", **v.kwargs())
     assert v.source(3, "lqr").split(":")[3:] == list(v.tokens())
+    assert Variant.from_source(v.source(3, "lqr")) == (3, "lqr", v)
     # the CLI's own flags (Variant.add_arguments) parse its spelling back to it
     from sosvv.cli import build_parser
 
@@ -39,6 +40,9 @@ def test_the_spellings_of_one_variant():
     assert tuple(variant_kwargs(["sideslip-deg"])["options"].sideslip) == SIDESLIP_DEG
     with pytest.raises(ModelError, match="unknown F-16 variant"):
         Variant.from_tokens(["sideways"])
+    for bad in ("f16:4:lqr", "f16:1", "g16:1:lqr"):
+        with pytest.raises(ModelError, match="use f16:CASE:CONTROLLER"):
+            Variant.from_source(bad)
 
 
 def test_committed_data_names_and_manifest_sources_agree_with_the_variant():

@@ -266,8 +266,8 @@ def test_cli_reproduce_plot_per_case_and_controller(tmp_path, monkeypatch, capsy
 
     def row(order, dual, cert, mc):
         return ReproRow(case=1, controller="lqr", order=order, dual_bound=dual,
-                        primal_bound=dual, status="optimal", cpu_seconds=1.0, peak_rss_mb=100.0,
-                        certificate=None, verdict="proved" if cert else None,
+                        moment_bound=dual, status="optimal", cpu_seconds=1.0, peak_rss_mb=100.0,
+                        certificate=None, category="proved" if cert else None,
                         certified_bound=cert, mc_poly_max=mc, mc_poly_in_box=mc,
                         mc_poly_left_box=0, mc_full_max=mc, mc_full_left_box=0,
                         mc_trajectories=121, paper_bound=dual * 1.1, paper_cpu_seconds=1.0,

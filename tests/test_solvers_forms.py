@@ -113,7 +113,7 @@ def test_closed_form_through_the_eliminated_form(tmp_path):
     r = bound(drift(), 1, solver="csdp", settings={"free": "eliminate"}, margin=(1e-6, 1e-5))
     assert r.result.info["free_variables"] == "eliminated"
     assert abs(r.dual_bound - 2.56) <= 1e-8 * 2.56
-    assert abs(r.primal_bound - 2.56) <= 1e-7 * 2.56  # the moment bound of the same solve (CSDP gap)
+    assert abs(r.moment_bound - 2.56) <= 1e-7 * 2.56  # the moment bound of the same solve (CSDP gap)
     assert r.certified == "proved"
     rep = verify_file(write_order_certificate(r, tmp_path / "drift.json"))
     assert rep.category == "proved"

@@ -79,7 +79,7 @@ class ObligationResult:
 
 @dataclass
 class LevelReport:
-    """One level's verdict: its status, the certified figures (exact strings in
+    """One level's result: its status, the certified figures (exact strings in
     ``figures``; for a cost bound ``gamma_proved = gamma + e_initial + e_terminal
     + max_j e_cell_j``) and one :class:`ObligationResult` per obligation."""
 
@@ -95,7 +95,7 @@ class LevelReport:
 
 @dataclass
 class Report:
-    """One file's verdict (see the module docstring); ``proved_bound`` is the
+    """One file's report: its category and levels (see the module docstring); ``proved_bound`` is the
     one certified number to quote for a cost bound."""
 
     file: str

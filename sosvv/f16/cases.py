@@ -349,6 +349,16 @@ class Variant:
         """The manifest source ``f16:CASE:CONTROLLER[:TOKEN...]``."""
         return ":".join((f"f16:{case}:{controller}",) + self.tokens())
 
+    @classmethod
+    def from_source(cls, source: str) -> tuple[int, str, Variant]:
+        """(case, controller, variant) of a manifest source ``f16:CASE:CONTROLLER[:TOKEN...]``,
+        the inverse of :meth:`source`; a typed error for anything else."""
+        parts = source.split(":")
+        if len(parts) < 3 or parts[0] != "f16" or parts[1] not in ("1", "2", "3"):
+            raise ModelError("use f16:CASE:CONTROLLER[:VARIANT...] with CASE 1, 2 or 3 "
+                             "(variants: anchored, sideslip-deg, eint=N)")
+        return int(parts[1]), parts[2], cls.from_tokens(parts[3:])
+
 
 def variant_kwargs(tokens) -> dict:
     """build_case keyword arguments from variant tokens (manifest sources

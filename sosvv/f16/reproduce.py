@@ -32,15 +32,15 @@ class ReproRow:
     controller: str
     order: int
     dual_bound: float | None
-    primal_bound: float | None
+    moment_bound: float | None  # JSON "primal_bound"
     status: str
     cpu_seconds: float | None
     peak_rss_mb: float | None  # the solving process's own peak (a forked child, see isolate)
     certificate: str | None
-    # the checker's category (not a validation Verdict): of the written file when
-    # ``certificate`` is set and verified, else of the same certificate checked in memory
-    # (sosvv.bound); None: nothing to check
-    verdict: str | None
+    # the checker's category (sosvv.checker.Category; JSON "verdict"): of the written file
+    # when ``certificate`` is set and verified, else of the same certificate checked in
+    # memory (sosvv.bound); None: nothing to check
+    category: str | None
     certified_bound: float | None  # Report.proved_bound_float: the checker's proved bound
     mc_poly_max: float
     mc_poly_in_box: float
@@ -58,10 +58,23 @@ class ReproRow:
     conclusion_codes: tuple = ()  # the checker's ConclusionCodes for this file (note: their texts)
 
     def to_dict(self) -> dict:
-        """The row as JSON-able data (field names as keys)."""
-        d = asdict(self)
+        """The row as JSON-able data: field names as keys, except the two whose JSON keys
+        predate the names (:data:`JSON_KEYS`: ``moment_bound`` is ``primal_bound``,
+        ``category`` is ``verdict``)."""
+        d = {JSON_KEYS.get(k, k): v for k, v in asdict(self).items()}
         d["conclusion_codes"] = list(self.conclusion_codes)
         return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> ReproRow:
+        """The row of :meth:`to_dict`'s data (a recorded results file's row)."""
+        back = {v: k for k, v in JSON_KEYS.items()}
+        kw = {back.get(k, k): v for k, v in d.items()}
+        kw["conclusion_codes"] = tuple(kw.get("conclusion_codes", ()))
+        return cls(**kw)
+
+
+JSON_KEYS = {"moment_bound": "primal_bound", "category": "verdict"}  # field -> JSON key
 
 
 def reproduce(
@@ -224,7 +237,7 @@ def _float(v):
 
 
 def _row(case, controller, d, cs, mc_p, mc_f, rec, final, rep, isolated) -> ReproRow:
-    cert = verdict = certified = None
+    cert = category = certified = None
     codes: tuple = ()
     if rec.status == "failed":
         dual = primal = cpu = mem = None
@@ -234,26 +247,26 @@ def _row(case, controller, d, cs, mc_p, mc_f, rec, final, rep, isolated) -> Repr
         dual, primal, status, cpu = out["dual"], out["primal"], out["status"], out["cpu"]
         mem = rec.peak_mb if isolated else out["peak_mb"]
         note = "; ".join(out["notes"])
-        # the checker's verdict on the margin solution, proved in memory by
+        # the checker's category for the margin solution, proved in memory by
         # sosvv.bound (verify_bytes): the row's certified bound even without a file
-        verdict = out.get("checker")
-        certified = out.get("certified_bound") if verdict == "proved" else None
-        if verdict == "proved" and out.get("conclusions"):
+        category = out.get("checker")
+        certified = out.get("certified_bound") if category == "proved" else None
+        if category == "proved" and out.get("conclusions"):
             note = "; ".join(out["conclusions"])
             codes = tuple(ConclusionCode(c) for c in out.get("conclusion_codes", ()))
         if final is not None:
             cert = str(final)
             if rep is not None:
-                verdict = rep.category
+                category = rep.category
                 certified = rep.proved_bound_float  # None unless proved
                 codes = tuple(rep.conclusion_codes) if rep.proved else ()
-                if verdict == "proved" and rep.conclusions:
+                if category == "proved" and rep.conclusions:
                     note = "; ".join(rep.conclusions + ([note] if rec.status == "resumed"
                                                         else []))
     return ReproRow(
-        case=case, controller=controller, order=d, dual_bound=dual, primal_bound=primal,
+        case=case, controller=controller, order=d, dual_bound=dual, moment_bound=primal,
         status=status, cpu_seconds=cpu, peak_rss_mb=mem,
-        base_rss_mb=rec.base_mb if isolated else None, certificate=cert, verdict=verdict,
+        base_rss_mb=rec.base_mb if isolated else None, certificate=cert, category=category,
         certified_bound=certified, mc_poly_max=mc_p.max_cost,
         mc_poly_in_box=mc_p.max_cost_in_box, mc_poly_left_box=mc_p.n_left_box,
         mc_full_max=mc_f.max_cost if mc_f else float("nan"),
@@ -272,7 +285,7 @@ def _solve_order(problem, d, solver, path, command, progress=None) -> dict:
     if path is not None and r.margin is not None:
         write_order_certificate(r, Path(path), command=command)
         written = True
-    return {"dual": r.dual_bound, "primal": r.primal_bound, "status": r.status.value,
+    return {"dual": r.dual_bound, "primal": r.moment_bound, "status": r.status.value,
             "cpu": r.cpu_seconds, "peak_mb": r.peak_rss_mb, "notes": list(r.notes),
             "written": written, "checker": r.certified, "certified_bound": r.certified_bound,
             "conclusions": [str(c) for c in r.conclusions],
@@ -302,7 +315,7 @@ def verdicts(rows: Iterable[ReproRow], orders: Iterable[int] = (1, 2, 3), *, thr
     out = {}
     for key in sorted({(r.case, r.controller) for r in rows}):
         mine = [r for r in rows if (r.case, r.controller) == key]
-        empty = [r.certificate for r in mine if r.verdict == "proved"
+        empty = [r.certificate for r in mine if r.category == "proved"
                  and ConclusionCode.NO_TRAJECTORY_STAYS_IN_X in r.conclusion_codes]
         proved = [(r.certified_bound, r.order) for r in mine
                   if r.certified_bound is not None and r.certificate not in empty]
@@ -349,10 +362,10 @@ def format_table(rows: Iterable[ReproRow]) -> str:
     for r in rows:
         lines.append(
             f"{r.case:>4} {r.controller:>5} {r.order:>2} {g(r.dual_bound):>10} "
-            f"{g(r.primal_bound):>10} {g(r.certified_bound):>10} {g(r.cpu_seconds):>7} "
+            f"{g(r.moment_bound):>10} {g(r.certified_bound):>10} {g(r.cpu_seconds):>7} "
             f"{g(r.peak_rss_mb):>6} {g(r.mc_poly_in_box):>10} {g(r.mc_full_max):>10} "
             f"{g(r.paper_bound):>10} {g(r.paper_cpu_seconds):>8} {g(r.paper_mc_max):>9}  "
-            f"{r.status}{' ' + r.verdict if r.verdict else ''}{' ' + r.note if r.note else ''}"
+            f"{r.status}{' ' + r.category if r.category else ''}{' ' + r.note if r.note else ''}"
         )
     return "\n".join(lines)
 

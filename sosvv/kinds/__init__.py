@@ -28,15 +28,16 @@ class KindOptions:
     ``unsafe`` selects the barrier kind's form: True for the unsafe-set form with
     the problem's own unsafe set (``Problem.XU``, normalised with the problem),
     False for "stay in X" (:func:`.barrier.selected_unsafe`).
-    ``margin`` is the bound kind's back-off ladder: ``"default"`` for
-    :data:`sosvv.bound.DEFAULT_BACKOFFS`, None to skip the margin re-solve;
+    ``backoffs`` is the bound kind's back-off ladder (``bound(margin=...)``, manifest
+    ``margin``): ``"default"`` for :data:`sosvv.bound.DEFAULT_BACKOFFS`, None to skip
+    the margin re-solve;
     ``extra`` more keywords of :func:`sosvv.bound.bound` (``primal``, ``verbose``,
     ``certify``).
     """
 
     solver: str = "clarabel"
     settings: dict | None = None
-    margin: Any = "default"
+    backoffs: Any = "default"
     unsafe: Any = False
     horizon: str = "finite"
     decay: float = 1.0

@@ -16,7 +16,7 @@ def solve(problem, order: int, options):
     (``"default"``: the default ladder; None: no margin re-solve) and extra keywords."""
     from ..bound import DEFAULT_BACKOFFS, bound
 
-    margin = DEFAULT_BACKOFFS if options.margin == "default" else options.margin
+    margin = DEFAULT_BACKOFFS if options.backoffs == "default" else options.backoffs
     return bound(problem, order, solver=options.solver, settings=options.settings,
                  margin=margin, progress=options.progress, **options.extra)
 

@@ -43,16 +43,20 @@ NUM_RE = re.compile(r"-?(?:0x[01]\.[0-9a-f]+p[+-][0-9]+|[0-9]+(?:/[0-9]+)?)\Z")
 
 # --------------------------------------------------------------------------- numbers
 def to_fraction(s: str) -> Fraction:
+    """A certificate number (``p/q`` or binary64 hex ``0x1.8p+1``) as an exact Fraction."""
     if "0x" in s:
         return Fraction(float.fromhex(s))
     return Fraction(s)
 
 
 def encode(x: Fraction) -> str:
+    """A Fraction in the certificate grammar: ``p`` or ``p/q``."""
     return str(x.numerator) if x.denominator == 1 else f"{x.numerator}/{x.denominator}"
 
 
 def rehash(doc: dict) -> dict:
+    """Recompute the document's problem and certificate hashes (so a mutant is not
+    rejected for its stale hash alone); returns ``doc``."""
     if isinstance(doc.get("hashes"), dict):
         if "problem" in doc:
             doc["hashes"]["problem"] = sha256_of(doc["problem"])
@@ -85,6 +89,8 @@ def _set(doc, path, value):
 
 @dataclass
 class Mutant:
+    """One mutated certificate: its source file, what was changed, the document (or
+    raw bytes) and whether the change only weakens the claim (a proof of it is no false accept)."""
     source: str
     what: str
     doc: dict | None  # None: the mutant is raw bytes
@@ -92,6 +98,7 @@ class Mutant:
     weakens: bool = False
 
     def data(self) -> bytes:
+        """The bytes handed to the checker."""
         return self.raw if self.raw is not None else json.dumps(self.doc).encode()
 
 
@@ -101,6 +108,8 @@ def _numbers(doc):
 
 
 def m_number(rng, doc):
+    """Change one number of the problem or certificate (negate, zero, perturb by
+    1e-k or 2^-k, rescale by 2^k, replace, add 1); weakening when the claim's bound grows."""
     nums = _numbers(doc)
     path, v = rng.choice(nums)
     x = to_fraction(v)
@@ -125,6 +134,7 @@ def m_number(rng, doc):
 
 
 def m_exponent(rng, doc):
+    """Change one exponent of a polynomial or a Gram basis by +1, -1 or +2 (>= 0)."""
     cands = [(p, v) for p, v in _paths(doc) if isinstance(v, int) and not isinstance(v, bool)
              and "exponents" in p or ("basis" in p and isinstance(v, int))]
     if not cands:
@@ -136,6 +146,7 @@ def m_exponent(rng, doc):
 
 
 def m_key(rng, doc):
+    """Drop, rename or add a key of one JSON object."""
     dicts = [(p, v) for p, v in _paths(doc) if isinstance(v, dict) and v]
     path, d = rng.choice(dicts)
     k = rng.choice(list(d))
@@ -151,6 +162,8 @@ def m_key(rng, doc):
 
 
 def m_reorder(rng, doc):
+    """Permute a polynomial's terms consistently (the same polynomial: weakening)
+    or shuffle any other list."""
     lists = [(p, v) for p, v in _paths(doc) if isinstance(v, list) and len(v) >= 2
              and p and p[0] in ("problem", "certificate")]
     if not lists:
@@ -189,6 +202,7 @@ def m_structure(rng, doc):
 
 
 def m_scaling(rng, doc):
+    """Change the horizon, or a time or state scale or offset (``x -> 2x + 1`` etc.)."""
     prob = doc.get("problem", {})
     opts = []
     if "horizon" in prob:
@@ -229,6 +243,8 @@ MUTATORS = [m_number, m_number, m_number, m_exponent, m_key, m_reorder, m_struct
 
 
 def m_bytes(rng, data: bytes) -> tuple[bytes, str]:
+    """A byte-level mutant: a flipped byte, a truncation, a number of thousands of
+    digits or a UTF-8 BOM prefix; (bytes, what)."""
     b = bytearray(data)
     op = rng.randrange(4)
     if op == 0 and b:
@@ -245,6 +261,8 @@ def m_bytes(rng, data: bytes) -> tuple[bytes, str]:
 
 
 def mutants(name: str, doc: dict, n: int, seed: int):
+    """``n`` mutants of ``doc`` (8 % byte-level, the rest by :data:`MUTATORS`),
+    deterministic in (``name``, ``seed``), each rehashed."""
     rng = random.Random(f"{name}:{seed}")
     out = []
     while len(out) < n:
@@ -377,6 +395,8 @@ def judge(doc: dict, *, samples: int = 300, steps: int = 400, seed: int = 0) -> 
 # --------------------------------------------------------------------------- campaign
 @dataclass
 class Tally:
+    """Counts of one campaign: tried, rejected, malformed, accepted (weakening, not
+    refuted, unjudged) and the lists of false accepts, A/B disagreements and internal errors."""
     tried: int = 0
     rejected: int = 0
     malformed: int = 0
@@ -390,10 +410,14 @@ class Tally:
     worst_mutant: str = ""
 
     def as_dict(self):
+        """The tally as JSON-able counts (lists as their lengths)."""
         return {k: (len(v) if isinstance(v, list) else v) for k, v in self.__dict__.items()}
 
 
 def run(corpus, per_file: int, seed: int = 0, progress=None) -> Tally:
+    """Check ``per_file`` mutants of every file of ``corpus`` at levels A and B
+    separately; an accepted mutant that does not only weaken the claim is judged by
+    simulation (:func:`judge`): refuted is a false accept."""
     t = Tally()
     for path in corpus:
         doc = json.loads(Path(path).read_text())
@@ -438,4 +462,5 @@ def run(corpus, per_file: int, seed: int = 0, progress=None) -> Tally:
 
 
 def small_corpus(max_bytes: int = 12_000):
+    """The committed valid certificates of at most ``max_bytes`` bytes, sorted."""
     return sorted(p for p in VALID.glob("*.json") if p.stat().st_size <= max_bytes)

@@ -36,6 +36,7 @@ BASE = {
 
 
 def render(**kw) -> str:
+    """A problem file: :data:`BASE` with the fields of ``kw`` replaced (TOML text)."""
     d = {**BASE, **kw}
     return "\n".join([
         f"name = {d['name']}", "[time]", f"horizon = {d['horizon']}", *d["states"],
@@ -45,6 +46,8 @@ def render(**kw) -> str:
 
 
 def cases() -> list[tuple[str, str | bytes]]:
+    """(label, file text or bytes) of every hostile problem file: huge powers and
+    literals, deep nesting, non-finite numbers, confusable names, path escapes, garbage."""
     big_sum = " + ".join(f"x**{k % 7}" for k in range(100_000))
     out = [
         ("benign baseline", render()),
@@ -98,6 +101,9 @@ def cases() -> list[tuple[str, str | bytes]]:
 
 
 def run_one(text, timeout: float, workdir: Path) -> dict:
+    """Run ``sosvv bound FILE --order 1`` on one hostile file in a child process;
+    its exit code, seconds, peak MB, whether it timed out or printed a traceback, its
+    last stderr line and any file written outside ``workdir``."""
     f = workdir / "problem.toml"
     f.write_bytes(text if isinstance(text, bytes) else text.encode("utf-8"))
     out = workdir / "out"
@@ -130,6 +136,8 @@ def run_one(text, timeout: float, workdir: Path) -> dict:
 
 
 def main() -> int:
+    """Run every case of :func:`cases` and write fuzz/results/hostile.json; 1 if a
+    case exited 3, was killed, printed a traceback, timed out or wrote outside its folder."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--timeout", type=float, default=60.0)
     a = ap.parse_args()

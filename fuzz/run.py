@@ -21,6 +21,9 @@ from fuzz import certfuzz as F  # noqa: E402
 
 
 def main() -> int:
+    """The certificate-mutation campaign (:func:`fuzz.certfuzz.run`) over the small
+    corpus; writes fuzz/results/certificates-SEED.json; 1 on a false accept, an A/B
+    disagreement or an internal error."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--per-file", type=int, default=100)
     ap.add_argument("--seed", type=int, default=0)

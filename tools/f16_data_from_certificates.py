@@ -23,6 +23,7 @@ import sympy as sp
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from sosvv.f16 import data as D  # noqa: E402
+from sosvv.f16.cases import Variant  # noqa: E402
 from sosvv.regenerate import _problem_hash_from_source, load_source  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -31,13 +32,16 @@ pins = json.loads((ROOT / "certificates/lock.json").read_text())["certificates"]
 
 
 def source_of(name):
+    """The manifest source of a committed F-16 data set (:meth:`Variant.source`)."""
     v = D.VARIANTS[name]
     if v[0] == "interval":
         return f"f16-interval:{v[1][0]:g}:{v[1][1]:g}"
-    return ":".join(["f16", str(v[0]), v[1], *v[2]])
+    return Variant.from_tokens(v[2]).source(v[0], v[1])
 
 
 def user_poly(p, gens, subs, factor=1):
+    """A certificate polynomial ``p`` (exact) in user units: ``factor * sum c_k
+    prod subs[g]^e_k`` over the generators ``gens``, expanded."""
     expr = 0
     for e, c in zip(p["exponents"], p["coefficients"]):
         term = sp.Rational(Fraction(c).numerator, Fraction(c).denominator)

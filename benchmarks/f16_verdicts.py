@@ -40,7 +40,8 @@ def main():
     rows = []
     for f in a.rows or ROWS:
         d = json.loads(f.read_text())
-        rows += [ReproRow.from_dict(e) for e in (d["rows"] if isinstance(d, dict) else d) if e["case"] in cases]
+        rows += [ReproRow.from_dict(e) for e in (d["rows"] if isinstance(d, dict) else d)
+                 if e["case"] in cases]
     t0 = time.perf_counter()
     vs = verdicts(rows, (1, 2, 3), samples=a.samples, certificate_dir=a.certificate_dir,
                   **case_kwargs, progress=lambda s: print(f"[{time.perf_counter() - t0:7.1f} s] {s}", flush=True))

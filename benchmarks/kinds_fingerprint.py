@@ -6,6 +6,9 @@ cones), without solving (the solve call is intercepted).
     PYTHONPATH=$PWD python3 benchmarks/kinds_fingerprint.py [--only SUBSTR] > out.txt
 
 Compare two runs with diff; a behaviour-preserving change prints the same lines.
+tests/test_program_fingerprints.py compares them with tests/data/program_fingerprints.txt
+(regenerate that file with the command above when a change alters a program on purpose:
+its certificates change too, and must be regenerated and pinned).
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ def _capture(program, *a, **k):
 
 
 def _digest(p) -> str:
+    """sha256 (16 hex digits) of a ConicProgram's A (CSR arrays), b, c and cones."""
     h = hashlib.sha256()
     for arr in (p.A.indptr, p.A.indices, p.A.data, p.b, p.c):
         h.update(np.ascontiguousarray(arr).tobytes())
@@ -38,33 +42,46 @@ def _digest(p) -> str:
     return h.hexdigest()[:16]
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--only", default="")
-    args = ap.parse_args()
+def fingerprints(only: str = "") -> list[str]:
+    """``OUTPUT PROBLEM_HASH PROGRAM_DIGEST`` for every manifest entry whose output
+    contains ``only`` (the solve is intercepted: nothing is solved)."""
     import sosvv.bound
     import sosvv.kinds.feasibility
     import sosvv.kinds.lyapunov
     from sosvv.format import sha256_of
     from sosvv.regenerate import _entries, _kind_and_options, load_source
 
-    sosvv.bound.solve = _capture
-    sosvv.kinds.feasibility.solve = _capture
+    saved = (sosvv.bound.solve, sosvv.kinds.feasibility.solve, sosvv.kinds.lyapunov.solve_program)
+    sosvv.bound.solve = sosvv.kinds.feasibility.solve = _capture
     sosvv.kinds.lyapunov.solve_program = _capture
-    manifest = ROOT / "certificates" / "sources.toml"
-    for e in _entries(manifest):
-        if args.only not in e["output"]:
-            continue
-        problem = load_source(e["source"], ROOT)
-        kind, options = _kind_and_options(e)
-        committed = json.loads((manifest.parent / e["output"]).read_text())
-        ph = sha256_of(kind.problem_block(problem, options, committed)).split(":")[-1][:16]
-        try:
-            kind.solve(problem, int(e["order"]), options)
-            prog = "no-solve"
-        except _Captured as c:
-            prog = _digest(c.program)
-        print(e["output"], ph, prog, flush=True)
+    out = []
+    try:
+        manifest = ROOT / "certificates" / "sources.toml"
+        for e in _entries(manifest):
+            if only not in e["output"]:
+                continue
+            problem = load_source(e["source"], ROOT)
+            kind, options = _kind_and_options(e)
+            committed = json.loads((manifest.parent / e["output"]).read_text())
+            ph = sha256_of(kind.problem_block(problem, options, committed)).split(":")[-1][:16]
+            try:
+                kind.solve(problem, int(e["order"]), options)
+                prog = "no-solve"
+            except _Captured as c:
+                prog = _digest(c.program)
+            out.append(f"{e['output']} {ph} {prog}")
+    finally:
+        sosvv.bound.solve, sosvv.kinds.feasibility.solve, sosvv.kinds.lyapunov.solve_program = saved
+    return out
+
+
+def main() -> None:
+    """Print :func:`fingerprints` (``--only SUBSTR``: the entries whose output contains it)."""
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--only", default="")
+    args = ap.parse_args()
+    for line in fingerprints(args.only):
+        print(line, flush=True)
 
 
 if __name__ == "__main__":

@@ -88,7 +88,7 @@ class OrderResult:
     problem: str
     order: int
     dual_bound: float  # SOS gamma* (solver's number: not a proof)
-    moment_bound: float  # the moment relaxation's b'y (solver's number); `bound --json`: primal_bound
+    moment_bound: float  # the moment relaxation's b'y (solver's number); JSON primal_bound
     status: Status
     build_seconds: float
     solve_seconds: float

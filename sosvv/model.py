@@ -240,7 +240,7 @@ class NormalizedProblem:
     XT: list | None
     cells: list[NormalizedCell]
     terminal_cost: ExactPoly
-    XU: list | None = None  # ExactPoly: the unsafe set (barrier certificates), if the problem has one
+    XU: list | None = None  # ExactPoly: the unsafe set (barrier certificates), if any
 
     @property
     def nvars(self) -> int:
@@ -506,7 +506,9 @@ class Problem:
         XT = None
         if self.XT is not None:
             XT = [conv(g, f"XT constraint {k}", False) for k, g in enumerate(self.XT.constraints(self.symbols))]
-        XU = None if self.XU is None else self.normalize_set(self.XU.constraints(self.symbols), "unsafe")
+        XU = None
+        if self.XU is not None:
+            XU = self.normalize_set(self.XU.constraints(self.symbols), "unsafe")
         cells = []
         for j, c in enumerate(self.cells):
             label = c.name or f"cell {j}"

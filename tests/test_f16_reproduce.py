@@ -90,7 +90,9 @@ def test_a_row_keeps_its_json_keys_and_reads_back():
     doc = json.loads(path.read_text())
     recorded = doc["rows"] if isinstance(doc, dict) else doc
     assert recorded
-    same = lambda a, b: json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)  # noqa: E731 - NaN rows
+    def same(a, b):  # NaN rows: compare the JSON
+        return json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+
     for e in recorded:
         r = ReproRow.from_dict(e)
         assert same(r.moment_bound, e["primal_bound"]) and r.category == e["verdict"]

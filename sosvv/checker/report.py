@@ -95,7 +95,7 @@ class LevelReport:
 
 @dataclass
 class Report:
-    """One file's report: its category and levels (see the module docstring); ``proved_bound`` is the
+    """One file's report: category and levels (see the module docstring); ``proved_bound`` is the
     one certified number to quote for a cost bound."""
 
     file: str

@@ -150,3 +150,17 @@ def test_the_checker_dispatches_every_per_kind_step_through_its_registry(monkeyp
         CHECKER_KINDS[fmt.BARRIER_KIND], timeless=lambda prob: True))
     r = verify_file(barrier)
     assert not r.proved and "the certified function involves time" in r.message
+
+
+def test_only_the_kinds_registry_entry_admits_optional_certificate_keys():
+    """``pieces`` (a split bound) is an optional certificate key of the bound kind's
+    entry only: a barrier file carrying it is malformed, naming the key."""
+    from sosvv.checker import verify_bytes
+
+    doc = json.loads((ROOT / "certificates" / "valid" / "handmade-barrier.json").read_text())
+    assert verify_bytes(json.dumps(doc).encode()).proved
+    doc["certificate"]["pieces"] = []
+    doc["hashes"]["certificate"] = sha256_of(doc["certificate"])
+    r = verify_bytes(json.dumps(doc).encode())
+    assert r.category == "malformed" and "certificate.pieces: unknown key" in r.message
+    assert CHECKER_KINDS[fmt.PROBLEM_KIND].certificate_optional_keys == ("pieces",)

@@ -36,7 +36,9 @@ class CheckerKind:
     all time (tau ranges over [0, inf) and nothing may depend on it);
     ``consequences(problem) -> list[Conclusion]`` what a proof implies beyond the
     claim; ``falsify(cert, an, n_traj, rng, fb, flow, Xg, f) -> dict`` level C's
-    simulation (``f`` the certified function as a fast polynomial).
+    simulation (``f`` the certified function as a fast polynomial);
+    ``certificate_optional_keys`` the certificate object's optional keys (a split
+    bound's ``pieces``).
     """
 
     name: str
@@ -49,6 +51,7 @@ class CheckerKind:
     timeless: Callable
     consequences: Callable
     falsify: Callable
+    certificate_optional_keys: tuple = ()
 
 
 def _barrier_claim(prob) -> ClaimCode:
@@ -65,7 +68,8 @@ KINDS: dict[str, CheckerKind] = {
         CheckerKind(fmt.PROBLEM_KIND, loader.bound_claim, obligations.derive_terminal,
                     verify.conclude_bound, lambda prob: ClaimCode.COST_BOUND,
                     verify.bound_sentence, lambda cert: [], _infinite_horizon,
-                    verify.bound_consequences, falsify.simulate_bound),
+                    verify.bound_consequences, falsify.simulate_bound,
+                    fmt.CERTIFICATE_OPTIONAL_KEYS),
         CheckerKind(fmt.BARRIER_KIND, loader.barrier_claim, obligations.derive_barrier,
                     verify.conclude_barrier, _barrier_claim, verify.barrier_sentence,
                     obligations.barrier_checks, _infinite_horizon, lambda prob: [],

@@ -606,10 +606,12 @@ def _vertex(v: Any, path: str, prob: Problem) -> tuple[int, ...]:
 
 
 def _certificate(v: Any, prob: Problem):
+    from .kinds import KINDS  # the kind's optional keys (the registry imports this module)
+
     C = "certificate"
     kind = prob.kind
     d = _obj(v, C, _with_optional(v, fmt.KIND_CERTIFICATE_KEYS[kind],
-                                  fmt.CERTIFICATE_OPTIONAL_KEYS if kind == fmt.PROBLEM_KIND else ()))
+                                  KINDS[kind].certificate_optional_keys))
     fkey = fmt.KIND_FUNCTION_KEY[kind]
     vf = _poly(d[fkey], f"{C}.{fkey}", prob.nvars)
     pieces = _pieces(d["pieces"], C + ".pieces", prob.nvars) if "pieces" in d else ()

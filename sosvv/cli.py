@@ -102,7 +102,7 @@ def cmd_bound(args) -> int:
         settings["form"] = args.form
     check_solver(solver, settings)  # a usage error (exit 2) before any work
     v_degree = args.v_degree or defaults.get("v_degree", "uniform")
-    margin = None if args.no_margin else (args.margin if args.margin is not None
+    backoffs = None if args.no_margin else (args.margin if args.margin is not None
                                           else defaults.get("margin", DEFAULT_BACKOFFS))
     prog = (lambda s: print(f"  .. {s}", file=sys.stderr)) if not args.quiet else None
     split = defaults.get("split")
@@ -116,7 +116,7 @@ def cmd_bound(args) -> int:
     if split != "auto" and (args.target is not None or args.budget is not None):
         raise UnknownOptionError("--target and --budget belong to --split auto")
     if split == "auto":
-        return _bound_auto(args, problem, orders, solver, settings, margin, prog)
+        return _bound_auto(args, problem, orders, solver, settings, backoffs, prog)
     rows = []
     unit = _esc(clitext.cost_unit(problem))
     if not args.json:
@@ -138,7 +138,7 @@ def cmd_bound(args) -> int:
              "split": split}
     if v_degree != "uniform":
         extra["v_degree"] = v_degree
-    options = KindOptions(solver=solver, settings=settings, margin=margin, progress=prog,
+    options = KindOptions(solver=solver, settings=settings, backoffs=backoffs, progress=prog,
                           extra=extra)
     for o in sweep(kind, problem, orders, options, certificate_dir=args.certificate_dir,
                    verify=args.verify, heartbeat="order" if progress_wanted(args) else None,
@@ -157,7 +157,7 @@ def cmd_bound(args) -> int:
         if robust:
             row["eps_max"] = problem.max_model_error
         if robust and getattr(args, "nominal", False):
-            row["nominal"] = _nominal_row(args, problem, d, solver, settings, margin, prog)
+            row["nominal"] = _nominal_row(args, problem, d, solver, settings, backoffs, prog)
         rows.append(row)
         if not args.json:
             _print_bound_row(o, robust, args.verbose)
@@ -216,7 +216,7 @@ def _bound_exit(o) -> int:
 def _bound_row(o) -> dict:
     """The --json row of one order of ``sosvv bound``."""
     r = o.result
-    return {"order": o.order, "dual_bound": r.dual_bound, "primal_bound": r.primal_bound,
+    return {"order": o.order, "dual_bound": r.dual_bound, "primal_bound": r.moment_bound,
             "status": r.status.value, "build_seconds": r.build_seconds,
             "solve_seconds": r.solve_seconds, "cpu_seconds": r.cpu_seconds,
             "peak_rss_mb": r.peak_rss_mb, "sizes": r.sizes, "certificate": _cert_cell(o) or None,
@@ -237,7 +237,7 @@ def _print_bound_row(o, robust: bool, verbose: bool = False) -> None:
     if robust and r.certified == "proved":
         print(f"{'':>5} => the bound holds for the non-polynomial system itself, with the "
               "model error eps stated above (the checker re-proved |F - p| <= eps)")
-def _bound_auto(args, problem, orders, solver, settings, margin, prog) -> int:
+def _bound_auto(args, problem, orders, solver, settings, backoffs, prog) -> int:
     """``bound --split auto``: the greedy split search per order (sosvv.autosplit)."""
     from .autosplit import auto_split
     from .bound import write_order_certificate
@@ -253,7 +253,7 @@ def _bound_auto(args, problem, orders, solver, settings, margin, prog) -> int:
     for d in orders:
         res = auto_split(problem, d, target=args.target, budget=args.budget,
                          max_pieces=args.max_pieces, solver=solver, settings=settings,
-                         margin=margin, progress=prog)
+                         margin=backoffs, progress=prog)
         best = res.best
         rows = []
         for st in res.steps:
@@ -296,13 +296,13 @@ def _bound_auto(args, problem, orders, solver, settings, margin, prog) -> int:
     return worst
 
 
-def _nominal_row(args, problem, d, solver, settings, margin, prog) -> dict:
+def _nominal_row(args, problem, d, solver, settings, backoffs, prog) -> dict:
     """--nominal: the same order on the polynomial model alone (eps forced to 0)."""
     from .bound import bound, write_order_certificate
 
     nom = problem.nominal()
     try:
-        r = bound(nom, d, solver=solver, settings=settings, margin=margin, primal=args.primal,
+        r = bound(nom, d, solver=solver, settings=settings, margin=backoffs, primal=args.primal,
                   verbose=args.log, progress=prog, certify=not args.no_margin)
     except SosvvError as exc:
         return {"error": str(exc)}
@@ -453,14 +453,13 @@ def cmd_barrier(args) -> int:
     kind = KINDS["barrier"]
     problem, defaults = load_problem(args.problem)
     _check_dir(args)
-    XU = defaults.get("XU") if args.unsafe else None
-    if args.unsafe and XU is None:
+    if args.unsafe and problem.XU is None:
         raise SosvvError(f"{args.problem}: --unsafe needs an [XU] table in the problem file")
     orders = args.order or clitext.default_orders(problem, "barrier")
     solver = args.solver or defaults.get("solver", "auto")
     check_solver(solver)
-    options = KindOptions(solver=solver, unsafe=XU, horizon=args.horizon, decay=args.decay)
-    form = "avoid XU" if XU is not None else "stay in X"
+    options = KindOptions(solver=solver, unsafe=args.unsafe, horizon=args.horizon, decay=args.decay)
+    form = "avoid XU" if args.unsafe else "stay in X"
     print = _text_printer(args)  # noqa: A001 - nothing but the JSON document under --json
     print(f"{_esc(problem.name)}: barrier search ({form}, {args.horizon} horizon, decay {args.decay:g}); "
           f"solver {solver}; orders {_orders_text(orders, args.order)}")
@@ -644,8 +643,7 @@ def cmd_reproduce(args) -> int:
     prog = (lambda s: print(f"  .. {s}", file=sys.stderr, flush=True)) if not args.quiet else None
     from .f16.cases import Variant
 
-    variant = Variant(anchored=args.anchored, sideslip_deg=args.sideslip == "deg",
-                      eint_bound=10.0 if args.eint_bound is None else args.eint_bound)
+    variant = Variant.from_args(args)
     case_kwargs = variant.kwargs()
     from .executor import parse_size
 
@@ -681,7 +679,7 @@ def cmd_reproduce(args) -> int:
               "trajectories that stay in X; paper = GloptiPoly 3 + MOSEK (Tables I-III).")
     if args.plot:
         _reproduce_plots(args, rows)
-    bad = [r for r in rows if r.verdict not in (None, "proved")]
+    bad = [r for r in rows if r.category not in (None, "proved")]
     return 1 if bad else 0
 
 
@@ -955,12 +953,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="solve in this process, one order after another (default: every order is "
                          "a task on --executor, solved in a forked child, so the MB column is that "
                          "solve's own peak and an out-of-memory solve loses one row)")
-    rp.add_argument("--sideslip", choices=["rad", "deg"], default="rad",
-                    help="case 3: read beta = 15 alpha + 0.1 in rad (as printed, default) or deg")
-    rp.add_argument("--eint-bound", type=float, metavar="DEG_S",
-                    help="half-width of the e_int box in deg s (paper: 10)")
-    rp.add_argument("--anchored", action="store_true",
-                    help="fit the polynomial model through the trim equilibrium")
+    from .f16.cases import Variant
+
+    Variant.add_arguments(rp)  # --sideslip, --eint-bound, --anchored: generated from the variant
     rp.add_argument("--verdict", action="store_true",
                     help="also search barriers and give the combined verdict per case x controller")
     rp.add_argument("--barrier-order", type=parse_orders, help="barrier orders to try (default 1..3)")

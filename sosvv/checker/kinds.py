@@ -2,11 +2,14 @@
 
 Each :class:`CheckerKind` says, for its kind, how to load the claim's own
 fields (the loader reads everything the kinds share), which obligations the
-problem data imply, how the residual charges combine into what is proved, and
-what a proof establishes (a :class:`~sosvv.checker.outcomes.ClaimCode` and a
-sentence).  The loader and :mod:`.verify` dispatch through :data:`KINDS`;
-adding a kind is its functions (one module, e.g. :mod:`.kind_peak`) plus one
-line here (and its keys in :mod:`sosvv.format`).
+problem data imply, which conditions of the whole problem it needs, whether
+its claim is for all time, how the residual charges combine into what is
+proved, what a proof establishes (a :class:`~sosvv.checker.outcomes.ClaimCode`,
+a sentence, further conclusions) and how level C tries to refute it.  The
+loader, :mod:`.obligations`, :mod:`.coverage`, :mod:`.verify` and
+:mod:`.falsify` dispatch through :data:`KINDS`; adding a kind is its functions
+(one module, e.g. :mod:`.kind_peak`) plus one line here (and its keys in
+:mod:`sosvv.format`).
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ from dataclasses import dataclass
 
 from sosvv import format as fmt
 
-from . import kind_peak, loader, obligations, verify
+from . import falsify, kind_peak, loader, obligations, verify
 from .outcomes import ClaimCode
 
 
@@ -29,9 +32,15 @@ class CheckerKind:
     object ``d`` and its claim; ``derive(cert)`` the obligations;
     ``conclude(cert, charges, by_kind) -> (ok, figures, why)``;
     ``claim(problem) -> ClaimCode``; ``sentence(cert, figures) -> str``;
-    ``simulate(cert, an, n_traj, rng, fallback_box, flow, X_polys, v) -> dict`` the
-    kind's own level-C trajectory test (None: :mod:`.falsify`'s built-in one).
-    A kind in a module of its own (:mod:`.kind_peak`) is :meth:`from_module`.
+    ``checks(cert) -> list[str]`` the problem-level conditions the claim needs (each
+    a problem that blocks the proof); ``timeless(problem) -> bool`` the claim is for
+    all time (tau ranges over [0, inf) and nothing may depend on it);
+    ``consequences(problem) -> list[Conclusion]`` what a proof implies beyond the
+    claim; ``falsify(cert, an, n_traj, rng, fb, flow, Xg, f) -> dict`` level C's
+    simulation (``f`` the certified function as a fast polynomial);
+    ``certificate_optional_keys`` the certificate object's optional keys (a split
+    bound's ``pieces``). A kind in a module of its own (:mod:`.kind_peak`) is
+    :meth:`from_module`.
     """
 
     name: str
@@ -40,17 +49,32 @@ class CheckerKind:
     conclude: Callable
     claim: Callable
     sentence: Callable
-    simulate: Callable | None = None
+    checks: Callable
+    timeless: Callable
+    consequences: Callable
+    falsify: Callable
+    certificate_optional_keys: tuple = ()
 
     @classmethod
     def from_module(cls, name: str, module) -> "CheckerKind":
-        """The kind whose hooks are ``module``'s functions of the same names."""
+        """The kind whose hooks are ``module``'s functions of the same names
+        (``load_claim``, ``derive``, ``conclude``, ``claim``, ``sentence`` and
+        ``simulate``, level C's test); the optional ones default to: no
+        problem-level ``checks``, ``timeless`` for an infinite horizon, no further
+        ``consequences``, no optional certificate keys."""
         return cls(name, module.load_claim, module.derive, module.conclude, module.claim,
-                   module.sentence, getattr(module, "simulate", None))
+                   module.sentence, getattr(module, "checks", lambda cert: []),
+                   getattr(module, "timeless", _infinite_horizon),
+                   getattr(module, "consequences", lambda prob: []), module.simulate,
+                   getattr(module, "CERTIFICATE_OPTIONAL_KEYS", ()))
 
 
 def _barrier_claim(prob) -> ClaimCode:
     return ClaimCode.STAYS_IN_X if prob.form == "stay_in_X" else ClaimCode.AVOIDS_XU
+
+
+def _infinite_horizon(prob) -> bool:
+    return prob.horizon_kind == "infinite"
 
 
 KINDS: dict[str, CheckerKind] = {
@@ -58,12 +82,17 @@ KINDS: dict[str, CheckerKind] = {
     for k in (
         CheckerKind(fmt.PROBLEM_KIND, loader.bound_claim, obligations.derive_terminal,
                     verify.conclude_bound, lambda prob: ClaimCode.COST_BOUND,
-                    verify.bound_sentence),
+                    verify.bound_sentence, lambda cert: [], _infinite_horizon,
+                    verify.bound_consequences, falsify.simulate_bound,
+                    fmt.CERTIFICATE_OPTIONAL_KEYS),
         CheckerKind(fmt.BARRIER_KIND, loader.barrier_claim, obligations.derive_barrier,
-                    verify.conclude_barrier, _barrier_claim, verify.barrier_sentence),
+                    verify.conclude_barrier, _barrier_claim, verify.barrier_sentence,
+                    obligations.barrier_checks, _infinite_horizon, lambda prob: [],
+                    falsify.simulate_barrier),
         CheckerKind(fmt.LYAPUNOV_KIND, loader.lyapunov_claim, obligations.derive_lyapunov,
                     verify.conclude_lyapunov, lambda prob: ClaimCode.LYAPUNOV,
-                    verify.lyapunov_sentence),
+                    verify.lyapunov_sentence, obligations.lyapunov_checks, lambda prob: True,
+                    lambda prob: [], falsify.simulate_lyapunov),
         CheckerKind.from_module(fmt.PEAK_KIND, kind_peak),
     )
 }

@@ -25,18 +25,20 @@ from . import barrier, bound, lyapunov, peak
 class KindOptions:
     """How to solve one kind at one order (the manifest entry's or the CLI's choices).
 
-    ``unsafe`` is the unsafe set XU as the problem file gives it (user units) or
-    None; the barrier kind normalises it with :func:`.barrier.unsafe_polys`.
-    ``margin`` is the bound kind's back-off ladder: ``"default"`` for
-    :data:`sosvv.bound.DEFAULT_BACKOFFS`, None to skip the margin re-solve;
+    ``unsafe`` selects the barrier kind's form: True for the unsafe-set form with
+    the problem's own unsafe set (``Problem.XU``, normalised with the problem),
+    False for "stay in X" (:func:`.barrier.selected_unsafe`).
+    ``backoffs`` is the bound kind's back-off ladder (``bound(margin=...)``, manifest
+    ``margin``): ``"default"`` for :data:`sosvv.bound.DEFAULT_BACKOFFS`, None to skip
+    the margin re-solve;
     ``extra`` more keywords of :func:`sosvv.bound.bound` (``primal``, ``verbose``,
     ``certify``).
     """
 
     solver: str = "clarabel"
     settings: dict | None = None
-    margin: Any = "default"
-    unsafe: Any = None
+    backoffs: Any = "default"
+    unsafe: Any = False
     horizon: str = "finite"
     decay: float = 1.0
     progress: Callable[[str], None] | None = None

@@ -45,15 +45,22 @@ def _digest(p) -> str:
 def fingerprints(only: str = "") -> list[str]:
     """``OUTPUT PROBLEM_HASH PROGRAM_DIGEST`` for every manifest entry whose output
     contains ``only`` (the solve is intercepted: nothing is solved)."""
+    import importlib
+    import pkgutil
+
     import sosvv.bound
-    import sosvv.kinds.feasibility
-    import sosvv.kinds.lyapunov
+    import sosvv.kinds
+    import sosvv.solvers.base
     from sosvv.format import sha256_of
     from sosvv.regenerate import _entries, _kind_and_options, load_source
 
-    saved = (sosvv.bound.solve, sosvv.kinds.feasibility.solve, sosvv.kinds.lyapunov.solve_program)
-    sosvv.bound.solve = sosvv.kinds.feasibility.solve = _capture
-    sosvv.kinds.lyapunov.solve_program = _capture
+    # every module of a kind (and bound) that holds the solvers' solve(), under any name
+    mods = [sosvv.bound] + [importlib.import_module(f"sosvv.kinds.{m.name}")
+                            for m in pkgutil.iter_modules(sosvv.kinds.__path__)]
+    real = sosvv.solvers.base.solve
+    saved = [(m, name) for m in mods for name, val in vars(m).items() if val is real]
+    for m, name in saved:
+        setattr(m, name, _capture)
     out = []
     try:
         manifest = ROOT / "certificates" / "sources.toml"
@@ -71,7 +78,8 @@ def fingerprints(only: str = "") -> list[str]:
                 prog = _digest(c.program)
             out.append(f"{e['output']} {ph} {prog}")
     finally:
-        sosvv.bound.solve, sosvv.kinds.feasibility.solve, sosvv.kinds.lyapunov.solve_program = saved
+        for m, name in saved:
+            setattr(m, name, real)
     return out
 
 

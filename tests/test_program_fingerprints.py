@@ -27,6 +27,8 @@ def test_every_entry_builds_the_recorded_problem_and_program():
     now = _script().fingerprints()
     assert [r.split()[0] for r in recorded] == [n.split()[0] for n in now], \
         "the manifest's entries changed: regenerate the fingerprints file"
+    unseen = [n for n in now if n.endswith("no-solve")]
+    assert not unseen, "entries whose program the fingerprint did not intercept:\n" + "\n".join(unseen)
     changed = [f"{r}  ->  {n}" for r, n in zip(recorded, now) if r != n]
     assert not changed, "problem hash or program changed:\n" + "\n".join(changed)
 

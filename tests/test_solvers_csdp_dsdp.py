@@ -308,3 +308,51 @@ def test_elimination_with_a_dependent_free_column_solves_the_same_program():
     r1, r2 = solve(P, "dsdp"), solve(P2, "dsdp")
     assert abs(r1.dual_objective - r2.dual_objective) <= 1e-7
     assert np.abs(P2.A[:, : f + 1].T @ r2.y - c2[: f + 1]).max() <= 1e-9
+
+
+# ------------------------------------------------- badly scaled free columns
+def badly_scaled(P: ConicProgram, spread: float, seed: int = 0):
+    """``P`` with free column j multiplied by 10^u_j, u_j uniform in [-spread, spread]: the
+    same program in the variables x_f / s (its optimum, moments and Gram part unchanged)."""
+    f = P.cones.free
+    s = np.ones(P.A.shape[1])
+    s[:f] = 10.0 ** np.random.default_rng(seed).uniform(-spread, spread, f)
+    return ConicProgram(P.A @ sps.diags(s), P.b, s * P.c, P.cones), s
+
+
+def test_free_scaling_is_exact_algebra():
+    from sosvv.solvers.reductions import FreeScaling
+
+    P, s = badly_scaled(program("vdp2", 3), 6.0)
+    E = FreeScaling(P)
+    f = P.cones.free
+    R = E.reduced
+    A = R.A.tocsc()
+    # every free column of the reduced program has unit norm; the Gram columns are untouched
+    assert np.allclose(np.sqrt(np.asarray(A[:, :f].multiply(A[:, :f]).sum(axis=0)).ravel()), 1.0)
+    assert (abs(R.A[:, f:] - P.A[:, f:]).max() == 0) and np.array_equal(R.b, P.b)
+    rng = np.random.default_rng(2)
+    x, y = rng.standard_normal(P.cones.dim), rng.standard_normal(P.A.shape[0])
+    x2, y2 = E.apply(x, y)
+    assert np.allclose(E.invert(x2, y2)[0], x) and y2 is y
+    # the same residual, objective and dual slack (up to the column scale) at mapped points
+    assert np.allclose(R.A @ x2 - R.b, P.A @ x - P.b)
+    assert np.isclose(R.c @ x2, P.c @ x) and E.offset == 0.0
+    assert np.allclose((R.c - R.A.T @ y)[f:], (P.c - P.A.T @ y)[f:])
+
+
+def test_csdp_solves_badly_scaled_free_columns(reference):
+    """Free columns spread over 1e-4 .. 1e4 (F-16 MRAC: 1 .. 6e7): CSDP on the split stops
+    short without the free-column scaling (lack of progress, gamma 0.4 % high) and solves the
+    program to the unscaled optimum with it."""
+    from sosvv.solvers import Status
+
+    P, s = badly_scaled(program("vdp2", 3), 4.0)
+    g = reference[("vdp2", 3)]
+    raw = solve(P, "csdp", settings={"free_scaling": False})
+    assert raw.status is not Status.OPTIMAL or abs(raw.primal_objective - g) > 1e-4 * g
+    r = solve(P, "csdp")
+    assert r.status is Status.OPTIMAL and r.info["free_scaling"], r.raw_status
+    assert abs(r.primal_objective - g) <= 1e-6 * g and abs(r.dual_objective - g) <= 1e-6 * g
+    # x is the badly scaled program's own (mapped back): its identities hold
+    assert np.abs(P.A @ r.x - P.b).max() <= 1e-7

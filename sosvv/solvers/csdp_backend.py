@@ -13,15 +13,19 @@ peak memory are the child's own (``os.wait4``); ``SolverResult.cpu_seconds``
 and ``peak_rss_mb`` include them (see :func:`sosvv.solvers.base.solve`).
 ``verbose=True`` (``--log``) streams CSDP's iteration lines as they come.
 
-Row scaling (``row_scaling``, default True): row i of ``A x = b`` is divided
-by its Euclidean norm, as in the SDPA adapter; the moments are mapped back.
+Free-column scaling (``free_scaling``, default True): with free variables split,
+each free column of A is first scaled to unit norm
+(:class:`sosvv.solvers.reductions.FreeScaling`; without it CSDP stopped short on
+the F-16 MRAC programs, whose free columns span 1 .. 6e7). Row scaling
+(``row_scaling``, default True): then row i of ``A x = b`` is divided by its
+Euclidean norm, as in the SDPA adapter; the moments are mapped back.
 
 Settings: CSDP's own ``param.csdp`` keys (``axtol``, ``atytol``, ``objtol``
 (1e-8 each), ``pinftol``, ``dinftol`` (1e8), ``maxiter`` (100),
 ``minstepfrac``, ``maxstepfrac``, ``minstepp``, ``minstepd``, ``usexzgap``,
 ``tweakgap``, ``affine``, ``perturbobj`` (1), ``fastmode`` (0),
 ``printlevel`` (1)); ``threads`` (OMP_NUM_THREADS of the child; the
-environment's by default); ``row_scaling``; ``free`` (``native`` | ``eliminate``,
+environment's by default); ``free_scaling``; ``row_scaling``; ``free`` (``native`` | ``eliminate``,
 every back-end's setting).
 
 Statuses (CSDP's exit code = its return code; CSDP's *primal* is the SOS
@@ -59,6 +63,7 @@ import numpy as np
 from ..conic import ConicProgram
 from ..errors import SolverError
 from .base import Backend, SolverResult, Status, register
+from .reductions import FreeScaling
 from .sdpafile import read_solution, run_binary, write_sdpa, x_from_blocks
 
 BINARY = "csdp"
@@ -67,7 +72,7 @@ INSTALL_HINT = "apt-get install coinor-csdp (Debian/Ubuntu; provides the `csdp` 
 _FLOAT = {"axtol", "atytol", "objtol", "pinftol", "dinftol", "minstepfrac", "maxstepfrac",
           "minstepp", "minstepd", "perturbobj"}
 _INT = {"maxiter", "usexzgap", "tweakgap", "affine", "printlevel", "fastmode"}
-_OWN = {"threads", "row_scaling"}
+_OWN = {"threads", "row_scaling", "free_scaling"}
 SETTINGS = frozenset(_FLOAT | _INT | _OWN)
 
 STATUS = {
@@ -136,11 +141,13 @@ def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
     exe = shutil.which(BINARY)
     params = _params(settings)
     env = threads_env(settings, "csdp")
-    D = row_scale(program, bool(settings.get("row_scaling", True)))
+    scaled = FreeScaling(program) if program.cones.free and settings.get("free_scaling", True) else None
+    solved = program if scaled is None else scaled.reduced
+    D = row_scale(solved, bool(settings.get("row_scaling", True)))
     m = program.A.shape[0]
     with tempfile.TemporaryDirectory(prefix="sosvv-csdp-") as tmp:
         prob, sol = os.path.join(tmp, "problem.dat-s"), os.path.join(tmp, "solution.sol")
-        layout = write_sdpa(program, prob, row_scale=D)
+        layout = write_sdpa(solved, prob, row_scale=D)
         with open(os.path.join(tmp, "param.csdp"), "w") as fh:
             fh.write(params)
         code, log, cpu, peak = run_binary([exe, prob, sol], tmp, verbose, env)
@@ -155,7 +162,9 @@ def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
             raise SolverError(f"csdp: cannot read its solution file: {e}") from None
     if 2 not in mats:
         raise SolverError(f"csdp: the solution file has no primal matrix (exit code {code})")
-    x = x_from_blocks(program, mats[2])
+    x = x_from_blocks(solved, mats[2])
+    if scaled is not None:
+        x = scaled.invert(x)[0]
     y = -D * xfile
     pobj, dobj = float(program.c @ x), float(program.b @ y)
     if not status.has_iterate:
@@ -169,7 +178,7 @@ def _run(program: ConicProgram, settings: dict, verbose: bool) -> SolverResult:
         peak_rss_mb=0.0, iterations=max(iters - 1, 0), raw_status=f"{code}: {msg}".strip(),
         log=log,
         info={"exit_code": code, "message": msg, "free_variables": "split (LP block)",
-              "row_scaling": bool(settings.get("row_scaling", True)),
+              "row_scaling": bool(settings.get("row_scaling", True)), "free_scaling": scaled is not None,
               "child_cpu_seconds": cpu, "child_peak_rss_mb": peak},
     )
 

@@ -236,6 +236,52 @@ class FreeElimination:
         return x, y
 
 
+class FreeScaling:
+    """Scale every free column of ``A`` to unit Euclidean norm: ``x_f = s * x_f'``.
+
+    The free variables of sosvv's SOS programs are gamma and the value function's
+    coefficients; a coefficient of v enters every Liouville identity it appears in with the
+    vector field's coefficients, which on the F-16 MRAC loops (normalised time, adaptive
+    gain) reach 3e7 (column norms 1 .. 6e7 against Gram columns 0.03 .. 1.3e3). Split into
+    ``x_+ - x_-`` in CSDP's LP block, such columns left CSDP stuck at the edge of primal
+    feasibility with a 40 % duality gap (case-1 MRAC order 3); and a row scaling alone cannot
+    help, since each such row is then dominated by its free entries and the Gram entries
+    of the row are left at 1e-8 of its norm. Scaled here, the same split solves to
+    optimality with the program's sparsity kept (benchmarks/results/f16_csdp.md).
+
+    ``reduced`` is ``min (S c)'x', (A S) x' = b, x' in K`` with S = diag(s, 1, ..., 1):
+    the same cone, rows and right-hand side, so the moments ``y`` are unchanged,
+    ``c - A'y`` becomes ``S (c - A'y)`` (the cone part is the same), and both objectives
+    carry over exactly (``offset`` 0).
+    """
+
+    kind = "scale free columns"
+    offset = 0.0
+
+    def __init__(self, program: ConicProgram):
+        f = program.cones.free
+        A = program.A.tocsc()
+        norms = np.sqrt(np.asarray(A[:, :f].multiply(A[:, :f]).sum(axis=0)).ravel())
+        self.program = program
+        self.s = np.where(norms > 0, 1.0 / np.where(norms > 0, norms, 1.0), 1.0)
+        S = np.ones(A.shape[1])
+        S[:f] = self.s
+        self._S = S
+        meta = dict(program.meta)
+        meta["reduction"] = {"kind": self.kind, "free": f,
+                             "norms": [float(norms.min(initial=0.0)), float(norms.max(initial=0.0))]}
+        self.reduced = ConicProgram((A @ sps.diags(S)).tocsr(), program.b, S * program.c,
+                                    program.cones, meta)
+
+    def apply(self, x: np.ndarray, y: np.ndarray | None = None):
+        """(x, y) of the program -> (x', y) of the scaled program."""
+        return np.asarray(x, dtype=float) / self._S, y
+
+    def invert(self, x: np.ndarray, y: np.ndarray | None = None):
+        """(x', y) of the scaled program -> (x, y) of the program."""
+        return self._S * np.asarray(x, dtype=float), y
+
+
 def solve_reduced(reduction, run, program: ConicProgram, settings: dict, verbose: bool):
     """Run a back-end's ``run`` on ``reduction.reduced`` and map its result back to
     ``program`` (x, y, both objectives); the reduction's sizes go in ``info``."""
@@ -253,4 +299,4 @@ def solve_reduced(reduction, run, program: ConicProgram, settings: dict, verbose
     return res
 
 
-__all__ = ["FreeElimination", "solve_reduced"]
+__all__ = ["FreeElimination", "FreeScaling", "solve_reduced"]

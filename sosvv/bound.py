@@ -195,8 +195,8 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
     if (auto and solver != "clarabel" and res.status is not Status.OPTIMAL
             and res.status is not Status.DUAL_INFEASIBLE
             and max(relax.program.cones.psd, default=0) <= AUTO_FALLBACK_GRAM):
-        # auto's back-end stopped short (CSDP on the stiff F-16 MRAC rows: almost_optimal
-        # with a 40 % duality gap): Clarabel, in reach at this size, solves it again
+        # auto's back-end stopped short (as CSDP did on the F-16 MRAC programs before their
+        # free columns were scaled): Clarabel, in reach at this size, solves it again
         from .solvers.base import SOLVERS, accepts, is_installed
 
         cl = SOLVERS.get("clarabel")

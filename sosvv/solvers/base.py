@@ -122,9 +122,10 @@ _ADAPTERS = ("clarabel_backend", "sdpa_backend", "cvxpy_backend", "csdp_backend"
 # as the last resort. Measured (benchmarks/solvers_forms.py, results/solvers_forms.md):
 # from vdp2 d=3 (Gram 20, m 140) on, CSDP is both faster than Clarabel (0.07 vs 0.33 CPU
 # s; vdp2 d=4 0.27 vs 1.2 s; cubic4 d=3 1.9 vs 21 s) and closer to the best-known bound
-# (1e-8 vs 3e-6); but on the F-16 programs (stiff MRAC rows, normalised coefficients up to
-# 1e7) CSDP stopped almost_optimal with a 40 % duality gap where Clarabel is accurate, so
-# the Clarabel range stays at Gram 35 / m 1000 (every F-16 order <= 2 and the examples),
+# (1e-8 vs 3e-6); on the F-16 programs (stiff MRAC rows, normalised coefficients up to
+# 1e7) CSDP stopped almost_optimal with a 40 % duality gap until its adapter scaled the free
+# columns (reductions.FreeScaling; benchmarks/results/f16_csdp.md); the Clarabel range
+# stays at Gram 35 / m 1000 (every F-16 order <= 2 and the examples),
 # and :func:`sosvv.bound.bound` falls back to Clarabel when auto's CSDP solve is not
 # OPTIMAL (``--solver csdp`` asks for CSDP outright). Each back-end's free-variable
 # handling is its ``free_default`` (CSDP: split, the faster of the two forms measured;

@@ -246,7 +246,7 @@ class FreeScaling:
     ``x_+ - x_-`` in CSDP's LP block, such columns left CSDP stuck at the edge of primal
     feasibility with a 40 % duality gap (case-1 MRAC order 3); and a row scaling alone cannot
     help, since each such row is then dominated by its free entries and the Gram entries
-    of the row are left at 1e-8 of its norm. Scaled here, the same split solves to
+    of the row are left at down to 4e-8 of its norm. Scaled here, the same split solves to
     optimality with the program's sparsity kept (benchmarks/results/f16_csdp.md).
 
     ``reduced`` is ``min (S c)'x', (A S) x' = b, x' in K`` with S = diag(s, 1, ..., 1):

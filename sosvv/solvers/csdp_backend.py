@@ -13,17 +13,20 @@ peak memory are the child's own (``os.wait4``); ``SolverResult.cpu_seconds``
 and ``peak_rss_mb`` include them (see :func:`sosvv.solvers.base.solve`).
 ``verbose=True`` (``--log``) streams CSDP's iteration lines as they come.
 
-Row scaling (``row_scaling``, default True): row i of ``A x = b`` is divided
-by its Euclidean norm (:class:`~sosvv.solvers.reductions.RowScaling`, as in the
-SDPA and DSDP adapters): the file holds ``(D A, D b, c)`` and the moments are
-``y = D y'``.
+Free-column scaling (``free_scaling``, default True): with free variables split,
+each free column of A is first scaled to unit norm
+(:class:`~sosvv.solvers.reductions.FreeScaling`; without it CSDP stopped short on
+the F-16 MRAC programs, whose free columns span 1 .. 6e7). Row scaling
+(``row_scaling``, default True): then row i of ``A x = b`` is divided by its
+Euclidean norm (:class:`~sosvv.solvers.reductions.RowScaling`, as in the SDPA and
+DSDP adapters): the file holds ``(D A S, D b, S c)`` and the moments are ``y = D y'``.
 
 Settings: CSDP's own ``param.csdp`` keys (``axtol``, ``atytol``, ``objtol``
 (1e-8 each), ``pinftol``, ``dinftol`` (1e8), ``maxiter`` (100),
 ``minstepfrac``, ``maxstepfrac``, ``minstepp``, ``minstepd``, ``usexzgap``,
 ``tweakgap``, ``affine``, ``perturbobj`` (1), ``fastmode`` (0),
 ``printlevel`` (1)); ``threads`` (OMP_NUM_THREADS of the child; the
-environment's by default); ``row_scaling``; ``free`` (``native`` | ``eliminate``,
+environment's by default); ``free_scaling``; ``row_scaling``; ``free`` (``native`` | ``eliminate``,
 every back-end's setting).
 
 Statuses (CSDP's exit code = its return code; CSDP's *primal* is the SOS
@@ -62,7 +65,7 @@ from ..conic import ConicProgram
 from ..errors import SolverError
 from .base import Backend, BackendResult, Status, register
 from .log import run_binary
-from .reductions import Chain, FreeSplit, RowScaling
+from .reductions import Chain, FreeScaling, FreeSplit, RowScaling
 from .sdpafile import read_solution, write_sdpa, x_from_blocks
 
 BINARY = "csdp"
@@ -71,7 +74,7 @@ INSTALL_HINT = "apt-get install coinor-csdp (Debian/Ubuntu; provides the `csdp` 
 _FLOAT = {"axtol", "atytol", "objtol", "pinftol", "dinftol", "minstepfrac", "maxstepfrac",
           "minstepp", "minstepd", "perturbobj"}
 _INT = {"maxiter", "usexzgap", "tweakgap", "affine", "printlevel", "fastmode"}
-_OWN = {"threads", "row_scaling"}
+_OWN = {"threads", "row_scaling", "free_scaling"}
 SETTINGS = frozenset(_FLOAT | _INT | _OWN)
 
 STATUS = {
@@ -137,9 +140,12 @@ def _run(program: ConicProgram, settings: dict, verbose: bool) -> BackendResult:
     exe = shutil.which(BINARY)
     params = _params(settings)
     env = threads_env(settings, "csdp")
+    free_scaled = bool(program.cones.free) and bool(settings.get("free_scaling", True))
+    steps = [FreeScaling(program)] if free_scaled else []
+    solved = steps[-1].reduced if steps else program
     m = program.A.shape[0]
-    rows = RowScaling(program, None if settings.get("row_scaling", True) else np.ones(m))
-    red = Chain(rows, FreeSplit(rows.reduced))  # the file has no free variables
+    rows = RowScaling(solved, None if settings.get("row_scaling", True) else np.ones(m))
+    red = Chain(*steps, rows, FreeSplit(rows.reduced))  # the file has no free variables
     with tempfile.TemporaryDirectory(prefix="sosvv-csdp-") as tmp:
         prob, sol = os.path.join(tmp, "problem.dat-s"), os.path.join(tmp, "solution.sol")
         layout = write_sdpa(red.reduced, prob)
@@ -170,7 +176,7 @@ def _run(program: ConicProgram, settings: dict, verbose: bool) -> BackendResult:
         solver="csdp", solver_version=version(), iterations=max(iters - 1, 0),
         raw_status=f"{code}: {msg}".strip(), log=log,
         info={"exit_code": code, "message": msg, "free_variables": "split (LP block)",
-              "row_scaling": bool(settings.get("row_scaling", True)),
+              "row_scaling": bool(settings.get("row_scaling", True)), "free_scaling": free_scaled,
               "child_cpu_seconds": cpu, "child_peak_rss_mb": peak},
     )
 

@@ -34,7 +34,9 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 
 # (problem, order, split): split None = unsplit, a dict = make_split(**dict),
-# "auto:N" = auto_split with at most N pieces
+# "auto:N" = auto_split(rule="occupation") with at most N pieces (bisections ranked by the
+# occupation measure), "auto-sens:N" = auto_split(rule="sensitivity"): the same, and the
+# break points moved by d gamma*/d break (the search `--split auto` runs)
 RUNS = [
     ("vdp2", 2, None), ("vdp2", 3, None), ("vdp2", 4, None),
     ("vdp2", 2, {"time": 2}), ("vdp2", 2, {"time": 4}),
@@ -50,6 +52,16 @@ RUNS = [
     ("f16-case1-lqr", 2, {"time": 4}), ("f16-case1-lqr", 2, {"time": 8}),
     ("f16-case1-lqr", 2, {"time": 4, "states": {"alpha": 2}}),
     ("f16-case1-lqr", 2, "auto:8"),
+    # issue 13's goal table: unsplit orders 3-5 beside splits at orders 2-3
+    ("vdp2", 5, None), ("vdp2", 3, {"time": 4}),
+    ("cubic4", 3, {"time": 4}), ("cubic4", 2, {"time": 8}),
+    ("f16-case1-lqr", 3, {"time": 2}), ("f16-case1-lqr", 3, {"time": 4}),
+    ("f16-case1-lqr", 3, {"states": {"alpha": 2}}),
+    ("f16-case2-lqr", 2, None), ("f16-case2-lqr", 3, None),
+    ("f16-case2-lqr", 2, {"time": 4}), ("f16-case2-lqr", 2, {"time": 4, "states": {"alpha": 2}}),
+    ("f16-case2-lqr", 3, {"time": 2}), ("f16-case2-lqr", 3, {"time": 4}),
+    ("vdp2", 2, "auto-sens:8"), ("cubic4", 2, "auto-sens:8"), ("f16-case1-lqr", 2, "auto-sens:8"),
+    ("vdp2", 3, "auto-sens:4"), ("f16-case2-lqr", 2, "auto-sens:8"),
 ]
 
 
@@ -84,15 +96,20 @@ def child(spec: dict) -> dict:
     if isinstance(split, str) and split.startswith("auto"):
         from sosvv.autosplit import auto_split
 
-        res = auto_split(prob, spec["order"], max_pieces=int(split.split(":")[1]))
+        rule = "sensitivity" if split.startswith("auto-sens") else "occupation"
+        res = auto_split(prob, spec["order"], max_pieces=int(split.split(":")[1]), rule=rule)
         best = res.best
         r, sp_ = best.result, best.split
         out["auto_steps"] = [{"what": s.what, "pieces": s.split.npieces,
                               "dual_bound": s.result.dual_bound,
                               "certified_bound": s.result.certified_bound,
                               "seconds": s.seconds,
-                              "tried": [{"what": t.what, "gamma_star": t.gamma_star,
-                                         "seconds": t.seconds} for t in s.tried]}
+                              "tried": [{"what": t.what, "kind": t.kind,
+                                         "gamma_star": t.gamma_star, "seconds": t.seconds}
+                                        for t in s.tried],
+                              "sensitivity": None if s.sensitivity is None else [
+                                  {"break": d.label, "per_unit": d.per_unit, "unit": d.unit,
+                                   "method": d.method} for d in s.sensitivity]}
                              for s in res.steps]
         out["auto_stop"] = res.stop
     else:
@@ -155,12 +172,43 @@ def table(rows: list[dict]) -> str:
             le = "-"
             if top and r["certified_bound"] is not None and top["certified_bound"] is not None:
                 le = "yes" if r["certified_bound"] <= top["certified_bound"] else "no"
-            what = r["split_description"] + (" (auto)" if isinstance(r["split"], str) else "")
+            what = r["split_description"] + (
+                (" (auto, sensitivity)" if r["split"].startswith("auto-sens") else " (auto)")
+                if isinstance(r["split"], str) else "")
             out.append(f"| {r['order']} | {r['pieces']} | {what} | {_f(r['certified_bound'])} | "
                        f"{_f(r['dual_bound'])} | {r['solver']} | {r['largest_gram']} | {r['rows']} "
                        f"| {r['wall_seconds']:.2f} | {r['cpu_seconds']:.2f} | "
                        f"{r['peak_rss_mb']:.0f} | {ratio} | {le} |")
     return "\n".join(out) + "\n"
+
+
+def write(res: Path, tag: str, when: str, cmd: str, rows: list[dict], merge: bool) -> None:
+    """results/<tag>.json and .md; with ``merge`` the rows replace their namesakes in the
+    recorded file and the others are kept, in their order."""
+    load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
+    history = [{"when": when, "load": load, "command": cmd}]
+    if merge:  # keep the other rows of the recorded run, in their order
+        prev = json.loads((res / f"{tag}.json").read_text())
+        history = [h for h in prev.get("runs", [{"when": prev["when"], "load": prev["load"],
+                                                 "command": "python benchmarks/splitting.py "
+                                                            "--timeout 600"}])
+                   if (h["when"], h["command"]) != (when, cmd)] + history
+        old = prev["rows"]
+        new = {(r["problem"], r["order"], json.dumps(r["split"])): r for r in rows}
+        rows = [new.pop((r["problem"], r["order"], json.dumps(r["split"])), r) for r in old]
+        rows += list(new.values())
+    head = (f"# {tag} ({platform.machine()} {os.cpu_count()} CPUs)\n\nRuns (later ones "
+            "replace their rows):\n\n" + "".join(f"- {h['when']}, load {h['load']}: "
+                                                 f"`{h['command']}`\n" for h in history)
+            + "\nEach row: one "
+            "`bound(..., certify=True)` (or one `auto_split`) in its own child process; "
+            "certified = the checker's proved bound; wall / CPU / peak memory of that child. "
+            "The machine is shared (8 engineers on 2 cores): wall times are inflated by the "
+            "load, CPU seconds are the steadier figure.\n")
+    res.mkdir(exist_ok=True)
+    (res / f"{tag}.json").write_text(json.dumps({"when": when, "load": load, "runs": history,
+                                                 "rows": rows}, indent=1) + "\n")
+    (res / f"{tag}.md").write_text(head + table(rows))
 
 
 def main() -> int:
@@ -172,12 +220,25 @@ def main() -> int:
     ap.add_argument("--auto-only", action="store_true", help="run only the auto rows")
     ap.add_argument("--merge", action="store_true",
                     help="replace the rows run in results/<tag>.json, keep the others")
+    ap.add_argument("--missing", action="store_true",
+                    help="run only the rows not yet in results/<tag>.json (implies --merge)")
     a = ap.parse_args()
     if a.child:
         print(json.dumps(child(json.loads(a.child))))
         return 0
     runs = [r for r in RUNS if not a.only or r[0] in a.only]
     runs = [r for r in runs if not a.auto_only or isinstance(r[2], str)]
+    res = HERE / "results"
+    if a.missing:
+        a.merge = True
+        have = {(r["problem"], r["order"], json.dumps(r["split"]))
+                for r in json.loads((res / f"{a.tag}.json").read_text())["rows"]}
+        runs = [r for r in runs if (r[0], r[1], json.dumps(r[2])) not in have]
+    cmd = ("python benchmarks/splitting.py" + "".join(f" --only {o}" for o in a.only or [])
+           + f" --timeout {a.timeout:g}" + (f" --tag {a.tag}" if a.tag != "splitting" else "")
+           + (" --auto-only" if a.auto_only else "")
+           + (" --missing" if a.missing else " --merge" if a.merge else ""))
+    when = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     rows = []
     for k, (prob, order, split) in enumerate(runs, 1):
         spec = {"problem": prob, "order": order, "split": split}
@@ -186,34 +247,9 @@ def main() -> int:
         rows.append(r)
         print(r.get("error") or f"certified {_f(r['certified_bound'])} ({r['pieces']} pieces, "
               f"{r['wall_seconds']:.1f} s, {r['peak_rss_mb']:.0f} MB)", flush=True)
-    res = HERE / "results"
-    cmd = ("python benchmarks/splitting.py" + "".join(f" --only {o}" for o in a.only or [])
-           + f" --timeout {a.timeout:g}" + (f" --tag {a.tag}" if a.tag != "splitting" else "")
-           + (" --auto-only" if a.auto_only else "") + (" --merge" if a.merge else ""))
-    when = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
-    load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
-    history = [{"when": when, "load": load, "command": cmd}]
-    if a.merge:  # keep the other rows of the recorded run, in their order
-        prev = json.loads((res / f"{a.tag}.json").read_text())
-        history = prev.get("runs", [{"when": prev["when"], "load": prev["load"],
-                                      "command": "python benchmarks/splitting.py "
-                                                 "--timeout 600"}]) + history
-        old = prev["rows"]
-        new = {(r["problem"], r["order"], json.dumps(r["split"])): r for r in rows}
-        rows = [new.pop((r["problem"], r["order"], json.dumps(r["split"])), r) for r in old]
-        rows += list(new.values())
-    head = (f"# {a.tag} ({platform.machine()} {os.cpu_count()} CPUs)\n\nRuns (later ones "
-            "replace their rows):\n\n" + "".join(f"- {h['when']}, load {h['load']}: "
-                                                 f"`{h['command']}`\n" for h in history)
-            + "\nEach row: one "
-            "`bound(..., certify=True)` (or one `auto_split`) in its own child process; "
-            "certified = the checker's proved bound; wall / CPU / peak memory of that child. "
-            "The machine is shared (8 engineers on 2 cores): wall times are inflated by the "
-            "load, CPU seconds are the steadier figure.\n")
-    res.mkdir(exist_ok=True)
-    (res / f"{a.tag}.json").write_text(json.dumps({"when": when, "load": load, "runs": history,
-                                                   "rows": rows}, indent=1) + "\n")
-    (res / f"{a.tag}.md").write_text(head + table(rows))
+        if a.merge:  # written after every row, so a long run's finished rows are kept
+            write(res, a.tag, when, cmd, rows, True)
+    write(res, a.tag, when, cmd, rows, a.merge)
     print(f"wrote {res / a.tag}.json and .md")
     return 0
 

@@ -17,11 +17,37 @@ step's figure), and the search goes on until
 * the certified bound is <= ``target`` ("target reached"),
 * the wall time since the start exceeds ``budget`` seconds ("budget spent"; a solve
   that has started runs to its end, so the total can exceed it by one solve),
-* no candidate lowers gamma* by more than ``1e-6`` relative ("no refinement helps"),
-* the next split would exceed ``max_pieces`` pieces.
+* no candidate (bisection or move) lowers gamma* by more than ``1e-6`` relative ("no
+  refinement helps"),
+* the next split would exceed ``max_pieces`` pieces (with ``rule="occupation"``; with
+  the sensitivity rule moves go on until none helps).
+
+With ``rule="sensitivity"`` (the default) the break points are also *moved*, by the
+sensitivity of the bound to them (arXiv 2409.11196).  The SOS program is
+``min c'x s.t. A(theta) x = b, x in K`` with the break points theta entering A only
+(the box constraints (s - a)(b - s) of a piece's multipliers, the time_glue rows
+v_p(t_k, .) - v_q(t_k, .), and the factors (z_i - c) of the face-exact
+parametrisation); its Lagrangian is c'x - y'(A(theta) x - b), so by the envelope
+theorem, at a solver's optimal pair (x, y),
+
+    d gamma* / d theta_j = - y' (dA/d theta_j) x,
+
+the multipliers y of the identities (the gluing rows among them) weighing how much
+each identity moves with the break.  dA/d theta_j is the central difference of the
+assembled A at theta_j +- h (A is polynomial in theta, so it is accurate to O(h^2);
+no solve).  Where the dual is not available (no dual vector, or moving the break
+changes the program's structure, e.g. an obligation becomes vacuous) the fallback is
+the finite difference of two re-solves.  Each step then, after the bisection trials,
+takes the best of the kept split and its trials and tries up to ``moves`` moved
+versions of it: every break moves against its derivative, by at most ``step`` (a
+fraction, 1/4 at first) of the room to its neighbour, the largest derivative moving
+the full fraction; a move that lowers gamma* is kept (and the next one moves from
+it), one that does not halves the fraction.  When the piece limit is reached the
+search goes on with moves alone.  ``rule="occupation"`` is the search without moves.
 
 The best certified step is the result.  Nothing here is a proof: every figure
-reported as certified is the independent checker's.
+reported as certified is the independent checker's (a sensitivity and a trial's gamma*
+are the solver's numbers, used only to choose what to certify).
 """
 
 from __future__ import annotations
@@ -34,17 +60,37 @@ import numpy as np
 
 from .bound import DEFAULT_BACKOFFS, OrderResult, bound
 from .errors import UnknownOptionError
-from .split import MAX_PIECES, Split
+from .split import MAX_PIECES, Split, SplitRelaxation
+
+RULES = ("sensitivity", "occupation")
+GRID = 4096  # moved break points are multiples of 1/GRID in normalised units
 
 
 @dataclass
 class Trial:
-    """One refinement tried at a step: what was bisected, the split, its gamma* (solver's number), seconds, ranking score."""
+    """One refinement tried at a step: what was bisected or moved, the split, its gamma*
+    (solver's number), seconds, ranking score (occupation score of a bisection; for a move
+    the first-order predicted change of gamma*)."""
     what: str
     split: Split
     gamma_star: float
     seconds: float
     score: float
+    kind: str = "bisect"  # "bisect" | "move"
+    result: OrderResult | None = field(default=None, repr=False)  # dropped after its step
+
+
+@dataclass(frozen=True)
+class Sensitivity:
+    """d gamma* / d (one break point): per normalised unit and per the problem's unit."""
+    var: int  # 0: time, i + 1: state i
+    index: int  # which break of that variable (0-based, increasing)
+    at: Fraction  # the break, normalised
+    label: str  # "t at 5 s", "alpha at 0"
+    value: float  # d gamma* / d break, normalised units
+    per_unit: float  # d gamma* / d break in the problem's units (per s, per rad, ...)
+    unit: str
+    method: str  # "dual" | "finite difference"
 
 
 @dataclass
@@ -56,6 +102,7 @@ class AutoStep:
     result: OrderResult
     seconds: float  # wall time of this step (trials + certification)
     tried: list = field(default_factory=list)
+    sensitivity: list | None = None  # of this step's split (rule "sensitivity"), when computed
 
     @property
     def certified(self) -> float | None:
@@ -94,6 +141,146 @@ def _with_state(split: Split, i: int, c: Fraction) -> Split:
     st = dict(split.states)
     st[i] = tuple(sorted(st.get(i, ()) + (c,)))
     return Split(split.time, tuple(sorted(st.items())))
+
+
+def break_points(split: Split) -> list[tuple[int, int, Fraction]]:
+    """Every break of ``split`` as (variable, index, normalised position): time first."""
+    out = [(0, k, t) for k, t in enumerate(split.time)]
+    for i, b in split.states:
+        out += [(i + 1, k, c) for k, c in enumerate(b)]
+    return out
+
+
+def with_break(split: Split, var: int, index: int, at: Fraction) -> Split:
+    """``split`` with break ``index`` of variable ``var`` (0 time, i + 1 state i) at ``at``."""
+    if var == 0:
+        tb = list(split.time)
+        tb[index] = at
+        return Split(tuple(tb), split.states)
+    st = dict(split.states)
+    b = list(st[var - 1])
+    b[index] = at
+    st[var - 1] = tuple(b)
+    return Split(split.time, tuple(sorted(st.items())))
+
+
+def _neighbours(split: Split, var: int, index: int) -> tuple[Fraction, Fraction]:
+    """The ends of the room of a break: the previous and next break (or the range's ends)."""
+    if var == 0:
+        e = [Fraction(0), *split.time, Fraction(1)]
+    else:
+        e = [Fraction(-1), *dict(split.states)[var - 1], Fraction(1)]
+    return e[index], e[index + 2]
+
+
+def _label(prob, var: int, at: Fraction) -> tuple[str, str, float]:
+    """(label in the problem's units, unit, d(user)/d(normalised))."""
+    if var == 0:
+        return f"t at {float(at * prob.horizon):g} {prob.time_unit}", prob.time_unit, \
+            float(prob.horizon)
+    i = var - 1
+    o, sc = prob.offsets[i], prob.scales[i]
+    unit = prob.state_units[i] or ""
+    return f"{prob.state_names[i]} at {float(o + sc * at):g}", unit, float(sc)
+
+
+def _same_structure(a, b) -> bool:
+    return (a.program.shape == b.program.shape and a.cones == b.cones
+            and [o.name for o in a.obligations] == [o.name for o in b.obligations])
+
+
+def sensitivities(prob, order: int, split: Split, r: OrderResult | None, *,
+                  method: str = "dual", fallback: bool = True, solver: str = "auto",
+                  settings: dict | None = None) -> list[Sensitivity]:
+    """d gamma*/d break for every break of ``split``, from the solve ``r`` of that split.
+
+    ``method="dual"``: ``-y' (dA/d theta) x`` at the solver's pair (x, y) of ``r`` (the
+    envelope theorem; module docstring), dA by central differences of the assembled
+    program at theta +- h, h = min(2^-12, room / 8).  A break whose moved program has
+    another structure (or a result without x and y) gets the finite difference of two
+    re-solves at theta +- h (``method="finite difference"``, h = room / 16), or is left
+    out when ``fallback`` is False; ``method="finite difference"`` uses the re-solves for
+    every break (``r`` is then not read).  Solver numbers: a choice aid, never a bound.
+    """
+    if method not in ("dual", "finite difference"):
+        raise UnknownOptionError(f"method must be 'dual' or 'finite difference', got {method!r}")
+    prob = prob.normalized if hasattr(prob, "normalized") else prob
+    res = None if r is None else r.result
+    dual_ok = (method == "dual" and res is not None and res.x is not None and res.y is not None
+               and res.status.has_iterate and isinstance(r.relaxation, SplitRelaxation)
+               and r.relaxation.split == split)
+    out = []
+    for var, k, at in break_points(split):
+        lo, hi = _neighbours(split, var, k)
+        room = min(at - lo, hi - at)
+        label, unit, scale = _label(prob, var, at)
+        val, method = None, "dual"
+        if dual_ok:
+            h = min(Fraction(1, GRID), room / 8)
+            plus = SplitRelaxation(prob, order, with_break(split, var, k, at + h))
+            minus = SplitRelaxation(prob, order, with_break(split, var, k, at - h))
+            if _same_structure(plus, r.relaxation) and _same_structure(minus, r.relaxation):
+                x = np.asarray(res.x, dtype=float)
+                y = np.asarray(res.y, dtype=float)
+                dA = (plus.program.A - minus.program.A) / float(2 * h)
+                db = (plus.program.b - minus.program.b) / float(2 * h)
+                val = float(-(y @ (dA @ x)) + y @ db)
+        if val is None and (fallback or method != "dual"):
+            h = room / 16
+            g = [bound(prob, order, split=with_break(split, var, k, at + sg * h), margin=None,
+                       certify=False, solver=solver, settings=settings).dual_bound
+                 for sg in (1, -1)]
+            val, method = (g[0] - g[1]) / float(2 * h), "finite difference"
+        if val is None or not np.isfinite(val):
+            continue
+        out.append(Sensitivity(var, k, at, label, val, val / scale, unit, method))
+    return out
+
+
+def move(split: Split, sens: list[Sensitivity], step: float) -> tuple[Split, float, str] | None:
+    """Every break against its derivative: the largest |derivative| moves ``step`` of the
+    room towards its neighbour, the others in proportion (a scaled gradient step, so no
+    two breaks can cross for step < 1/2).  Positions are rounded to multiples of 1/GRID.
+    Returns (moved split, first-order predicted change of gamma*, [(Sensitivity, new
+    position)]) or None when no break moves."""
+    g_max = max((abs(s.value) for s in sens), default=0.0)
+    if not g_max > 0:
+        return None
+    new, pred, parts = split, 0.0, []
+    for s in sens:
+        lo, hi = _neighbours(split, s.var, s.index)
+        room = (s.at - lo) if s.value > 0 else (hi - s.at)
+        d = -step * float(room) * s.value / g_max
+        to = Fraction(round((float(s.at) + d) * GRID), GRID)
+        to = min(max(to, lo + Fraction(1, GRID)), hi - Fraction(1, GRID))
+        if to == s.at:
+            continue
+        new = with_break(new, s.var, s.index, to)
+        pred += s.value * float(to - s.at)
+        parts.append((s, to))
+    if not parts:
+        return None
+    return new, pred, parts
+
+
+def _describe_move(prob, origin: Split, new: Split) -> str:
+    """"move t 0.5 s -> 0.4375 s, x 0 -> 0.1": the breaks of ``new`` that differ from
+    ``origin`` (same break count per variable)."""
+    moved = []
+    for (var, _, a), (_, _, b) in zip(break_points(origin), break_points(new)):
+        if a != b:
+            name, _, old = _label(prob, var, a)[0].partition(" at ")
+            moved.append(f"{name} {old} -> {_label(prob, var, b)[0].partition(' at ')[2]}")
+    return "move " + ", ".join(moved)
+
+
+def _sens_line(step: int, sens: list[Sensitivity]) -> str:
+    if not sens:
+        return f"auto split step {step}: no break points yet"
+    how = sorted({s.method for s in sens})
+    return (f"auto split step {step}: d gamma*/d break ({', '.join(how)}): "
+            + "; ".join(f"{s.label}: {s.per_unit:+.3g}" + (f" /{s.unit}" if s.unit else "")
+                        for s in sens))
 
 
 def piece_masses(r: OrderResult) -> list[float]:
@@ -154,12 +341,15 @@ def shortlist(cands: list[tuple], tries: int) -> list[tuple]:
 def auto_split(problem, order: int, *, start: Split | None = None, target: float | None = None,
                budget: float | None = None, max_pieces: int = 16, tries: int = 3,
                solver: str = "auto", settings: dict | None = None, margin=DEFAULT_BACKOFFS,
-               progress=None) -> AutoResult:
+               rule: str = "sensitivity", moves: int = 2, progress=None) -> AutoResult:
     """Greedy split search at relaxation order ``order`` (module docstring).
 
     ``target``: stop when the certified bound is <= target (the cost's units);
-    ``budget``: stop starting new solves after this many wall seconds; ``progress``:
-    callable(str) for one line per solve.  Returns every step with its certified result.
+    ``budget``: stop starting new solves after this many wall seconds; ``rule``:
+    "sensitivity" (bisect by occupation, then move the breaks by d gamma*/d break) or
+    "occupation" (bisect only); ``moves``: move trials per step (sensitivity rule);
+    ``progress``: callable(str) for one line per solve (and per step's sensitivities).
+    Returns every step with its certified result.
     """
     if budget is not None and not (np.isfinite(budget) and budget > 0):
         raise UnknownOptionError(f"budget must be a positive number of seconds, got {budget!r}")
@@ -169,6 +359,10 @@ def auto_split(problem, order: int, *, start: Split | None = None, target: float
         raise UnknownOptionError(f"max_pieces must be an integer in 1..{MAX_PIECES}")
     if not (isinstance(tries, int) and tries >= 1):
         raise UnknownOptionError(f"tries must be an integer >= 1, got {tries!r}")
+    if rule not in RULES:
+        raise UnknownOptionError(f"rule must be one of {', '.join(RULES)}, got {rule!r}")
+    if isinstance(moves, bool) or not (isinstance(moves, int) and moves >= 0):
+        raise UnknownOptionError(f"moves must be an integer >= 0, got {moves!r}")
     say = progress or (lambda s: None)
     prob = problem.normalized if hasattr(problem, "normalized") else problem
     t_start = time.perf_counter()
@@ -180,43 +374,83 @@ def auto_split(problem, order: int, *, start: Split | None = None, target: float
         solver, why = choose_solver(SOSRelaxation(prob, order).program, settings)
         say(f"auto split: solver {solver} ({why})")
     kw = dict(solver=solver, settings=settings)
+    sensitive = rule == "sensitivity" and moves > 0
     t0 = time.perf_counter()
     r = bound(prob, order, split=split, margin=margin, certify=True, **kw)
     steps = [AutoStep(0, split, "start: " + split.describe(prob), r, time.perf_counter() - t0)]
     say(_line(steps[-1]))
     stop = ""
+
+    def spent() -> bool:
+        return budget is not None and time.perf_counter() - t_start > budget
+
+    def trial(what, new, score, kind) -> Trial:
+        t1 = time.perf_counter()
+        rt = bound(prob, order, split=new, margin=None, certify=False, **kw)
+        tr = Trial(what, new, rt.dual_bound, time.perf_counter() - t1, score, kind, rt)
+        tried.append(tr)
+        how = (f"occupation score {score:.3g}" if kind == "bisect"
+               else f"predicted change {score:+.3g}")
+        say(f"auto split step {len(steps)}: try {what} ({new.npieces} pieces, {how}): "
+            f"gamma* {rt.dual_bound:.10g} ({tr.seconds:.2f} s)")
+        return tr
+
     while True:
         cur = steps[-1]
         if target is not None and cur.certified is not None and cur.certified <= target:
             stop = f"target reached (certified {cur.certified:.10g} <= {target:g})"
             break
-        if budget is not None and time.perf_counter() - t_start > budget:
+        if spent():
             stop = f"budget spent ({time.perf_counter() - t_start:.1f} s > {budget:g} s)"
             break
         cands = candidates(prob, cur.split, cur.result, max_pieces)
-        if not cands:
+        if not cands and not (sensitive and cur.split.time + cur.split.states):
             stop = f"no refinement within {max_pieces} pieces"
             break
         t_step = time.perf_counter()
-        tried = []
+        tried: list[Trial] = []
         for score, what, new in shortlist(cands, tries):
-            if budget is not None and time.perf_counter() - t_start > budget:
+            if spent():
                 break
-            t1 = time.perf_counter()
-            rt = bound(prob, order, split=new, margin=None, certify=False, **kw)
-            tr = Trial(what, new, rt.dual_bound, time.perf_counter() - t1, score)
-            tried.append(tr)
-            say(f"auto split step {len(steps)}: try {what} ({new.npieces} pieces, occupation "
-                f"score {score:.3g}): gamma* {rt.dual_bound:.10g} ({tr.seconds:.2f} s)")
+            trial(what, new, score, "bisect")
+        ref = cur.result.dual_bound
+        ok = [t for t in tried if np.isfinite(t.gamma_star)]
+        if sensitive:
+            # move the breaks of the best so far (the kept split or its best bisection)
+            best = min(ok, key=lambda t: t.gamma_star, default=None)
+            base_split, base_r, base_what = cur.split, cur.result, ""
+            if best is not None and best.gamma_star < ref:
+                base_split, base_r, base_what = best.split, best.result, best.what + ", then "
+            origin, frac, sens = base_split, 0.25, None
+            for _ in range(moves):
+                if spent():
+                    break
+                if sens is None:  # the derivatives at the current base (once per base)
+                    sens = sensitivities(prob, order, base_split, base_r, solver=solver,
+                                         settings=settings)
+                    if base_split is cur.split:
+                        cur.sensitivity = sens
+                    say(_sens_line(len(steps), sens))
+                mv = move(base_split, sens, frac)
+                if mv is None:
+                    break
+                new, pred, _ = mv
+                tr = trial(base_what + _describe_move(prob, origin, new), new, pred, "move")
+                if np.isfinite(tr.gamma_star) and tr.gamma_star < base_r.dual_bound:
+                    base_split, base_r, sens = new, tr.result, None
+                else:
+                    frac /= 2
         ok = [t for t in tried if np.isfinite(t.gamma_star)]
         if not ok:
             stop = "budget spent" if not tried else "no trial solved"
             break
         best = min(ok, key=lambda t: t.gamma_star)
-        ref = cur.result.dual_bound
         if not best.gamma_star < ref - 1e-6 * max(1.0, abs(ref)):
-            stop = f"no refinement helps (best gamma* {best.gamma_star:.10g} vs {ref:.10g})"
+            stop = (f"no refinement{' or move' if sensitive else ''} helps (best gamma* "
+                    f"{best.gamma_star:.10g} vs {ref:.10g})")
             break
+        for t in tried:  # the trials' programs and solutions are not kept
+            t.result = None
         r = bound(prob, order, split=best.split, margin=margin, certify=True, **kw)
         steps.append(AutoStep(len(steps), best.split, best.what, r, time.perf_counter() - t_step,
                               tried))
@@ -234,5 +468,6 @@ def _line(s: AutoStep) -> str:
             f"{r.dual_bound:.10g}, certified {cb} ({s.seconds:.2f} s)")
 
 
-__all__ = ["auto_split", "AutoResult", "AutoStep", "Trial", "candidates", "piece_masses",
-           "shortlist"]
+__all__ = ["auto_split", "AutoResult", "AutoStep", "Trial", "Sensitivity", "candidates",
+           "piece_masses", "shortlist", "sensitivities", "move", "break_points", "with_break",
+           "RULES"]

@@ -90,6 +90,7 @@ def child(spec: dict) -> dict:
     from sosvv.split import make_split
 
     prob = load(spec["problem"])
+    base_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # after imports
     t0, c0, k0 = time.perf_counter(), time.process_time(), _children_cpu()
     split = spec["split"]
     out = {}
@@ -127,6 +128,7 @@ def child(spec: dict) -> dict:
         "cpu_seconds": time.process_time() - c0 + _children_cpu() - k0,
         "peak_rss_mb": max(resource.getrusage(who).ru_maxrss for who in
                            (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)) / 1024.0,
+        "base_rss_mb": base_rss,
     })
     return out
 
@@ -182,6 +184,106 @@ def table(rows: list[dict]) -> str:
     return "\n".join(out) + "\n"
 
 
+GOAL_ORDER = 5  # issue 13: the unsplit order-5 certified bound in <= 1/10 of its time and memory
+
+
+def recorded(problem: str, order: int) -> dict | None:
+    """An unsplit order too slow or too big to run here, from an earlier run's results file
+    (read, not copied): certified bound (None: not certified), gamma*, CPU s, peak MB."""
+    res = HERE / "results"
+    if problem == "cubic4" and order == 5:
+        f = "cubic4_d5_sdpa_1thread.json"
+        sv = json.loads((res / f).read_text())["rows"][0]["solves"]["sdpa"]
+        return {"certified_bound": None, "dual_bound": sv["bound"], "cpu_seconds": sv["cpu_s"],
+                "peak_rss_mb": sv["peak_mb"], "source": f,
+                "note": f"SDPA solve only ({sv['status']}), no certification run"}
+    if problem in ("f16-case1-lqr", "f16-case2-lqr") and order in (4, 5):
+        f = ("f16_reproduce_lqr_order4_clarabel.json" if order == 4
+             else "f16_reproduce_lqr_order5_sdpa.json")
+        case = int(problem[8])
+        row = next(r for r in json.loads((res / f).read_text())["rows"]
+                   if r["case"] == case and r["controller"] == "lqr")
+        return {"certified_bound": row["certified_bound"], "dual_bound": row["dual_bound"],
+                "cpu_seconds": row["cpu_seconds"], "peak_rss_mb": row["peak_rss_mb"],
+                "source": f, "note": f"checker: {row['verdict']}"}
+    return None
+
+
+def goal(rows: list[dict]) -> str:
+    """The issue's goal per problem: the unsplit order-5 certified bound (here, or recorded)
+    beside the splits, and whether a split reaches it in <= 1/10 of its CPU time and memory."""
+    out = [f"\n## The goal: the unsplit order-{GOAL_ORDER} certified bound in <= 1/10 of its time "
+           "and memory\n",
+           "Reference: the unsplit order 5 run here, else an earlier run's figures (file named); "
+           "when order 5 has no certified bound, the tightest certified unsplit order up to 5, "
+           "and the note below it compares the splits with order 5's gamma* (a solver number). "
+           "Peak MB includes about 110 MB that any run pays after its imports (Python, NumPy, "
+           "SciPy, sosvv; `base_rss_mb` in the JSON for the rows that record it), so a "
+           "1/10 memory ratio is out of reach for any reference below about 1.1 GB.\n",
+           "| problem | unsplit reference | certified | CPU s | peak MB | best split | certified "
+           "| CPU s | peak MB | CPU ratio | MB ratio | reaches it in <= 1/10 CPU and MB |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for prob in dict.fromkeys(r["problem"] for r in rows):
+        rs = [r for r in rows if r["problem"] == prob and "error" not in r]
+        flat = {r["order"]: {**r, "source": "this run"} for r in rs if r["split"] is None}
+        for d in range(3, GOAL_ORDER + 1):
+            if d not in flat and recorded(prob, d):
+                flat[d] = {**recorded(prob, d), "order": d}
+        notes = []
+        ref = flat.get(GOAL_ORDER)
+        if ref is None or ref["certified_bound"] is None:
+            if ref is not None:
+                g5 = ref
+                below = [r for r in rs if r["split"] is not None and r["certified_bound"] is not None
+                         and r["certified_bound"] <= g5["dual_bound"]]
+                c = min(below, key=lambda r: r["cpu_seconds"], default=None)
+                notes.append(f"order {GOAL_ORDER}: gamma* {_f(g5['dual_bound'], '{:.8g}')}, "
+                             f"{g5['cpu_seconds']:.1f} CPU s, {g5['peak_rss_mb']:.0f} MB, not "
+                             f"certified ({g5.get('note') or g5['checker']}; {g5['source']}); "
+                             + ("no split certifies <= it" if c is None else
+                                f"order {c['order']} x {c['pieces']} pieces certifies "
+                                f"{_f(c['certified_bound'], '{:.8g}')} <= it in "
+                                f"{c['cpu_seconds'] / g5['cpu_seconds']:.3f} of its CPU and "
+                                f"{c['peak_rss_mb'] / g5['peak_rss_mb']:.2f} of its MB"))
+            else:
+                notes.append(f"order {GOAL_ORDER}: not run (too slow or too big here) and "
+                             "no recorded figure")
+            cert = [r for d, r in flat.items() if d <= GOAL_ORDER and r["certified_bound"] is not None]
+            ref = min(cert, key=lambda r: (r["certified_bound"], -r["order"]), default=None)
+        if ref is None:
+            continue
+        splits = [r for r in rs if r["split"] is not None and r["certified_bound"] is not None]
+        best = min(splits, key=lambda r: r["certified_bound"], default=None)
+        hit = [r for r in splits if r["certified_bound"] <= ref["certified_bound"]
+               and r["cpu_seconds"] <= ref["cpu_seconds"] / 10
+               and r["peak_rss_mb"] <= ref["peak_rss_mb"] / 10]
+        reach = [r for r in splits if r["certified_bound"] <= ref["certified_bound"]]
+        if hit:
+            verdict = "yes"
+        elif reach:
+            c = min(reach, key=lambda r: r["cpu_seconds"])
+            verdict = (f"bound yes ({c['order']} x {c['pieces']} pieces, "
+                       f"{c['cpu_seconds'] / ref['cpu_seconds']:.2f} of its CPU, "
+                       f"{c['peak_rss_mb'] / ref['peak_rss_mb']:.2f} of its MB), 1/10 no")
+        else:
+            verdict = "no (no split reaches the bound)"
+        what = f"order {ref['order']} ({ref['source']})"
+        b = best or {}
+        out.append(
+            f"| {prob} | {what} | {_f(ref['certified_bound'], '{:.8g}')} | "
+            f"{ref['cpu_seconds']:.1f} | "
+            f"{ref['peak_rss_mb']:.0f} | "
+            + (f"order {b['order']}, {b['split_description']} | "
+               f"{_f(b['certified_bound'], '{:.8g}')} | "
+               f"{b['cpu_seconds']:.1f} | {b['peak_rss_mb']:.0f} | "
+               f"{b['cpu_seconds'] / ref['cpu_seconds']:.2f} | "
+               f"{b['peak_rss_mb'] / ref['peak_rss_mb']:.2f} | " if best else "- | - | - | - | - | - | ")
+            + f"{verdict} |")
+        for n in notes:
+            out.append(f"|  | {n} | | | | | | | | | | |")
+    return "\n".join(out) + "\n"
+
+
 def write(res: Path, tag: str, when: str, cmd: str, rows: list[dict], merge: bool) -> None:
     """results/<tag>.json and .md; with ``merge`` the rows replace their namesakes in the
     recorded file and the others are kept, in their order."""
@@ -208,7 +310,7 @@ def write(res: Path, tag: str, when: str, cmd: str, rows: list[dict], merge: boo
     res.mkdir(exist_ok=True)
     (res / f"{tag}.json").write_text(json.dumps({"when": when, "load": load, "runs": history,
                                                  "rows": rows}, indent=1) + "\n")
-    (res / f"{tag}.md").write_text(head + table(rows))
+    (res / f"{tag}.md").write_text(head + goal(rows) + table(rows))
 
 
 def main() -> int:

@@ -237,20 +237,31 @@ def sensitivities(prob, order: int, split: Split, r: OrderResult | None, *,
     return out
 
 
-def move(split: Split, sens: list[Sensitivity], step: float) -> tuple[Split, float, str] | None:
-    """Every break against its derivative: the largest |derivative| moves ``step`` of the
-    room towards its neighbour, the others in proportion (a scaled gradient step, so no
-    two breaks can cross for step < 1/2).  Positions are rounded to multiples of 1/GRID.
+def move(split: Split, sens: list[Sensitivity], step: float,
+         prev: list[Sensitivity] | None = None) -> tuple[Split, float, list] | None:
+    """Every break against its derivative.  With ``prev``, the derivatives at another
+    solved position of the same breaks, a break whose derivative grew with its position
+    (positive curvature: a minimum lies along it) takes the secant step -g dtheta/dg;
+    the others take a scaled gradient step: the largest |derivative| moves ``step`` of
+    the room towards its neighbour, the others in proportion.  No break moves more than
+    0.45 of its room (so no two cross); positions are rounded to multiples of 1/GRID.
     Returns (moved split, first-order predicted change of gamma*, [(Sensitivity, new
     position)]) or None when no break moves."""
     g_max = max((abs(s.value) for s in sens), default=0.0)
     if not g_max > 0:
         return None
+    before = {(p.var, p.index): p for p in prev or ()}
     new, pred, parts = split, 0.0, []
     for s in sens:
         lo, hi = _neighbours(split, s.var, s.index)
-        room = (s.at - lo) if s.value > 0 else (hi - s.at)
-        d = -step * float(room) * s.value / g_max
+        room = float((s.at - lo) if s.value > 0 else (hi - s.at))
+        d = -step * room * s.value / g_max
+        p = before.get((s.var, s.index))
+        if p is not None and p.at != s.at:
+            curv = (s.value - p.value) / float(s.at - p.at)
+            if curv > 0:
+                d = -s.value / curv
+        d = max(-0.45 * float(s.at - lo), min(0.45 * float(hi - s.at), d))
         to = Fraction(round((float(s.at) + d) * GRID), GRID)
         to = min(max(to, lo + Fraction(1, GRID)), hi - Fraction(1, GRID))
         if to == s.at:
@@ -274,11 +285,12 @@ def _describe_move(prob, origin: Split, new: Split) -> str:
     return "move " + ", ".join(moved)
 
 
-def _sens_line(step: int, sens: list[Sensitivity]) -> str:
+def _sens_line(step: int, sens: list[Sensitivity], at: bool = False) -> str:
     if not sens:
-        return f"auto split step {step}: no break points yet"
+        return f"auto split step {step}: no derivative available"
     how = sorted({s.method for s in sens})
-    return (f"auto split step {step}: d gamma*/d break ({', '.join(how)}): "
+    return (f"auto split step {step}: d gamma*/d break{' there' if at else ''} "
+            f"({', '.join(how)}): "
             + "; ".join(f"{s.label}: {s.per_unit:+.3g}" + (f" /{s.unit}" if s.unit else "")
                         for s in sens))
 
@@ -421,24 +433,33 @@ def auto_split(problem, order: int, *, start: Split | None = None, target: float
             base_split, base_r, base_what = cur.split, cur.result, ""
             if best is not None and best.gamma_star < ref:
                 base_split, base_r, base_what = best.split, best.result, best.what + ", then "
-            origin, frac, sens = base_split, 0.25, None
+            origin, frac, prev = base_split, 0.25, None
+            sens = sensitivities(prob, order, base_split, base_r, solver=solver,
+                                 settings=settings) if not spent() else []
+            if base_split is cur.split:
+                cur.sensitivity = sens
+            if sens or base_split.time or base_split.states:
+                say(_sens_line(len(steps), sens))
             for _ in range(moves):
                 if spent():
                     break
-                if sens is None:  # the derivatives at the current base (once per base)
-                    sens = sensitivities(prob, order, base_split, base_r, solver=solver,
-                                         settings=settings)
-                    if base_split is cur.split:
-                        cur.sensitivity = sens
-                    say(_sens_line(len(steps), sens))
-                mv = move(base_split, sens, frac)
+                mv = move(base_split, sens, frac, prev)
                 if mv is None:
                     break
                 new, pred, _ = mv
                 tr = trial(base_what + _describe_move(prob, origin, new), new, pred, "move")
-                if np.isfinite(tr.gamma_star) and tr.gamma_star < base_r.dual_bound:
-                    base_split, base_r, sens = new, tr.result, None
+                if not np.isfinite(tr.gamma_star):
+                    frac /= 2
+                    continue
+                # the trial's own derivatives (dual only: no extra solves), for the next
+                # move's secant or as the new base's
+                got = sensitivities(prob, order, new, tr.result, fallback=False)
+                say(_sens_line(len(steps), got, at=True))
+                if tr.gamma_star < base_r.dual_bound:
+                    prev, sens = sens, got
+                    base_split, base_r = new, tr.result
                 else:
+                    prev = got
                     frac /= 2
         ok = [t for t in tried if np.isfinite(t.gamma_star)]
         if not ok:

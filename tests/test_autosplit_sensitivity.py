@@ -82,7 +82,14 @@ def test_a_move_goes_against_the_derivative_and_lowers_the_bound():
     new, pred, parts = move(split, sens, 0.25)
     # d gamma/ds = -1/4 < 0: the break moves right by a quarter of the room to 1
     assert new.time == (Fraction(1, 4) + Fraction(3, 16),) and pred < 0
-    assert gamma_star(prob, new).dual_bound < r.dual_bound
+    r2 = gamma_star(prob, new)
+    assert r2.dual_bound < r.dual_bound
+    # with the derivatives at 1/4 (-1/4) and at 7/16 (-1/16) the secant step lands on the
+    # minimum s = 1/2 (the derivative s - 1/2 is linear)
+    sens2 = sensitivities(prob, 1, new, r2, solver="clarabel")
+    best, _, _ = move(new, sens2, 0.25, prev=sens)
+    assert best.time == (Fraction(1, 2),)
+    assert gamma_star(prob, best).dual_bound == pytest.approx(0.375, abs=1e-8)
     assert move(Split((Fraction(1, 2),), ()), [s.__class__(**{**s.__dict__, "value": 0.0})
                                                for s in sens], 0.25) is None
 

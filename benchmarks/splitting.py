@@ -56,12 +56,12 @@ RUNS = [
     ("vdp2", 5, None), ("vdp2", 3, {"time": 4}),
     ("cubic4", 3, {"time": 4}), ("cubic4", 2, {"time": 8}),
     ("f16-case1-lqr", 3, {"time": 2}), ("f16-case1-lqr", 3, {"time": 4}),
-    ("f16-case1-lqr", 3, {"states": {"alpha": 2}}),
     ("f16-case2-lqr", 2, None), ("f16-case2-lqr", 3, None),
     ("f16-case2-lqr", 2, {"time": 4}), ("f16-case2-lqr", 2, {"time": 4, "states": {"alpha": 2}}),
-    ("f16-case2-lqr", 3, {"time": 2}), ("f16-case2-lqr", 3, {"time": 4}),
-    ("vdp2", 2, "auto-sens:8"), ("cubic4", 2, "auto-sens:8"), ("f16-case1-lqr", 2, "auto-sens:8"),
-    ("vdp2", 3, "auto-sens:4"), ("f16-case2-lqr", 2, "auto-sens:8"),
+    ("vdp2", 2, "auto-sens:8"), ("f16-case1-lqr", 2, "auto-sens:8"), ("vdp2", 3, "auto-sens:4"),
+    ("f16-case2-lqr", 2, "auto-sens:8"), ("f16-case2-lqr", 3, {"time": 2}),
+    ("cubic4", 2, "auto-sens:8"),
+    ("f16-case1-lqr", 3, {"states": {"alpha": 2}}), ("f16-case2-lqr", 3, {"time": 4}),
 ]
 
 
@@ -324,7 +324,14 @@ def main() -> int:
                     help="replace the rows run in results/<tag>.json, keep the others")
     ap.add_argument("--missing", action="store_true",
                     help="run only the rows not yet in results/<tag>.json (implies --merge)")
+    ap.add_argument("--rewrite", action="store_true",
+                    help="rewrite results/<tag>.md from its .json (no runs)")
     a = ap.parse_args()
+    if a.rewrite:
+        d = json.loads((HERE / "results" / f"{a.tag}.json").read_text())
+        head = (HERE / "results" / f"{a.tag}.md").read_text().split("\n## ")[0]
+        (HERE / "results" / f"{a.tag}.md").write_text(head + goal(d["rows"]) + table(d["rows"]))
+        return 0
     if a.child:
         print(json.dumps(child(json.loads(a.child))))
         return 0

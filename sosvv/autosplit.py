@@ -466,7 +466,7 @@ def auto_split(problem, order: int, *, start: Split | None = None, target: float
             stop = "budget spent" if not tried else "no trial solved"
             break
         best = min(ok, key=lambda t: t.gamma_star)
-        if not best.gamma_star < ref - 1e-6 * max(1.0, abs(ref)):
+        if not best.gamma_star < ref - 1e-6 * abs(ref):  # relative (F-16 bounds are ~1e-5)
             stop = (f"no refinement{' or move' if sensitive else ''} helps (best gamma* "
                     f"{best.gamma_star:.10g} vs {ref:.10g})")
             break

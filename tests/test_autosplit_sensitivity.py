@@ -149,3 +149,14 @@ def test_auto_options_are_checked():
             auto_split(decay(), 1, solver="clarabel", **kw)
     with pytest.raises(UnknownOptionError, match="method"):
         sensitivities(decay(), 1, Split((Fraction(1, 2),), ()), None, method="adjoint")
+
+
+def test_the_stop_rule_is_relative_for_small_bounds():
+    """A cost a million times smaller (F-16 bounds are ~1e-5) refines the same way: the
+    'no refinement helps' test compares gamma* relatively, not against an absolute 1e-6."""
+    small = Problem(states=[x], time=t, horizon=1.0, cells=[Cell([-x])], X=Box({x: (-1, 1)}),
+                    X0=Box({x: (0.5, 1)}), terminal_cost=x**2 / 10**6, name="decay-small")
+    res = auto_split(small, 1, max_pieces=2, solver="clarabel", rule="occupation")
+    assert res.best.split.time == (Fraction(1, 2),)
+    assert TRUTH * 1e-6 <= res.best.certified < res.steps[0].certified
+    assert res.best.certified == pytest.approx(0.1640625e-6, rel=1e-2)  # abs. margins: 1e-9

@@ -206,24 +206,27 @@ def recorded(problem: str, order: int) -> dict | None:
                    if r["case"] == case and r["controller"] == "lqr")
         return {"certified_bound": row["certified_bound"], "dual_bound": row["dual_bound"],
                 "cpu_seconds": row["cpu_seconds"], "peak_rss_mb": row["peak_rss_mb"],
-                "source": f, "note": f"checker: {row['verdict']}"}
+                "source": f, "note": f"checker: {row['verdict']}",
+                "paper_bound": row.get("paper_bound")}
     return None
 
 
-def goal(rows: list[dict]) -> str:
-    """The issue's goal per problem: the unsplit order-5 certified bound (here, or recorded)
-    beside the splits, and whether a split reaches it in <= 1/10 of its CPU time and memory."""
-    out = [f"\n## The goal: the unsplit order-{GOAL_ORDER} certified bound in <= 1/10 of its time "
-           "and memory\n",
-           "Reference: the unsplit order 5 run here, else an earlier run's figures (file named); "
-           "when order 5 has no certified bound, the tightest certified unsplit order up to 5, "
-           "and the note below it compares the splits with order 5's gamma* (a solver number). "
-           "Peak MB includes about 110 MB that any run pays after its imports (Python, NumPy, "
-           "SciPy, sosvv; `base_rss_mb` in the JSON for the rows that record it), so a "
-           "1/10 memory ratio is out of reach for any reference below about 1.1 GB.\n",
-           "| problem | unsplit reference | certified | CPU s | peak MB | best split | certified "
-           "| CPU s | peak MB | CPU ratio | MB ratio | reaches it in <= 1/10 CPU and MB |",
-           "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+GOAL_COLUMNS = ["problem", "unsplit reference", "certified", "CPU s", "peak MB", "best split",
+                "split certified", "split CPU s", "split MB", "CPU ratio", "MB ratio",
+                "reaches it in <= 1/10 CPU and MB"]
+GOAL_TEXT = ("Reference: the unsplit order 5 run here, else an earlier run's figures (file named); "
+             "when order 5 has no certified bound, the tightest certified unsplit order up to 5, "
+             "and the row below it compares the splits with order 5's gamma* (a solver number). "
+             "Peak MB includes about 100 MB that any run pays after its imports (Python, NumPy, "
+             "SciPy, sosvv; `base_rss_mb` in the JSON for the rows that record it), so a "
+             "1/10 memory ratio is out of reach for any reference below about 1 GB.")
+
+
+def goal_rows(rows: list[dict]) -> list[dict]:
+    """The issue's goal per problem (GOAL_COLUMNS): the unsplit order-5 certified bound (here,
+    or recorded) beside the best split, and whether a split reaches it in <= 1/10 of its CPU
+    time and memory; a note row (only "unsplit reference") when order 5 is not certified."""
+    out = []
     for prob in dict.fromkeys(r["problem"] for r in rows):
         rs = [r for r in rows if r["problem"] == prob and "error" not in r]
         flat = {r["order"]: {**r, "source": "this run"} for r in rs if r["split"] is None}
@@ -231,12 +234,12 @@ def goal(rows: list[dict]) -> str:
             if d not in flat and recorded(prob, d):
                 flat[d] = {**recorded(prob, d), "order": d}
         notes = []
+        splits = [r for r in rs if r["split"] is not None and r["certified_bound"] is not None]
         ref = flat.get(GOAL_ORDER)
         if ref is None or ref["certified_bound"] is None:
             if ref is not None:
                 g5 = ref
-                below = [r for r in rs if r["split"] is not None and r["certified_bound"] is not None
-                         and r["certified_bound"] <= g5["dual_bound"]]
+                below = [r for r in splits if r["certified_bound"] <= g5["dual_bound"]]
                 c = min(below, key=lambda r: r["cpu_seconds"], default=None)
                 notes.append(f"order {GOAL_ORDER}: gamma* {_f(g5['dual_bound'], '{:.8g}')}, "
                              f"{g5['cpu_seconds']:.1f} CPU s, {g5['peak_rss_mb']:.0f} MB, not "
@@ -253,8 +256,13 @@ def goal(rows: list[dict]) -> str:
             ref = min(cert, key=lambda r: (r["certified_bound"], -r["order"]), default=None)
         if ref is None:
             continue
-        splits = [r for r in rs if r["split"] is not None and r["certified_bound"] is not None]
         best = min(splits, key=lambda r: r["certified_bound"], default=None)
+        paper = (recorded(prob, GOAL_ORDER) or {}).get("paper_bound")
+        if paper is not None and best is not None:
+            notes.append(f"the seed paper's order-{GOAL_ORDER} bound (its own model fit): "
+                         f"{paper:.5g}; the best split here certifies "
+                         f"{best['certified_bound']:.5g}, "
+                         + ("at least as tight" if best["certified_bound"] <= paper else "looser"))
         hit = [r for r in splits if r["certified_bound"] <= ref["certified_bound"]
                and r["cpu_seconds"] <= ref["cpu_seconds"] / 10
                and r["peak_rss_mb"] <= ref["peak_rss_mb"] / 10]
@@ -263,26 +271,37 @@ def goal(rows: list[dict]) -> str:
             verdict = "yes"
         elif reach:
             c = min(reach, key=lambda r: r["cpu_seconds"])
-            verdict = (f"bound yes ({c['order']} x {c['pieces']} pieces, "
+            verdict = (f"bound yes (order {c['order']} x {c['pieces']} pieces, "
                        f"{c['cpu_seconds'] / ref['cpu_seconds']:.2f} of its CPU, "
                        f"{c['peak_rss_mb'] / ref['peak_rss_mb']:.2f} of its MB), 1/10 no")
         else:
             verdict = "no (no split reaches the bound)"
-        what = f"order {ref['order']} ({ref['source']})"
-        b = best or {}
-        out.append(
-            f"| {prob} | {what} | {_f(ref['certified_bound'], '{:.8g}')} | "
-            f"{ref['cpu_seconds']:.1f} | "
-            f"{ref['peak_rss_mb']:.0f} | "
-            + (f"order {b['order']}, {b['split_description']} | "
-               f"{_f(b['certified_bound'], '{:.8g}')} | "
-               f"{b['cpu_seconds']:.1f} | {b['peak_rss_mb']:.0f} | "
-               f"{b['cpu_seconds'] / ref['cpu_seconds']:.2f} | "
-               f"{b['peak_rss_mb'] / ref['peak_rss_mb']:.2f} | " if best else "- | - | - | - | - | - | ")
-            + f"{verdict} |")
-        for n in notes:
-            out.append(f"|  | {n} | | | | | | | | | | |")
-    return "\n".join(out) + "\n"
+        row = {"problem": prob, "unsplit reference": f"order {ref['order']} ({ref['source']})",
+               "certified": _f(ref["certified_bound"], "{:.8g}"),
+               "CPU s": f"{ref['cpu_seconds']:.1f}", "peak MB": f"{ref['peak_rss_mb']:.0f}",
+               "reaches it in <= 1/10 CPU and MB": verdict}
+        if best:
+            auto = (" (auto, sensitivity)" if best["split"].startswith("auto-sens") else " (auto)"
+                    ) if isinstance(best["split"], str) else ""
+            row.update({"best split": f"order {best['order']}, {best['split_description']}{auto}",
+                        "split certified": _f(best["certified_bound"], "{:.8g}"),
+                        "split CPU s": f"{best['cpu_seconds']:.1f}",
+                        "split MB": f"{best['peak_rss_mb']:.0f}",
+                        "CPU ratio": f"{best['cpu_seconds'] / ref['cpu_seconds']:.2f}",
+                        "MB ratio": f"{best['peak_rss_mb'] / ref['peak_rss_mb']:.2f}"})
+        out.append(row)
+        out += [{"unsplit reference": n} for n in notes]
+    return out
+
+
+def goal(rows: list[dict]) -> str:
+    """The goal table as Markdown (results/<tag>.md)."""
+    lines = [f"\n## The goal: the unsplit order-{GOAL_ORDER} certified bound in <= 1/10 of its "
+             "time and memory\n", GOAL_TEXT + "\n",
+             "| " + " | ".join(GOAL_COLUMNS) + " |", "|" + "---|" * len(GOAL_COLUMNS)]
+    for r in goal_rows(rows):
+        lines.append("| " + " | ".join(str(r.get(c, "")) for c in GOAL_COLUMNS) + " |")
+    return "\n".join(lines) + "\n"
 
 
 def write(res: Path, tag: str, when: str, cmd: str, rows: list[dict], merge: bool) -> None:

@@ -103,6 +103,9 @@ class AutoStep:
     seconds: float  # wall time of this step (trials + certification)
     tried: list = field(default_factory=list)
     sensitivity: list | None = None  # of this step's split (rule "sensitivity"), when computed
+    # (derivatives here, derivatives at another position of the same breaks) from the moves
+    # that found this split: the next step's first move starts with a secant step
+    carry: tuple | None = field(default=None, repr=False)
 
     @property
     def certified(self) -> float | None:
@@ -434,8 +437,11 @@ def auto_split(problem, order: int, *, start: Split | None = None, target: float
             if best is not None and best.gamma_star < ref:
                 base_split, base_r, base_what = best.split, best.result, best.what + ", then "
             origin, frac, prev = base_split, 0.25, None
-            sens = sensitivities(prob, order, base_split, base_r, solver=solver,
-                                 settings=settings) if not spent() else []
+            if base_split is cur.split and cur.carry is not None:
+                sens, prev = cur.carry
+            else:
+                sens = sensitivities(prob, order, base_split, base_r, solver=solver,
+                                     settings=settings) if not spent() else []
             if base_split is cur.split:
                 cur.sensitivity = sens
             if sens or base_split.time or base_split.states:
@@ -463,7 +469,9 @@ def auto_split(problem, order: int, *, start: Split | None = None, target: float
                     frac /= 2
         ok = [t for t in tried if np.isfinite(t.gamma_star)]
         if not ok:
-            stop = "budget spent" if not tried else "no trial solved"
+            stop = ("budget spent" if spent() else "no trial solved" if tried else
+                    "no refinement within the piece limit and no move left (every break's "
+                    "next move rounds to its position)")
             break
         best = min(ok, key=lambda t: t.gamma_star)
         if not best.gamma_star < ref - 1e-6 * abs(ref):  # relative (F-16 bounds are ~1e-5)
@@ -475,6 +483,8 @@ def auto_split(problem, order: int, *, start: Split | None = None, target: float
         r = bound(prob, order, split=best.split, margin=margin, certify=True, **kw)
         steps.append(AutoStep(len(steps), best.split, best.what, r, time.perf_counter() - t_step,
                               tried))
+        if sensitive and best.kind == "move" and best.split == base_split and prev is not None:
+            steps[-1].carry = (sens, prev)
         say(_line(steps[-1]))
     out = AutoResult(order, steps, stop, time.perf_counter() - t_start)
     say(f"auto split: stopped: {stop}; best {out.best.split.describe(prob)}")

@@ -115,6 +115,11 @@ def test_auto_with_sensitivity_moves_breaks_and_beats_bisection():
     assert any("d gamma*/d break (dual): t at 0.5 s" in ln for ln in lines)
     assert any("then move t 0.5 s ->" in ln for ln in lines)
     assert any(t.kind == "move" for s in res.steps for t in s.tried)
+    # at the piece limit the search keeps moving, and a step after a kept move starts with
+    # the secant step of the two positions already solved (not a quarter-room overshoot)
+    assert len(res.steps) >= 3 and res.steps[2].tried[0].kind == "move"
+    assert abs(res.steps[2].tried[0].split.time[0] - res.steps[1].split.time[0]) < Fraction(1, 64)
+    assert res.stop.startswith("no refinement")
     for s in res.steps:  # every certified figure is the checker's, re-proved from the file
         assert s.certified is not None and s.certified >= TRUTH
         assert _proved(s.result) == pytest.approx(s.certified, rel=1e-12)

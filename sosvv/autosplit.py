@@ -39,11 +39,13 @@ no solve).  Where the dual is not available (no dual vector, or moving the break
 changes the program's structure, e.g. an obligation becomes vacuous) the fallback is
 the finite difference of two re-solves.  Each step then, after the bisection trials,
 takes the best of the kept split and its trials and tries up to ``moves`` moved
-versions of it: every break moves against its derivative, by at most ``step`` (a
-fraction, 1/4 at first) of the room to its neighbour, the largest derivative moving
-the full fraction; a move that lowers gamma* is kept (and the next one moves from
-it), one that does not halves the fraction.  When the piece limit is reached the
-search goes on with moves alone.  ``rule="occupation"`` is the search without moves.
+versions of it (:func:`move`): every break moves against its derivative, the largest
+derivative by a fraction (1/4 at first) of the room to its neighbour, the others in
+proportion, or by the secant step -g dtheta/dg where two solved positions of the same
+breaks show positive curvature; a move that lowers gamma* is kept (and the next one
+moves from it, with the derivatives of its own solve), one that does not halves the
+fraction.  When the piece limit is reached the search goes on with moves alone.
+``rule="occupation"`` is the search without moves.
 
 The best certified step is the result.  Nothing here is a proof: every figure
 reported as certified is the independent checker's (a sensitivity and a trial's gamma*

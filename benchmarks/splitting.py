@@ -61,7 +61,7 @@ RUNS = [
     ("vdp2", 2, "auto-sens:8"), ("f16-case1-lqr", 2, "auto-sens:8"), ("vdp2", 3, "auto-sens:4"),
     ("f16-case2-lqr", 2, "auto-sens:8"), ("f16-case2-lqr", 3, {"time": 2}),
     ("f16-case1-lqr", 3, {"time": 8}),
-    ("cubic4", 2, "auto-sens:8"),
+    ("cubic4", 2, "auto-sens:8"), ("f16-case2-lqr", 2, "auto:8"),
     ("f16-case1-lqr", 3, {"states": {"alpha": 2}}), ("f16-case2-lqr", 3, {"time": 4}),
 ]
 

@@ -15,8 +15,9 @@ import sympy as sp
 
 from sosvv.checker import verify_bytes, verify_file
 from sosvv.checker.box import derive_box
-from sosvv.checker.loader import load_bytes
-from sosvv.checker.verify import FROM_X0_CAP_X, claim_sentence
+from sosvv.checker import load_bytes
+from sosvv.checker.driver import claim_sentence
+from sosvv.checker.kind_bound import FROM_X0_CAP_X
 from sosvv.errors import X0OutsideXError
 from sosvv.format import sha256_of
 from sosvv.model import Box, Cell, Problem, Semialgebraic

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-import sosvv.checker
+import sosvv.checker.driver
 from sosvv.checker import verify_file
 from sosvv.checker.cli import main as verify_main
 from sosvv.checker.outcomes import BOUND_CLAIMS
@@ -75,14 +75,14 @@ def test_valid_certificates_are_proved_at_a_and_b(path, monkeypatch):
             assert lv.figures and lv.gamma_proved is None
     # `sosvv verify FILE` exits 0; the checker is deterministic, so the CLI is handed
     # the report just computed instead of checking the same file a second time
-    real = sosvv.checker.verify_file
+    real = sosvv.checker.driver.verify_file  # where the checker's CLI looks it up
 
     def same_report(f, levels=("A", "B"), **kw):
         if Path(f) == path and tuple(levels) == ("A", "B"):
             return r
         return real(f, levels, **kw)
 
-    monkeypatch.setattr(sosvv.checker, "verify_file", same_report)
+    monkeypatch.setattr(sosvv.checker.driver, "verify_file", same_report)
     assert verify_main([str(path)]) == 0
 
 

@@ -11,6 +11,7 @@ from types import SimpleNamespace
 import pytest
 
 from sosvv.checker import coverage as C
+from sosvv.checker.kinds import KINDS
 
 T, Z1, Z2 = 0, 1, 2
 
@@ -57,7 +58,8 @@ def between(var, lo, hi, nvars=2):
 
 
 def check(regions, **kw):
-    return C.check_coverage(problem(regions, **kw))
+    prob = problem(regions, **kw)  # tau's domain is the kind's (its registry entry's timeless)
+    return C.check_coverage(prob, KINDS[prob.kind].timeless(prob))
 
 
 # --- planted layouts -------------------------------------------------------------

@@ -31,22 +31,29 @@ def _from_module(node: ast.ImportFrom, pkg: str) -> str:
     return ".".join(base + ([node.module] if node.module else []))
 
 
-def _imports(path: Path, modname: str) -> set[str]:
-    """Every sosvv module that ``path`` imports (absolute or relative, any depth)."""
+def _import_statements(path: Path, modname: str):
+    """(module, names) of every import anywhere in ``path`` (module level or inside a
+    function), relative ones resolved: names is None for ``import X`` (and for a call of
+    ``__import__``, module ``<dynamic import>``), the imported names for ``from X import``."""
     tree = ast.parse(path.read_text("utf-8"))
     pkg = modname if path.name == "__init__.py" else modname.rpartition(".")[0]
-    out = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
-            out.update(a.name for a in node.names)
+            yield from ((a.name, None) for a in node.names)
         elif isinstance(node, ast.ImportFrom):
-            mod = _from_module(node, pkg)
-            out.add(mod)
-            for a in node.names:  # "from sosvv import format" imports sosvv.format
-                if _module_file(f"{mod}.{a.name}") is not None:
-                    out.add(f"{mod}.{a.name}")
+            yield _from_module(node, pkg), [a.name for a in node.names]
         elif isinstance(node, ast.Call) and getattr(node.func, "id", "") == "__import__":
-            out.add("<dynamic import>")
+            yield "<dynamic import>", None
+
+
+def _imports(path: Path, modname: str) -> set[str]:
+    """Every sosvv module that ``path`` imports (absolute or relative, any depth)."""
+    out = set()
+    for mod, names in _import_statements(path, modname):
+        out.add(mod)
+        for name in names or ():  # "from sosvv import format" imports sosvv.format
+            if _module_file(f"{mod}.{name}") is not None:
+                out.add(f"{mod}.{name}")
     return {m for m in out if m == "sosvv" or m.startswith(("sosvv.", "<"))}
 
 
@@ -155,3 +162,83 @@ def test_builder_walker_catches_a_private_import(tmp_path):
     assert ("sosvv.checker.report", None) in used
     assert _offending(used, {"verify_file"}) == [
         "sosvv.checker.verify.NO_TRAJECTORY_STAYS", "sosvv.checker._malformed", "sosvv.checker.report"]
+
+
+# --- no import circle inside the checker ------------------------------------------------
+
+CHECKER = ROOT / "checker"
+
+
+def _package_edges(path: Path, modname: str, modules: set[str]) -> set[str]:
+    """The modules among ``modules`` (dotted names) that ``path`` imports, at module level
+    or inside a function.  ``from . import x`` names the submodule x when there is one,
+    else the package's ``__init__``; the implicit import of a parent package is no edge."""
+    out = set()
+    for mod, names in _import_statements(path, modname):
+        subs = [f"{mod}.{n}" for n in names or () if f"{mod}.{n}" in modules]
+        out.update(subs)
+        if names is None or len(subs) < len(names):  # a name defined in ``mod`` itself
+            out.add(mod)
+    return (out & modules) - {modname}
+
+
+def _package_graph(folder: Path = CHECKER, package: str = "sosvv.checker") -> dict[str, set[str]]:
+    """module -> the modules of the same package it imports (``folder``'s *.py files)."""
+    files = {(package if p.name == "__init__.py" else f"{package}.{p.stem}"): p
+             for p in sorted(folder.glob("*.py"))}
+    return {m: _package_edges(p, m, set(files)) for m, p in files.items()}
+
+
+def _cycle(graph: dict[str, set[str]]) -> list[str] | None:
+    """One import circle of ``graph`` (the modules round it, the first repeated at the
+    end), or None."""
+    state: dict[str, int] = {}  # 1 on the current path, 2 done
+    path: list[str] = []
+
+    def visit(m: str) -> list[str] | None:
+        state[m] = 1
+        path.append(m)
+        for d in sorted(graph.get(m, ())):
+            if state.get(d) == 1:
+                return path[path.index(d):] + [d]
+            if d not in state:
+                found = visit(d)
+                if found:
+                    return found
+        path.pop()
+        state[m] = 2
+        return None
+
+    for m in sorted(graph):
+        if m not in state:
+            found = visit(m)
+            if found:
+                return found
+    return None
+
+
+def test_the_checker_has_no_import_circle():
+    """The checker's modules form layers: no module imports one that imports it back,
+    directly or round a longer circle, counting the imports inside functions too (a
+    lazy import hides a circle from Python, not from a reader)."""
+    graph = _package_graph()
+    assert len(graph) >= 15 and "sosvv.checker.loader" in graph["sosvv.checker.kind_peak"]
+    circle = _cycle(graph)
+    assert circle is None, "import circle in the checker: " + " -> ".join(circle)
+
+
+def test_the_circle_walker_sees_a_lazy_circle(tmp_path):
+    """A function-level import that closes a circle is found (through ``from . import``
+    and through the package's ``__init__``); downward ones are not."""
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("from .a import f\n")
+    (pkg / "a.py").write_text("from . import b\n\ndef f():\n    return b.g()\n")
+    (pkg / "b.py").write_text("def g():\n    from .a import f  # closes a -> b -> a\n    return f\n")
+    assert _cycle(_package_graph(pkg, "pkg")) == ["pkg.a", "pkg.b", "pkg.a"]
+    (pkg / "b.py").write_text("def g():\n    from . import f  # the package: pkg -> a -> b -> pkg\n")
+    assert _cycle(_package_graph(pkg, "pkg")) == ["pkg", "pkg.a", "pkg.b", "pkg"]
+    (pkg / "b.py").write_text("def g():\n    from . import c\n    return c\n")
+    (pkg / "c.py").write_text("X = 1\n")
+    assert _package_graph(pkg, "pkg")["pkg.b"] == {"pkg.c"}
+    assert _cycle(_package_graph(pkg, "pkg")) is None

@@ -141,7 +141,7 @@ def test_the_checker_dispatches_every_per_kind_step_through_its_registry(monkeyp
     assert r.proved and r.conclusions == ["planted conclusion"] and seen == [5]
     assert "planted simulation" in json.dumps(r.level("C").details)
     monkeypatch.setitem(CHECKER_KINDS, fmt.PROBLEM_KIND, dataclasses.replace(
-        entry, checks=lambda cert: ["planted problem-level condition"]))
+        entry, checks=lambda cert, timeless: ["planted problem-level condition"]))
     r = verify_file(path, levels=("A", "B"))
     assert not r.proved and "planted problem-level condition" in r.message
     barrier = ROOT / "certificates" / "valid" / "piecewise2-barrier-d2.json"  # B depends on tau

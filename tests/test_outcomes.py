@@ -88,13 +88,13 @@ def _boom(*a, **k):
 
 def test_an_internal_error_exits_3_from_sosvv_and_from_sosvv_verify(monkeypatch, capsys):
     """One exit-code policy: a bug is 3 whichever entry point met it, never 2 (bad input)."""
-    import sosvv.checker as checker
     import sosvv.checker.cli as ccli
+    import sosvv.checker.driver as driver
     import sosvv.cli as cli
     from sosvv.checker import ExitCode
 
     f = str(VALID / "cubic1d-d3.json")
-    monkeypatch.setattr(checker, "verify_file", _boom)  # a bug while checking one file
+    monkeypatch.setattr(driver, "verify_file", _boom)  # a bug while checking one file
     assert cli.main(["verify", f]) == ExitCode.INTERNAL == 3
     out = capsys.readouterr().out
     assert "INTERNAL-ERROR" in out and "planted checker bug" in out
@@ -115,7 +115,7 @@ def test_the_float_and_exact_cost_floors_agree(name, source):
     c0 - sum |c - c0| of phi on X's box [-1, 1]^n, when there is no running cost."""
     from sosvv.bound import _cost_floor
     from sosvv.checker import load_file
-    from sosvv.checker.verify import cost_floor
+    from sosvv.checker.kind_bound import cost_floor
     from sosvv.problemfile import load_problem
 
     problem, _ = load_problem(VALID.parent.parent / "examples" / f"{source}.toml")
@@ -133,7 +133,7 @@ def test_the_cost_floors_agree_on_a_planted_cost():
 
     from sosvv.bound import _cost_floor
     from sosvv.checker import load_bytes
-    from sosvv.checker.verify import cost_floor
+    from sosvv.checker.kind_bound import cost_floor
     from sosvv.model import Box, Cell, Problem
 
     t, x, y = sp.symbols("t x y")

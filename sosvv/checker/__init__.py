@@ -38,15 +38,13 @@ entries, checking time and memory) are enforced while loading and checking:
 
 from __future__ import annotations
 
-import os
-from collections.abc import Sequence
-
 from . import limits
 from .errors import CheckerError, MalformedCertificate
-from .loader import Certificate, load_bytes, load_document, load_file
+from .driver import load_bytes, load_document, load_file, verify_bytes, verify_certificate, verify_file
+from .loader import Certificate
 from .outcomes import EXIT_CODES, Category, ClaimCode, Conclusion, ConclusionCode, ExitCode, Status
 from .report import LevelReport, ObligationResult, Report, escape
-from .verify import LEVELS, verify_certificate
+from .verify import LEVELS
 
 
 def implied_box(polys, nvars: int) -> list:
@@ -61,49 +59,11 @@ def implied_box(polys, nvars: int) -> list:
     return derive_box([from_terms(terms) for terms in polys], nvars)
 
 
-def _malformed(file: str, e: MalformedCertificate) -> Report:
-    return Report(file=file, category=Category.MALFORMED, message=str(e), malformed_path=e.path)
-
-
 def add_verify_parser(subparsers):
     """Add the ``verify`` subcommand to an argparse ``subparsers`` (see :mod:`.cli`)."""
     from .cli import add_verify_parser as add
 
     return add(subparsers)
-
-
-def verify_file(
-    path: str | os.PathLike,
-    levels: Sequence[str] = ("A", "B"),
-    *,
-    samples: int = 200,
-    seed: int = 0,
-) -> Report:
-    """Load and verify one file (levels A and B by default; C with ``samples``
-    random points and ``seed``); a malformed file gives a ``malformed`` report."""
-    try:
-        with limits.time_budget():
-            cert = load_file(path)
-            return verify_certificate(cert, levels, samples=samples, seed=seed, file=str(path))
-    except MalformedCertificate as e:  # LimitExceeded included
-        return _malformed(str(path), e)
-
-
-def verify_bytes(
-    data: bytes,
-    levels: Sequence[str] = ("A", "B"),
-    *,
-    samples: int = 200,
-    seed: int = 0,
-    file: str = "<bytes>",
-) -> Report:
-    """:func:`verify_file` for a certificate held in memory (``file`` names it in the report)."""
-    try:
-        with limits.time_budget():
-            cert = load_bytes(data)
-            return verify_certificate(cert, levels, samples=samples, seed=seed, file=file)
-    except MalformedCertificate as e:  # LimitExceeded included
-        return _malformed(file, e)
 
 
 __all__ = [

@@ -211,7 +211,7 @@ def _apply_pin(
 def run_verify(args: argparse.Namespace, out=None) -> int:
     """``sosvv verify``: check every file (directories searched), apply the lock
     file's pins, print text or JSON (and JUnit), return the worst exit code."""
-    from . import verify_file
+    from .driver import verify_file
 
     out = out or sys.stdout
     try:

@@ -341,20 +341,17 @@ def _key_range(key, doms) -> tuple[Fraction | None, Fraction | None]:
     return -bound, bound
 
 
-def _time_domain(prob) -> tuple[Fraction, Fraction | None]:
+def _time_domain(timeless: bool) -> tuple[Fraction, Fraction | None]:
     """tau's domain: [0, 1], or [0, inf) when the kind's claim is for all time."""
-    from .kinds import KINDS  # the registry imports the modules that import this one
-
-    timeless = KINDS[prob.kind].timeless(prob)
     return (Fraction(0), None) if timeless else (Fraction(0), Fraction(1))
 
 
-def _domains(prob) -> list[tuple[Fraction | None, Fraction | None]]:
+def _domains(prob, timeless: bool) -> list[tuple[Fraction | None, Fraction | None]]:
     box = derive_box(prob.X, prob.nvars)
     doms: list[tuple[Fraction | None, Fraction | None]] = [
         (None, None) if b is None else (b[0], b[1]) for b in box
     ]
-    doms[0] = _time_domain(prob)
+    doms[0] = _time_domain(timeless)
     return doms
 
 
@@ -393,16 +390,19 @@ def _fmt_point(p) -> str:
     return "(" + ", ".join(f"{x:.6g}" for x in p) + ")"
 
 
-def domain_text(prob) -> str:
+def domain_text(timeless: bool) -> str:
     """The domain the cells must cover, in words: ``X x [0, T]`` or ``X``."""
-    return "X x [0, T]" if _time_domain(prob)[1] is not None else "X"
+    return "X" if timeless else "X x [0, T]"
 
 
-def check_coverage(prob) -> Coverage:
+def check_coverage(prob, timeless: bool) -> Coverage:
     """Decide exactly whether the cells' closed regions cover the box of X
-    times the time interval (see the module docstring)."""
+    times the time interval (see the module docstring); ``timeless``: the
+    kind's claim is for all time (its registry entry's ``timeless``), so tau
+    ranges over [0, inf)."""
     n = prob.nvars
-    doms = _domains(prob)
+    doms = _domains(prob, timeless)
+    where = domain_text(timeless)
     names = prob.variables
     # per cell: list of (var, dense) constraints, or None (not decided). A constraint in
     # several variables, c0 + a w with w its own non-constant part, is a constraint on a
@@ -441,7 +441,7 @@ def check_coverage(prob) -> Coverage:
             if len(L) - 1 > MAX_DEGREE:
                 return Coverage(
                     UNDECIDED,
-                    f"coverage of {domain_text(prob)} not decided: the region constraints in "
+                    f"coverage of {where} not decided: the region constraints in "
                     f"{names[var]} have more than {MAX_DEGREE} roots in all",
                     skipped_cells=tuple(skipped),
                 )
@@ -450,7 +450,7 @@ def check_coverage(prob) -> Coverage:
         except TooBig as e:
             return Coverage(
                 UNDECIDED,
-                f"coverage of {domain_text(prob)} not decided: {e}",
+                f"coverage of {where} not decided: {e}",
                 skipped_cells=tuple(skipped),
             )
     order = sorted(var_pieces)
@@ -503,7 +503,7 @@ def check_coverage(prob) -> Coverage:
     except TooBig as e:
         return Coverage(
             UNDECIDED,
-            f"coverage of {domain_text(prob)} not decided: {e}",
+            f"coverage of {where} not decided: {e}",
             skipped_cells=tuple(skipped),
         )
     why_skip = ""
@@ -516,7 +516,7 @@ def check_coverage(prob) -> Coverage:
     if covered:
         return Coverage(
             PROVED,
-            f"{domain_text(prob)} covered by the {len(prob.cells)} cell(s): proved "
+            f"{where} covered by the {len(prob.cells)} cell(s): proved "
             f"(exact, {total} grid piece(s)){why_skip}",
             pieces=total,
             skipped_cells=tuple(skipped),
@@ -534,14 +534,14 @@ def check_coverage(prob) -> Coverage:
     point_t = tuple(point)
     user = _user_point(prob, point_t)
     msg = (
-        f"the cells do not cover {domain_text(prob)} (coverage not proved): no cell's region "
+        f"the cells do not cover {where} (coverage not proved): no cell's region "
         f"contains normalised ({', '.join(names)}) = {_fmt_point(point_t)}"
     )
     if user is not None:
         msg += f" (in the file's units {_fmt_user(prob, user)})"
     if derived:
         msg = (
-            f"coverage of {domain_text(prob)} not proved: the cells' constraints in several "
+            f"coverage of {where} not proved: the cells' constraints in several "
             "variables, decided through each one's own polynomial as a variable, leave a gap "
             f"near normalised ({', '.join(names)}) = {_fmt_point(point_t)}"
             + (f" (in the file's units {_fmt_user(prob, user)})" if user is not None else "")

@@ -188,15 +188,15 @@ def _json_int(text: str):
     return int(text) if len(text) <= 30 else _Bare(text)
 
 
-def load_file(path: str | os.PathLike) -> Certificate:
+def load_file(path: str | os.PathLike, registry) -> Certificate:
     """Read, parse and validate a certificate file (regular files only, within
-    the limits of :mod:`sosvv.checker.limits`)."""
-    return load_bytes(limits.read_regular(path))
+    the limits of :mod:`sosvv.checker.limits`); ``registry`` as in :func:`load_document`."""
+    return load_bytes(limits.read_regular(path), registry)
 
 
-def load_bytes(data: bytes) -> Certificate:
+def load_bytes(data: bytes, registry) -> Certificate:
     """Load a certificate from bytes (strict JSON, then the schema); raises MalformedCertificate."""
-    return load_document(parse_json_bytes(data))
+    return load_document(parse_json_bytes(data), registry)
 
 
 # --- the validator ---------------------------------------------------------
@@ -330,7 +330,7 @@ def _scale_entry(v: Any, path: str) -> dict:
     return d
 
 
-def _problem(v: Any) -> Problem:
+def _problem(v: Any, registry) -> Problem:
     P = "problem"
     if not isinstance(v, dict):
         raise MalformedCertificate(P, f"expected an object, got {_describe(v)}")
@@ -408,10 +408,8 @@ def _problem(v: Any) -> Problem:
             )
         )
     claim = _obj(d["claim"], P + ".claim", fmt.KIND_CLAIM_KEYS[kind])
-    from .kinds import KINDS  # the kind's own claim fields (the registry imports this module)
-
     fields = {"terminal_cost": {}, "bound": None, "form": None, "horizon_kind": None}
-    fields.update(KINDS[kind].load_claim(d, claim, nvars, XU))
+    fields.update(registry[kind].load_claim(d, claim, nvars, XU))  # the kind's own claim fields
     phi, bound, form, hkind = (fields.pop(k) for k in ("terminal_cost", "bound", "form",
                                                        "horizon_kind"))
     _check_scaling(sc, horizon, X, nvars)
@@ -433,29 +431,6 @@ def _problem(v: Any) -> Problem:
         horizon_kind=hkind,
         extra=fields,  # the kind's own further fields (peak_bound: "observable")
     )
-
-
-def bound_claim(d: dict, claim: dict, nvars: int, XU) -> dict:
-    """terminal_cost_bound: the terminal cost phi and the claimed bound."""
-    return {"terminal_cost": _poly(d["terminal_cost"], "problem.terminal_cost", nvars, True),
-            "bound": parse_number(claim["bound"], "problem.claim.bound")}
-
-
-def barrier_claim(d: dict, claim: dict, nvars: int, XU) -> dict:
-    """barrier_safety: the form (stay_in_X / avoid_XU, which needs XU) and the horizon."""
-    form, hkind = claim["form"], claim["horizon"]
-    if form not in fmt.BARRIER_FORMS:
-        raise MalformedCertificate("problem.claim.form", f"unknown form {form!r}")
-    if hkind not in fmt.BARRIER_HORIZONS:
-        raise MalformedCertificate("problem.claim.horizon", f"unknown horizon {hkind!r}")
-    if form == "avoid_XU" and XU is None:
-        raise MalformedCertificate("problem.sets.XU", "the avoid_XU form needs XU")
-    return {"form": form, "horizon_kind": hkind}
-
-
-def lyapunov_claim(d: dict, claim: dict, nvars: int, XU) -> dict:
-    """lyapunov: the claim has no fields beyond its statement."""
-    return {}
 
 
 def _with_optional(v: Any, keys: tuple[str, ...], optional: tuple[str, ...]) -> tuple[str, ...]:
@@ -609,13 +584,11 @@ def _vertex(v: Any, path: str, prob: Problem) -> tuple[int, ...]:
     return tuple(out)
 
 
-def _certificate(v: Any, prob: Problem):
-    from .kinds import KINDS  # the kind's optional keys (the registry imports this module)
-
+def _certificate(v: Any, prob: Problem, registry):
     C = "certificate"
     kind = prob.kind
     d = _obj(v, C, _with_optional(v, fmt.KIND_CERTIFICATE_KEYS[kind],
-                                  KINDS[kind].certificate_optional_keys))
+                                  registry[kind].certificate_optional_keys))
     fkey = fmt.KIND_FUNCTION_KEY[kind]
     vf = _poly(d[fkey], f"{C}.{fkey}", prob.nvars)
     pieces = _pieces(d["pieces"], C + ".pieces", prob.nvars) if "pieces" in d else ()
@@ -683,20 +656,23 @@ def _pieces(v: Any, path: str, nvars: int) -> tuple[Piece, ...]:
     return tuple(out)
 
 
-def load_document(doc: Any) -> Certificate:
-    """Validate an already-parsed JSON document (see :func:`parse_json_bytes`)."""
+def load_document(doc: Any, registry) -> Certificate:
+    """Validate an already-parsed JSON document (see :func:`parse_json_bytes`); ``registry``
+    maps ``problem.kind`` to its entry (:data:`sosvv.checker.kinds.KINDS`, passed down by
+    the driver :mod:`sosvv.checker.driver`): the kind's ``load_claim`` and optional
+    certificate keys."""
     with limits.document():
-        return _load_document(doc)
+        return _load_document(doc, registry)
 
 
-def _load_document(doc: Any) -> Certificate:
+def _load_document(doc: Any, registry) -> Certificate:
     top = _obj(doc, "", fmt.TOP_KEYS)
     if top["format"] != fmt.FORMAT_NAME:
         raise MalformedCertificate("format", f"expected {fmt.FORMAT_NAME!r}")
     if isinstance(top["version"], bool) or top["version"] != fmt.FORMAT_VERSION:
         raise MalformedCertificate("version", f"unsupported version {top['version']!r}")
-    prob = _problem(top["problem"])
-    gamma, vf, obls, params, pieces = _certificate(top["certificate"], prob)
+    prob = _problem(top["problem"], registry)
+    gamma, vf, obls, params, pieces = _certificate(top["certificate"], prob, registry)
     solver = top["solver"]
     if not isinstance(solver, dict):
         raise MalformedCertificate("solver", f"expected an object, got {_describe(solver)}")

@@ -97,52 +97,6 @@ def squared_norm(nvars: int) -> Poly:
     return {_unit(nvars, i, 2): Fraction(1) for i in range(1, nvars)}
 
 
-def derive_terminal(cert: Certificate) -> list[DerivedObligation]:
-    """terminal_cost_bound obligations: ``gamma - v(0, z)`` on X0 (initial),
-    ``v(1, z) - phi(z)`` on X (XT) (terminal), and per cell
-    ``-(dv/dtau + grad v . f_j) - h_j`` on [0, 1] x X_j (cell j); a split
-    certificate (``pieces``) has its own per-piece obligations and gluing
-    (:func:`sosvv.checker.gluing.derive_split`)."""
-    if cert.pieces:
-        from .gluing import derive_split
-
-        return derive_split(cert)
-    prob = cert.problem
-    n = prob.nvars
-    v = cert.value_function
-    out = []
-    init = P.sub(P.constant(cert.gamma, n), P.substitute_value(v, 0, 0))
-    out.append(
-        DerivedObligation(
-            "initial", None, "initial", init,
-            {("X0", k): g for k, g in enumerate(prob.X0)}, prob.X0, True, n,
-            fixed=((0, 0.0),),
-        )
-    )  # fmt: skip
-    tset_name, tset = ("XT", prob.XT) if prob.XT is not None else ("X", prob.X)
-    term = P.sub(P.substitute_value(v, 0, 1), prob.terminal_cost)
-    out.append(
-        DerivedObligation(
-            "terminal", None, "terminal", term,
-            {(tset_name, k): g for k, g in enumerate(tset)}, tset, True, n,
-            fixed=((0, 1.0),),
-        )
-    )  # fmt: skip
-    tc = time_constraint(n)
-    for j, cell in enumerate(prob.cells):
-        for vx, field in robust_fields(cell, n):
-            lie = P.lie_derivative(v, field)
-            target = P.sub(P.scale(lie, -1), cell.running_cost)
-            label = f"cell {j}" if vx is None else f"cell {j} vertex {list(vx)}"
-            out.append(
-                DerivedObligation(
-                    "cell", j, label, target, _cell_constraints(prob, j, tc),
-                    ((tc,) if tc else ()) + prob.X + cell.region, False, n, vertex=vx,
-                )
-            )  # fmt: skip
-    return out
-
-
 def robust_fields(cell, n: int):
     """(vertex, field) pairs of a cell: [(None, dynamics)] for a polynomial cell (or every
     eps 0); else one per vertex sigma of W = prod [-eps_i, eps_i] (sigma_i = +-1 where
@@ -211,85 +165,6 @@ def _faces(prob, target_of, tc: Poly | None, extra_forbidden: tuple[int, ...],
                     fixed=((var, float(side)),), optional=i in optional_states,
                 )
             )  # fmt: skip
-    return out
-
-
-def derive_barrier(cert: Certificate) -> list[DerivedObligation]:
-    """barrier_safety obligations: ``-B(0, z)`` on X0, ``-(dB/dtau + grad B . f_j) -
-    kappa B`` per cell, and ``B - eps`` on each face (stay_in_X) or on XU (avoid_XU)."""
-    prob = cert.problem
-    n = prob.nvars
-    B = cert.value_function
-    eps = cert.params["epsilon"]
-    kappa = cert.params["decay"]
-    finite = prob.horizon_kind == "finite"
-    tc = time_constraint(n) if finite else None
-    no_tau = () if finite else (0,)
-    out = [
-        DerivedObligation(
-            "initial", None, "initial", P.scale(P.substitute_value(B, 0, 0), -1),
-            {("X0", k): g for k, g in enumerate(prob.X0)}, prob.X0, not finite, n,
-            fixed=((0, 0.0),),
-        )
-    ]  # fmt: skip
-    for j, cell in enumerate(prob.cells):
-        for vx, field in robust_fields(cell, n):
-            lie = P.lie_derivative(B, field)
-            target = P.scale(P.add(lie, P.scale(B, kappa)), -1)
-            label = f"cell {j}" if vx is None else f"cell {j} vertex {list(vx)}"
-            out.append(
-                DerivedObligation(
-                    "cell", j, label, target, _cell_constraints(prob, j, tc),
-                    ((tc,) if tc else ()) + prob.X + cell.region, not finite, n, vertex=vx,
-                )
-            )  # fmt: skip
-    minus_eps = P.constant(-eps, n)
-    if prob.form == "stay_in_X":
-        out += _faces(
-            prob, lambda var, side: P.add(P.substitute_value(B, var, side), minus_eps), tc, no_tau,
-            constant_states(prob),
-        )
-    else:
-        out.append(
-            DerivedObligation(
-                "unsafe", None, "unsafe", P.add(B, minus_eps),
-                ({(fmt.TIME_SET, None): tc} if tc else {})
-                | {("XU", k): g for k, g in enumerate(prob.XU or ())},
-                ((tc,) if tc else ()) + (prob.XU or ()), not finite, n,
-            )
-        )  # fmt: skip
-    return out
-
-
-def derive_lyapunov(cert: Certificate) -> list[DerivedObligation]:
-    """lyapunov obligations: ``V - eps |z|^2`` on X (positive), ``-grad V . f_j -
-    eps |z|^2`` per cell, and ``V|face - level`` on each face."""
-    prob = cert.problem
-    n = prob.nvars
-    V = cert.value_function
-    eps = cert.params["epsilon"]
-    level = cert.params["level"]
-    eps_norm = P.scale(squared_norm(n), eps)
-    out = [
-        DerivedObligation(
-            "positive", None, "positive", P.sub(V, eps_norm),
-            {("X", k): g for k, g in enumerate(prob.X)}, prob.X, True, n,
-            no_constant_basis=True, charge=QUADRATIC_CHARGE,
-        )
-    ]  # fmt: skip
-    for j, cell in enumerate(prob.cells):
-        grad = P.lie_derivative(V, cell.dynamics)  # V has no tau: dV/dtau = 0
-        out.append(
-            DerivedObligation(
-                "cell", j, f"cell {j}", P.sub(P.scale(grad, -1), eps_norm),
-                _cell_constraints(prob, j, None), prob.X + cell.region, True, n,
-                no_constant_basis=True, charge=QUADRATIC_CHARGE,
-            )
-        )  # fmt: skip
-    minus_level = P.constant(-level, n)
-    out += _faces(
-        prob, lambda var, side: P.add(P.substitute_value(V, var, side), minus_level), None, (0,)
-    )
     return out
 
 
@@ -364,24 +239,15 @@ def _involves_time(p: Poly) -> bool:
     return any(e[0] for e in p)
 
 
-def problem_level_problems(cert: Certificate) -> list[str]:
-    """Conditions of the claim that concern the whole problem: the ``checks`` of its
-    kind's entry in :data:`sosvv.checker.kinds.KINDS` (none for a cost bound)."""
-    from .kinds import KINDS  # the registry imports this module
-
-    return KINDS[cert.problem.kind].checks(cert)
-
-
-def _feasibility_checks(cert: Certificate, what: str) -> list[str]:
+def _feasibility_checks(cert: Certificate, what: str, timeless: bool) -> list[str]:
     """What the barrier and Lyapunov kinds share: epsilon > 0, and nothing depends on
-    time when the claim is for all time (``what`` names why, in the messages)."""
-    from .kinds import KINDS
-
+    time when the claim is for all time (``timeless``, the kind's entry says; ``what``
+    names why, in the messages)."""
     prob = cert.problem
     out = []
     if cert.params["epsilon"] <= 0:
         out.append("epsilon must be positive")
-    if KINDS[prob.kind].timeless(prob):
+    if timeless:
         if _involves_time(cert.value_function):
             out.append(f"the certified function involves time ({what})")
         for j, c in enumerate(prob.cells):
@@ -390,34 +256,3 @@ def _feasibility_checks(cert: Certificate, what: str) -> list[str]:
     return out
 
 
-def barrier_checks(cert: Certificate) -> list[str]:
-    """A barrier's problem-level conditions: epsilon > 0; decay kappa >= 0 (> 0 for an
-    infinite horizon, which must not involve time); the stay_in_X form needs X to be
-    exactly the box ``1 - z_i^2 >= 0`` and X0 shown inside it."""
-    prob = cert.problem
-    n = prob.nvars
-    out = _feasibility_checks(cert, "an infinite horizon")
-    kappa = cert.params["decay"]
-    if kappa < 0 or (prob.horizon_kind == "infinite" and kappa <= 0):
-        out.append("decay must be >= 0 (> 0 for an infinite horizon)")
-    if prob.form == "stay_in_X":
-        if not _is_box(prob.X, n):
-            out.append("the stay_in_X form needs X to be exactly the box 1 - z_i^2 >= 0")
-        box = derive_box(prob.X0, n)
-        if not all(b is not None and -1 <= b[0] and b[1] <= 1 for b in box[1:]):
-            out.append("X0 is not shown to lie inside X (its inequalities imply no such box)")
-    return out
-
-
-def lyapunov_checks(cert: Certificate) -> list[str]:
-    """A Lyapunov file's problem-level conditions: epsilon > 0; nothing depends on time;
-    X is exactly the box ``1 - z_i^2 >= 0``; every monomial of V has degree >= 2
-    (``V(0) = 0`` and ``V >= eps |z|^2``)."""
-    prob = cert.problem
-    out = _feasibility_checks(cert, "the Lyapunov kind")
-    if not _is_box(prob.X, prob.nvars):
-        out.append("the Lyapunov kind needs X to be exactly the box 1 - z_i^2 >= 0 "
-                   "(the faces bound only the box's boundary)")  # fmt: skip
-    if any(sum(e) < 2 for e in cert.value_function):
-        out.append("V has a monomial of degree < 2 (V(0) = 0 and V >= eps |z|^2 need >= 2)")
-    return out

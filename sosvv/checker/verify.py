@@ -37,12 +37,11 @@ from .obligations import (
     QUADRATIC_CHARGE,
     DerivedObligation,
     match,
-    problem_level_problems,
     structural_problems,
 )
 from .psd import psd_exact_or_ball, rump_posdef, unpack
-from .outcomes import Category, ClaimCode, Conclusion, ConclusionCode, Status
-from .report import INCONCLUSIVE, PROVED, REFUTED, LevelReport, ObligationResult, Report
+from .outcomes import Status
+from .report import INCONCLUSIVE, PROVED, REFUTED, LevelReport, ObligationResult
 
 LEVELS = ("A", "B", "C")
 
@@ -226,17 +225,19 @@ class Analysis:
     structural: dict  # index into pairs -> list[str]
     seconds: float
     coverage: Coverage | None = None  # exact: the cells cover X x [0, 1] (shared by A and B)
+    entry: object = None  # the kind's registry entry (sosvv.checker.kinds.CheckerKind)
 
 
-def analyse(cert: Certificate) -> Analysis:
-    """Derive the obligations (the kind's registry entry), pair them with the file's,
-    prove coverage, and compute every residual: what levels A and B share."""
+def analyse(cert: Certificate, entry) -> Analysis:
+    """Derive the obligations (``entry``, the kind's registry entry, passed down by the
+    driver :mod:`sosvv.checker.driver`), pair them with the file's, add the kind's
+    problem-level ``checks``, prove coverage, and compute every residual: what levels A,
+    B and C share."""
     t0 = time.perf_counter()
-    from .kinds import KINDS
-
-    pairs, problems = match(cert, KINDS[cert.problem.kind].derive(cert))
-    problems = problem_level_problems(cert) + problems
-    coverage = check_coverage(cert.problem)
+    pairs, problems = match(cert, entry.derive(cert))
+    timeless = entry.timeless(cert.problem)
+    problems = entry.checks(cert, timeless) + problems
+    coverage = check_coverage(cert.problem, timeless)
     if not coverage.proved:  # no claim stands on cells that leave part of X uncovered
         problems.insert(0, coverage.message)
     if cert.pieces:  # split certificate: the pieces tile [0, 1] x [-1, 1]^n, faces agree
@@ -254,92 +255,26 @@ def analyse(cert: Certificate) -> Analysis:
         structural[i] = structural_problems(d, o, cert.problem.variables)
         residuals[i] = residual(d, o)
     return Analysis(
-        cert, pairs, problems, residuals, structural, time.perf_counter() - t0, coverage
+        cert, pairs, problems, residuals, structural, time.perf_counter() - t0, coverage, entry
     )
 
 
-def gamma_proved(cert: Certificate, charges: dict) -> Fraction | None:
-    """gamma + e_initial + e_terminal + max_j e_cell_j; None if a charge is missing."""
-    if any(c is None for c in charges.values()):
-        return None
-    if cert.pieces:
-        from .gluing import gamma_proved_split
-
-        return gamma_proved_split(cert, charges)
-    e_cells = [c for (kind, _, _), c in charges.items() if kind == "cell"]
-    return (
-        cert.gamma
-        + charges.get(("initial", None, None), Fraction(0))
-        + charges.get(("terminal", None, None), Fraction(0))
-        + max(e_cells, default=Fraction(0))
-    )
-
-
-def conclude(cert: Certificate, charges: dict) -> tuple[bool | None, dict, str]:
+def conclude(cert: Certificate, charges: dict, entry) -> tuple[bool | None, dict, str]:
     """Whether the residual charges still prove the claim, the certified figures,
     and a sentence when they do not.  ``None``: a charge is missing.  Each kind's
-    rule is its entry's ``conclude`` in :data:`sosvv.checker.kinds.KINDS`.
+    rule is its registry entry's (``entry``) ``conclude``.
     """
-    from .kinds import KINDS
-
     if any(c is None for c in charges.values()):
         return None, {}, ""
     by_kind: dict[str, list[Fraction]] = {}
     for (kind, *_), c in charges.items():
         by_kind.setdefault(kind, []).append(c)
-    return KINDS[cert.problem.kind].conclude(cert, charges, by_kind)
+    return entry.conclude(cert, charges, by_kind)
 
 
 def worst_charge(by_kind: dict, kind: str) -> Fraction:
     """The largest charge of the obligations of ``kind`` (0 when there is none)."""
     return max(by_kind.get(kind, []), default=Fraction(0))
-
-
-def conclude_bound(cert: Certificate, charges: dict, by_kind: dict) -> tuple[bool, dict, str]:
-    """terminal_cost_bound: ``gamma_proved <= claim.bound``."""
-    prob = cert.problem
-    gp = gamma_proved(cert, charges)
-    ok = gp <= prob.bound
-    why = "" if ok else (
-        f"gamma_proved {P.to_float(gp):.10g} exceeds the claimed bound "
-        f"{P.to_float(prob.bound):.10g}"
-    )  # fmt: skip
-    return ok, {"gamma_proved": gp}, why
-
-
-def conclude_barrier(cert: Certificate, charges: dict, by_kind: dict) -> tuple[bool, dict, str]:
-    """barrier_safety: ``margin_proved = (eps - r_guard) - (r_initial + R) > 0`` with
-    r_guard the largest face (stay_in_X) or the unsafe charge, and R the largest
-    cell charge (finite horizon) or that divided by the decay (infinite)."""
-    prob = cert.problem
-    eps = cert.params["epsilon"]
-    guard = worst_charge(by_kind, "face" if prob.form == "stay_in_X" else "unsafe")
-    drift = worst_charge(by_kind, "cell")
-    if prob.horizon_kind == "infinite":
-        drift = drift / cert.params["decay"] if cert.params["decay"] > 0 else None
-    if drift is None:
-        return False, {}, "an infinite horizon needs a positive decay"
-    start = worst_charge(by_kind, "initial")
-    margin = (eps - guard) - (start + drift)
-    why = "" if margin > 0 else (
-        f"eps - r_guard = {P.to_float(eps - guard):.6g} does not exceed "
-        f"r_initial + r_cell = {P.to_float(start + drift):.6g}"
-    )  # fmt: skip
-    return margin > 0, {"margin_proved": margin}, why
-
-
-def conclude_lyapunov(cert: Certificate, charges: dict, by_kind: dict) -> tuple[bool, dict, str]:
-    """lyapunov: ``eps_positive = eps - R_positive > 0``, ``eps_cell = eps - max_j
-    R_cell_j > 0`` and ``level_proved = level - max_faces r_face > 0``."""
-    eps = cert.params["epsilon"]
-    figures = {
-        "eps_positive": eps - worst_charge(by_kind, "positive"),
-        "eps_cell": eps - worst_charge(by_kind, "cell"),
-        "level_proved": cert.params["level"] - worst_charge(by_kind, "face"),
-    }
-    bad = [k for k, v in figures.items() if v <= 0]
-    why = "" if not bad else ", ".join(f"{k} = {P.to_float(figures[k]):.6g} <= 0" for k in bad)
-    return not bad, figures, why
 
 
 def run_rigorous_level(an: Analysis, level: str) -> LevelReport:
@@ -361,7 +296,7 @@ def run_rigorous_level(an: Analysis, level: str) -> LevelReport:
             charges[d.key] = an.residuals[i].charge
         r.seconds = time.perf_counter() - t1
         results.append(r)
-    ok, figures, why = conclude(an.cert, charges)
+    ok, figures, why = conclude(an.cert, charges, an.entry)
     all_proved = all(r.status == PROVED for r in results) and not an.problems
     if all_proved and ok:
         status = PROVED
@@ -388,57 +323,6 @@ def run_rigorous_level(an: Analysis, level: str) -> LevelReport:
     )
 
 
-def claim_code(cert: Certificate) -> ClaimCode:
-    """What a proof of this file establishes, as a code (see :func:`claim_sentence`)."""
-    from .kinds import KINDS
-
-    return KINDS[cert.problem.kind].claim(cert.problem)
-
-
-def leaves_X_conclusion(prob, floor: Fraction) -> Conclusion:
-    """A proved bound below ``floor <= min_X phi``: no trajectory from X0 stays in X
-    on [0, T] (with XT: none stays in X and ends in XT), as a code and a sentence."""
-    code = (ConclusionCode.NO_TRAJECTORY_STAYS_IN_X_AND_ENDS_IN_XT if prob.XT
-            else ConclusionCode.NO_TRAJECTORY_STAYS_IN_X)
-    ends = AND_ENDS_IN_XT if prob.XT else ""
-    return Conclusion(code, f"{NO_TRAJECTORY_STAYS}{ends} (proved: the bound is below the "
-                            f"cost's minimum on X, >= {P.to_float(floor):.6g})")
-
-
-def claim_sentence(cert: Certificate, figures: dict | None = None) -> str:
-    """What a proof of this file establishes, in the checker's own words."""
-    from .kinds import KINDS
-
-    return KINDS[cert.problem.kind].sentence(cert, figures or {})
-
-
-def bound_sentence(cert: Certificate, figures: dict) -> str:
-    """terminal_cost_bound: worst terminal cost <= claim.bound (and where it speaks)."""
-    prob = cert.problem
-    among = AMONG_ENDING_IN_XT if prob.XT else ""
-    start = "" if x0_in_box(prob) else FROM_X0_CAP_X
-    return (f"worst terminal cost <= {P.to_float(prob.bound):.10g}{start}{among}"
-            f"{_robust_words(prob)}")
-
-
-def barrier_sentence(cert: Certificate, figures: dict) -> str:
-    """barrier_safety: stays in X, or never enters XU, on [0, T] or for all t >= 0."""
-    prob = cert.problem
-    when = "for all t >= 0" if prob.horizon_kind == "infinite" else "on [0, T]"
-    if prob.form == "stay_in_X":
-        return f"every trajectory from X0 stays in X {when}{_robust_words(prob)}"
-    return f"no trajectory from X0 that stays in X enters XU {when}{_robust_words(prob)}"
-
-
-def lyapunov_sentence(cert: Certificate, figures: dict) -> str:
-    """lyapunov: {V < level_proved} is invariant and attracted to 0."""
-    level = figures.get("level_proved")
-    lv = f" {P.to_float(Fraction(level) if isinstance(level, str) else level):.6g}" if level else ""
-    return (
-        f"V is a Lyapunov function on X; {{V < level_proved{lv}}} is invariant and attracted to 0"
-    )
-
-
 def _robust_words(prob) -> str:
     """The claim's words for non-polynomial cells: the bound is for the true field F."""
     eps = [e for c in prob.cells if getattr(c, "model_eps", None) is not None for e in c.model_eps]
@@ -448,107 +332,3 @@ def _robust_words(prob) -> str:
             f"cell, max eps {P.to_float(max(eps)):.3g} in normalised units)")
 
 
-NO_TRAJECTORY_STAYS = "no trajectory from X0 stays in X on [0, T]"
-# appended to the terminal-cost claim when X0 is not shown inside X's box: the bound
-# speaks of trajectories that stay in X, so of none that starts in X0 outside X
-FROM_X0_CAP_X = " among trajectories from X0 that start in X (X0 is not shown inside X)"
-
-
-def x0_in_box(prob) -> bool:
-    """X0's own inequalities put every state in [-1, 1] (X's box)."""
-    box = derive_box(prob.X0, prob.nvars)
-    return all(b is not None and -1 <= b[0] and b[1] <= 1 for b in box[1:])
-AND_ENDS_IN_XT = " and ends in XT"  # appended when the problem has a terminal set XT
-# appended to the terminal-cost claim when the problem has a terminal set XT: the
-# terminal obligation holds on XT only, so the bound says nothing about the others
-AMONG_ENDING_IN_XT = " among trajectories that end in XT"
-
-
-def bound_consequences(prob) -> list[Conclusion]:
-    """What a proved cost bound implies beyond itself: when ``bound < min_X phi``
-    (:func:`cost_floor`) no trajectory stays in X (``phi(x(T)) <= bound < min_X phi``
-    is impossible for one that does: the set of such trajectories is empty)."""
-    floor = cost_floor(prob)
-    if floor is not None and prob.bound < floor:
-        return [leaves_X_conclusion(prob, floor)]
-    return []
-
-
-def cost_floor(prob) -> Fraction | None:
-    """An exact lower bound of the cost on X: ``phi >= c0 - sup_box |phi - c0|``.
-
-    The box is the one X's own inequalities imply; None when a running cost is
-    present (the floor would need its sign) or phi involves an unbounded
-    variable.
-    """
-    if any(c.running_cost for c in prob.cells):
-        return None
-    phi = prob.terminal_cost
-    zero = (0,) * prob.nvars
-    c0 = phi.get(zero, Fraction(0))
-    rest = {e: c for e, c in phi.items() if e != zero}
-    R = radii(derive_box(prob.X, prob.nvars))
-    sup = P.box_norm(rest, R)
-    return None if sup is None else c0 - sup
-
-
-def verify_certificate(
-    cert: Certificate,
-    levels: Sequence[str] = ("A", "B"),
-    *,
-    samples: int = 200,
-    seed: int = 0,
-    file: str = "<memory>",
-) -> Report:
-    """Run the requested levels on a loaded certificate and summarise.
-
-    The file is ``proved`` iff every requested rigorous level (A, B) proves the
-    claim and level C (if requested) refutes nothing; otherwise ``rejected``.
-    """
-    t0 = time.perf_counter()
-    for lv in levels:
-        if lv not in LEVELS:
-            raise ValueError(f"unknown level {lv!r}; choose from {', '.join(LEVELS)}")
-    prob = cert.problem
-    report = Report(
-        file=file,
-        category=Category.REJECTED,
-        claim=claim_code(cert),
-        problem_name=prob.name,
-        problem_hash=cert.problem_hash,
-        claim_bound=None if prob.bound is None else fmt.encode_number(prob.bound),
-        claim_bound_float=P.report_float(prob.bound),
-        gamma=None if cert.gamma is None else fmt.encode_number(cert.gamma),
-        gamma_float=P.report_float(cert.gamma),
-        kind=prob.kind,
-    )
-    an = analyse(cert)
-    report.problems = list(an.problems)
-    for lv in ("A", "B"):
-        if lv in levels:
-            report.levels.append(run_rigorous_level(an, lv))
-            an.seconds = 0.0  # charge the shared analysis once
-    if "C" in levels:
-        from .falsify import run_level_c
-
-        report.levels.append(run_level_c(an, samples=samples, seed=seed))
-    rigorous = [r for r in report.levels if r.level in ("A", "B")]
-    refuted = any(r.status == REFUTED for r in report.levels if r.level == "C")
-    if rigorous and all(r.status == PROVED for r in rigorous) and not refuted:
-        report.category = Category.PROVED
-        report.message = "claim proved: " + claim_sentence(cert, rigorous[0].figures)
-        from .kinds import KINDS  # the registry imports this module
-
-        for c in KINDS[prob.kind].consequences(prob):
-            report.add_conclusion(c)
-    else:
-        bad = [
-            f"level {r.level} {r.status}"
-            for r in report.levels
-            if r.status != PROVED and not (r.level == "C" and r.status != REFUTED)
-        ]
-        report.message = "; ".join(bad) if bad else "no rigorous level requested"
-        if an.problems:
-            report.message = "; ".join(an.problems[:3]) + ("; " + report.message if bad else "")
-    report.seconds = time.perf_counter() - t0
-    return report

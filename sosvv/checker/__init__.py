@@ -17,6 +17,19 @@ three levels:
 Problem kinds: ``terminal_cost_bound`` (docs/certificate-format.md),
 ``barrier_safety``, ``lyapunov`` and ``peak_bound`` (docs/certificate-kinds.md).
 
+Layers, bottom up (no module imports one above it, function-level imports included;
+tests/test_checker_imports.py): the leaves (:mod:`.poly`, :mod:`.box`, :mod:`.outcomes`,
+:mod:`.errors`, :mod:`.limits`, :mod:`.expr`, :mod:`.psd`, :mod:`.report`,
+:mod:`.coverage`, :mod:`.enclosure`); the shared machinery :mod:`.loader` (parsing),
+:mod:`.obligations` (derived obligations, matching), :mod:`.gluing` (split
+certificates), :mod:`.verify` (the analysis, levels A and B) and :mod:`.falsify`
+(level C); one module per kind (:mod:`.kind_bound`, :mod:`.kind_barrier`,
+:mod:`.kind_lyapunov`, :mod:`.kind_peak`: claim, obligations, conclusion, words,
+simulation); the registry :mod:`.kinds` (``KINDS``, one line per kind); the driver
+:mod:`.driver` (load -> derive -> check -> conclude -> falsify, looking the kind's entry up
+once and passing it down); then :mod:`.cli` and this package's public face.  Adding a
+kind is its module plus one registry line (docs/certificate-kinds.md, "Adding a kind").
+
 Public API::
 
     verify_file(path, levels=("A", "B"), samples=200, seed=0) -> Report
@@ -40,7 +53,14 @@ from __future__ import annotations
 
 from . import limits
 from .errors import CheckerError, MalformedCertificate
-from .driver import load_bytes, load_document, load_file, verify_bytes, verify_certificate, verify_file
+from .driver import (
+    load_bytes,
+    load_document,
+    load_file,
+    verify_bytes,
+    verify_certificate,
+    verify_file,
+)
 from .loader import Certificate
 from .outcomes import EXIT_CODES, Category, ClaimCode, Conclusion, ConclusionCode, ExitCode, Status
 from .report import LevelReport, ObligationResult, Report, escape

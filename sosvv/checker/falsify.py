@@ -6,20 +6,12 @@
   obligation polynomial p satisfies ``p < -(e + tol)`` (e the residual charge,
   tol a small relative tolerance), confirmed in exact arithmetic, refutes the
   obligation: its certificate cannot be valid.
-* Trajectories from points of X0 are simulated (scipy ``solve_ivp``) with the
-  dynamics of the cell whose region holds the current point.  A trajectory that
-  stays in X, ends in XT (when the problem has a terminal set: the claim is
-  about those trajectories only) and ends with ``phi(z(1)) + int h >
-  claim.bound + tol`` refutes the claim; ``v(tau, z) + int_0^tau h`` increasing
-  by more than the tolerance refutes the cell obligations (they hold on X,
-  whatever the end point).  Reported: the share of trajectories that leave X
-  (the claim's assumption), the share that stay in X but end outside XT, and
-  the tightness = worst simulated cost (among those the claim is about) / bound.
-* barrier_safety: trajectories from X0 must not leave X (stay_in_X) or, while in
-  X, enter XU (avoid_XU), and B must stay below its certified ceiling;
-  lyapunov: trajectories from the certified sublevel set must keep V
-  non-increasing and stay in X.  "For all t >= 0" is simulated over 10
-  normalized time units.
+* Trajectories are simulated (scipy ``solve_ivp``) with the dynamics of the
+  cell whose region holds the current point (:class:`_Flow`); what they must
+  satisfy is the kind's: its registry entry's ``falsify`` (``simulate`` in
+  :mod:`.kind_bound`, :mod:`.kind_barrier`, :mod:`.kind_lyapunov`,
+  :mod:`.kind_peak`), handed the analysis, the flow, X and the certified function.
+  "For all t >= 0" is simulated over :data:`INFINITE_HORIZON` normalized time units.
 """
 
 from __future__ import annotations

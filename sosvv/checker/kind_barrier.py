@@ -159,7 +159,8 @@ def simulate(cert, an, n_traj, rng, fb, flow, Xg, B) -> dict:
     ``max e_initial + max e_cell`` (``/ kappa`` for an infinite horizon)."""
     import numpy as np
 
-    from .falsify import _NO_X0_SAMPLE, INFINITE_HORIZON, _FastPoly, _inside, _sample_set, _worst_charge
+    from .falsify import (_NO_X0_SAMPLE, INFINITE_HORIZON, _FastPoly, _inside, _sample_set,
+                          _worst_charge)
 
     prob = cert.problem
     nvars = prob.nvars

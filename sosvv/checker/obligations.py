@@ -1,32 +1,18 @@
-"""Derive the proof obligations from the file's *problem* data.
+"""Derive the proof obligations from the file's *problem* data: the shared machinery.
 
 The checker never reads a constraint polynomial from the certificate part of
 the file: it recomputes every identity from the problem (sets, dynamics, costs)
-and the certified function.  With z the states, tau in [0, 1] normalized time,
-f_j the dynamics and h_j the running cost of cell j and phi the terminal cost:
-
-terminal_cost_bound (v, gamma):
-
-* initial:  ``gamma - v(0, z) = s0 + sum_k s_k g_k``, g_k in X0;
-* terminal: ``v(1, z) - phi(z) = s0 + sum_k s_k g_k``, g_k in XT (X when XT is null);
-* cell j:   ``-(dv/dtau + grad_z v . f_j) - h_j = s0 + s_t tau (1 - tau) + sum_k s_k g_k``,
-  g_k over X and over cell j's region.
-
-Integrating the cell inequality along a trajectory that stays in X gives
-``phi(z(1)) + int_0^1 h dtau <= v(0, z(0)) <= gamma`` - the claim.
-
-barrier_safety (B, epsilon, decay kappa; docs/certificate-kinds.md): initial
-``-B(0, z)`` on X0; cell j ``-(dB/dtau + grad B . f_j) - kappa B`` on X and the
-region (times tau(1 - tau) when finite; one per vertex of W for a non-polynomial
-cell, as for the terminal-cost bound); face (i, side) ``B|_{z_i+1 = side} - eps``
-on the face of the box X; unsafe ``B - eps`` on XU.  A state whose dynamics row is
-identically zero in every cell (an uncertain parameter) and whose X0 interval lies in
-[-1, 1] is constant along every trajectory and never reaches its own faces: those
-two faces are optional (:func:`constant_states`, docs/certificate-kinds.md).
-
-lyapunov (V, epsilon, level): positive ``V - eps |z|^2`` on X; cell j
-``-grad V . f_j - eps |z|^2`` on X and the region; face (i, side)
-``V|_{z_i+1 = side} - level`` on the face of the box X.
+and the certified function.  With z the states, tau in [0, 1] normalized time
+and f_j the dynamics of cell j, every obligation has the Putinar form
+``target = s0 + sum_k s_k g_k`` on a set ``{g_k >= 0}`` (a
+:class:`DerivedObligation`).  Each kind derives its own in its module
+(``derive``: :mod:`.kind_bound`, :mod:`.kind_barrier`, :mod:`.kind_lyapunov`,
+:mod:`.kind_peak`, whose docstrings state the identities) from the pieces here:
+tau (1 - tau) (:func:`time_constraint`), a cell's constraints, a robust cell's
+vertex fields (:func:`robust_fields`), the faces of the box X (:func:`_faces`) and
+the states no trajectory moves (:func:`constant_states`).  :func:`match` pairs the
+derived obligations with the file's and :func:`structural_problems` checks their
+multipliers.
 """
 
 from __future__ import annotations

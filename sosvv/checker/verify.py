@@ -1,4 +1,4 @@
-"""Levels A and B, and :func:`verify_certificate` which runs the requested levels.
+"""Levels A and B, and the analysis the levels share (:func:`analyse`).
 
 Residual accounting (shared by A and B).  For an obligation p = s0 + sum s_k g_k
 let r = p - b0^T Q0 b0 - sum_k (b_k^T Q_k b_k) g_k, computed exactly.  A
@@ -11,8 +11,9 @@ set's own inequalities imply: on the set, ``p >= -e`` with
     gamma_proved = gamma + e_initial + e_terminal + max_j e_cell_j
 
 (normalized time has length 1), and the claim is proved iff every Gram block
-(with the absorption) is PSD and gamma_proved <= claim.bound.  The other kinds
-(barrier_safety, lyapunov) combine the charges as :func:`conclude` says.
+(with the absorption) is PSD and gamma_proved <= claim.bound.  Each kind combines the
+charges as its registry entry's ``conclude`` says (:func:`conclude`; the driver
+:mod:`sosvv.checker.driver` runs the levels and passes the entry down).
 
 Level A decides PSD exactly or with ball arithmetic after the absorption;
 level B applies Rump's floating-point criterion to the blocks as stored, with the

@@ -6,20 +6,12 @@
   obligation polynomial p satisfies ``p < -(e + tol)`` (e the residual charge,
   tol a small relative tolerance), confirmed in exact arithmetic, refutes the
   obligation: its certificate cannot be valid.
-* Trajectories from points of X0 are simulated (scipy ``solve_ivp``) with the
-  dynamics of the cell whose region holds the current point.  A trajectory that
-  stays in X, ends in XT (when the problem has a terminal set: the claim is
-  about those trajectories only) and ends with ``phi(z(1)) + int h >
-  claim.bound + tol`` refutes the claim; ``v(tau, z) + int_0^tau h`` increasing
-  by more than the tolerance refutes the cell obligations (they hold on X,
-  whatever the end point).  Reported: the share of trajectories that leave X
-  (the claim's assumption), the share that stay in X but end outside XT, and
-  the tightness = worst simulated cost (among those the claim is about) / bound.
-* barrier_safety: trajectories from X0 must not leave X (stay_in_X) or, while in
-  X, enter XU (avoid_XU), and B must stay below its certified ceiling;
-  lyapunov: trajectories from the certified sublevel set must keep V
-  non-increasing and stay in X.  "For all t >= 0" is simulated over 10
-  normalized time units.
+* Trajectories are simulated (scipy ``solve_ivp``) with the dynamics of the
+  cell whose region holds the current point (:class:`_Flow`); what they must
+  satisfy is the kind's: its registry entry's ``falsify`` (``simulate`` in
+  :mod:`.kind_bound`, :mod:`.kind_barrier`, :mod:`.kind_lyapunov`,
+  :mod:`.kind_peak`), handed the analysis, the flow, X and the certified function.
+  "For all t >= 0" is simulated over :data:`INFINITE_HORIZON` normalized time units.
 """
 
 from __future__ import annotations
@@ -262,173 +254,10 @@ def _simulate(cert, an, samples, rng, fb) -> dict:
     flow = _Flow(prob)
     Xg = [_FastPoly(g, nvars) for g in prob.X]
     f = _PiecewisePoly(cert.pieces, nvars) if cert.pieces else _FastPoly(cert.value_function, nvars)
-    from .kinds import KINDS  # the registry imports this module
-
-    return KINDS[prob.kind].falsify(cert, an, n_traj, rng, fb, flow, Xg, f)
+    return an.entry.falsify(cert, an, n_traj, rng, fb, flow, Xg, f)
 
 
 _NO_X0_SAMPLE = {"trajectories": 0, "note": "no sample point found in X0"}
-
-
-def simulate_bound(cert, an, n_traj, rng, fb, flow, Xg, f) -> dict:
-    """Trajectories from X0 that stay in X (and end in XT): their cost
-    ``phi(z(1)) + int h`` must not exceed the bound, and ``v + int h`` (``f``) must not
-    increase along them beyond the cells' residual charge."""
-    prob = cert.problem
-    nvars = prob.nvars
-    starts = _sample_set(prob.X0, nvars, fb, n_traj, rng, {0: 0.0})
-    if not len(starts):
-        return dict(_NO_X0_SAMPLE)
-    phi = _FastPoly(prob.terminal_cost, nvars)
-    XTg = [_FastPoly(g, nvars) for g in prob.XT] if prob.XT else None
-    bound = P.to_float(prob.bound)
-    tol = REL_TOL * (1.0 + abs(bound)) + 1e-9
-    left, worst, refuted, failed, outside_XT = 0, -np.inf, None, 0, 0
-    for z0 in starts:
-        run = flow.run(z0[1:], 1.0)
-        if run is None:
-            failed += 1
-            continue
-        pts, J = run
-        if not _inside(Xg, pts).all():
-            left += 1
-            continue
-        total = float(phi(pts[-1:])[0]) + float(J[-1])
-        # with a terminal set the claim is about trajectories that end in XT
-        # (tested strictly: a float end point on XT's boundary is no counterexample)
-        in_XT = XTg is None or bool(_inside(XTg, pts[-1:], tol=-1e-9)[0])
-        if not in_XT:
-            outside_XT += 1
-        else:
-            worst = max(worst, total)
-        if in_XT and total > bound + tol and refuted is None:
-            refuted = (
-                f"trajectory from z0 = {list(map(float, z0[1:]))} stays in X"
-                f"{', ends in XT' if XTg is not None else ''} and has "
-                f"cost {total:.10g} > bound {bound:.10g}"
-            )
-        mono = f(pts) + J
-        rise = np.max(np.diff(mono), initial=0.0)
-        if (
-            rise > tol * (1 + float(np.max(np.abs(mono)))) + _worst_charge(an, "cell")
-            and refuted is None
-        ):
-            refuted = (
-                f"v + int h increases by {rise:.3g} along the trajectory from z0 = "
-                f"{list(map(float, z0[1:]))}"
-            )
-    stayed = len(starts) - left - failed - outside_XT
-    details = {
-        "trajectories": len(starts),
-        "left_X_share": round(left / len(starts), 6),
-        **({"ended_outside_XT_share": round(outside_XT / len(starts), 6)} if XTg else {}),
-        "integration_failures": failed,
-        "worst_simulated_cost": None if stayed == 0 else float(worst),
-        "tightness": None if stayed == 0 or bound <= 0 else float(worst) / bound,
-    }
-    if refuted:
-        details["_refuted"] = refuted
-    return details
-
-
-def simulate_barrier(cert, an, n_traj, rng, fb, flow, Xg, B) -> dict:
-    """Trajectories from X0: stay_in_X - they must not leave X; avoid_XU - while in X
-    they must not enter XU; in both forms B must stay below its certified ceiling
-    ``max e_initial + max e_cell`` (``/ kappa`` for an infinite horizon)."""
-    prob = cert.problem
-    nvars = prob.nvars
-    starts = _sample_set(prob.X0, nvars, fb, n_traj, rng, {0: 0.0})
-    if not len(starts):
-        return dict(_NO_X0_SAMPLE)
-    t_end = 1.0 if prob.horizon_kind == "finite" else INFINITE_HORIZON
-    XU = [_FastPoly(g, nvars) for g in (prob.XU or ())]
-    kappa = P.to_float(cert.params["decay"])
-    drift = _worst_charge(an, "cell")
-    if prob.horizon_kind == "infinite" and kappa > 0:
-        drift /= kappa
-    ceiling = _worst_charge(an, "initial") + drift
-    left, entered, failed, refuted, worst_B = 0, 0, 0, None, -np.inf
-    for z0 in starts:
-        run = flow.run(z0[1:], t_end)
-        if run is None:
-            failed += 1
-            continue
-        pts, _ = run
-        tau = pts[:, :1].copy()
-        if prob.horizon_kind == "infinite":
-            pts = pts.copy()
-            pts[:, 0] = 0.0  # time-invariant certificate
-        inside = _inside(Xg, pts)
-        first_out = len(pts) if inside.all() else int(np.argmin(inside))
-        if first_out < len(pts):
-            left += 1
-            if prob.form == "stay_in_X" and refuted is None:
-                refuted = (f"trajectory from z0 = {list(map(float, z0[1:]))} leaves X at "
-                           f"tau = {float(tau[first_out, 0]):.4g}")  # fmt: skip
-        seg = pts[:first_out]
-        if XU and len(seg):
-            hit = _inside(XU, seg, tol=-1e-9)
-            if hit.any():
-                entered += 1
-                if refuted is None:
-                    refuted = (f"trajectory from z0 = {list(map(float, z0[1:]))} enters XU "
-                               "while in X")  # fmt: skip
-        if len(seg):
-            bmax = float(np.max(B(seg)))
-            worst_B = max(worst_B, bmax)
-            if bmax > ceiling + 1e-7 * (1 + abs(bmax)) and refuted is None:
-                refuted = (f"B reaches {bmax:.6g} > {ceiling:.3g} along the trajectory from "
-                           f"z0 = {list(map(float, z0[1:]))}")  # fmt: skip
-    details = {
-        "trajectories": len(starts),
-        "left_X_share": round(left / len(starts), 6),
-        "entered_XU_share": round(entered / len(starts), 6),
-        "integration_failures": failed,
-        "worst_B_along_trajectories": None if worst_B == -np.inf else worst_B,
-    }
-    if refuted:
-        details["_refuted"] = refuted
-    return details
-
-
-def simulate_lyapunov(cert, an, n_traj, rng, fb, flow, Xg, V) -> dict:
-    """Trajectories from the certified sublevel set ``{V < level - max e_face}`` within
-    X: V must not increase and z must stay in X."""
-    prob = cert.problem
-    nvars = prob.nvars
-    level = P.to_float(cert.params["level"]) - _worst_charge(an, "face")
-    cand = _sample_set(prob.X, nvars, fb, 20 * n_traj, rng, {0: 0.0})
-    starts = cand[V(cand) < level][:n_traj] if len(cand) else cand
-    if not len(starts):
-        return {"trajectories": 0, "note": "no sample point found in the sublevel set"}
-    left, failed, refuted, final = 0, 0, None, 0.0
-    for z0 in starts:
-        run = flow.run(z0[1:], INFINITE_HORIZON)
-        if run is None:
-            failed += 1
-            continue
-        pts, _ = run
-        pts = pts.copy()
-        pts[:, 0] = 0.0
-        if not _inside(Xg, pts).all():
-            left += 1
-            if refuted is None:
-                refuted = f"trajectory from z0 = {list(map(float, z0[1:]))} leaves X"
-        vals = V(pts)
-        rise = float(np.max(np.diff(vals), initial=0.0))
-        if rise > REL_TOL * (1 + float(np.max(np.abs(vals)))) and refuted is None:
-            refuted = (f"V increases by {rise:.3g} along the trajectory from "
-                       f"z0 = {list(map(float, z0[1:]))}")  # fmt: skip
-        final = max(final, float(np.linalg.norm(pts[-1, 1:])))
-    details = {
-        "trajectories": len(starts),
-        "left_X_share": round(left / len(starts), 6),
-        "integration_failures": failed,
-        "largest_final_norm": final,
-    }
-    if refuted:
-        details["_refuted"] = refuted
-    return details
 
 
 def _worst_charge(an, kind: str) -> float:

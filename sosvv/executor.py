@@ -408,6 +408,15 @@ class Batch:
         except cf.process.BrokenProcessPool as exc:  # it broke before results() looked
             fut = cf.Future()
             fut.set_exception(exc)
+        except OSError as exc:
+            if self._claims is None:
+                raise
+            # the local pool broke while this submit started a worker (its wake-up pipe was
+            # already closed: "handle is closed"): the same as a broken pool, so results()
+            # rebuilds it and runs the task again
+            fut = cf.Future()
+            fut.set_exception(cf.process.BrokenProcessPool(
+                f"the local pool broke while a worker was starting ({exc})"))
         self.pending[fut] = task
 
     def skip(self) -> None:

@@ -33,3 +33,9 @@ def hog(out: str, nbytes: int) -> dict:
     block = np.ones(nbytes // 8)
     Path(out).write_text(str(block.sum()))
     return {}
+
+
+def touch(out: str) -> dict:
+    """A task that writes ``out`` (and nothing else)."""
+    Path(out).write_text("done")
+    return {}

@@ -260,3 +260,28 @@ def test_reproduce_resume_keeps_the_proved_certificate(tmp_path):
     cert.write_text(before.decode().replace('"bound"', '"bound "', 1))  # no longer this problem
     (third,) = reproduce([1], ["lqr"], [1], resume=True, **kw)
     assert third.cpu_seconds is not None and "resumed" not in third.note
+
+
+def test_a_pool_that_breaks_while_a_worker_starts_reruns_the_task(tmp_path):
+    """Submitting to a local pool that broke underneath (its wake-up pipe already closed:
+    OSError "handle is closed", seen when a worker died just before) counts as a broken
+    pool: the pool is rebuilt and the task runs, uncharged, instead of the batch crashing."""
+    from batch_faults import touch
+
+    out = tmp_path / "a.txt"
+    with Pool(parse_executor("local:1")) as pool:
+        batch = Batch(pool, progress=False)
+        real = pool.executor.submit
+        calls = []
+
+        def flaky(*a, **k):
+            calls.append(1)
+            if len(calls) == 1:
+                raise OSError("handle is closed")
+            return real(*a, **k)
+
+        pool.executor.submit = flaky
+        batch.submit(Task("a", touch, (str(out),), out=str(out)))
+        recs = {t.key: r for t, r in batch.results()}
+    assert recs["a"].status == "written" and recs["a"].attempts == 1, recs["a"]
+    assert out.read_text() == "done" and len(calls) == 1  # the rerun went to the new pool

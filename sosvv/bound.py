@@ -127,7 +127,7 @@ def _as_normalized(problem) -> NormalizedProblem:
 
 
 def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = None,
-          margin=DEFAULT_BACKOFFS, margin_abs: float = 1e-9, floors=DEFAULT_FLOORS,
+          margin_settings: dict | None = None, margin=DEFAULT_BACKOFFS, margin_abs: float = 1e-9, floors=DEFAULT_FLOORS,
           primal: str = "same", v_degree: str = "uniform",
           certify: bool = True, verbose: bool = False, progress=None,
           split=None) -> OrderResult:
@@ -138,6 +138,11 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
     solver : a back-end name, or ``"auto"`` (default): chosen from the program's
         size and what is installed (:func:`sosvv.solvers.base.choose_solver`),
         announced through ``progress``.
+    settings : back-end settings of every solve (the first solve and the margin re-solves).
+    margin_settings : settings of the margin (back-off) re-solves only, applied over
+        ``settings`` (a key in both takes this value), e.g. a tighter ``objtol`` for CSDP,
+        whose gap test is absolute when the Gram margin lambda is ~1e-9, without it
+        applying to the first solve. None (default): the re-solves use ``settings``.
     margin : relative back-off(s) for the certification re-solve
         (gamma_fixed = gamma* + margin |gamma*| + margin_abs). With
         ``certify=True`` the first solve's own solution is checked first and kept
@@ -168,6 +173,13 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
     for mg in backoffs:
         if not (isinstance(mg, (int, float)) and np.isfinite(mg) and mg >= 0):
             raise UnknownOptionError(f"margin must be finite numbers >= 0, got {margin!r}")
+    if margin_settings is not None:
+        from .solvers.base import check_solver
+
+        if not isinstance(margin_settings, dict):
+            raise UnknownOptionError("margin_settings must be a dict of solver settings, got "
+                                     f"{type(margin_settings).__name__}")
+        check_solver(solver, {**(settings or {}), **margin_settings})  # before any work
     say = progress or (lambda s: None)
     prob = _as_normalized(problem)
     t0 = time.perf_counter()
@@ -188,7 +200,7 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
     if auto:  # chosen once per order: the margin re-solve uses the same back-end
         from .solvers.base import choose_solver
 
-        solver, why = choose_solver(relax.program, settings)
+        solver, why = choose_solver(relax.program, {**(settings or {}), **(margin_settings or {})})
         say(f"solver: auto -> {solver} ({why})")
     say(f"order {order}: built {sizes['rows (moments)']} moments, largest Gram "
         f"{sizes['largest Gram']} in {build:.2f} s; solving with {solver}")
@@ -201,7 +213,7 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
         from .solvers.base import SOLVERS, accepts, is_installed
 
         cl = SOLVERS.get("clarabel")
-        if cl is not None and is_installed(cl) and accepts(cl, set(settings or {})):
+        if cl is not None and is_installed(cl) and accepts(cl, set(settings or {}) | set(margin_settings or {})):
             say(f"order {order}: {solver} stopped {res.status.value}; auto -> clarabel")
             out_cpu = res.cpu_seconds
             solver = "clarabel"
@@ -258,6 +270,7 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
         _try_face(out, first, None, None, say, targets[0][1])
         if out.certified == "proved":
             targets = []
+    msettings = settings if margin_settings is None else {**(settings or {}), **margin_settings}
     for k, (mg, gfix) in enumerate(targets):
         floor = mg[1] if isinstance(mg, tuple) else None
         mg = None if isinstance(mg, tuple) else mg
@@ -265,7 +278,7 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
             + ("" if mg is None else f" (back-off {mg:g})")
             + ("" if floor is None else f" (absolute back-off {floor:g} x {scale:.3g})"))
         mprog = relax.program.with_margin(SOSRelaxation.GAMMA, gfix)
-        mres = solve(mprog, solver, settings=settings, verbose=verbose)
+        mres = solve(mprog, solver, settings=msettings, verbose=verbose)
         out.cpu_seconds += mres.cpu_seconds
         if not mres.status.has_iterate:
             out.notes.append(f"margin re-solve (gamma {gfix:.6g}) failed: {mres.status.value}")

@@ -101,6 +101,9 @@ def cmd_bound(args) -> int:
     if args.form:
         settings["form"] = args.form
     check_solver(solver, settings)  # a usage error (exit 2) before any work
+    margin_settings = dict(args.margin_setting) if args.margin_setting else None
+    if margin_settings:
+        check_solver(solver, {**settings, **margin_settings})
     v_degree = args.v_degree or defaults.get("v_degree", "uniform")
     backoffs = None if args.no_margin else (args.margin if args.margin is not None
                                           else defaults.get("margin", DEFAULT_BACKOFFS))
@@ -115,6 +118,9 @@ def cmd_bound(args) -> int:
                                  "(drop them, or use --split none)")
     if split != "auto" and (args.target is not None or args.budget is not None):
         raise UnknownOptionError("--target and --budget belong to --split auto")
+    if split == "auto" and margin_settings:
+        raise UnknownOptionError("--margin-setting is not available with --split auto "
+                                 "(use --setting, which applies to every solve)")
     if split == "auto":
         return _bound_auto(args, problem, orders, solver, settings, backoffs, prog)
     rows = []
@@ -139,7 +145,7 @@ def cmd_bound(args) -> int:
     if v_degree != "uniform":
         extra["v_degree"] = v_degree
     options = KindOptions(solver=solver, settings=settings, backoffs=backoffs, progress=prog,
-                          extra=extra)
+                          margin_settings=margin_settings, extra=extra)
     for o in sweep(kind, problem, orders, options, certificate_dir=args.certificate_dir,
                    verify=args.verify, heartbeat="order" if progress_wanted(args) else None,
                    suffix=f"-split{split.npieces}" if split else ""):
@@ -157,7 +163,8 @@ def cmd_bound(args) -> int:
         if robust:
             row["eps_max"] = problem.max_model_error
         if robust and getattr(args, "nominal", False):
-            row["nominal"] = _nominal_row(args, problem, d, solver, settings, backoffs, prog)
+            row["nominal"] = _nominal_row(args, problem, d, solver, settings, backoffs, prog,
+                                          margin_settings)
         rows.append(row)
         if not args.json:
             _print_bound_row(o, robust, args.verbose)
@@ -296,13 +303,15 @@ def _bound_auto(args, problem, orders, solver, settings, backoffs, prog) -> int:
     return worst
 
 
-def _nominal_row(args, problem, d, solver, settings, backoffs, prog) -> dict:
+def _nominal_row(args, problem, d, solver, settings, backoffs, prog,
+                 margin_settings=None) -> dict:
     """--nominal: the same order on the polynomial model alone (eps forced to 0)."""
     from .bound import bound, write_order_certificate
 
     nom = problem.nominal()
     try:
-        r = bound(nom, d, solver=solver, settings=settings, margin=backoffs, primal=args.primal,
+        r = bound(nom, d, solver=solver, settings=settings, margin_settings=margin_settings,
+                  margin=backoffs, primal=args.primal,
                   verbose=args.log, progress=prog, certify=not args.no_margin)
     except SosvvError as exc:
         return {"error": str(exc)}
@@ -807,6 +816,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--no-margin", action="store_true", help="skip the margin re-solve")
     b.add_argument("--setting", type=_setting, action="append", metavar="KEY=VALUE",
                    help="solver setting (repeatable); unknown settings are errors")
+    b.add_argument("--margin-setting", type=_setting, action="append", metavar="KEY=VALUE",
+                   help="solver setting of the back-off re-solves only, over --setting "
+                   "(repeatable), e.g. objtol=1e-12 for csdp while the first solve keeps its default")
     b.add_argument("--certificate-dir", help="write one certificate file per order here")
     b.add_argument("--verify", action="store_true", help="run the independent checker on each written file "
                    "(exit 1 if any written file is not proved)")

@@ -44,7 +44,7 @@ from .errors import OutputError, ProblemFileError
 from .format import sha256_of
 
 _ENTRY = {"output", "source", "order", "solver", "small", "settings", "margin", "seconds",
-          "kind", "unsafe", "horizon", "decay", "of"}  # of: the peak kind's observable
+          "margin_settings", "kind", "unsafe", "horizon", "decay", "of"}  # of: the peak kind's observable
 
 
 def _entries(manifest: Path) -> list[dict]:
@@ -79,6 +79,12 @@ def _entries(manifest: Path) -> list[dict]:
         if e.get("kind", "bound") not in KINDS:
             raise ProblemFileError(f"{manifest}: certificate[{i}]: kind must be one of "
                                    f"{tuple(KINDS)}")
+        if "margin_settings" in e and (not isinstance(e["margin_settings"], dict)
+                                       or e.get("kind", "bound") != "bound"):
+            raise ProblemFileError(f"{manifest}: certificate[{i}]: margin_settings (a table of "
+                                   "solver settings for the back-off re-solves, over 'settings') "
+                                   "is for kind = \"bound\" only, e.g. margin_settings = "
+                                   "{ objtol = 1e-12 }")
         if ("of" in e) != (e.get("kind") == "peak") or not isinstance(e.get("of", ""), str):
             raise ProblemFileError(f"{manifest}: certificate[{i}]: 'of' (a string: the "
                                    "observable) is required for kind = \"peak\" and only there")
@@ -226,6 +232,7 @@ def _kind_and_options(entry):
     return KINDS[entry.get("kind", "bound")], KindOptions(
         solver=entry.get("solver", "clarabel"), settings=entry.get("settings"),
         backoffs=entry.get("margin", DEFAULT_BACKOFFS),
+        margin_settings=entry.get("margin_settings"),
         unsafe=bool(entry.get("unsafe", False)), horizon=entry.get("horizon", "finite"),
         decay=float(entry.get("decay", 1.0)),
         extra={"of": entry["of"]} if "of" in entry else {})

@@ -26,8 +26,9 @@ select these back-ends; the ``fake_solvers`` fixture in ``conftest.py`` adds the
 The liars answer a program that was not recorded (a margin re-solve at another gamma)
 with the recorded vectors of the same shape, so bound() can try every back-off.
 
-Every call is logged in ``FakeLog.calls`` (program kind, shape, fixed gamma) so tests can
-see what ``bound()`` asked for.
+Every call is logged in ``FakeLog.calls`` (program kind, shape, fixed gamma, the settings
+it got) so tests can see what ``bound()`` asked for. The fakes accept the settings ``tag``
+and ``note`` (:data:`FAKE_SETTINGS`) and ignore them.
 """
 
 from __future__ import annotations
@@ -75,6 +76,10 @@ def shape_key(program: ConicProgram) -> str:
     return f"{program.A.shape[0]}x{program.A.shape[1]}:{k.free}:{k.nonneg}:{tuple(k.psd)}:{margin}"
 
 
+# settings the fakes accept (and ignore; the log records them): which solve got which
+FAKE_SETTINGS = frozenset({"tag", "note"})
+
+
 def encode_vector(v) -> list[str]:
     return [float(a).hex() for a in np.asarray(v, dtype=float)]
 
@@ -92,11 +97,12 @@ def load_recording(path: Path = REPLAY_FILE) -> dict:
 class FakeLog:
     calls: list = field(default_factory=list)
 
-    def note(self, program: ConicProgram, solver: str) -> None:
+    def note(self, program: ConicProgram, solver: str, settings: dict | None = None) -> None:
         mm = program.meta.get("margin")
         self.calls.append({"solver": solver, "kind": program.meta.get("kind"),
                            "shape": program.A.shape,
-                           "gamma_fixed": None if mm is None else mm.gamma})
+                           "gamma_fixed": None if mm is None else mm.gamma,
+                           "settings": dict(settings or {})})
 
 
 def _result(program, status, x, y, name, raw="fake") -> BackendResult:
@@ -131,7 +137,7 @@ class Replay:
                            None)
 
     def run(self, program: ConicProgram, settings: dict, verbose: bool) -> BackendResult:
-        self.log.note(program, self.name)
+        self.log.note(program, self.name, settings)
         if self.lie == "interior" and "margin" not in program.meta and self.margin is not None:
             mprog = program.with_margin(0, self.margin["margin_gamma"])
             x, _ = mprog.unmargin(decode_vector(self.margin["x"]))
@@ -159,7 +165,7 @@ class Replay:
 
 def lie_zero(log: FakeLog):
     def run(program: ConicProgram, settings: dict, verbose: bool) -> BackendResult:
-        log.note(program, "test-lie-zero")
+        log.note(program, "test-lie-zero", settings)
         m, n = program.A.shape
         return _result(program, Status.OPTIMAL, np.zeros(n), np.zeros(m), "test-lie-zero")
     return run
@@ -173,5 +179,5 @@ def backends(log: FakeLog, recording: dict | None = None) -> dict[str, Backend]:
         r = Replay(rec, log, lie=lie)
         out[r.name] = r.run
     return {name: Backend(name=name, module="numpy", install_hint="(test back-end)", run=run,
-                          settings=frozenset(), description="fake back-end for tests")
+                          settings=FAKE_SETTINGS, description="fake back-end for tests")
             for name, run in out.items()}

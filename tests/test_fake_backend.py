@@ -99,6 +99,64 @@ def test_a_wrong_first_solve_falls_through_to_the_ladder(fake_solvers, cubic, tm
     assert verify_file(str(path), levels=("A", "B")).category == "proved"
 
 
+def test_the_margin_re_solves_get_their_own_settings(fake_solvers, cubic):
+    # the first solve is wrong (negated Gram blocks), so a back-off re-solve is made: it
+    # gets settings over margin_settings, the first solve settings alone
+    r = bound(cubic, ORDER, solver="test-lie-first", settings={"tag": "first", "note": 1},
+              margin_settings={"tag": "margin"})
+    assert r.certified == "proved" and r.attempt == f"back-off {DEFAULT_BACKOFFS[0]:g}"
+    first, *rest = fake_solvers.calls
+    assert first["gamma_fixed"] is None and first["settings"] == {"tag": "first", "note": 1}
+    assert rest and all(c["gamma_fixed"] is not None for c in rest)
+    assert all(c["settings"] == {"tag": "margin", "note": 1} for c in rest)
+
+
+def test_without_margin_settings_every_solve_gets_settings(fake_solvers, cubic):
+    bound(cubic, ORDER, solver="test-lie-first", settings={"tag": "x"})
+    assert len(fake_solvers.calls) == 2
+    assert [c["settings"] for c in fake_solvers.calls] == [{"tag": "x"}, {"tag": "x"}]
+
+
+def test_an_unknown_margin_setting_is_a_usage_error_before_any_solve(fake_solvers, cubic):
+    from sosvv.errors import UnknownOptionError
+
+    with pytest.raises(UnknownOptionError, match="objtol"):
+        bound(cubic, ORDER, solver="test-lie-first", margin_settings={"objtol": 1e-12})
+    with pytest.raises(UnknownOptionError, match="margin_settings must be a dict"):
+        bound(cubic, ORDER, solver="test-lie-first", margin_settings=[("tag", 1)])
+    assert fake_solvers.calls == []
+
+
+def test_cli_margin_setting_reaches_the_re_solves_only(fake_solvers, capsys):
+    rc = main(["bound", str(CUBIC), "--order", str(ORDER), "--solver", "test-lie-first",
+               "--quiet", "--setting", "tag=first", "--margin-setting", "tag=margin"])
+    assert rc == 0, capsys.readouterr().out
+    assert [c["settings"]["tag"] for c in fake_solvers.calls] == ["first", "margin"]
+    rc = main(["bound", str(CUBIC), "--order", str(ORDER), "--solver", "test-lie-first",
+               "--quiet", "--margin-setting", "objtol=1e-12"])
+    assert rc == 2 and "objtol" in capsys.readouterr().err
+    assert len(fake_solvers.calls) == 2  # the usage error came before any solve
+
+
+def test_a_manifest_entry_s_margin_settings_reach_the_re_solves(fake_solvers, tmp_path):
+    from sosvv.errors import ProblemFileError
+    from sosvv.regenerate import _entries, _kind_and_options
+
+    m = tmp_path / "sources.toml"
+    head = '[[certificate]]\noutput = "valid/c.json"\nsource = "x.toml"\norder = 3\n'
+    m.write_text(head + 'settings = { tag = "first" }\nmargin_settings = { tag = "margin" }\n')
+    (entry,) = _entries(m)
+    kind, options = _kind_and_options(dict(entry, solver="test-lie-first"))
+    assert options.margin_settings == {"tag": "margin"}
+    kind.solve(load_problem(CUBIC)[0], ORDER, options)
+    assert [c["settings"] for c in fake_solvers.calls] == [{"tag": "first"}, {"tag": "margin"}]
+    for bad in ('margin_settings = 1e-12\n',
+                'kind = "lyapunov"\nmargin_settings = { objtol = 1e-12 }\n'):
+        m.write_text(head + bad)
+        with pytest.raises(ProblemFileError, match="margin_settings"):
+            _entries(m)
+
+
 def test_replay_refuses_a_program_it_did_not_record(fake_solvers, cubic):
     with pytest.raises(SolverError, match="make_replay.py"):
         bound(cubic, 2, solver="test-replay")

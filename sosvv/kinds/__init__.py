@@ -31,6 +31,8 @@ class KindOptions:
     ``backoffs`` is the bound kind's back-off ladder (``bound(margin=...)``, manifest
     ``margin``): ``"default"`` for :data:`sosvv.bound.DEFAULT_BACKOFFS`, None to skip
     the margin re-solve;
+    ``margin_settings`` the bound kind's settings of the margin re-solves only, over
+    ``settings`` (``bound(margin_settings=...)``, manifest ``margin_settings``);
     ``extra`` more keywords of :func:`sosvv.bound.bound` (``primal``, ``verbose``,
     ``certify``).
     """
@@ -38,6 +40,7 @@ class KindOptions:
     solver: str = "clarabel"
     settings: dict | None = None
     backoffs: Any = "default"
+    margin_settings: dict | None = None
     unsafe: Any = False
     horizon: str = "finite"
     decay: float = 1.0

@@ -13,12 +13,14 @@ from ..format import PROBLEM_KIND
 
 def solve(problem, order: int, options):
     """:func:`sosvv.bound.bound` at ``order`` with the options' solver, settings, back-offs
-    (``"default"``: the default ladder; None: no margin re-solve) and extra keywords."""
+    (``"default"``: the default ladder; None: no margin re-solve), the margin re-solves'
+    own settings and extra keywords."""
     from ..bound import DEFAULT_BACKOFFS, bound
 
     margin = DEFAULT_BACKOFFS if options.backoffs == "default" else options.backoffs
     return bound(problem, order, solver=options.solver, settings=options.settings,
-                 margin=margin, progress=options.progress, **options.extra)
+                 margin_settings=options.margin_settings, margin=margin,
+                 progress=options.progress, **options.extra)
 
 
 def found(result) -> bool:

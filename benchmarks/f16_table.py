@@ -27,9 +27,12 @@ and ``results/f16_table.md`` (the table the README shows)::
 
 from __future__ import annotations
 
+import heapq
 import json
 import math
 import sys
+import time
+import tomllib
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -78,7 +81,9 @@ def entry(case: int, ctl: str, order: int, runs: list[dict], reproduced: list[di
                        run=r["command"], solver=r.get("solver"),
                        note=f"{r['status']}: {r.get('note', '')}".rstrip(": "))
         return row
+    t0 = time.perf_counter()
     rep = verify_file(path)
+    row["verify_seconds"] = time.perf_counter() - t0
     if rep.category != "proved":
         raise SystemExit(f"{name}: the checker does not prove it:\n{rep.to_text()}")
     doc = json.loads(path.read_text())
@@ -115,6 +120,28 @@ def table() -> list[dict]:
             for c in (1, 2, 3) for ctl in ("lqr", "mrac") for d in (1, 2, 3, 4, 5)]
 
 
+def projection(rows: list[dict], workers: int = 2) -> dict:
+    """Wall time of regenerating the committed entries on ``workers`` single-core workers.
+
+    A projection, not a measurement: each entry's recorded ``seconds`` in
+    certificates/sources.toml (its regenerate solve), scheduled longest first onto the
+    workers, plus every verification this process does (measured here, one after
+    another: an upper bound, since they overlap with the solves in a real batch).
+    """
+    manifest = tomllib.loads((ROOT / "certificates" / "sources.toml").read_text())["certificate"]
+    seconds = {e["output"]: float(e["seconds"]) for e in manifest}
+    mine = sorted((seconds[r["certificate"]] for r in rows if r["certificate"] in seconds
+                   and r["verdict"] != "not committed"), reverse=True)
+    load = [0.0] * workers
+    for s in mine:
+        heapq.heapreplace(load, load[0] + s)
+    verify = sum(r.get("verify_seconds", 0.0) for r in rows)
+    return {"workers": workers, "entries": len(mine), "solve_seconds_sum": sum(mine),
+            "solve_makespan_s": max(load), "verify_seconds_sum": verify,
+            "projected_wall_s": max(load) + verify,
+            "basis": "sources.toml seconds, longest first; verification measured here, serial"}
+
+
 def _g(x, fmt: str) -> str:
     return "-" if x is None else format(x, fmt)
 
@@ -129,7 +156,7 @@ def markdown(rows: list[dict]) -> str:
         elif r["certified_bound"] is not None:
             bound = format(r["certified_bound"], ".4g")
         else:
-            bound = f"not certified ({r['note'] or 'not attempted'})"
+            bound = f"not certified ({r['note'].split(':')[0] if r['note'] else 'not attempted'})"
         out.append(f"| {r['case']} | {r['controller'].upper()} | {r['order']} | {bound} "
                    f"| {_g(r['certified_over_gamma_star_minus_1'], '.2g')} "
                    f"| {r['solver'] or '-'} | {_g(r['cpu_seconds'], '.3g')} "
@@ -162,7 +189,8 @@ def main() -> None:
                    and r["certified_bound"] < PAPER_THRESHOLD),
                "proved_empty": sum(r["proved_empty"] for r in done),
                "cpu_seconds_committed": sum(r["cpu_seconds"] or 0 for r in done),
-               "peak_mb_max": max((r["peak_mb"] or 0) for r in done)}
+               "peak_mb_max": max((r["peak_mb"] or 0) for r in done),
+               "projection_2_workers": projection(rows)}
     (RESULTS / "f16_table.json").write_text(json.dumps(
         {"command": "python benchmarks/f16_table.py", "summary": summary, "rows": rows},
         indent=1) + "\n")

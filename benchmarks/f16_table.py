@@ -142,6 +142,14 @@ def projection(rows: list[dict], workers: int = 2) -> dict:
             "basis": "sources.toml seconds, longest first; verification measured here, serial"}
 
 
+def _projection_text(p: dict) -> str:
+    return (f"Projected wall time of regenerating the {p['entries']} committed entries on "
+            f"{p['workers']} workers: {p['projected_wall_s'] / 60:.0f} min (their recorded "
+            f"solve seconds, {p['solve_seconds_sum']:.0f} s in all, longest first: "
+            f"{p['solve_makespan_s']:.0f} s; plus {p['verify_seconds_sum']:.0f} s of serial "
+            f"verification). A projection from recorded costs, not a measured batch.")
+
+
 def _g(x, fmt: str) -> str:
     return "-" if x is None else format(x, fmt)
 
@@ -203,7 +211,8 @@ def main() -> None:
         "CPU s and peak MB: the `sosvv reproduce` run's forked solve (orders 1-3, Clarabel\n"
         "LQR order 4) or the whole `sosvv regenerate --only NAME` process tree (user + sys;\n"
         "the others); the paper's CPU s are GloptiPoly 3 + MOSEK's.\n\n"
-        + markdown(rows) + "\n" + json.dumps(summary) + "\n")
+        + markdown(rows) + "\n" + _projection_text(summary["projection_2_workers"]) + "\n\n"
+        + json.dumps(summary) + "\n")
     print(markdown(rows))
     print(summary)
     if "--readme" in sys.argv[1:]:

@@ -73,6 +73,8 @@ form, DSDP needs this one, SDPA and Clarabel are more accurate with it.
 
 from __future__ import annotations
 
+import abc
+
 import dataclasses
 from dataclasses import dataclass, field
 
@@ -165,7 +167,7 @@ def _markowitz_pivots(Af: sps.csr_matrix, gram_support: list, threshold: float, 
 IDENTITY = "identity"  # an x_scale / y_scale: invert returns that vector unchanged
 
 
-class Reduction:
+class Reduction(abc.ABC):
     """The shape every reduction here has (see the module docstring): ``program`` (P),
     ``reduced`` (P'), ``apply``, ``invert``, and ``c'x = scale c''x' + offset``,
     ``b'y = scale b''y' + offset``.
@@ -182,13 +184,13 @@ class Reduction:
     x_scale = None
     y_scale = None
 
+    @abc.abstractmethod
     def apply(self, x: np.ndarray, y: np.ndarray | None = None):
         """(x, y) of P -> (x', y') of P'."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def invert(self, x2: np.ndarray, y2: np.ndarray | None = None):
         """(x', y') of P' -> (x, y) of P."""
-        raise NotImplementedError
 
 
 class FreeElimination(Reduction):

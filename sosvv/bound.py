@@ -47,6 +47,12 @@ CLAIM_ULPS = 4  # the claim: the checker's gamma_proved (a float near it) plus t
 # attempt, the same solution without those monomials (rows and columns dropped; what they
 # carried goes to the exact residual) is checked once more before the next rung.
 FACE_TOL = 1e-8
+# Certification between gamma* and the proved rung (_combine): the weights theta tried on the
+# segment from the first solve's solution to the proved margin solution (geometric, smallest
+# first), and how many of them the checker is asked about at most.
+COMBINE_GRID = tuple(float(t) for t in np.geomspace(1e-7, 0.5, 28))
+COMBINE_CHECKS = 4
+COMBINE_ABOVE = 1e-6  # tried only when the proved rung is more than this above gamma* (relative)
 
 # Absolute back-offs, as fractions of the cost's magnitude S on X (see
 # _cost_scale), tried only when |gamma*| <= TINY_GAMMA * S. A cost that is
@@ -129,7 +135,7 @@ def _as_normalized(problem) -> NormalizedProblem:
 def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = None,
           margin_settings: dict | None = None, margin=DEFAULT_BACKOFFS, margin_abs: float = 1e-9, floors=DEFAULT_FLOORS,
           primal: str = "same", v_degree: str = "uniform",
-          certify: bool = True, verbose: bool = False, progress=None,
+          certify: bool = True, combine: bool = True, verbose: bool = False, progress=None,
           split=None) -> OrderResult:
     """Bound ``sup phi(x(T)) + int h`` at relaxation order ``order``.
 
@@ -163,6 +169,11 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
         program at the same order, not comparable with the peers' order-d bounds.
     certify : run :mod:`sosvv.checker` (levels A and B) on each candidate
         certificate in memory; the verdict is in ``result.certified``.
+    combine : when a back-off rung more than 1e-6 above gamma* is proved, also check
+        points of the segment between the first solve's solution (at gamma*) and the proved
+        one (an interior point), smallest weight first, and keep the first proved below the
+        rung (attempt ``"first solve + theta x (back-off b)"``): no extra solve, and on the
+        F-16 it certifies within 1e-3 of gamma* where the rungs stop at 1.1 gamma*.
     progress : optional callable(str) receiving one-line progress messages.
     split : a :class:`sosvv.split.Split` (pieces of [0, T] x X, one value function each,
         glued as docs/splitting.md says), or None (one value function).
@@ -302,6 +313,9 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
             _keep(out, cand, mg, floor)
             if lam > 0:
                 break
+    if (combine and certify and first is not None and out.certified == "proved"
+            and out.margin is not first):
+        _combine(out, relax, first, say)
     if out.margin is None and res.status.has_iterate:  # no attempt made: the first solve's
         first = first or _first_solve(relax, res)
         if certify and first_verdict is None:
@@ -354,6 +368,70 @@ def _try_face(out: OrderResult, m: MarginResult, backoff, floor, say, beat: floa
         _keep(out, red, backoff, floor, *verdict)
     elif verdict[0] == "proved":
         out.notes.append(f"{red.attempt} proved only at {verdict[1]:.9g}, above the next rung")
+
+
+def _combined_grams(g0, g1, theta: float) -> list:
+    return [[(1.0 - theta) * Q0 + theta * Q1 for (_, Q0), (_, Q1) in zip(b0, b1)]
+            for b0, b1 in zip(g0, g1)]
+
+
+def combination_weights(first: SOSSolution, proved: SOSSolution, grid=COMBINE_GRID) -> list:
+    """The weights theta of the grid at which ``(1 - theta) first + theta proved`` has every
+    Gram block's smallest eigenvalue (float) positive, smallest first (empty: none has).
+
+    The smallest eigenvalue is concave along the segment, so it is at least
+    ``(1 - theta) lambda_first + theta lambda_proved``: a first solve a hair outside the
+    cone (lambda ~ -1e-11, at gamma*) and a proved interior point at a larger gamma give
+    interior points at every gamma in between, from theta ~ |lambda_first| / lambda_proved
+    up."""
+    g0, g1 = first.grams, proved.grams
+    if [[Q.shape for _, Q in b] for b in g0] != [[Q.shape for _, Q in b] for b in g1]:
+        return []  # not the same program (e.g. a facial reduction): no segment
+    out = []
+    for th in grid:
+        lam = min((float(np.linalg.eigvalsh(Q)[0]) for b in _combined_grams(g0, g1, th)
+                   for Q in b if Q.size), default=0.0)
+        if lam > 0:
+            out.append(th)
+    return out
+
+
+def _combine(out: OrderResult, relax, first: MarginResult, say) -> None:
+    """Certify between gamma* and the proved rung: check points of the segment from the first
+    solve's solution (gamma*, a hair outside the cone) to the proved margin solution (an
+    interior point at a larger gamma), smallest weight first, and keep the first the checker
+    proves below the rung's bound. Every point of the segment satisfies the identities (both
+    ends do, up to rounding: they are affine), so no solve is needed; the checker decides."""
+    from .certificate import residual_allowance
+
+    proved = out.margin
+    if proved.x is None or first.x is None or not (proved.solution.gamma > first.solution.gamma):
+        return
+    dual = out.dual_bound
+    if not np.isfinite(dual) or out.certified_bound <= dual + COMBINE_ABOVE * abs(dual):
+        return  # tight enough already
+    full = relax.recover(proved.x)  # the proved one may be a facial reduction: its full form
+    weights = combination_weights(first.solution, full)
+    best = out.certified_bound
+    tried = 0
+    for th in weights:
+        gam = (1.0 - th) * first.solution.gamma + th * full.gamma
+        if gam >= best or tried >= COMBINE_CHECKS:
+            break
+        x = (1.0 - th) * first.x + th * proved.x
+        sol = relax.recover(x)
+        rel = (sol.gamma - dual) / abs(dual) if dual else None
+        cand = MarginResult(float(sol.gamma), float(min(gram_min_eigenvalues(sol), default=0.0)),
+                            proved.status, sol, x, residual_allowance(relax, x), 0.0,
+                            attempt=f"first solve + {th:.3g} x ({proved.attempt})", backoff=rel)
+        verdict = _check_in_memory(out, cand)
+        tried += 1
+        say(f"order {out.order}: {cand.attempt} (gamma {cand.gamma:.9g}, lambda "
+            f"{cand.min_eigenvalue:.3g}): checker: {verdict[0]}"
+            + ("" if verdict[1] is None else f" at {verdict[1]:.9g}"))
+        if verdict[0] == "proved" and verdict[1] < best:
+            _keep(out, cand, rel, None, *verdict)
+            return
 
 
 def project(relax: SOSRelaxation, x: np.ndarray) -> np.ndarray:

@@ -137,12 +137,17 @@ def test_zero_cost_bound_is_proved_thanks_to_the_absolute_floor(monkeypatch):
     # without the absolute 1e-9 of every rung and without facial reduction (which proves
     # the first solve here, at ~6e-13), only the floors create slack
     monkeypatch.setattr(B, "FACE_TOL", 0.0)
-    r = bound(problem, 1, margin_abs=0.0)
+    r = bound(problem, 1, margin_abs=0.0, combine=False)
     assert r.certified == "proved" and 0 < r.certified_bound < 1e-6, r.notes
     assert r.floor is not None and r.backoff is None  # the kept solution is a floor's
     assert r.attempt == f"floor {r.floor:g}"
     without = bound(problem, 1, floors=(), margin_abs=0.0)
     assert without.certified != "proved"  # the relative back-offs alone create no slack
+    # with the segment from the first solve to the floor's interior point (the default),
+    # a point far below the floor is proved
+    seg = bound(problem, 1, margin_abs=0.0)
+    assert seg.certified == "proved" and 0 < seg.certified_bound < r.certified_bound * 1e-3
+    assert seg.attempt.startswith("first solve + ") and seg.attempt.endswith(f"(floor {r.floor:g})")
 
 
 def test_floors_are_not_used_when_gamma_star_is_not_tiny():

@@ -134,3 +134,43 @@ def test_auto_falls_back_to_clarabel_when_csdp_stops_short(monkeypatch):
     assert calls[:2] == ["csdp", "clarabel"]
     assert r.result.solver == "clarabel" and r.certified == "proved"
     assert 1 / 3 <= r.certified_bound <= (1 / 3) * (1 + 1e-6)
+
+
+@pytest.mark.parametrize("rung", [0.3, 1.0])
+def test_the_segment_to_a_far_rung_certifies_near_gamma_star(tmp_path, rung):
+    # one rung far above gamma* (value 1/3): the proved margin solution is an interior point,
+    # the first solve's solution (gamma*) a hair outside the cone; points of the segment
+    # between them satisfy the identities, and the checker proves one within 1e-5 of 1/3
+    problem, _ = load_problem(ROOT / "examples" / "cubic1d.toml")
+    far = bound(problem, 3, solver="clarabel", margin=(rung,), combine=False)
+    assert far.certified == "proved" and far.certified_bound >= (1 / 3) * (1 + 0.9 * rung)
+    r = bound(problem, 3, solver="clarabel", margin=(rung,))
+    assert r.certified == "proved", r.notes
+    assert r.attempt.startswith("first solve + ") and r.attempt.endswith(f"(back-off {rung:g})")
+    assert 1 / 3 <= r.certified_bound <= (1 / 3) * (1 + 1e-5)
+    assert r.certified_excess <= 1e-5 and r.backoff < 1e-5
+    path = write_order_certificate(r, tmp_path / "segment.json")
+    doc = json.loads(path.read_text("utf-8"))
+    assert doc["solver"]["attempt"] == r.attempt
+    rep = verify_file(str(path), levels=("A", "B"))  # the file, on its own, is proved
+    assert rep.category == "proved", rep.to_text()
+    assert rep.level("A").gamma_proved_float <= r.certified_bound
+
+
+def test_combination_weights_follow_the_concave_smallest_eigenvalue():
+    import numpy as np
+
+    from sosvv.bound import combination_weights
+    from sosvv.relaxation.sos import SOSSolution
+
+    def sol(*blocks):
+        return SOSSolution(0.0, None, [[(None, np.array(Q, dtype=float))] for Q in blocks], (), None)
+
+    outside = sol([[1.0, 0.0], [0.0, -1e-10]], [[2.0]])  # a hair outside the cone
+    inside = sol([[1.0, 0.0], [0.0, 1e-4]], [[1.0]])
+    w = combination_weights(outside, inside, grid=(1e-7, 5e-7, 2e-6, 1e-3, 0.5))
+    assert w == [2e-6, 1e-3, 0.5]  # lambda(theta) = -1e-10 (1 - theta) + 1e-4 theta > 0
+    # a negated first solve: no point below theta = 1/2 is inside
+    assert combination_weights(sol([[-1.0]]), sol([[1.0]]), grid=(0.1, 0.4)) == []
+    # different block shapes (a facial reduction): no segment
+    assert combination_weights(sol([[1.0]]), sol([[1.0, 0], [0, 1.0]])) == []

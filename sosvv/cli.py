@@ -116,8 +116,9 @@ def cmd_bound(args) -> int:
     if split is not None and (args.plot or getattr(args, "worst", False)):
         raise UnknownOptionError("--plot and --worst are not available with a split yet "
                                  "(drop them, or use --split none)")
-    if split != "auto" and (args.target is not None or args.budget is not None):
-        raise UnknownOptionError("--target and --budget belong to --split auto")
+    if split != "auto" and (args.target is not None or args.budget is not None
+                            or getattr(args, "split_rule", None) is not None):
+        raise UnknownOptionError("--target, --budget and --split-rule belong to --split auto")
     if split == "auto" and margin_settings:
         raise UnknownOptionError("--margin-setting is not available with --split auto "
                                  "(use --setting, which applies to every solve)")
@@ -254,13 +255,14 @@ def _bound_auto(args, problem, orders, solver, settings, backoffs, prog) -> int:
         tgt = "no target" if args.target is None else f"target {args.target:g}"
         bud = "no budget" if args.budget is None else f"budget {args.budget:g} s"
         print(f"{_esc(problem.name)}: automatic split search ({tgt}, {bud}, at most "
-              f"{args.max_pieces} pieces); progress on stderr")
+              f"{args.max_pieces} pieces, rule {args.split_rule or 'sensitivity'}); "
+              "progress on stderr")
         print(f"{'order':>5} {'step':>4} {'pieces':>6} {'dual (SOS)':>14} {'certified':>12} "
               f"{'step s':>8} {'peak MB':>8}  split")
     for d in orders:
         res = auto_split(problem, d, target=args.target, budget=args.budget,
                          max_pieces=args.max_pieces, solver=solver, settings=settings,
-                         margin=backoffs, progress=prog)
+                         margin=backoffs, rule=args.split_rule or "sensitivity", progress=prog)
         best = res.best
         rows = []
         for st in res.steps:
@@ -299,7 +301,8 @@ def _bound_auto(args, problem, orders, solver, settings, backoffs, prog) -> int:
                   f"{_esc(best.split.describe(problem.normalized))}"
                   + (f"; certificate {_esc(cert)}" if cert else ""))
     if args.json:
-        print(json.dumps({"problem": problem.name, "solver": solver, "auto_split": out}, indent=1))
+        print(json.dumps({"problem": problem.name, "solver": solver,
+                          "rule": args.split_rule or "sensitivity", "auto_split": out}, indent=1))
     return worst
 
 
@@ -848,6 +851,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="--split auto: start no new solve after SECONDS of wall time")
     b.add_argument("--max-pieces", type=int, default=16, metavar="N",
                    help="--split auto: at most N pieces (default 16)")
+    b.add_argument("--split-rule", choices=("sensitivity", "occupation"), default=None,
+                   help="--split auto: how break points are chosen: sensitivity (default; "
+                        "bisect, then move each break point against the bound's derivative "
+                        "from the solve's own primal and dual) or occupation (bisect the "
+                        "piece holding most of the occupation measure, no moves)")
     b.set_defaults(func=cmd_bound)
 
     r = sub.add_parser("barrier", help="search a barrier certificate (trajectories stay in X / avoid XU)",

@@ -291,3 +291,24 @@ def test_cli_split(tmp_path):
     assert p.returncode == 0, p.stdout + p.stderr
     assert "target 0.17" in p.stdout and "stopped: target reached" in p.stdout
     assert "try bisect time [0, 1] s" in p.stderr
+
+
+def test_cli_split_rule(tmp_path):
+    # --split-rule picks auto_split's rule; it belongs to --split auto (usage error alone)
+    f = tmp_path / "d.toml"
+    f.write_text(TOML.format(split=""))
+    p = _cli("bound", str(f), "--split-rule", "occupation", "--quiet")
+    assert p.returncode == 2 and "--split-rule belong to --split auto" in p.stderr
+    p = _cli("bound", str(f), "--split", "auto", "--split-rule", "bisect", "--quiet")
+    assert p.returncode == 2 and "invalid choice: 'bisect'" in p.stderr
+    p = _cli("bound", str(f), "--split", "auto", "--max-pieces", "2", "--split-rule",
+             "occupation", "--json", "--quiet")
+    assert p.returncode == 0, p.stdout + p.stderr
+    doc = json.loads(p.stdout)
+    assert doc["rule"] == "occupation"
+    steps = doc["auto_split"][0]["steps"]
+    assert steps and all("move " not in t["what"] for st in steps for t in st["tried"])
+    p = _cli("bound", str(f), "--split", "auto", "--max-pieces", "2", "--json", "--quiet")
+    doc = json.loads(p.stdout)  # the default rule moves the break point after bisecting
+    assert doc["rule"] == "sensitivity"
+    assert any("move " in t["what"] for st in doc["auto_split"][0]["steps"] for t in st["tried"])

@@ -815,7 +815,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--margin", type=float, help="relative back-off of gamma for the certificate re-solve, "
                    "tried when the first solve's own Gram matrices are not proved (default: try 1e-7, "
                    "1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 3e-2, 0.1, 0.3, 1, 3 and keep the first the checker "
-                   "proves; when gamma* is tiny beside the cost, absolute back-offs are tried as well)")
+                   "proves; when gamma* is tiny beside the cost, absolute back-offs are tried as well; "
+                   "a proved back-off more than 1e-6 above gamma* is then tightened, without a solve, "
+                   "by checking points between it and the first solve)")
     b.add_argument("--no-margin", action="store_true", help="skip the margin re-solve")
     b.add_argument("--setting", type=_setting, action="append", metavar="KEY=VALUE",
                    help="solver setting (repeatable); unknown settings are errors")

@@ -204,11 +204,10 @@ def _axes_labels(ax, sl, title, what_y=None):
 def _paths(prob, z0s, rtol=1e-8, max_switches=50, npts=80):
     """Dense trajectories (tau, z) from normalised starts, cell by cell
     (:func:`sosvv.simulate._trajectory`), stopped where they leave X."""
-    from .simulate import _trajectory
+    from .simulate import _trajectory, simulation_cells
 
     X = [g.to_float() for g in prob.X]
-    cells = [([g for g in (r.to_float() for r in c.region) if g.exps.any()], c.dynamics_float)
-             for c in prob.cells]
+    cells = simulation_cells(prob)  # a non-polynomial row: its own expression
     out = []
     for z0 in z0s:
         pts = [(0.0, np.asarray(z0, float))]

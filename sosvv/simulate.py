@@ -1,11 +1,14 @@
-"""The ODE simulator of (piecewise) polynomial models: falsification only, never a proof.
+"""The ODE simulator of (piecewise) polynomial and non-polynomial problems: falsification only,
+never a proof.
 
 Trajectories of the normalised model (tau in [0, 1], z in [-1, 1]^n) are
 integrated cell by cell with scipy's ``solve_ivp``: each piece runs in one
 cell's field until it leaves the cell's region (an event), then continues in
 the cell whose own field keeps it inside (:func:`_choose_cell`), so a
 discontinuity of the field is crossed exactly; a sliding mode (both sides
-pushing towards the boundary) is reported as undecided.  Used by
+pushing towards the boundary) is reported as undecided. A non-polynomial row is
+integrated as its own expression (sin, cos, exp, tanh, division), not as its
+polynomial model (:func:`simulation_cells`).  Used by
 :mod:`sosvv.verdict`, :mod:`sosvv.worst` and :mod:`sosvv.plots`.
 """
 
@@ -32,6 +35,44 @@ def _interval_box(polys, nv):
             r1, r2 = sorted(((-a1 - np.sqrt(disc)) / (2 * a2), (-a1 + np.sqrt(disc)) / (2 * a2)))
             lo[i - 1], hi[i - 1] = max(lo[i - 1], r1), min(hi[i - 1], r2)
     return lo, hi
+
+
+class _ExpressionRow:
+    """A non-polynomial row ``F_i(tau, z)`` of a cell (the certificate-grammar text of
+    :attr:`sosvv.model.NormalizedCell.expressions`), evaluated in floating point like a
+    :class:`~sosvv.poly.Poly`: called on an (N, nvars) array of points (tau, z)."""
+
+    def __init__(self, text: str, variables: list[str]):
+        import sympy as sp
+
+        from .nonpoly import FUNCTIONS
+
+        syms = sp.symbols(variables)
+        names = {str(v): v for v in syms}
+        expr = sp.sympify(text.replace("^", "**"), locals={**FUNCTIONS, **names})
+        self.text = text
+        self._f = sp.lambdify(syms, expr, "numpy")
+
+    def __call__(self, pts):
+        pts = np.atleast_2d(np.asarray(pts, float))
+        out = self._f(*pts.T)
+        return np.broadcast_to(np.asarray(out, float), (pts.shape[0],)).copy()
+
+
+def simulation_cells(prob: NormalizedProblem, system: bool = True) -> list:
+    """Per cell: (its region's non-constant inequalities, its field rows), as float callables
+    on (N, nvars) arrays. ``system=True`` (default): a non-polynomial row is its expression
+    ``F_i`` itself (the system the robust certificates are about); ``False``, or a problem
+    without expressions (:meth:`sosvv.model.Problem.nominal`): the polynomial model rows."""
+    out = []
+    for c in prob.cells:
+        region = [g for g in (r.to_float() for r in c.region) if g.exps.any()]
+        rows = list(c.dynamics_float)
+        if system and c.expressions:
+            rows = [p if e is None else _ExpressionRow(e, prob.variables)
+                    for p, e in zip(rows, c.expressions)]
+        out.append((region, rows))
+    return out
 
 
 def _at(tau, z):
@@ -108,8 +149,11 @@ def _trajectory(z0, cells, X, rtol, method, max_switches, path=None, npts=80):
 
 def simulate(prob: NormalizedProblem, n: int = 200, seed: int = 0, grid: int | None = None,
              rtol: float = 1e-8, method: str = "LSODA", max_switches: int = 200,
-             return_undecided: bool = False):
-    """Simulate the normalised model from samples of X0; return (x0, final z, left-X flags, exit times).
+             return_undecided: bool = False, system: bool = True):
+    """Simulate the normalised problem from samples of X0; return (x0, final z, left-X flags, exit times).
+
+    ``system=True`` (default) integrates a non-polynomial cell's own expressions (the
+    system); ``False`` its polynomial model rows (:func:`simulation_cells`).
 
     Samples are drawn uniformly in X0's bounding box (interval constraints) and
     kept when they satisfy every X0 inequality. LSODA switches to a stiff method
@@ -137,8 +181,7 @@ def simulate(prob: NormalizedProblem, n: int = 200, seed: int = 0, grid: int | N
         pts.extend(z[ok].tolist())
         tries += len(z)
     pts = np.array(pts[:n]) if pts else np.zeros((0, nv - 1))
-    cells = [([g for g in (r.to_float() for r in c.region) if g.exps.any()], c.dynamics_float)
-             for c in prob.cells]
+    cells = simulation_cells(prob, system)
     finals, left, info, undecided = [], [], [], []
     for z0 in pts:
         zf, exited, t_end, ok = _trajectory(z0, cells, X, rtol, method, max_switches)

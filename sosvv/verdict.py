@@ -25,8 +25,10 @@ code) and ``outcome_text`` name what was shown: a simulated trajectory that
 the threshold is not a trajectory that leaves X.  Consumers test the code.
 
 Every "proved" comes from :mod:`sosvv.checker` reading the written file.
-Simulation here is falsification only (scipy on the normalised polynomial
-model that the certificates are about).
+Simulation here is falsification only (scipy on the normalised problem: the
+polynomial rows, and the expressions themselves for non-polynomial rows, whose
+barrier and bound are robust to the model error; so a non-polynomial problem's
+verdict is about the system, not only about its polynomial model).
 """
 
 from __future__ import annotations
@@ -96,13 +98,17 @@ class Verdict:
     cost_unit: str = ""  # the cost's unit (the problem file's [cost] unit), for the text
     outcome: str = Outcome.INCONCLUSIVE  # an Outcome code: what was shown
     outcome_text: str = OUTCOME_TEXT[Outcome.INCONCLUSIVE]
+    # what the verdict is about: the dynamics as given (polynomial), or the non-polynomial
+    # system itself (its certificates robust to the model error, simulated as expressions)
+    about: str = "the polynomial dynamics as given"
 
     def to_text(self) -> str:
         """Human-readable lines: the verdict named for what was shown, then the evidence."""
         from .clitext import NO_UNIT, numbers_in, threshold_line, with_unit
 
         unit = self.cost_unit or NO_UNIT
-        lines = [f"{self.problem}: {self.verdict.upper()} - {self.outcome_text}"]
+        lines = [f"{self.problem}: {self.verdict.upper()} - {self.outcome_text}",
+                 f"  about: {self.about}"]
         if self.threshold is not None:
             lines.append("  " + threshold_line(self.threshold, self.certified_bound,
                                                self.barrier_order is not None,
@@ -172,17 +178,17 @@ def validate(problem: Problem, orders=(1, 2, 3), *, threshold: float | None = No
 
     say = progress or (lambda s: None)
     prob = problem.normalized
-    if any(getattr(c, "model_error", None) is not None for c in prob.cells):
-        from .errors import ModelError
-
-        # the falsification step simulates the cells' polynomial dynamics: for a
-        # non-polynomial problem that is the model, not the system, so no verdict yet
-        raise ModelError(f"{prob.name}: `validate` does not support non-polynomial dynamics yet "
-                         "(its simulation would be of the polynomial model); use `sosvv bound` "
-                         "and `sosvv barrier`, which are robust to the model error")
+    robust = [float(e) for c in prob.cells for e in (c.model_error or ())]
     outdir = Path(certificate_dir) if certificate_dir else Path(tempfile.mkdtemp(prefix="sosvv-"))
     v = Verdict(prob.name, "inconclusive", None, [], None, None, threshold, 0, 0, None, None,
                 cost_unit=str(getattr(problem, "cost_unit", "") or ""))
+    if robust:
+        v.about = "the non-polynomial system itself (robust to the model error)"
+        v.notes.append(
+            "non-polynomial dynamics: the trajectories are simulated with the expressions "
+            "themselves (the system), and the barrier and the bound are robust to the model "
+            f"error (largest eps {max(robust):.3g}, normalised units): the verdict is about the "
+            "system, not only its polynomial model")
     # 1. falsification first: cheap, and a counterexample ends the matter
     pts, finals, left, texit, undecided = simulate(prob, n=samples, seed=seed,
                                                    return_undecided=True)

@@ -99,7 +99,7 @@ def worst_initial_state(problem, result, *, samples: int = 64, refine: int = 60,
     :class:`~sosvv.bound.OrderResult`) points to; None if no start can be simulated."""
     from scipy.optimize import minimize
 
-    from .simulate import _interval_box, _trajectory
+    from .simulate import _interval_box, _trajectory, simulation_cells
 
     prob = problem.normalized if hasattr(problem, "normalized") else problem
     if any(any(c != 0 for c in cell.running_cost.coefs) for cell in prob.cells):
@@ -108,8 +108,7 @@ def worst_initial_state(problem, result, *, samples: int = 64, refine: int = 60,
     X0 = [g.to_float() for g in prob.X0]
     X = [g.to_float() for g in prob.X]
     phi = prob.terminal_cost.to_float()
-    cells = [([g for g in (r.to_float() for r in c.region) if g.exps.any()], c.dynamics_float)
-             for c in prob.cells]
+    cells = simulation_cells(prob)  # a non-polynomial row: its own expression
     lo, hi = _interval_box(X0, nv)
 
     def in_X0(z):

@@ -335,14 +335,46 @@ def test_robust_barrier_is_proved_and_its_enclosure_rechecked():
     assert rep.category == "rejected" and "exceeds eps" in rep.message
 
 
-def test_lyapunov_and_validate_refuse_nonpolynomial_dynamics():
+def test_lyapunov_refuses_nonpolynomial_dynamics():
     from sosvv.safety import lyapunov
-    from sosvv.verdict import validate
 
     with pytest.raises(ModelError, match="not supported yet"):
         lyapunov(sin_problem(3), 2)
-    with pytest.raises(ModelError, match="non-polynomial"):
-        validate(sin_problem(3), orders=(2,))
+
+
+def test_the_simulation_integrates_the_expression_not_the_model():
+    # x' = -sin(x) from x0 = 1: tan(x/2) = tan(1/2) e^-t, so x(1) = 2 atan(tan(1/2) / e)
+    import math
+
+    from sosvv.simulate import _trajectory, simulation_cells
+
+    prob = sin_problem(3).normalized
+    X = [g.to_float() for g in prob.X]
+    z0 = np.array([1 / 1.5])  # x0 = 1 in the normalised state z = x / 1.5
+    true = 2 * math.atan(math.tan(0.5) / math.e) / 1.5
+    zs, left, _, ok = _trajectory(z0, simulation_cells(prob), X, 1e-11, "LSODA", 10)
+    zm, _, _, _ = _trajectory(z0, simulation_cells(prob, system=False), X, 1e-11, "LSODA", 10)
+    assert ok and not left and abs(zs[0] - true) < 1e-8
+    assert abs(zm[0] - true) > 1e-5  # the cubic model's trajectory is another one
+    nominal = sin_problem(3).nominal().normalized  # no expressions: the model itself
+    zn, _, _, _ = _trajectory(z0, simulation_cells(nominal), X, 1e-11, "LSODA", 10)
+    assert zn[0] == zm[0]
+
+
+def test_validate_on_nonpolynomial_dynamics_is_about_the_system():
+    import math
+
+    from sosvv.verdict import Outcome, validate
+
+    v = validate(sin_problem(3), orders=(2, 3), samples=50)
+    true = (2 * math.atan(math.tan(0.5) / math.e)) ** 2  # the worst case, from x0 = +-1
+    assert v.outcome is Outcome.VALIDATED and v.barrier_order is not None
+    assert true <= v.certified_bound <= 1.2 * true  # robust: holds for the system
+    assert v.worst_simulated_cost <= true  # samples of X0, simulated as the system
+    assert any("the verdict is about the system" in n for n in v.notes)
+    assert "  about: the non-polynomial system itself" in v.to_text()
+    poly = validate(sin_problem(3).nominal(), orders=(2,), samples=20)
+    assert poly.about == "the polynomial dynamics as given"  # its polynomial model only
 
 
 def test_saturation_becomes_cells_and_the_bound_covers_the_simulation(tmp_path):

@@ -802,9 +802,10 @@ def build_parser() -> argparse.ArgumentParser:
                        "certificates are robust to it and hold for the non-polynomial system.")
     b.add_argument("problem", help="TOML problem file (see examples/)")
     b.add_argument("--order", type=parse_orders, help="orders: 3, 1..5 or 2,4 (default from file)")
-    b.add_argument("--solver", help="auto (default: Clarabel for small programs, CSDP above Gram 35 or "
-                   "m 1000, else SDPA, and Clarabel again when CSDP does not stop optimal up to "
-                   "Gram 70; the choice is printed), clarabel, csdp, sdpa, dsdp, cvxpy")
+    b.add_argument("--solver", help="auto (default: Clarabel up to Gram 15 and m 1000, CSDP above "
+                   "(up to Gram 35 Clarabel when CSDP is missing, above it SDPA), and Clarabel "
+                   "again when CSDP does not stop optimal up to Gram 70; the choice is "
+                   "printed), clarabel, csdp, sdpa, dsdp, cvxpy")
     b.add_argument("--form", choices=["sos", "moment"], help="Clarabel route (default sos)")
     b.add_argument("--v-degree", choices=["uniform", "lie"],
                    help="v's monomials: uniform (default; deg v <= 2d + 1 - deg f, GloptiPoly's rule, "

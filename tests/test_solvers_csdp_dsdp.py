@@ -213,6 +213,17 @@ def test_auto_picks_by_size():
     assert abs(r.primal_objective) <= 1e-7  # min Q00 over trace-1 PSD matrices is 0
 
 
+def test_auto_mid_range_is_csdp_and_clarabel_without_it(monkeypatch, tmp_path):
+    from sosvv.solvers.base import AUTO_CLARABEL_GRAM
+
+    assert choose_solver(big_program(AUTO_CLARABEL_GRAM))[0] == "clarabel"
+    assert choose_solver(program("vdp2", 3))[0] == "csdp"  # Gram 20: CSDP first
+    assert choose_solver(big_program(AUTO_SMALL_GRAM))[0] == "csdp"
+    monkeypatch.setenv("PATH", str(tmp_path))  # no csdp binary: Clarabel, not SDPA
+    name, why = choose_solver(program("vdp2", 3))
+    assert name == "clarabel" and "csdp is not installed: apt-get install coinor-csdp" in why
+
+
 def test_auto_without_csdp_falls_back_and_says_what_to_install(monkeypatch, tmp_path):
     monkeypatch.setenv("PATH", str(tmp_path))
     name, why = choose_solver(big_program())

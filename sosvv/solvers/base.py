@@ -148,15 +148,15 @@ def peak_rss_mb() -> float:
 _ADAPTERS = ("clarabel_backend", "sdpa_backend", "cvxpy_backend", "csdp_backend", "dsdp_backend")
 
 # ``solver="auto"`` (the default of bound/barrier/lyapunov/validate/reproduce):
-# Clarabel (in-process) while the largest Gram block is at most AUTO_SMALL_GRAM and m at
-# most AUTO_SMALL_M; above, the first installed of AUTO_LARGE: CSDP, SDPA, then Clarabel
-# as the last resort. Measured (benchmarks/solvers_forms.py, results/solvers_forms.md):
+# Clarabel (in-process) while the largest Gram block is at most AUTO_CLARABEL_GRAM and m at
+# most AUTO_SMALL_M; then, up to AUTO_SMALL_GRAM, CSDP, else Clarabel; above, the first
+# installed of AUTO_LARGE: CSDP, SDPA, then Clarabel as the last resort. Measured (benchmarks/solvers_forms.py, results/solvers_forms.md):
 # from vdp2 d=3 (Gram 20, m 140) on, CSDP is both faster than Clarabel (0.07 vs 0.33 CPU
 # s; vdp2 d=4 0.27 vs 1.2 s; cubic4 d=3 1.9 vs 21 s) and closer to the best-known bound
 # (1e-8 vs 3e-6); on the F-16 programs (stiff MRAC rows, normalised coefficients up to
 # 1e7) CSDP stopped almost_optimal with a 40 % duality gap until its adapter scaled the free
 # columns (reductions.FreeScaling; benchmarks/results/f16_csdp.md); the Clarabel range
-# stays at Gram 35 / m 1000 (every F-16 order <= 2 and the examples),
+# is Gram 15 / m 1000 (the bundled examples' committed orders, F-16 LQR order 2),
 # and :func:`sosvv.bound.bound` falls back to Clarabel when auto's CSDP solve is not
 # OPTIMAL (``--solver csdp`` asks for CSDP outright). Each back-end's free-variable
 # handling is its ``free_default`` (CSDP: split, the faster of the two forms measured;
@@ -168,6 +168,12 @@ _ADAPTERS = ("clarabel_backend", "sdpa_backend", "cvxpy_backend", "csdp_backend"
 AUTO_SMALL_GRAM = 35
 AUTO_SMALL_M = 1000
 AUTO_LARGE = ("csdp", "sdpa", "clarabel")
+# Within the small range, from Gram 16 on (vdp2 d=3, Gram 20; F-16 MRAC order 2, Gram 21) CSDP
+# comes first too: end to end (benchmarks/certify_near_gamma.py, results/certify_segment*.md)
+# vdp2 d=3 takes 1.75 CPU s with CSDP, proved at gamma* itself by the first solve, against
+# 5.1 s with Clarabel (proved 9e-7 above it after the back-off re-solves); vdp2 d=4 2.2 s
+# against 9.9 s. Without CSDP, Clarabel keeps the small range (SDPA is 1e-5 off there).
+AUTO_CLARABEL_GRAM = 15
 
 
 def choose_solver(program: ConicProgram, settings: dict | None = None) -> tuple[str, str]:
@@ -184,9 +190,14 @@ def choose_solver(program: ConicProgram, settings: dict | None = None) -> tuple[
         return b is not None and accepts(b, keys) and is_installed(b)
 
     small = G <= AUTO_SMALL_GRAM and m <= AUTO_SMALL_M
-    order = ("clarabel",) + AUTO_LARGE if small else AUTO_LARGE
+    if small and G <= AUTO_CLARABEL_GRAM:
+        order = ("clarabel",) + AUTO_LARGE
+    elif small:
+        order = ("csdp", "clarabel", "sdpa")
+    else:
+        order = AUTO_LARGE
     note = ""
-    if not small and "csdp" in SOLVERS and not is_installed(SOLVERS["csdp"]):
+    if order[0] == "csdp" and "csdp" in SOLVERS and not is_installed(SOLVERS["csdp"]):
         note = f"; csdp is not installed: {SOLVERS['csdp'].install_hint}"
     for name in order:
         if usable(name):

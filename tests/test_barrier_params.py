@@ -262,12 +262,15 @@ def test_every_bundled_example_has_an_expected_verdict():
     assert {p.stem for p in EXAMPLES.glob("*.toml")} == set(VERDICTS) | NONPOLYNOMIAL
 
 
-@pytest.mark.parametrize("name", sorted(NONPOLYNOMIAL))
-def test_validate_refuses_non_polynomial_examples_with_a_typed_error(name, capsys):
+def test_validate_on_a_non_polynomial_example_is_about_the_system(capsys):
+    # x' = -sin(x): simulated as sin itself, barrier and bound robust to the model error
+    # (examples/pendulum-sin.toml: the same, 47 CPU s, in the README)
     from sosvv.cli import main
 
-    assert main(["validate", str(EXAMPLES / f"{name}.toml"), "--quiet"]) == 2
-    assert "sosvv bound" in capsys.readouterr().err
+    assert main(["validate", str(EXAMPLES / "sin1d.toml"), "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "sin1d: VALIDATED" in out
+    assert "  about: the non-polynomial system itself (robust to the model error)" in out
 
 
 @pytest.mark.slow

@@ -47,11 +47,13 @@ CLAIM_ULPS = 4  # the claim: the checker's gamma_proved (a float near it) plus t
 # attempt, the same solution without those monomials (rows and columns dropped; what they
 # carried goes to the exact residual) is checked once more before the next rung.
 FACE_TOL = 1e-8
-# Certification between gamma* and the proved rung (_combine): the weights theta tried on the
-# segment from the first solve's solution to the proved margin solution (geometric, smallest
-# first), and how many of them the checker is asked about at most.
+# Certification between gamma* and the proved rung (_combine): the grid of weights theta on
+# the segment from the first solve's solution to the proved margin solution whose float
+# positivity picks the first weight checked, then a geometric bisection with the checker (at
+# most COMBINE_CHECKS checks).
 COMBINE_GRID = tuple(float(t) for t in np.geomspace(1e-7, 0.5, 28))
-COMBINE_CHECKS = 4
+COMBINE_CHECKS = 8
+COMBINE_RATIO = 1.5  # the bisection on the weight stops when the proved/rejected ratio is below
 COMBINE_ABOVE = 1e-6  # tried only when the proved rung is more than this above gamma* (relative)
 
 # Absolute back-offs, as fractions of the cost's magnitude S on X (see
@@ -399,7 +401,7 @@ def combination_weights(first: SOSSolution, proved: SOSSolution, grid=COMBINE_GR
 def _combine(out: OrderResult, relax, first: MarginResult, say) -> None:
     """Certify between gamma* and the proved rung: check points of the segment from the first
     solve's solution (gamma*, a hair outside the cone) to the proved margin solution (an
-    interior point at a larger gamma), smallest weight first, and keep the first the checker
+    interior point at a larger gamma), bisecting on the weight, and keep the lowest the checker
     proves below the rung's bound. Every point of the segment satisfies the identities (both
     ends do, up to rounding: they are affine), so no solve is needed; the checker decides."""
     from .certificate import residual_allowance
@@ -412,11 +414,14 @@ def _combine(out: OrderResult, relax, first: MarginResult, say) -> None:
         return  # tight enough already
     full = relax.recover(proved.x)  # the proved one may be a facial reduction: its full form
     weights = combination_weights(first.solution, full)
-    best = out.certified_bound
-    tried = 0
-    for th in weights:
-        gam = (1.0 - th) * first.solution.gamma + th * full.gamma
-        if gam >= best or tried >= COMBINE_CHECKS:
+    # bisection on the weight (geometric): lo is rejected (theta = 0, the first solve), hi is
+    # proved (theta = 1, the rung); start at the smallest weight whose float Gram blocks are
+    # all positive definite (the checker's absorption may prove less, or more), go down
+    # while proved, and stop when hi / lo < COMBINE_RATIO or after COMBINE_CHECKS checks
+    lo, hi = 0.0, 1.0
+    th = weights[0] if weights else 1e-3
+    for _ in range(COMBINE_CHECKS):
+        if not lo < th < hi:
             break
         x = (1.0 - th) * first.x + th * proved.x
         sol = relax.recover(x)
@@ -425,13 +430,21 @@ def _combine(out: OrderResult, relax, first: MarginResult, say) -> None:
                             proved.status, sol, x, residual_allowance(relax, x), 0.0,
                             attempt=f"first solve + {th:.3g} x ({proved.attempt})", backoff=rel)
         verdict = _check_in_memory(out, cand)
-        tried += 1
         say(f"order {out.order}: {cand.attempt} (gamma {cand.gamma:.9g}, lambda "
             f"{cand.min_eigenvalue:.3g}): checker: {verdict[0]}"
             + ("" if verdict[1] is None else f" at {verdict[1]:.9g}"))
-        if verdict[0] == "proved" and verdict[1] < best:
-            _keep(out, cand, rel, None, *verdict)
-            return
+        if verdict[0] == "proved":
+            hi = th
+            if verdict[1] < out.certified_bound:
+                _keep(out, cand, rel, None, *verdict)
+        else:
+            lo = th
+        if lo > 0 and hi / lo < COMBINE_RATIO:
+            break
+        if lo > 0 and hi < 1.0:
+            th = math.sqrt(lo * hi)  # both sides seen on the segment: bisect
+        else:
+            th = th / 4 if lo == 0 else th * 2  # only proofs yet: go down; only rejections: up
 
 
 def project(relax: SOSRelaxation, x: np.ndarray) -> np.ndarray:

@@ -173,9 +173,10 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
         certificate in memory; the verdict is in ``result.certified``.
     combine : when a back-off rung more than 1e-6 above gamma* is proved, also check
         points of the segment between the first solve's solution (at gamma*) and the proved
-        one (an interior point), smallest weight first, and keep the first proved below the
-        rung (attempt ``"first solve + theta x (back-off b)"``): no extra solve, and on the
-        F-16 it certifies within 1e-3 of gamma* where the rungs stop at 1.1 gamma*.
+        one (an interior point), bisecting on the weight with the checker, and keep the
+        lowest proved below the rung (attempt ``"first solve + theta x (back-off b)"``): no
+        extra solve (F-16 case-1 LQR order 5: gamma* (1 + 1.6e-4) where the rungs stop at
+        1.3 gamma*).
     progress : optional callable(str) receiving one-line progress messages.
     split : a :class:`sosvv.split.Split` (pieces of [0, T] x X, one value function each,
         glued as docs/splitting.md says), or None (one value function).

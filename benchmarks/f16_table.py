@@ -5,8 +5,9 @@ For each of the paper's 30 entries this looks for the committed certificate
 independent checker, and puts beside it the recorded run that produced it (CPU s,
 peak MB and, where that run's solve was accurate, gamma*), and the paper's bound and
 CPU s (``sosvv.f16.PAPER``). A committed file is matched to its run by its certified
-bound (relative 1e-12), so a re-certified file without a recorded run is reported,
-not silently paired with an older run's figures.
+certificate hash (runs recorded since the hash was), else by its certified bound (relative
+1e-12; the latest such run), so a re-certified file without a recorded run is reported, not
+silently paired with an older run's figures.
 
 Recorded runs (no solve happens here):
 
@@ -90,9 +91,15 @@ def entry(case: int, ctl: str, order: int, runs: list[dict], reproduced: list[di
     claim = rep.claim_bound_float
     row.update(verdict="proved", certified_bound=claim, proved_empty=bool(rep.conclusions),
                certificate_hash=doc["hashes"]["certificate"],
-               solver=doc["provenance"]["solver"])
-    run = next((r for r in mine if r["status"] == "proved"
-                and _close(r["certified_bound"], claim)), None)
+               solver=doc["provenance"]["solver"],
+               solved_order=(int(doc["solver"]["solved_order"])
+                             if "solved_order" in doc.get("solver", {}) else None))
+    # the run that wrote this very file (its certificate hash), else the latest proved run with
+    # its bound (every proof of emptiness claims -2: the latest is the one that made the file)
+    run = next((r for r in reversed(mine) if r.get("certificate_hash")
+                == doc["hashes"]["certificate"]), None) or next(
+        (r for r in reversed(mine) if r["status"] == "proved" and not r.get("certificate_hash")
+         and _close(r["certified_bound"], claim)), None)
     if run is not None:
         row.update(cpu_seconds=run["cpu_seconds"], peak_mb=run["peak_mb"], run=run["command"],
                    gamma_star=run.get("gamma_star"), note=run.get("note", ""))
@@ -159,7 +166,9 @@ def markdown(rows: list[dict]) -> str:
             "| paper bound | paper CPU s |\n|---|---|---|---|---|---|---|---|---|---|\n")
     out = []
     for r in rows:
-        if r["proved_empty"]:
+        if r["proved_empty"] and r.get("solved_order") is not None:
+            bound = f"none stays in X (proved; order-{r['solved_order']} certificate, lifted)"
+        elif r["proved_empty"]:
             bound = "none stays in X (proved)"
         elif r["certified_bound"] is not None:
             bound = format(r["certified_bound"], ".4g")

@@ -61,6 +61,8 @@ def fingerprints(only: str = "") -> list[str]:
     saved = [(m, name) for m in mods for name, val in vars(m).items() if val is real]
     for m, name in saved:
         setattr(m, name, _capture)
+    # the entry's own order's program, not the order-2 emptiness probe bound() solves first
+    probe, sosvv.bound.EMPTY_PROBE_GRAM = sosvv.bound.EMPTY_PROBE_GRAM, float("inf")
     out = []
     try:
         manifest = ROOT / "certificates" / "sources.toml"
@@ -80,6 +82,7 @@ def fingerprints(only: str = "") -> list[str]:
     finally:
         for m, name in saved:
             setattr(m, name, real)
+        sosvv.bound.EMPTY_PROBE_GRAM = probe
     return out
 
 

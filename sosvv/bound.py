@@ -71,6 +71,17 @@ DEFAULT_FLOORS = (1e-8, 1e-6, 1e-4)
 AUTO_FALLBACK_GRAM = 70
 TINY_GAMMA = 1e-6
 
+# Emptiness is the same claim at every order: when no trajectory from X0 stays in X, the
+# order-d moment relaxation is infeasible for every d above the first order that says so (a
+# higher order only adds constraints), and that order's SOS certificate is a feasible point of
+# every higher order's SOS program (its Gram blocks padded with zero rows). Before solving an
+# order whose largest Gram block is above EMPTY_PROBE_GRAM, bound() solves order
+# EMPTY_PROBE_ORDER first (F-16: about a second); when that proves emptiness, its certificate
+# is lifted into the order asked and the checker decides (F-16 case-3 MRAC order 5: seconds
+# instead of an hour of CSDP). Otherwise the probe's cost is all that is lost.
+EMPTY_PROBE_ORDER = 2
+EMPTY_PROBE_GRAM = 35
+
 
 @dataclass
 class MarginResult:
@@ -116,6 +127,7 @@ class OrderResult:
     certified_bound: float | None = None  # the checker's proved bound (Report.proved_bound)
     conclusions: list = field(default_factory=list)  # the checker's further Conclusions
     empty: bool = False  # the SOS program is unbounded: solver says no trajectory stays in X
+    solved_order: int | None = None  # the order solved, when not this one (a lifted certificate)
 
     @property
     def certified_excess(self) -> float | None:
@@ -137,8 +149,8 @@ def _as_normalized(problem) -> NormalizedProblem:
 def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = None,
           margin_settings: dict | None = None, margin=DEFAULT_BACKOFFS, margin_abs: float = 1e-9, floors=DEFAULT_FLOORS,
           primal: str = "same", v_degree: str = "uniform",
-          certify: bool = True, combine: bool = True, verbose: bool = False, progress=None,
-          split=None) -> OrderResult:
+          certify: bool = True, combine: bool = True, probe_empty: bool = True,
+          verbose: bool = False, progress=None, split=None) -> OrderResult:
     """Bound ``sup phi(x(T)) + int h`` at relaxation order ``order``.
 
     Parameters
@@ -177,6 +189,13 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
         lowest proved below the rung (attempt ``"first solve + theta x (back-off b)"``): no
         extra solve (F-16 case-1 LQR order 5: gamma* (1 + 1.6e-4) where the rungs stop at
         1.3 gamma*).
+    probe_empty : before an order whose largest Gram block is above ``EMPTY_PROBE_GRAM``
+        (uniform v degree, no split, ``certify``), solve order ``EMPTY_PROBE_ORDER`` first;
+        when it proves that no trajectory stays in X, lift its certificate into this order
+        (:func:`lift_solution`: the same polynomials, the Gram blocks on the lower order's
+        monomials, i.e. the higher-order blocks with zero rows) and return it if the checker
+        proves it, with no solve at this order (attempt ``"order-2 certificate lifted to
+        order d"``; the moment bound and gamma* are then the probe's).
     progress : optional callable(str) receiving one-line progress messages.
     split : a :class:`sosvv.split.Split` (pieces of [0, T] x X, one value function each,
         glued as docs/splitting.md says), or None (one value function).
@@ -210,6 +229,15 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
         relax = SOSRelaxation(prob, order, v_degree)
     build = time.perf_counter() - t0
     sizes = relax.program.summary()
+    if (probe_empty and certify and backoffs and isinstance(relax, SOSRelaxation)
+            and v_degree == "uniform" and primal == "same" and order > EMPTY_PROBE_ORDER
+            and max(relax.program.cones.psd, default=0) > EMPTY_PROBE_GRAM):
+        low = bound(prob, EMPTY_PROBE_ORDER, solver=solver, settings=settings,
+                    margin_settings=margin_settings, margin=margin, margin_abs=margin_abs,
+                    floors=floors, combine=False, probe_empty=False, verbose=verbose)
+        lifted = _lift_empty(low, relax, order, build, sizes, say)
+        if lifted is not None:
+            return lifted
     auto = solver == "auto"
     if auto:  # chosen once per order: the margin re-solve uses the same back-end
         from .solvers.base import choose_solver
@@ -324,6 +352,103 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
         if certify and first_verdict is None:
             first_verdict = _check_in_memory(out, first)
         _keep(out, first, None, None, *(first_verdict or ()))
+    return out
+
+
+def _label(constraint) -> str:
+    import json
+
+    return json.dumps(constraint, sort_keys=True)
+
+
+def lift_solution(relax: SOSRelaxation, sol: SOSSolution) -> tuple[SOSSolution, np.ndarray] | None:
+    """A solution of a lower order's SOS program of the same problem as a point of ``relax``'s
+    program: the same gamma and value function, and each Gram block on the lower order's
+    monomials (its term restricted to them: a face of the higher order's block, whose other
+    rows are zero). Returns ``(solution, x)`` with x the full vector (zeros outside), or None
+    when the two programs do not nest (a monomial or a multiplier of ``sol`` that ``relax``
+    lacks)."""
+    from .conic import svec
+
+    P = relax.program
+    x = np.zeros(P.cones.dim)
+    x[relax.GAMMA] = sol.gamma
+    u = relax.unknowns["v"]
+    index = {tuple(int(a) for a in m): k for k, m in enumerate(u.basis)}
+    vp = sol.value_function
+    for e, c in zip(vp.exps, vp.coefs):
+        k = index.get(tuple(int(a) for a in e))
+        if k is None:
+            if c != 0:
+                return None
+            continue
+        x[u.offset + k] += c
+    low = {ob.name: {_label(gt.constraint): (gt, Q) for gt, Q in terms}
+           for ob, terms in zip(sol.obligations, sol.grams)}
+    offsets = P.cones.psd_offsets()
+    grams, used = [], 0
+    for ob in relax.obligations:
+        mine = low.get(ob.name, {})
+        new = []
+        for gt in ob.grams:
+            hit = mine.get(_label(gt.constraint))
+            if hit is None:
+                continue  # no multiplier at the lower order: this block stays zero
+            lt, Q = hit
+            pos = {tuple(int(a) for a in m): k for k, m in enumerate(gt.basis)}
+            where = [pos.get(tuple(int(a) for a in m)) for m in lt.basis]
+            if None in where:
+                return None
+            n = len(gt.basis)
+            M = np.zeros((n, n))
+            M[np.ix_(where, where)] = Q
+            x[offsets[gt.block]: offsets[gt.block] + n * (n + 1) // 2] = svec(M)
+            keep = np.zeros(n, dtype=bool)
+            keep[where] = True
+            red = gt.restricted(keep)
+            new.append((red, M[np.ix_(keep, keep)]))
+            used += 1
+        grams.append(new)
+    if used != sum(len(t) for t in sol.grams) or {ob.name for ob in relax.obligations} != set(low):
+        return None
+    out = SOSSolution(float(sol.gamma), relax.unknown_poly(x, "v"), grams, relax.obligations, x)
+    return out, x
+
+
+def _lift_empty(low: "OrderResult", relax, order: int, build: float, sizes: dict, say):
+    """The probe's proof of emptiness lifted into ``relax`` (order ``order``), if the checker
+    proves it there; else None (and bound() solves the order as usual)."""
+    from .certificate import residual_allowance
+
+    if not (low.empty and low.certified == "proved" and low.margin is not None):
+        return None
+    lifted = lift_solution(relax, low.margin.solution)
+    if lifted is None:
+        return None
+    sol, x = lifted
+    what = f"order-{low.order} certificate lifted to order {order}"
+    cand = MarginResult(float(sol.gamma), float(min(gram_min_eigenvalues(sol), default=0.0)),
+                        low.margin.status, sol, x, residual_allowance(relax, x), 0.0,
+                        attempt=what)
+    out = OrderResult(
+        problem=low.problem, order=order, dual_bound=low.dual_bound,
+        moment_bound=low.moment_bound, status=low.status, build_seconds=build + low.build_seconds,
+        solve_seconds=low.solve_seconds, cpu_seconds=low.cpu_seconds,
+        peak_rss_mb=low.peak_rss_mb, sizes=sizes, relaxation=relax, result=low.result,
+        moment_source=f"the order-{low.order} solve", empty=True, solved_order=low.order)
+    verdict = _check_in_memory(out, cand)
+    say(f"order {order}: order {low.order} proves that no trajectory stays in X; {what}: "
+        f"checker: {verdict[0]}")
+    if verdict[0] != "proved":
+        return None
+    _keep(out, cand, None, None, *verdict)
+    out.notes.append(
+        f"order {low.order} (the probe) proves that no trajectory from X0 stays in X; its "
+        f"certificate is a certificate of the order-{order} program too (Gram blocks on the "
+        f"order-{low.order} monomials, zero elsewhere), proved by the checker: no order-{order} "
+        f"solve; gamma*, the moment bound and the solver figures are the order-{low.order} "
+        "solve's")
+    out.notes.extend(low.notes)
     return out
 
 
@@ -566,6 +691,8 @@ def _document(result: OrderResult, m: MarginResult, *, command=None, safety: flo
             "margin_status": m.status.value, "margin_lambda": repr(m.min_eigenvalue),
             "backoff": repr(m.backoff), "attempt": m.attempt or "first-solve",
             "v_degree": getattr(result.relaxation, "v_degree", "uniform")}
+    if result.solved_order is not None:
+        info["solved_order"] = result.solved_order  # the solve was this order's (lifted)
     return build_certificate(result.relaxation, m.solution, bound=bnd, solver=result.result.solver,
                              solver_version=result.result.solver_version, solver_info=info,
                              command=command)

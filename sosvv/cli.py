@@ -143,6 +143,8 @@ def cmd_bound(args) -> int:
     kind = KINDS["bound"]
     extra = {"primal": args.primal, "verbose": args.log, "certify": not args.no_margin,
              "split": split}
+    if args.no_empty_probe:
+        extra["probe_empty"] = False
     if v_degree != "uniform":
         extra["v_degree"] = v_degree
     options = KindOptions(solver=solver, settings=settings, backoffs=backoffs, progress=prog,
@@ -820,6 +822,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "a proved back-off more than 1e-6 above gamma* is then tightened, without a solve, "
                    "by checking points between it and the first solve)")
     b.add_argument("--no-margin", action="store_true", help="skip the margin re-solve")
+    b.add_argument("--no-empty-probe", action="store_true",
+                   help="solve every order itself: without this, an order whose largest Gram "
+                   "block is above 35 first solves order 2, and when that proves that no "
+                   "trajectory stays in X, its certificate (lifted) is checked for this order")
     b.add_argument("--setting", type=_setting, action="append", metavar="KEY=VALUE",
                    help="solver setting (repeatable); unknown settings are errors")
     b.add_argument("--margin-setting", type=_setting, action="append", metavar="KEY=VALUE",

@@ -72,6 +72,21 @@ def test_csdp_matches_clarabel(case, reference):
     assert r.peak_rss_mb >= r.info["child_peak_rss_mb"]
 
 
+@pytest.mark.parametrize("scale", [10.0, 1e3])
+def test_cost_scale_solves_the_same_program(scale, reference):
+    # the file holds S c: x is the same program's, the moments are divided back by S
+    case = ("vdp2", 3)
+    P = program(*case)
+    r = solve(P, "csdp", settings={"cost_scale": scale})
+    g = reference[case]
+    assert r.status.converged, r.raw_status
+    assert r.info["cost_scale"] == scale
+    assert abs(r.primal_objective - g) <= 1e-6 * abs(g)
+    assert abs(r.dual_objective - g) <= 1e-6 * abs(g)
+    assert np.abs(P.A @ r.x - P.b).max() <= 1e-7
+    assert float(P.c @ r.x) == r.primal_objective and float(P.b @ r.y) == r.dual_objective
+
+
 @pytest.mark.parametrize("case", CASES)
 def test_dsdp_moment_bound_matches_clarabel(case, reference):
     P = program(*case)
@@ -172,6 +187,9 @@ def test_bad_settings_are_typed_errors():
         solve(P, "dsdp", settings={"free": "ignore"})
     with pytest.raises(SolverError, match="free"):
         solve(P, "csdp", settings={"free": "split"})
+    for bad in (0, -1.0, float("inf"), "big", True):
+        with pytest.raises(SolverError, match="cost_scale"):
+            solve(P, "csdp", settings={"cost_scale": bad})
 
 
 def test_log_streams_the_iterations(capsys):

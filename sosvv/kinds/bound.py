@@ -49,8 +49,14 @@ def problem_block(problem, options, committed: dict | None = None) -> dict:
 
 
 def describe(result) -> str:
-    """One line on the solve: gamma*, or an unbounded SOS program."""
-    return "SOS program unbounded" if result.empty else f"gamma* {result.dual_bound:.6g}"
+    """One line on the solve: gamma*, or an unbounded SOS program (and the order that said
+    so, when the certificate is a lower order's, lifted)."""
+    if not result.empty:
+        return f"gamma* {result.dual_bound:.6g}"
+    low = getattr(result, "solved_order", None)
+    if low is None:
+        return "SOS program unbounded"
+    return f"SOS program unbounded at order {low} (certificate lifted to order {result.order})"
 
 
 FILE_KIND = PROBLEM_KIND

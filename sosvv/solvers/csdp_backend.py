@@ -26,7 +26,11 @@ Settings: CSDP's own ``param.csdp`` keys (``axtol``, ``atytol``, ``objtol``
 ``minstepfrac``, ``maxstepfrac``, ``minstepp``, ``minstepd``, ``usexzgap``,
 ``tweakgap``, ``affine``, ``perturbobj`` (1), ``fastmode`` (0),
 ``printlevel`` (1)); ``threads`` (OMP_NUM_THREADS of the child; the
-environment's by default); ``free_scaling``; ``row_scaling``; ``free`` (``native`` | ``eliminate``,
+environment's by default); ``free_scaling``; ``row_scaling``; ``cost_scale`` (S > 0, default 1:
+the file holds ``S c``, the moments read back are divided by S; CSDP's gap test is
+``|gap| / (1 + |pobj| + |dobj|)``, absolute when the objective is tiny, and S moves it: the
+F-16 margin re-solves, objective -lambda ~ -1e-7, reach lambda 1.1e-7 with S = 1e3 where S = 1
+with objtol 1e-12 stopped at 3e-10); ``free`` (``native`` | ``eliminate``,
 every back-end's setting).
 
 Statuses (CSDP's exit code = its return code; CSDP's *primal* is the SOS
@@ -74,7 +78,7 @@ INSTALL_HINT = "apt-get install coinor-csdp (Debian/Ubuntu; provides the `csdp` 
 _FLOAT = {"axtol", "atytol", "objtol", "pinftol", "dinftol", "minstepfrac", "maxstepfrac",
           "minstepp", "minstepd", "perturbobj"}
 _INT = {"maxiter", "usexzgap", "tweakgap", "affine", "printlevel", "fastmode"}
-_OWN = {"threads", "row_scaling", "free_scaling"}
+_OWN = {"threads", "row_scaling", "free_scaling", "cost_scale"}
 SETTINGS = frozenset(_FLOAT | _INT | _OWN)
 
 STATUS = {
@@ -136,10 +140,22 @@ def version() -> str:
     return mm.group(1) if mm else "6.x"
 
 
+def _cost_scale(settings: dict) -> float:
+    s = settings.get("cost_scale", 1.0)
+    if isinstance(s, bool) or not isinstance(s, (int, float)) or not (np.isfinite(s) and s > 0):
+        raise SolverError(f"csdp: setting cost_scale must be a finite number > 0, got {s!r}")
+    return float(s)
+
+
 def _run(program: ConicProgram, settings: dict, verbose: bool) -> BackendResult:
     exe = shutil.which(BINARY)
     params = _params(settings)
     env = threads_env(settings, "csdp")
+    scale = _cost_scale(settings)
+    original = program
+    if scale != 1.0:  # the file holds S c: the same x, moments S y (divided back below)
+        program = ConicProgram(program.A, program.b, program.c * scale, program.cones,
+                               program.meta)
     free_scaled = bool(program.cones.free) and bool(settings.get("free_scaling", True))
     steps = [FreeScaling(program)] if free_scaled else []
     solved = steps[-1].reduced if steps else program
@@ -165,7 +181,8 @@ def _run(program: ConicProgram, settings: dict, verbose: bool) -> BackendResult:
         raise SolverError(f"csdp: the solution file has no primal matrix (exit code {code})")
     # the file's x is minus the moments of the reduced program (sdpafile)
     x, y = red.invert(x_from_blocks(red.reduced, mats[2]), -xfile)
-    pobj, dobj = float(program.c @ x), float(program.b @ y)
+    y = y / scale
+    pobj, dobj = float(original.c @ x), float(original.b @ y)
     if not status.has_iterate:
         pobj = dobj = float("nan")
     iters = len(re.findall(r"^Iter:\s*\d+", log, flags=re.M))
@@ -177,6 +194,7 @@ def _run(program: ConicProgram, settings: dict, verbose: bool) -> BackendResult:
         raw_status=f"{code}: {msg}".strip(), log=log,
         info={"exit_code": code, "message": msg, "free_variables": "split (LP block)",
               "row_scaling": bool(settings.get("row_scaling", True)), "free_scaling": free_scaled,
+              "cost_scale": scale,
               "child_cpu_seconds": cpu, "child_peak_rss_mb": peak},
     )
 

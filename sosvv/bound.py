@@ -55,6 +55,11 @@ COMBINE_GRID = tuple(float(t) for t in np.geomspace(1e-7, 0.5, 28))
 COMBINE_CHECKS = 8
 COMBINE_RATIO = 1.5  # the bisection on the weight stops when the proved/rejected ratio is below
 COMBINE_ABOVE = 1e-6  # tried only when the proved rung is more than this above gamma* (relative)
+# the first weight checked: the smallest grid weight whose float Gram blocks all have smallest
+# eigenvalue at least this (the checker's rounding allowance on the F-16 programs is ~1e-11:
+# proved at 1.3e-11, rejected at 3.5e-12), so that a first solve already a hair inside the cone
+# does not start the search at the grid's 1e-7
+COMBINE_START_LAMBDA = 1e-11
 
 # Absolute back-offs, as fractions of the cost's magnitude S on X (see
 # _cost_scale), tried only when |gamma*| <= TINY_GAMMA * S. A cost that is
@@ -503,9 +508,11 @@ def _combined_grams(g0, g1, theta: float) -> list:
             for b0, b1 in zip(g0, g1)]
 
 
-def combination_weights(first: SOSSolution, proved: SOSSolution, grid=COMBINE_GRID) -> list:
+def combination_weights(first: SOSSolution, proved: SOSSolution, grid=COMBINE_GRID,
+                        above: float = 0.0) -> list:
     """The weights theta of the grid at which ``(1 - theta) first + theta proved`` has every
-    Gram block's smallest eigenvalue (float) positive, smallest first (empty: none has).
+    Gram block's smallest eigenvalue (float) above ``above`` (default: positive), smallest
+    first (empty: none has).
 
     The smallest eigenvalue is concave along the segment, so it is at least
     ``(1 - theta) lambda_first + theta lambda_proved``: a first solve a hair outside the
@@ -519,7 +526,7 @@ def combination_weights(first: SOSSolution, proved: SOSSolution, grid=COMBINE_GR
     for th in grid:
         lam = min((float(np.linalg.eigvalsh(Q)[0]) for b in _combined_grams(g0, g1, th)
                    for Q in b if Q.size), default=0.0)
-        if lam > 0:
+        if lam > above:
             out.append(th)
     return out
 
@@ -539,10 +546,12 @@ def _combine(out: OrderResult, relax, first: MarginResult, say) -> None:
     if not np.isfinite(dual) or out.certified_bound <= dual + COMBINE_ABOVE * abs(dual):
         return  # tight enough already
     full = relax.recover(proved.x)  # the proved one may be a facial reduction: its full form
-    weights = combination_weights(first.solution, full)
+    weights = (combination_weights(first.solution, full, above=COMBINE_START_LAMBDA)
+               or combination_weights(first.solution, full))
     # bisection on the weight (geometric): lo is rejected (theta = 0, the first solve), hi is
-    # proved (theta = 1, the rung); start at the smallest weight whose float Gram blocks are
-    # all positive definite (the checker's absorption may prove less, or more), go down
+    # proved (theta = 1, the rung); start at the smallest weight whose float Gram blocks all
+    # have smallest eigenvalue >= COMBINE_START_LAMBDA (else > 0; the checker's absorption
+    # may prove less, or more), go down
     # while proved, and stop when hi / lo < COMBINE_RATIO or after COMBINE_CHECKS checks
     lo, hi = 0.0, 1.0
     th = weights[0] if weights else 1e-3
@@ -570,7 +579,7 @@ def _combine(out: OrderResult, relax, first: MarginResult, say) -> None:
         if lo > 0 and hi < 1.0:
             th = math.sqrt(lo * hi)  # both sides seen on the segment: bisect
         else:
-            th = th / 4 if lo == 0 else th * 2  # only proofs yet: go down; only rejections: up
+            th = th / 4 if lo == 0 else th * 4  # only proofs yet: go down; only rejections: up
 
 
 def project(relax: SOSRelaxation, x: np.ndarray) -> np.ndarray:

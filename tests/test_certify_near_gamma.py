@@ -170,6 +170,13 @@ def test_combination_weights_follow_the_concave_smallest_eigenvalue():
     inside = sol([[1.0, 0.0], [0.0, 1e-4]], [[1.0]])
     w = combination_weights(outside, inside, grid=(1e-7, 5e-7, 2e-6, 1e-3, 0.5))
     assert w == [2e-6, 1e-3, 0.5]  # lambda(theta) = -1e-10 (1 - theta) + 1e-4 theta > 0
+    # above a threshold: lambda(theta) >= 1e-8 from theta ~ 1e-4 on
+    assert combination_weights(outside, inside, grid=(1e-7, 5e-7, 2e-6, 1e-3, 0.5),
+                               above=1e-8) == [1e-3, 0.5]
+    # a first solve already a hair inside: every weight is positive, the threshold still picks
+    hair = sol([[1.0, 0.0], [0.0, 3e-12]], [[2.0]])
+    assert combination_weights(hair, inside, grid=(1e-9, 1e-7, 1e-6)) == [1e-9, 1e-7, 1e-6]
+    assert combination_weights(hair, inside, grid=(1e-9, 1e-7, 1e-6), above=1e-11) == [1e-7, 1e-6]
     # a negated first solve: no point below theta = 1/2 is inside
     assert combination_weights(sol([[-1.0]]), sol([[1.0]]), grid=(0.1, 0.4)) == []
     # different block shapes (a facial reduction): no segment

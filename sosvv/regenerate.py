@@ -312,6 +312,9 @@ def regenerate(manifest="certificates/sources.toml", *, only=None, max_seconds=N
         print(s, file=sys.stderr, flush=True)
 
     heads = {e["output"]: f"[{k}/{len(entries)}] {e['output']}" for k, e in enumerate(entries, 1)}
+    # submitted longest recorded solve first (a stable sort: ties keep the manifest's order), so
+    # that the longest solve does not start last and set the batch's wall time alone
+    entries = sorted(entries, key=lambda e: -float(e.get("seconds", 0) or 0))
     reverify = []
     staging = _staging_folder(manifest, check_only, spec)
     batch = None

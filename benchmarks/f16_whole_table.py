@@ -56,7 +56,8 @@ def _claim(path: Path) -> tuple[float | None, str | None]:
     """The file's claimed bound and certificate hash."""
     try:
         doc = json.loads(path.read_text())
-        return float(doc["problem"]["claim"]["bound"]), doc["hashes"]["certificate"]
+        b = doc["problem"]["claim"]["bound"]  # a hex float string in the file format
+        return (float.fromhex(b) if isinstance(b, str) else float(b)), doc["hashes"]["certificate"]
     except (OSError, ValueError, KeyError, TypeError):
         return None, None
 

@@ -76,7 +76,12 @@ def test_concurrent_writers_and_a_reader(tmp_path):
     assert [f.name for f in tmp_path.iterdir()] == ["c.json"]  # no temporary file left
 
 
-_LOOP = """
+# The interrupted children take SIGINT as an interactive run does (KeyboardInterrupt), even
+# when this test runs in a background job that inherited SIGINT ignored (a shell without job
+# control starts `cmd &` so, and Python keeps an ignored SIGINT ignored): else they never stop.
+_DEFAULT_SIGINT = "import signal; signal.signal(signal.SIGINT, signal.default_int_handler)\n"
+
+_LOOP = _DEFAULT_SIGINT + """
 import sys
 from sosvv.certificate import write_certificate
 path, size = sys.argv[1], int(sys.argv[2])
@@ -214,7 +219,7 @@ def test_regenerate_solver_failure_leaves_no_temporary_file(repo, monkeypatch):
     assert sorted(f.name for f in (repo.root / "valid").iterdir()) == ["c.json"]
 
 
-_INSTALLER = """
+_INSTALLER = _DEFAULT_SIGINT + """
 import json, sys
 from pathlib import Path
 from sosvv.regenerate import _install

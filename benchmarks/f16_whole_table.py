@@ -41,15 +41,9 @@ def _time_v(text: str) -> dict:
     def num(pat):
         m = re.search(pat, text)
         return float(m.group(1)) if m else None
-    el = re.search(r"Elapsed \(wall clock\) time \(h:mm:ss or m:ss\): ([\d:.]+)", text)
-    wall = None
-    if el:
-        parts = [float(p) for p in el.group(1).split(":")]
-        wall = parts[-1] + 60 * parts[-2] + (3600 * parts[-3] if len(parts) > 2 else 0)
     return {"user_s": num(r"User time \(seconds\): ([\d.]+)"),
             "sys_s": num(r"System time \(seconds\): ([\d.]+)"),
-            "max_rss_mb": (num(r"Maximum resident set size \(kbytes\): (\d+)") or 0) / 1024,
-            "wall_s": wall}
+            "max_rss_mb": (num(r"Maximum resident set size \(kbytes\): (\d+)") or 0) / 1024}
 
 
 def _claim(path: Path) -> tuple[float | None, str | None]:

@@ -366,6 +366,15 @@ def _label(constraint) -> str:
     return json.dumps(constraint, sort_keys=True)
 
 
+def _key(m) -> tuple:
+    return tuple(int(a) for a in m)
+
+
+def _positions(basis) -> dict:
+    """Monomial (exponent tuple) -> its row in ``basis``."""
+    return {_key(m): k for k, m in enumerate(basis)}
+
+
 def lift_solution(relax: SOSRelaxation, sol: SOSSolution) -> tuple[SOSSolution, np.ndarray] | None:
     """A solution of a lower order's SOS program of the same problem as a point of ``relax``'s
     program: the same gamma and value function, and each Gram block on the lower order's
@@ -373,16 +382,16 @@ def lift_solution(relax: SOSRelaxation, sol: SOSSolution) -> tuple[SOSSolution, 
     rows are zero). Returns ``(solution, x)`` with x the full vector (zeros outside), or None
     when the two programs do not nest (a monomial or a multiplier of ``sol`` that ``relax``
     lacks)."""
-    from .conic import svec
+    from .conic import svec, svec_len
 
     P = relax.program
     x = np.zeros(P.cones.dim)
     x[relax.GAMMA] = sol.gamma
     u = relax.unknowns["v"]
-    index = {tuple(int(a) for a in m): k for k, m in enumerate(u.basis)}
+    index = _positions(u.basis)
     vp = sol.value_function
     for e, c in zip(vp.exps, vp.coefs):
-        k = index.get(tuple(int(a) for a in e))
+        k = index.get(_key(e))
         if k is None:
             if c != 0:
                 return None
@@ -400,14 +409,14 @@ def lift_solution(relax: SOSRelaxation, sol: SOSSolution) -> tuple[SOSSolution, 
             if hit is None:
                 continue  # no multiplier at the lower order: this block stays zero
             lt, Q = hit
-            pos = {tuple(int(a) for a in m): k for k, m in enumerate(gt.basis)}
-            where = [pos.get(tuple(int(a) for a in m)) for m in lt.basis]
+            pos = _positions(gt.basis)
+            where = [pos.get(_key(m)) for m in lt.basis]
             if None in where:
                 return None
             n = len(gt.basis)
             M = np.zeros((n, n))
             M[np.ix_(where, where)] = Q
-            x[offsets[gt.block]: offsets[gt.block] + n * (n + 1) // 2] = svec(M)
+            x[offsets[gt.block]: offsets[gt.block] + svec_len(n)] = svec(M)
             keep = np.zeros(n, dtype=bool)
             keep[where] = True
             red = gt.restricted(keep)

@@ -577,9 +577,13 @@ def cmd_peak(args) -> int:
     options = KindOptions(solver=solver, settings=settings or None, progress=prog,
                           extra={"of": obs})
     print = _text_printer(args)  # noqa: A001 - nothing but the JSON document under --json
+    eps = problem.max_model_error
+    about = (f"the non-polynomial system itself (robust to the model error, eps <= {eps:.3g} "
+             "in normalised units)" if eps > 0 else "the polynomial dynamics as given")
     print(f"{_esc(problem.name)}: peak bound of p = {_esc(obs.text)} over [0, T] along "
           f"trajectories from X0 that stay in X; solver {solver}; orders "
           f"{_orders_text(orders, args.order)}")
+    print(f"about: {about}")
     print(f"{'order':>5} {'gamma*':>14} {'proved <=':>14} {'status':>15} {'seconds':>8}  certificate")
     rows, proved_any, unproved = [], False, False
     for o in sweep(kind, problem, orders, options, certificate_dir=args.certificate_dir,
@@ -604,7 +608,7 @@ def cmd_peak(args) -> int:
         if best is not None else "no bound proved at the orders tried"))
     if args.json:
         _print_json({"problem": problem.name, "observable": obs.text, "solver": solver,
-                     "orders": rows, "proved_bound": best})
+                     "about": about, "orders": rows, "proved_bound": best})
     return 0 if proved_any and not unproved else 1
 
 

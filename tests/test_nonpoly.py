@@ -342,6 +342,64 @@ def test_lyapunov_refuses_nonpolynomial_dynamics():
         lyapunov(sin_problem(3), 2)
 
 
+def _graft_model_block(doc, sin_doc):
+    """``doc`` (a file about the polynomial model of sin_problem) with sin_doc's model block
+    (eps and the expression -sin) grafted onto its cell: a file that speaks of the
+    non-polynomial system while its obligations are the nominal ones."""
+    doc = copy.deepcopy(doc)
+    doc["problem"]["cells"][0]["nonpolynomial"] = copy.deepcopy(
+        sin_doc["problem"]["cells"][0]["nonpolynomial"])
+    return doc_bytes(doc)
+
+
+def test_robust_peak_is_proved_for_the_system_and_bounds_the_truth(sin_doc):
+    from sosvv.kinds.peak import build_peak_certificate, peak
+
+    prob = sin_problem(3)
+    r = peak(prob, 2, "x**2")
+    assert r.found
+    # x' = -sin(x) from [-1, 1]: |x| decreases, the peak of x^2 is 1 (at t = 0)
+    assert 1.0 <= r.proved_bound <= 1.05
+    doc = build_peak_certificate(prob.normalized, r, r.x, r.claim)
+    assert sorted(o["vertex"] for o in doc["certificate"]["obligations"]
+                  if o["kind"] == "cell") == [[-1], [1]]
+    assert "nonpolynomial" in doc["problem"]["cells"][0]
+    assert "non-polynomial system" in doc["problem"]["claim"]["statement"]
+    rep = verify_bytes(doc_bytes(copy.deepcopy(doc)))
+    assert rep.category == "proved" and "for the non-polynomial system itself" in rep.message
+    # the nominal solve (eps = 0) is about the polynomial model: no model block, no vertices
+    nom = peak(prob.nominal(), 2, "x**2")
+    ndoc = build_peak_certificate(prob.nominal().normalized, nom, nom.x, nom.claim)
+    assert "nonpolynomial" not in ndoc["problem"]["cells"][0]
+    assert nom.gamma_star <= r.gamma_star + 1e-9
+
+
+def test_a_nominal_peak_or_lyapunov_file_with_a_grafted_model_block_is_not_proved(sin_doc):
+    # the checker derives the robust (vertex) obligations from the model block itself: a
+    # peak file whose obligations are the polynomial model's cannot claim the real system
+    from sosvv.kinds.peak import build_peak_certificate, peak
+
+    nom = sin_problem(3).nominal()
+    r = peak(nom, 2, "x**2")
+    doc = build_peak_certificate(nom.normalized, r, r.x, r.claim)
+    assert verify_bytes(doc_bytes(copy.deepcopy(doc))).category == "proved"
+    rep = verify_bytes(_graft_model_block(doc, sin_doc))
+    assert rep.category == "rejected" and "missing obligation" in rep.message
+
+    from sosvv.certificate import build_lyapunov_certificate
+    from sosvv.safety import lyapunov
+
+    X = Box({x: (-1.5, 1.5)})
+    lin = Problem(states=[x], time=t, horizon=1, cells=[Cell([-x])], X=X,
+                  X0=Box({x: (-1, 1)}), terminal_cost=x**2, name="sin1d")
+    cs = lyapunov(lin, 1)
+    ldoc = build_lyapunov_certificate(lin.normalized, cs)
+    assert verify_bytes(doc_bytes(copy.deepcopy(ldoc))).category == "proved"
+    # the Lyapunov kind is not robust to the model error: its files may not carry the block
+    rep = verify_bytes(_graft_model_block(ldoc, sin_doc))
+    assert rep.category == "malformed" and rep.malformed_path.endswith("nonpolynomial")
+
+
 def test_the_simulation_integrates_the_expression_not_the_model():
     # x' = -sin(x) from x0 = 1: tan(x/2) = tan(1/2) e^-t, so x(1) = 2 atan(tan(1/2) / e)
     import math
@@ -428,3 +486,18 @@ def test_cli_bound_verify_end_to_end(tmp_path):
                        capture_output=True, text=True, cwd=ROOT, env=env, timeout=600)
     model = json.loads(j.stdout)["model_error"]
     assert model[0]["cell"] == "all" and 0 < model[0]["eps"][0] < 1e-2
+
+
+def test_cli_peak_on_a_nonpolynomial_file_is_about_the_system(tmp_path):
+    # x' = -sin(x) from |x0| <= 1: |x| never grows, the peak of x^2 is 1 (at t = 0)
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OPENBLAS_NUM_THREADS="1")
+    r = subprocess.run([sys.executable, "-m", "sosvv.cli", "peak", str(ROOT / "examples" / "sin1d.toml"),
+                        "--of", "x^2", "--order", "2", "--out", str(tmp_path), "--verify", "--json",
+                        "--quiet"], capture_output=True, text=True, cwd=ROOT, env=env, timeout=600)
+    assert r.returncode == 0, r.stdout + r.stderr
+    out = json.loads(r.stdout)
+    assert out["about"].startswith("the non-polynomial system itself")
+    assert 1.0 <= out["proved_bound"] <= 1.01
+    v = subprocess.run([sys.executable, "-m", "sosvv.cli", "verify", out["orders"][0]["certificate"]],
+                       capture_output=True, text=True, cwd=ROOT, env=env, timeout=600)
+    assert v.returncode == 0 and "for the non-polynomial system itself" in v.stdout

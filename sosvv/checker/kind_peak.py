@@ -7,7 +7,11 @@ value function, gamma its gamma and the obligations, in Putinar form,
 
 * initial: ``gamma - v(0, z) = s0 + sum_k s_k g_k``, g_k in X0;
 * cell j:  ``-(dv/dtau + grad_z v . f_j) = s0 + s_t tau (1 - tau) + sum_k s_k g_k``,
-  g_k over X and over cell j's region;
+  g_k over X and over cell j's region; for a non-polynomial cell (its ``nonpolynomial``
+  block: the true field F with ``|F_i - f_j,i| <= eps_i``, re-proved by
+  :mod:`.enclosure`) one such obligation per vertex sigma of W = prod [-eps_i, eps_i], with
+  the field ``f_j + sigma eps``: the Liouville inequality is affine in the disturbance, so
+  v decreases along every field in ``f_j + W``, the true one included;
 * peak:    ``v(tau, z) - p(z) = s0 + s_t tau (1 - tau) + sum_k s_k g_k``, g_k in X,
 
 with exact residual charges e_initial, e_cell (the largest over the cells) and
@@ -27,8 +31,9 @@ from fractions import Fraction
 
 from . import poly as P
 from .loader import Certificate, _poly, parse_number
-from .obligations import DerivedObligation, _cell_constraints, time_constraint
+from .obligations import DerivedObligation, _cell_constraints, robust_fields, time_constraint
 from .outcomes import ClaimCode
+from .verify import _robust_words
 
 
 def load_claim(d: dict, claim: dict, nvars: int, XU) -> dict:
@@ -50,13 +55,18 @@ def derive(cert: Certificate) -> list[DerivedObligation]:
             {("X0", k): g for k, g in enumerate(prob.X0)}, prob.X0, True, n, fixed=((0, 0.0),),
         )
     ]  # fmt: skip
-    for j, cell in enumerate(prob.cells):  # polynomial cells only (no "nonpolynomial" key)
-        out.append(
-            DerivedObligation(
-                "cell", j, f"cell {j}", P.scale(P.lie_derivative(v, cell.dynamics), -1),
-                _cell_constraints(prob, j, tc), (tc,) + prob.X + cell.region, False, n,
-            )
-        )  # fmt: skip
+    for j, cell in enumerate(prob.cells):
+        # a non-polynomial cell ("nonpolynomial" block): one obligation per vertex of W, with
+        # the field p + vertex eps (robust_fields), so that v decreases along the true field
+        for vx, field in robust_fields(cell, n):
+            label = f"cell {j}" if vx is None else f"cell {j} vertex {list(vx)}"
+            out.append(
+                DerivedObligation(
+                    "cell", j, label, P.scale(P.lie_derivative(v, field), -1),
+                    _cell_constraints(prob, j, tc), (tc,) + prob.X + cell.region, False, n,
+                    vertex=vx,
+                )
+            )  # fmt: skip
     peak_cons = {("time", None): tc} | {("X", k): g for k, g in enumerate(prob.X)}
     out.append(DerivedObligation("peak", None, "peak", P.sub(v, prob.extra["observable"]),
                                  peak_cons, (tc,) + prob.X, False, n))
@@ -82,7 +92,8 @@ def claim(prob) -> ClaimCode:
 def sentence(cert: Certificate, figures: dict) -> str:
     """The proved claim in words."""
     return (f"peak of the observable p over [0, T] <= {P.to_float(cert.problem.bound):.10g} "
-            "along every trajectory from X0 that stays in X on [0, T]")
+            f"along every trajectory from X0 that stays in X on [0, T]"
+            f"{_robust_words(cert.problem)}")
 
 
 def simulate(cert: Certificate, an, n_traj: int, rng, fb, flow, Xg, v) -> dict:

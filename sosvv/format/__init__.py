@@ -67,7 +67,8 @@ PROVENANCE_OPTIONAL_KEYS = ("machine",)
 file was made. Informational only: it is in no hash and no check depends on it."""
 HASHES_KEYS = ("problem", "certificate")
 
-# Non-polynomial dynamics (terminal_cost_bound and barrier_safety; docs/certificate-format.md,
+# Non-polynomial dynamics (terminal_cost_bound, barrier_safety and peak_bound;
+# docs/certificate-format.md,
 # "Non-polynomial dynamics").  A cell may carry the optional key "nonpolynomial":
 # {"expressions": [null | <expr>] per row, "eps": [<num>] per row}, meaning the true
 # field is F (the expressions, in the normalised variables; null = the row's polynomial
@@ -76,7 +77,7 @@ HASHES_KEYS = ("problem", "certificate")
 # eps_i = 0), one obligation per vertex of W = prod [-eps_i, eps_i], with the field
 # dynamics + vertex * eps.  A file without these keys is a plain polynomial certificate.
 CELL_OPTIONAL_KEYS = ("nonpolynomial",)
-NONPOLY_KINDS = (PROBLEM_KIND, "barrier_safety")  # the kinds whose cells may carry it
+NONPOLY_KINDS = (PROBLEM_KIND, "barrier_safety", "peak_bound")  # the kinds whose cells may carry it
 NONPOLY_KEYS = ("expressions", "eps")
 OBLIGATION_OPTIONAL_KEYS = ("vertex",)
 # The expression grammar: numbers (digits, optional fraction part), the problem's variables,

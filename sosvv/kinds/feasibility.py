@@ -32,8 +32,8 @@ def refuse_nonpolynomial(prob: NormalizedProblem, what: str) -> None:
         # not robust to the model error yet: a certificate about the polynomial model alone
         # would be misread as one about the real system
         raise ModelError(f"{prob.name}: {what} certificates for non-polynomial dynamics are not "
-                         "supported yet (`sosvv bound` and `sosvv barrier` are robust to the "
-                         "model error)")
+                         "supported yet (`sosvv bound`, `sosvv barrier` and `sosvv peak` are robust "
+                         "to the model error)")
 
 
 

@@ -13,8 +13,11 @@ gamma subject to, in Putinar form,
 
 so that along a trajectory in X, p(z(tau)) <= v(tau, z(tau)) <= v(0, z(0)) <= gamma.
 Finite horizon only (an infinite-horizon variant would drop tau from v and the
-time multiplier; not offered).  Polynomial dynamics only (a non-polynomial cell is
-refused: the certificate would speak of the polynomial model alone).
+time multiplier; not offered).  A non-polynomial cell (:mod:`sosvv.nonpoly`: the
+polynomial model p_j with the rigorous model error ``|F - p_j| <= eps`` on the cell) gets
+one cell identity per vertex sigma of W = prod [-eps_i, eps_i], with the field
+``p_j + sigma eps``; the file carries the cell's ``nonpolynomial`` block and the
+checker re-proves the enclosure, so the bound holds for the true system.
 
 The solve minimises gamma (gamma*, the solver's number), then looks for a
 certificate the independent checker proves, as :mod:`sosvv.bound` does: first
@@ -39,11 +42,13 @@ from ..certificate import problem_block as _base_block
 from ..errors import ModelError, OrderError, SolverError
 from ..format import PEAK_KIND, encode_number
 from ..model import NormalizedProblem, Problem
+from ..nonpoly import vertex_label, vertices
 from ..poly import ExactPoly, Poly, monomials, tau_window
 from ..relaxation.generic import (
     GenericSOS,
     Identity,
     Unknown,
+    field_at_vertex,
     image_fix,
     image_identity,
     image_lie,
@@ -51,7 +56,6 @@ from ..relaxation.generic import (
 )
 from ..solvers import Status
 from ..solvers import solve as solve_program
-from .feasibility import refuse_nonpolynomial
 
 # relative back-offs of gamma for the margin re-solves (gamma* + b |gamma*| + 1e-9)
 BACKOFFS = (1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1)
@@ -168,8 +172,11 @@ def relaxation(prob: NormalizedProblem, order: int, p: Poly) -> GenericSOS:
                                                     for k, g in enumerate(X)]
     for j, cell in enumerate(prob.cells):
         gs = on_X + [({"set": "region", "index": k}, g.to_float()) for k, g in enumerate(cell.region)]
-        ids.append(Identity(f"cell {j}", "cell", rows, [image_lie(v, cell.dynamics_float, 0, -1.0)],
-                            None, multipliers_for(gs, order, nv, None), {"cell": j}))
+        for vx in vertices(cell.model_error):  # one per vertex of W for a non-polynomial cell
+            name = f"cell {j}" if vx is None else f"cell {j} w{vertex_label(vx)}"
+            meta = {"cell": j} if vx is None else {"cell": j, "vertex": vx}
+            ids.append(Identity(name, "cell", rows, [image_lie(v, field_at_vertex(cell, vx), 0, -1.0)],
+                                None, multipliers_for(gs, order, nv, None), meta))
     ids.append(Identity("peak", "peak", rows, [image_identity(v)], Poly(p.exps, -p.coefs),
                         multipliers_for(on_X, order, nv, None)))
     return GenericSOS(nv, [gamma, v], ids, {("gamma", 0): 1.0}, radix=d2 + 2)
@@ -181,7 +188,6 @@ def peak(problem: Problem, order: int, of, *, solver: str = "clarabel", settings
     t0 = time.perf_counter()
     obs = observable(problem, of)
     prob = problem.normalized
-    refuse_nonpolynomial(prob, "peak-bound")
     say = progress or (lambda s: None)
     gsos = relaxation(prob, order, obs.poly)
     if solver == "auto":
@@ -258,15 +264,19 @@ def peak_problem_block(prob: NormalizedProblem, obs: Observable, bound: float,
                        statement: str | None = None) -> dict:
     """The ``problem`` object of a ``peak_bound`` file (deterministic from the source)."""
     base = _base_block(prob, 0.0)
+    robust = any(c.model_error is not None for c in prob.cells)
+    of = (" of the non-polynomial system (its true dynamics, given by the cells' "
+          "'nonpolynomial' expressions)") if robust else ""
     stmt = statement or (
-        f"Every trajectory of '{prob.name}' that starts in X0 and stays in X on [0, T] "
+        f"Every trajectory{of} of '{prob.name}' that starts in X0 and stays in X on [0, T] "
         f"(T = {float(prob.horizon):g} {prob.time_unit}) satisfies p(x(t)) <= bound for every "
         f"t in [0, T], p = {obs.text} (the observable, in the states' own units).")
     return {
         "kind": PEAK_KIND, "name": prob.name, "variables": base["variables"],
         "scaling": base["scaling"], "horizon": base["horizon"],
         "sets": {"X": base["sets"]["X"], "X0": base["sets"]["X0"]},
-        "cells": [{k: c[k] for k in ("name", "region", "dynamics")} for c in base["cells"]],
+        "cells": [{k: c[k] for k in ("name", "region", "dynamics", "nonpolynomial") if k in c}
+                  for c in base["cells"]],
         "observable": _exact_poly(obs.exact),
         "claim": {"statement": stmt, "bound": encode_number(float(bound))},
     }
@@ -276,7 +286,7 @@ def build_peak_certificate(prob: NormalizedProblem, result: PeakResult, x, claim
                            command: str | None = None) -> dict:
     """The whole file of the candidate ``x`` with the claim ``claim``."""
     gs = result.builder
-    obligations = [{k: o[k] for k in ("name", "kind", "cell", "multipliers")}
+    obligations = [{k: o[k] for k in ("name", "kind", "cell", "multipliers", "vertex") if k in o}
                    for o in _generic_obligations(gs, x)]
     cert = {"gamma": encode_number(float(x[gs.unknowns["gamma"].offset])),
             "value_function": _float_poly(gs.unknown_poly(x, "v")), "obligations": obligations}

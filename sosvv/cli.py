@@ -534,18 +534,30 @@ def cmd_lyapunov(args) -> int:
             rows.append({"order": o.order, "error": o.error})
             continue
         L = o.result
-        cert = _cert_cell(o) if L.found else "(none found at this order)"
+        found = kind.found(L)
+        inner = L.info.get("inner")
+        cert = _cert_cell(o) if found else "(none found at this order)"
         if L.found and L.level is None:
             cert = "(V found, but no sublevel set {V < c} inside X was certified)"
+        elif L.found and L.info.get("robust") and inner is None:
+            cert = ("(V and {V < c} found, but no inner level: the decrease along every field "
+                    "p + w, |w| <= eps, was not certified)")
         print(f"{o.order:>5} {L.margin:12.4g} {clitext.num(L.level):>12} {L.status.value:>15} "
               f"{L.seconds:8.2f}  {_esc(cert)}", flush=True)
-        rows.append({"order": o.order, "found": L.found, "margin": L.margin, "level": L.level,
+        if inner is not None:
+            print(f"{'':>5}    ultimate bound (non-polynomial system, robust to eps <= "
+                  f"{problem.max_model_error:.3g}): trajectories from {{V < c}} enter "
+                  f"{{V <= {inner['inner_level']:.4g}}} and stay; convergence to 0 is not "
+                  "claimed", flush=True)
+        rows.append({"order": o.order, "found": found, "margin": L.margin, "level": L.level,
+                     "inner_level": None if inner is None else inner["inner_level"],
+                     "decrease": None if inner is None else inner["decrease"],
                      "status": L.status.value, "seconds": L.seconds,
                      "certificate": o.certificate, "verdict": o.checked})
-        if L.found and args.plot:
+        if found and args.plot:
             _plot(args, f"{problem.name}-lyapunov-d{o.order}", _plot_module().plot_lyapunov,
                   problem, L, verdict=o.checked)
-        if L.found:  # with --verify: 1 when the written file is not proved
+        if found:  # with --verify: 1 when the written file is not proved
             code = 1 if o.proved is False else 0
     if args.json:
         _print_json({"problem": problem.name, "solver": solver, "orders": rows,

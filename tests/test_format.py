@@ -153,7 +153,8 @@ def test_schema_key_sets_match_the_constants():
         assert set(d[f"problem_{kind}"]["properties"]) == set(fmt.KIND_PROBLEM_KEYS[kind])
         split = kind == fmt.PROBLEM_KIND  # split certificates: optional pieces (docs/splitting.md)
         assert set(d[f"certificate_{kind}"]["properties"]) == set(fmt.KIND_CERTIFICATE_KEYS[kind]) | (
-            set(fmt.CERTIFICATE_OPTIONAL_KEYS) if split else set())
+            set(fmt.CERTIFICATE_OPTIONAL_KEYS) if split else set()) | set(
+            fmt.KIND_CERTIFICATE_OPTIONAL_KEYS.get(kind, ()))
         sets = d[f"problem_{kind}"]["properties"]["sets"]["properties"]
         assert set(sets) == set(fmt.KIND_SETS_KEYS[kind])
         claim = d[f"problem_{kind}"]["properties"]["claim"]["properties"]
@@ -170,5 +171,6 @@ def test_schema_key_sets_match_the_constants():
     assert set(s["properties"]["provenance"]["required"]) == set(fmt.PROVENANCE_KEYS)
     assert set(d["multiplier"]["properties"]) == set(fmt.MULTIPLIER_KEYS)
     assert set(d["cell"]["properties"]) == set(fmt.CELL_KEYS) | set(fmt.CELL_OPTIONAL_KEYS)
-    sets = d["constraint"]["oneOf"][2]["properties"]["set"]["enum"] + ["time"]
+    sets = d["constraint"]["oneOf"][2]["properties"]["set"]["enum"] + ["time", fmt.INNER_LEVEL_SET]
+    assert d["constraint"]["oneOf"][3]["properties"]["set"]["const"] == fmt.INNER_LEVEL_SET
     assert set(sets) == set(fmt.CONSTRAINT_SETS)

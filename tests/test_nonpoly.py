@@ -335,11 +335,45 @@ def test_robust_barrier_is_proved_and_its_enclosure_rechecked():
     assert rep.category == "rejected" and "exceeds eps" in rep.message
 
 
-def test_lyapunov_refuses_nonpolynomial_dynamics():
+def test_robust_lyapunov_proves_an_ultimate_bound_of_the_expected_size():
+    # x' = -sin(x), z = x / 1.5: V = a z^2 decreases along p + w (|w| <= eps, p ~ -z near
+    # 0) wherever |z| > ~eps, so the inner level is ~ a eps^2 (a = the level, V = a on the
+    # faces); convergence to 0 is not what is proved
+    from sosvv.certificate import build_lyapunov_certificate
     from sosvv.safety import lyapunov
 
-    with pytest.raises(ModelError, match="not supported yet"):
-        lyapunov(sin_problem(3), 2)
+    prob = sin_problem(3)
+    cs = lyapunov(prob, 2)
+    inner = cs.info["inner"]
+    eps = prob.max_model_error
+    assert cs.level > 1 and 0 < inner["decrease"]
+    assert cs.level * eps**2 < inner["inner_level"] < 10 * cs.level * eps**2
+    doc = build_lyapunov_certificate(prob.normalized, cs)
+    assert sorted(o["vertex"] for o in doc["certificate"]["obligations"]
+                  if o["kind"] == "cell") == [[-1], [1]]
+    assert "ultimate bound" in doc["problem"]["claim"]["statement"]
+    rep = verify_bytes(doc_bytes(copy.deepcopy(doc)))
+    assert rep.category == "proved" and rep.claim == "ultimate-bound", rep.message
+    assert "convergence to 0 is not claimed" in rep.message
+    assert "for the non-polynomial system itself" in rep.message
+    # an inner level below what the Gram matrices prove: the residual exceeds delta
+    bad = copy.deepcopy(doc)
+    bad["certificate"]["inner_level"] = fmt.encode_number(inner["inner_level"] / 4)
+    assert verify_bytes(doc_bytes(bad)).category == "rejected"
+    # the robust form's parameters are required with a model block, refused without one
+    bad = copy.deepcopy(doc)
+    del bad["certificate"]["decrease"]
+    assert verify_bytes(doc_bytes(bad)).category == "rejected"
+    # an inner level at or above the level proves nothing about invariance
+    bad = copy.deepcopy(doc)
+    bad["certificate"]["inner_level"] = fmt.encode_number(cs.level * 1.01)
+    rep = verify_bytes(doc_bytes(bad))
+    assert rep.category == "rejected"
+    # the enclosure is re-proved: a wrong expression is caught
+    bad = copy.deepcopy(doc)
+    bad["problem"]["cells"][0]["nonpolynomial"]["expressions"] = ["((-2/3)*sin(((3/2)*z1))) - 0.01"]
+    rep = verify_bytes(doc_bytes(bad))
+    assert rep.category == "rejected" and "exceeds eps" in rep.message
 
 
 def _graft_model_block(doc, sin_doc):
@@ -395,9 +429,10 @@ def test_a_nominal_peak_or_lyapunov_file_with_a_grafted_model_block_is_not_prove
     cs = lyapunov(lin, 1)
     ldoc = build_lyapunov_certificate(lin.normalized, cs)
     assert verify_bytes(doc_bytes(copy.deepcopy(ldoc))).category == "proved"
-    # the Lyapunov kind is not robust to the model error: its files may not carry the block
+    # a Lyapunov file of the polynomial model with the block grafted: its cell obligations
+    # are the nominal ones and it has no inner level (the robust form's ultimate bound)
     rep = verify_bytes(_graft_model_block(ldoc, sin_doc))
-    assert rep.category == "malformed" and rep.malformed_path.endswith("nonpolynomial")
+    assert rep.category == "rejected" and "inner_level" in rep.message
 
 
 def test_the_simulation_integrates_the_expression_not_the_model():
@@ -501,3 +536,17 @@ def test_cli_peak_on_a_nonpolynomial_file_is_about_the_system(tmp_path):
     v = subprocess.run([sys.executable, "-m", "sosvv.cli", "verify", out["orders"][0]["certificate"]],
                        capture_output=True, text=True, cwd=ROOT, env=env, timeout=600)
     assert v.returncode == 0 and "for the non-polynomial system itself" in v.stdout
+
+
+def test_cli_lyapunov_on_a_nonpolynomial_file_says_ultimate_bound(tmp_path):
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OPENBLAS_NUM_THREADS="1")
+    r = subprocess.run([sys.executable, "-m", "sosvv.cli", "lyapunov",
+                        str(ROOT / "examples" / "sin1d.toml"), "--order", "2",
+                        "--certificate-dir", str(tmp_path), "--verify"],
+                       capture_output=True, text=True, cwd=ROOT, env=env, timeout=600)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "[proved]" in r.stdout and "convergence to 0 is not claimed" in r.stdout
+    v = subprocess.run([sys.executable, "-m", "sosvv.cli", "verify", "--json",
+                        str(tmp_path / "sin1d-lyapunov-d2.json")],
+                       capture_output=True, text=True, cwd=ROOT, env=env, timeout=600)
+    assert v.returncode == 0 and '"ultimate-bound"' in v.stdout

@@ -7,8 +7,23 @@ With V the certificate's function, epsilon and level its parameters, the obligat
 of the box X.  The claim is for all time (:func:`timeless`) and proved iff
 ``eps_positive``, ``eps_cell`` and ``level_proved`` are positive (:func:`conclude`).
 
+**Robust form** (a file whose cells carry ``nonpolynomial`` blocks: the true field F
+with ``|F_i - f_j,i| <= eps_i`` on cell j, re-proved by :mod:`.enclosure`). A model error
+that does not vanish at 0 leaves no room for ``-grad V . F >= eps |z|^2`` near 0, so the
+claim is an *ultimate bound* instead: with the parameters ``inner_level`` c_in and
+``decrease`` delta, cell j's obligations are, one per vertex sigma of W = prod [-eps_i,
+eps_i] (robust_fields), ``-grad V . (f_j + sigma eps) - delta`` on X, the region and
+``V - c_in >= 0`` (the constraint set ``outside_inner_level``).  The Liouville
+inequality is affine in w, so ``dV/dt <= -delta_proved`` along the true field wherever
+``V >= c_in``.  Proved iff eps_positive, ``decrease_proved = delta - max_j R_cell_j``,
+level_proved and ``level_proved - c_in`` are positive: then the component of
+``{V < level_proved}`` containing 0 is invariant (on its boundary V = level_proved >= c_in,
+so V decreases) and every trajectory from it enters ``{V <= c_in}`` within
+``(level_proved - c_in) / decrease_proved`` normalised time units and stays there.
+Convergence to 0 is *not* claimed.
+
 Level C (:func:`simulate`): trajectories from the certified sublevel set must keep V
-non-increasing and stay in X, simulated over
+non-increasing (robust form: while V >= c_in) and stay in X, simulated over
 :data:`sosvv.checker.falsify.INFINITE_HORIZON` normalized time units.
 """
 
@@ -18,6 +33,8 @@ from fractions import Fraction
 
 from . import poly as P
 from .loader import Certificate
+from sosvv import format as fmt
+
 from .obligations import (
     QUADRATIC_CHARGE,
     DerivedObligation,
@@ -25,10 +42,18 @@ from .obligations import (
     _faces,
     _feasibility_checks,
     _is_box,
+    robust_fields,
     squared_norm,
 )
 from .outcomes import ClaimCode
-from .verify import worst_charge
+from .verify import _robust_words, worst_charge
+
+CERTIFICATE_OPTIONAL_KEYS = fmt.KIND_CERTIFICATE_OPTIONAL_KEYS[fmt.LYAPUNOV_KIND]  # robust form
+
+
+def robust(prob) -> bool:
+    """Some cell carries a ``nonpolynomial`` block: the file is of the robust form."""
+    return any(c.model_eps is not None for c in prob.cells)
 
 
 def load_claim(d: dict, claim: dict, nvars: int, XU) -> dict:
@@ -52,7 +77,18 @@ def derive(cert: Certificate) -> list[DerivedObligation]:
             no_constant_basis=True, charge=QUADRATIC_CHARGE,
         )
     ]  # fmt: skip
-    for j, cell in enumerate(prob.cells):
+    if robust(prob) and "inner_level" in cert.params and "decrease" in cert.params:
+        outside = P.add(V, P.constant(-cert.params["inner_level"], n))  # V - c_in >= 0
+        minus_delta = P.constant(-cert.params["decrease"], n)
+        for j, cell in enumerate(prob.cells):
+            cons = _cell_constraints(prob, j, None) | {(fmt.INNER_LEVEL_SET, None): outside}
+            for vx, field in robust_fields(cell, n):
+                target = P.add(P.scale(P.lie_derivative(V, field), -1), minus_delta)
+                label = f"cell {j}" if vx is None else f"cell {j} vertex {list(vx)}"
+                out.append(DerivedObligation("cell", j, label, target, cons,
+                                             prob.X + cell.region + (outside,), True, n,
+                                             vertex=vx))
+    for j, cell in enumerate(prob.cells if not robust(prob) else ()):
         grad = P.lie_derivative(V, cell.dynamics)  # V has no tau: dV/dtau = 0
         out.append(
             DerivedObligation(
@@ -72,25 +108,44 @@ def conclude(cert: Certificate, charges: dict, by_kind: dict) -> tuple[bool, dic
     """lyapunov: ``eps_positive = eps - R_positive > 0``, ``eps_cell = eps - max_j
     R_cell_j > 0`` and ``level_proved = level - max_faces r_face > 0``."""
     eps = cert.params["epsilon"]
-    figures = {
-        "eps_positive": eps - worst_charge(by_kind, "positive"),
-        "eps_cell": eps - worst_charge(by_kind, "cell"),
-        "level_proved": cert.params["level"] - worst_charge(by_kind, "face"),
-    }
+    level_proved = cert.params["level"] - worst_charge(by_kind, "face")
+    if robust(cert.problem):
+        if "inner_level" not in cert.params or "decrease" not in cert.params:
+            return False, {}, "the robust form's inner_level and decrease are missing"
+        inner = cert.params["inner_level"]
+        figures = {
+            "eps_positive": eps - worst_charge(by_kind, "positive"),
+            "decrease_proved": cert.params["decrease"] - worst_charge(by_kind, "cell"),
+            "level_proved": level_proved,
+            "level_above_inner": level_proved - inner,
+        }
+    else:
+        figures = {
+            "eps_positive": eps - worst_charge(by_kind, "positive"),
+            "eps_cell": eps - worst_charge(by_kind, "cell"),
+            "level_proved": level_proved,
+        }
     bad = [k for k, v in figures.items() if v <= 0]
     why = "" if not bad else ", ".join(f"{k} = {P.to_float(figures[k]):.6g} <= 0" for k in bad)
     return not bad, figures, why
 
 
 def claim(prob) -> ClaimCode:
-    """What a proof establishes: :attr:`ClaimCode.LYAPUNOV`."""
-    return ClaimCode.LYAPUNOV
+    """What a proof establishes: :attr:`ClaimCode.LYAPUNOV`, or for the robust form
+    :attr:`ClaimCode.ULTIMATE_BOUND`."""
+    return ClaimCode.ULTIMATE_BOUND if robust(prob) else ClaimCode.LYAPUNOV
 
 
 def sentence(cert: Certificate, figures: dict) -> str:
     """lyapunov: {V < level_proved} is invariant and attracted to 0."""
     level = figures.get("level_proved")
     lv = f" {P.to_float(Fraction(level) if isinstance(level, str) else level):.6g}" if level else ""
+    if robust(cert.problem):
+        c_in = P.to_float(cert.params["inner_level"])
+        return (f"the component of {{V < level_proved{lv}}} containing 0 lies in X and is "
+                f"invariant, and every trajectory from it enters {{V <= {c_in:.6g}}} in finite "
+                f"time and stays there (an ultimate bound: convergence to 0 is not claimed)"
+                f"{_robust_words(cert.problem)}")
     return (
         f"V is a Lyapunov function on X; {{V < level_proved{lv}}} is invariant and attracted to 0"
     )
@@ -107,6 +162,13 @@ def checks(cert: Certificate, timeless: bool) -> list[str]:
                    "(the faces bound only the box's boundary)")  # fmt: skip
     if any(sum(e) < 2 for e in cert.value_function):
         out.append("V has a monomial of degree < 2 (V(0) = 0 and V >= eps |z|^2 need >= 2)")
+    have = [k for k in CERTIFICATE_OPTIONAL_KEYS if k in cert.params]
+    if robust(prob) and len(have) != 2:
+        out.append("a Lyapunov file with non-polynomial cells needs certificate.inner_level and "
+                   "certificate.decrease (the robust form: an ultimate bound)")
+    elif not robust(prob) and have:
+        out.append(f"certificate.{have[0]} belongs to the robust form (non-polynomial cells); "
+                   "this file has none")
     return out
 
 
@@ -125,6 +187,8 @@ def simulate(cert, an, n_traj, rng, fb, flow, Xg, V) -> dict:
     prob = cert.problem
     nvars = prob.nvars
     level = P.to_float(cert.params["level"]) - _worst_charge(an, "face")
+    inner = (P.to_float(cert.params["inner_level"])
+             if robust(prob) and "inner_level" in cert.params else None)
     cand = _sample_set(prob.X, nvars, fb, 20 * n_traj, rng, {0: 0.0})
     starts = cand[V(cand) < level][:n_traj] if len(cand) else cand
     if not len(starts):
@@ -143,7 +207,10 @@ def simulate(cert, an, n_traj, rng, fb, flow, Xg, V) -> dict:
             if refuted is None:
                 refuted = f"trajectory from z0 = {list(map(float, z0[1:]))} leaves X"
         vals = V(pts)
-        rise = float(np.max(np.diff(vals), initial=0.0))
+        steps = np.diff(vals)
+        if inner is not None:  # robust form: V must decrease only while V >= inner_level
+            steps = steps[(vals[:-1] > inner) & (vals[1:] > inner)]
+        rise = float(np.max(steps, initial=0.0))
         if rise > REL_TOL * (1 + float(np.max(np.abs(vals)))) and refuted is None:
             refuted = (f"V increases by {rise:.3g} along the trajectory from "
                        f"z0 = {list(map(float, z0[1:]))}")  # fmt: skip

@@ -507,9 +507,9 @@ def _constraint(v: Any, path: str, prob: Problem, cell: int | None, piece: int |
     if not isinstance(v, dict):
         raise MalformedCertificate(path, f"expected null or an object, got {_describe(v)}")
     s = v.get("set")
-    if s == fmt.TIME_SET:
+    if s in (fmt.TIME_SET, fmt.INNER_LEVEL_SET):
         _obj(v, path, ("set",))
-        return (fmt.TIME_SET, None)
+        return (s, None)
     d = _obj(v, path, ("set", "index"))
     if s not in fmt.CONSTRAINT_SETS:
         raise MalformedCertificate(path + ".set", f"unknown set {s!r}")
@@ -596,7 +596,8 @@ def _certificate(v: Any, prob: Problem, registry):
         raise MalformedCertificate(f"{C}.{fkey}", "a split certificate (with pieces) keeps its "
                                    "value functions in the pieces: this one must be empty")
     gamma = parse_number(d["gamma"], C + ".gamma") if "gamma" in d else None
-    params = {k: parse_number(d[k], f"{C}.{k}") for k in ("epsilon", "decay", "level") if k in d}
+    params = {k: parse_number(d[k], f"{C}.{k}")
+              for k in ("epsilon", "decay", "level", "inner_level", "decrease") if k in d}
     kinds = fmt.KIND_OBLIGATION_KINDS[kind] + (fmt.SPLIT_OBLIGATION_KINDS if pieces else ())
     obls = []
     olist = _list(d["obligations"], C + ".obligations")

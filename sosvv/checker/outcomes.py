@@ -72,6 +72,9 @@ class ClaimCode(StrEnum):
     AVOIDS_XU = "avoids-XU"  # no trajectory from X0 that stays in X enters XU
     LYAPUNOV = "lyapunov"  # {V < level} is invariant and attracted to 0
     PEAK_BOUND = "peak-bound"  # p(x(t)) <= claim.bound on [0, T] from X0, while in X
+    # robust Lyapunov (non-polynomial cells): {V < level} invariant, and every trajectory
+    # from it enters {V <= inner_level} in finite time and stays (not convergence to 0)
+    ULTIMATE_BOUND = "ultimate-bound"
 
 
 # the claims a proof of which is a number (``gamma_proved``): ``Report.proved_bound``

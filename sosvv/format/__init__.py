@@ -67,7 +67,7 @@ PROVENANCE_OPTIONAL_KEYS = ("machine",)
 file was made. Informational only: it is in no hash and no check depends on it."""
 HASHES_KEYS = ("problem", "certificate")
 
-# Non-polynomial dynamics (terminal_cost_bound, barrier_safety and peak_bound;
+# Non-polynomial dynamics (terminal_cost_bound, barrier_safety, peak_bound and lyapunov;
 # docs/certificate-format.md,
 # "Non-polynomial dynamics").  A cell may carry the optional key "nonpolynomial":
 # {"expressions": [null | <expr>] per row, "eps": [<num>] per row}, meaning the true
@@ -77,7 +77,7 @@ HASHES_KEYS = ("problem", "certificate")
 # eps_i = 0), one obligation per vertex of W = prod [-eps_i, eps_i], with the field
 # dynamics + vertex * eps.  A file without these keys is a plain polynomial certificate.
 CELL_OPTIONAL_KEYS = ("nonpolynomial",)
-NONPOLY_KINDS = (PROBLEM_KIND, "barrier_safety", "peak_bound")  # the kinds whose cells may carry it
+NONPOLY_KINDS = (PROBLEM_KIND, "barrier_safety", "peak_bound", "lyapunov")  # cells may carry it
 NONPOLY_KEYS = ("expressions", "eps")
 OBLIGATION_OPTIONAL_KEYS = ("vertex",)
 # The expression grammar: numbers (digits, optional fraction part), the problem's variables,
@@ -88,8 +88,11 @@ MAX_EXPRESSION_NODES = 10_000
 OBLIGATION_KINDS = ("initial", "terminal", "cell")
 # Constraint references inside a multiplier: {"set": S, "index": k}, or
 # {"set": "time"} (no index) meaning tau * (1 - tau) >= 0.
-CONSTRAINT_SETS = ("X", "X0", "XT", "XU", "region", "time", "piece")
+CONSTRAINT_SETS = ("X", "X0", "XT", "XU", "region", "time", "piece", "outside_inner_level")
 TIME_SET = "time"
+# a robust Lyapunov file's cell obligations (non-polynomial cells): the constraint
+# V - inner_level >= 0, V the file's function and inner_level its parameter (no index)
+INNER_LEVEL_SET = "outside_inner_level"
 
 # Split certificates (terminal_cost_bound only; docs/certificate-format.md, "Split
 # certificates", docs/splitting.md).  The certificate object may carry the optional key
@@ -151,6 +154,9 @@ KIND_CERTIFICATE_KEYS = {
     LYAPUNOV_KIND: ("epsilon", "level", "lyapunov", "obligations"),
     PEAK_KIND: ("gamma", "value_function", "obligations"),
 }
+# optional certificate keys per kind: a robust Lyapunov file's (non-polynomial cells)
+# inner level c_in and decrease delta (docs/certificate-kinds.md)
+KIND_CERTIFICATE_OPTIONAL_KEYS = {LYAPUNOV_KIND: ("inner_level", "decrease")}
 KIND_FUNCTION_KEY = {
     PROBLEM_KIND: "value_function",
     BARRIER_KIND: "barrier",
@@ -332,6 +338,7 @@ __all__ = [
     "KIND_CELL_KEYS",
     "KIND_CERTIFICATE_KEYS",
     "KIND_CLAIM_KEYS",
+    "KIND_CERTIFICATE_OPTIONAL_KEYS",
     "KIND_FUNCTION_KEY",
     "KIND_OBLIGATION_KEYS",
     "KIND_OBLIGATION_KINDS",
@@ -361,6 +368,7 @@ __all__ = [
     "SCALING_KEYS",
     "SETS_KEYS",
     "TIME_SET",
+    "INNER_LEVEL_SET",
     "TOP_KEYS",
     "canonical_json",
     "encode_number",

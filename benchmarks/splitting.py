@@ -199,15 +199,18 @@ def recorded(problem: str, order: int) -> dict | None:
                 "peak_rss_mb": sv["peak_mb"], "source": f,
                 "note": f"SDPA solve only ({sv['status']}), no certification run"}
     if problem in ("f16-case1-lqr", "f16-case2-lqr") and order in (4, 5):
-        f = ("f16_reproduce_lqr_order4_clarabel.json" if order == 4
-             else "f16_reproduce_lqr_order5_sdpa.json")
+        # the committed certificate of that entry (CSDP, `sosvv regenerate`), as
+        # benchmarks/f16_table.py reports it: its proved bound, gamma*, and the CPU s / peak
+        # MB of the regenerate run that made it (the whole process tree)
+        f = "f16_table.json"
         case = int(problem[8])
         row = next(r for r in json.loads((res / f).read_text())["rows"]
-                   if r["case"] == case and r["controller"] == "lqr")
-        return {"certified_bound": row["certified_bound"], "dual_bound": row["dual_bound"],
-                "cpu_seconds": row["cpu_seconds"], "peak_rss_mb": row["peak_rss_mb"],
-                "source": f, "note": f"checker: {row['verdict']}",
-                "paper_bound": row.get("paper_bound")}
+                   if r["case"] == case and r["controller"] == "lqr" and r["order"] == order)
+        return {"certified_bound": row["certified_bound"] if row["verdict"] == "proved" else None,
+                "dual_bound": row["gamma_star"], "cpu_seconds": row["cpu_seconds"],
+                "peak_rss_mb": row["peak_mb"],
+                "source": f"{f}: the committed {row['certificate']}",
+                "note": f"checker: {row['verdict']}", "paper_bound": row.get("paper_bound")}
     return None
 
 

@@ -908,7 +908,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     ly = sub.add_parser("lyapunov", help="search a Lyapunov function on X and its largest certified sublevel set",
                         description="Search V(x) with V >= eps |x|^2 and -grad V . f_j >= eps |x|^2 on X "
-                        "(per cell), then maximise c with {V < c} inside X.")
+                        "(per cell), then maximise c with {V < c} inside X. On non-polynomial "
+                        "dynamics (robust to the model error eps) it proves an ultimate bound "
+                        "instead of convergence to 0: the smallest inner level c_in with "
+                        "-grad V . (p_j + w) > 0 wherever V >= c_in, for every |w| <= eps, so "
+                        "trajectories from {V < c} enter {V <= c_in} and stay there.")
     ly.add_argument("problem", help="TOML problem file (see examples/)")
     ly.add_argument("--order", type=parse_orders,
                     help="orders to try, stopping at the first where one is found: 3, 1..5 or "
@@ -927,7 +931,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "X0, dv/dt + grad v . f_j <= 0 on every cell and v >= p on [0, T] x X: every "
                         "trajectory from X0 that stays in X has p(x(t)) <= gamma for all t in [0, T] "
                         "(Fantuzzi & Goluskin 2020). Each order's bound is the one the independent "
-                        "checker proves (finite horizon, polynomial dynamics).")
+                        "checker proves (finite horizon). Non-polynomial dynamics: the cell "
+                        "condition holds for every field p_j + w, |w| <= eps (the rigorous model "
+                        "error), so the bound holds for the system itself.")
     pk.add_argument("problem", help="TOML problem file (see examples/)")
     pk.add_argument("--of", required=True, metavar="EXPR",
                     help="the observable p: a polynomial in the problem's state names, in their "

@@ -94,9 +94,13 @@ def lyapunov(problem, order: int, *, solver="auto", settings=None,
     for j, cell in enumerate(prob.cells):
         gs = [(None, None)] + [({"set": "X", "index": k}, g) for k, g in enumerate(X)]
         gs += [({"set": "region", "index": k}, g.to_float()) for k, g in enumerate(cell.region)]
-        # the search field: a model's value at 0 removed (robust form; a search device only)
-        fld = [f - Poly.constant(float(f(np.zeros((1, nv)))[0]), nv) for f in cell.dynamics_float] \
-            if robust else cell.dynamics_float
+        # the search field: on a non-polynomial cell that contains 0, the model's value at 0
+        # removed (a search device only: nothing is claimed of it)
+        z0 = np.zeros((1, nv))
+        at0 = all(float(g.to_float()(z0)[0]) >= 0 for g in cell.region)
+        fld = cell.dynamics_float
+        if cell.model_error is not None and at0:
+            fld = [f - Poly.constant(float(f(z0)[0]), nv) for f in fld]
         ids.append(Identity(f"cell {j}", "cell", rows,
                             [image_lie(V, fld, None, -1.0), e_sq()], None,
                             multipliers_for(gs, order, nv, sv, exclude_constant=True), {"cell": j}))

@@ -389,3 +389,28 @@ def test_csdp_solves_badly_scaled_free_columns(reference):
     assert abs(r.primal_objective - g) <= 1e-6 * g and abs(r.dual_objective - g) <= 1e-6 * g
     # x is the badly scaled program's own (mapped back): its identities hold
     assert np.abs(P.A @ r.x - P.b).max() <= 1e-7
+
+
+# ----------------------------------------------------------------- empty rows
+def _with_empty_rows(P: ConicProgram, rhs: float = 0.0) -> ConicProgram:
+    """P with an all-zero identity inserted first and last (0 = rhs)."""
+    m, n = P.A.shape
+    z = sps.csr_matrix((1, n))
+    return ConicProgram(sps.vstack([z, P.A, z]).tocsr(), np.r_[rhs, P.b, rhs], P.c, P.cones)
+
+
+@pytest.mark.parametrize("solver", ["csdp", "dsdp", "clarabel"])
+def test_empty_rows_are_dropped_and_their_moments_returned_as_zero(solver):
+    # CSDP and DSDP refuse a file with an empty constraint ("Constraint 1 is empty"); a
+    # Lyapunov program's constant row is one. 0 = 0 says nothing: the same solution
+    P = program("vdp2", 2)
+    ref = solve(P, solver)
+    r = solve(_with_empty_rows(P), solver)
+    assert r.status == ref.status and r.info["empty_rows"] == 2
+    assert abs(r.primal_objective - ref.primal_objective) <= 1e-9 * (1 + abs(ref.primal_objective))
+    assert len(r.y) == P.A.shape[0] + 2 and r.y[0] == 0 and r.y[-1] == 0
+    np.testing.assert_allclose(r.y[1:-1], ref.y, rtol=1e-6, atol=1e-9)
+    # 0 = 1 cannot hold: infeasible, without a solve
+    bad = solve(_with_empty_rows(P, 1.0), solver)
+    assert bad.status.value == "primal_infeasible" and bad.x is None
+    assert "0 = 1.0" in bad.raw_status

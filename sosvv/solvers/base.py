@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import importlib
 import resource
@@ -229,6 +230,38 @@ def check_solver(solver: str, settings: dict | None = None) -> None:
                                          "; no solver takes all of them: name one with --solver"))
 
 
+def _empty_rows(program: ConicProgram) -> np.ndarray:
+    """Rows of A with no nonzero entry (an identity no unknown enters: a moment that no
+    monomial of the program reaches, e.g. the constant row of a Lyapunov program)."""
+    return np.asarray((program.A != 0).sum(axis=1)).ravel() == 0
+
+
+def _without_empty_rows(program, empty, solver, settings, free, verbose, auto) -> SolverResult:
+    """Solve ``program`` without its empty rows (CSDP and DSDP refuse a file with an empty
+    constraint: "Constraint 1 is empty"). A row ``0 = b_i`` with b_i = 0 says nothing (its
+    moment y_i is free in the dual and is returned as 0); one with b_i != 0 cannot hold:
+    the SOS program is infeasible, reported without a solve."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    bad = np.flatnonzero(empty & (program.b != 0))
+    info = {"empty_rows": int(empty.sum())} | ({"auto": auto} if auto else {})
+    if len(bad):
+        res = BackendResult(Status.PRIMAL_INFEASIBLE, None, None, float("nan"), float("nan"),
+                            solver, "", 0, f"identity {int(bad[0])} reads 0 = "
+                            f"{float(program.b[bad[0]])!r}: no unknown enters it", "", info)
+        return SolverResult.measured(res, solve_seconds=time.perf_counter() - t0,
+                                     cpu_seconds=time.process_time() - c0,
+                                     peak_rss_mb=peak_rss_mb())
+    keep = ~empty
+    reduced = ConicProgram(program.A.tocsr()[keep], program.b[keep], program.c, program.cones,
+                           program.meta)
+    sub = solve(reduced, solver, settings={**settings, "free": free}, verbose=verbose)
+    y = None
+    if sub.y is not None:
+        y = np.zeros(program.A.shape[0])
+        y[keep] = sub.y
+    return dataclasses.replace(sub, y=y, info={**sub.info, **info})
+
+
 def solve(program: ConicProgram, solver: str = "auto", *, settings: dict | None = None,
           verbose: bool = False) -> SolverResult:
     """Solve a :class:`ConicProgram` with the named back-end.
@@ -260,6 +293,9 @@ def solve(program: ConicProgram, solver: str = "auto", *, settings: dict | None 
         raise SolverNotInstalledError(
             f"solver {solver!r} is not installed: {backend.install_hint}"
         )
+    empty = _empty_rows(program)
+    if empty.any():
+        return _without_empty_rows(program, empty, solver, settings, free, verbose, auto)
     t0, c0 = time.perf_counter(), time.process_time()
     try:
         extra = {}

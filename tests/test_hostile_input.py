@@ -397,7 +397,9 @@ def test_a_solver_panic_is_a_solver_error(monkeypatch):
     base._register_all()
     be = base.SOLVERS["clarabel"]
     monkeypatch.setitem(base.SOLVERS, "clarabel", dataclasses.replace(be, run=run))
-    prog = SimpleNamespace(shape=(1, 1))
+    import numpy as np
+
+    prog = SimpleNamespace(shape=(1, 1), A=np.ones((1, 1)), b=np.zeros(1))  # no empty row
     with pytest.raises(SolverError, match="failed internally.*Eigval error"):
         base.solve(prog, "clarabel")
 

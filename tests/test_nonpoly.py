@@ -550,3 +550,35 @@ def test_cli_lyapunov_on_a_nonpolynomial_file_says_ultimate_bound(tmp_path):
                         str(tmp_path / "sin1d-lyapunov-d2.json")],
                        capture_output=True, text=True, cwd=ROOT, env=env, timeout=600)
     assert v.returncode == 0 and '"ultimate-bound"' in v.stdout
+
+
+def test_robust_lyapunov_ultimate_bound_holds_where_the_origin_is_unstable(tmp_path):
+    # x' = -x + sin(8x)/2: 0 is unstable (slope 3) and the equilibria x = sin(8x)/2 lie in
+    # |x| <= 1/2; the claim is not stability of 0 but the ultimate bound {V <= c_in},
+    # which must contain every equilibrium and attract every simulated trajectory
+    from scipy.integrate import solve_ivp
+
+    from sosvv.certificate import build_lyapunov_certificate
+    from sosvv.safety import lyapunov
+
+    prob = Problem(states=[x], time=t, horizon=1.0, cells=[Cell([-x + sp.sin(8 * x) / 2])],
+                   X=Box({x: (-3, 3)}), X0=Box({x: (-1, 1)}), terminal_cost=x**2,
+                   name="unstable0", model_degree=1)
+    cs = lyapunov(prob, 2)
+    inner = cs.info["inner"]
+    doc = build_lyapunov_certificate(prob.normalized, cs)
+    rep = verify_bytes(doc_bytes(doc))
+    assert rep.category == "proved" and rep.claim == "ultimate-bound", rep.message
+    V = cs.polynomial  # in z = x / 3
+
+    def Vx(xs):
+        return V(np.column_stack([np.zeros(len(xs)), np.asarray(xs) / 3.0]))
+
+    eq = [r for r in np.linspace(-0.6, 0.6, 12001) if abs(-r + math.sin(8 * r) / 2) < 2e-4]
+    assert eq and max(Vx(eq)) <= inner["inner_level"]  # every equilibrium is inside
+    for x0 in np.linspace(-2.9, 2.9, 13):  # from {V < c}, into {V <= c_in} and staying
+        assert Vx([x0])[0] < cs.level
+        sol = solve_ivp(lambda s, y: [-y[0] + math.sin(8 * y[0]) / 2], (0, 20), [x0],
+                        rtol=1e-10, atol=1e-12, dense_output=True)
+        tail = sol.sol(np.linspace(10, 20, 201))[0]
+        assert max(Vx(tail)) <= inner["inner_level"] * (1 + 1e-9)

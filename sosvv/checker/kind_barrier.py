@@ -34,6 +34,7 @@ from .obligations import (
     _is_box,
     constant_states,
     robust_fields,
+    robust_label,
     time_constraint,
 )
 from .outcomes import ClaimCode
@@ -74,7 +75,7 @@ def derive(cert: Certificate) -> list[DerivedObligation]:
         for vx, field in robust_fields(cell, n):
             lie = P.lie_derivative(B, field)
             target = P.scale(P.add(lie, P.scale(B, kappa)), -1)
-            label = f"cell {j}" if vx is None else f"cell {j} vertex {list(vx)}"
+            label = robust_label(j, vx)
             out.append(
                 DerivedObligation(
                     "cell", j, label, target, _cell_constraints(prob, j, tc),

@@ -35,7 +35,8 @@ from sosvv import format as fmt
 from . import poly as P
 from .box import derive_box, radii
 from .loader import Certificate, _poly, parse_number
-from .obligations import DerivedObligation, _cell_constraints, robust_fields, time_constraint
+from .obligations import (DerivedObligation, _cell_constraints, robust_fields, robust_label,
+                          time_constraint)
 from .outcomes import ClaimCode, Conclusion, ConclusionCode
 from .verify import _robust_words
 
@@ -84,7 +85,7 @@ def derive(cert: Certificate) -> list[DerivedObligation]:
         for vx, field in robust_fields(cell, n):
             lie = P.lie_derivative(v, field)
             target = P.sub(P.scale(lie, -1), cell.running_cost)
-            label = f"cell {j}" if vx is None else f"cell {j} vertex {list(vx)}"
+            label = robust_label(j, vx)
             out.append(
                 DerivedObligation(
                     "cell", j, label, target, _cell_constraints(prob, j, tc),

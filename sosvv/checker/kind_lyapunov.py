@@ -31,10 +31,10 @@ from __future__ import annotations
 
 from fractions import Fraction
 
-from . import poly as P
-from .loader import Certificate
 from sosvv import format as fmt
 
+from . import poly as P
+from .loader import Certificate
 from .obligations import (
     QUADRATIC_CHARGE,
     DerivedObligation,
@@ -43,6 +43,7 @@ from .obligations import (
     _feasibility_checks,
     _is_box,
     robust_fields,
+    robust_label,
     squared_norm,
 )
 from .outcomes import ClaimCode
@@ -77,26 +78,26 @@ def derive(cert: Certificate) -> list[DerivedObligation]:
             no_constant_basis=True, charge=QUADRATIC_CHARGE,
         )
     ]  # fmt: skip
-    if robust(prob) and "inner_level" in cert.params and "decrease" in cert.params:
+    if not robust(prob):
+        for j, cell in enumerate(prob.cells):
+            grad = P.lie_derivative(V, cell.dynamics)  # V has no tau: dV/dtau = 0
+            out.append(
+                DerivedObligation(
+                    "cell", j, f"cell {j}", P.sub(P.scale(grad, -1), eps_norm),
+                    _cell_constraints(prob, j, None), prob.X + cell.region, True, n,
+                    no_constant_basis=True, charge=QUADRATIC_CHARGE,
+                )
+            )  # fmt: skip
+    elif "inner_level" in cert.params and "decrease" in cert.params:  # else checks() rejects
         outside = P.add(V, P.constant(-cert.params["inner_level"], n))  # V - c_in >= 0
         minus_delta = P.constant(-cert.params["decrease"], n)
         for j, cell in enumerate(prob.cells):
             cons = _cell_constraints(prob, j, None) | {(fmt.INNER_LEVEL_SET, None): outside}
             for vx, field in robust_fields(cell, n):
                 target = P.add(P.scale(P.lie_derivative(V, field), -1), minus_delta)
-                label = f"cell {j}" if vx is None else f"cell {j} vertex {list(vx)}"
-                out.append(DerivedObligation("cell", j, label, target, cons,
+                out.append(DerivedObligation("cell", j, robust_label(j, vx), target, cons,
                                              prob.X + cell.region + (outside,), True, n,
                                              vertex=vx))
-    for j, cell in enumerate(prob.cells if not robust(prob) else ()):
-        grad = P.lie_derivative(V, cell.dynamics)  # V has no tau: dV/dtau = 0
-        out.append(
-            DerivedObligation(
-                "cell", j, f"cell {j}", P.sub(P.scale(grad, -1), eps_norm),
-                _cell_constraints(prob, j, None), prob.X + cell.region, True, n,
-                no_constant_basis=True, charge=QUADRATIC_CHARGE,
-            )
-        )  # fmt: skip
     minus_level = P.constant(-level, n)
     out += _faces(
         prob, lambda var, side: P.add(P.substitute_value(V, var, side), minus_level), None, (0,)

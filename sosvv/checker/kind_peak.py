@@ -31,7 +31,8 @@ from fractions import Fraction
 
 from . import poly as P
 from .loader import Certificate, _poly, parse_number
-from .obligations import DerivedObligation, _cell_constraints, robust_fields, time_constraint
+from .obligations import (DerivedObligation, _cell_constraints, robust_fields, robust_label,
+                          time_constraint)
 from .outcomes import ClaimCode
 from .verify import _robust_words
 
@@ -59,7 +60,7 @@ def derive(cert: Certificate) -> list[DerivedObligation]:
         # a non-polynomial cell ("nonpolynomial" block): one obligation per vertex of W, with
         # the field p + vertex eps (robust_fields), so that v decreases along the true field
         for vx, field in robust_fields(cell, n):
-            label = f"cell {j}" if vx is None else f"cell {j} vertex {list(vx)}"
+            label = robust_label(j, vx)
             out.append(
                 DerivedObligation(
                     "cell", j, label, P.scale(P.lie_derivative(v, field), -1),

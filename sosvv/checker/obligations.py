@@ -100,6 +100,11 @@ def robust_fields(cell, n: int):
     return out
 
 
+def robust_label(j: int, vertex) -> str:
+    """The label of cell j's obligation at a vertex of W (None: the plain cell obligation)."""
+    return f"cell {j}" if vertex is None else f"cell {j} vertex {list(vertex)}"
+
+
 def _cell_constraints(prob, j: int, tc: Poly | None) -> dict:
     cons = {(fmt.TIME_SET, None): tc} if tc else {}
     cons.update({("X", k): g for k, g in enumerate(prob.X)})

@@ -38,12 +38,13 @@ import numpy as np
 
 from ..errors import ModelError, OrderError
 from ..model import Problem
-from ..nonpoly import vertex_label, vertices
+from ..nonpoly import vertices
 from ..poly import Poly, monomials, tau_window
 from ..relaxation.generic import (
     GenericSOS,
     Identity,
     Unknown,
+    cell_identity_label,
     field_at_vertex,
     image_fix,
     image_identity,
@@ -110,8 +111,7 @@ def barrier(problem, order: int, *, unsafe=None, horizon: str = "finite", decay:
         # (sosvv.nonpoly), with the shifted field f_j + sigma eps
         for vx in vertices(cell.model_error):
             fld = field_at_vertex(cell, vx)
-            name = f"cell {j}" if vx is None else f"cell {j} w{vertex_label(vx)}"
-            meta = {"cell": j} if vx is None else {"cell": j, "vertex": vx}
+            name, meta = cell_identity_label(j, vx)
             ids.append(Identity(name, "cell", rows,
                                 [image_lie(B, fld, 0 if tv else None, -1.0),
                                  image_identity(B, -float(decay))], None,

@@ -33,10 +33,11 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ModelError, OrderError
-from ..nonpoly import vertex_label, vertices
+from ..nonpoly import vertices
 from ..poly import Poly, monomials
-from ..relaxation.generic import (GenericSOS, Identity, Unknown, field_at_vertex, image_identity,
-                                  image_lie, image_times, multipliers_for)
+from ..relaxation.generic import (GenericSOS, Identity, Unknown, cell_identity_label,
+                                  field_at_vertex, image_identity, image_lie, image_times,
+                                  multipliers_for)
 from ..solvers import solve as solve_program
 from ..certificate import _envelope, _float_poly, _generic_obligations
 from ..certificate import problem_block as _base_block
@@ -63,14 +64,15 @@ def lyapunov(problem, order: int, *, solver="auto", settings=None,
 
     t0 = _t.perf_counter()
     prob = normalized(problem)
-    robust = any(c.model_error is not None for c in prob.cells)
+    robust = _robust(prob)
     if uses_time(prob):
         raise ModelError(f"{prob.name}: a Lyapunov certificate needs time-invariant dynamics and cells")
     nv = prob.nvars
     sv = list(range(1, nv))
-    for c in prob.cells:
-        f0 = [float(p.to_float()(np.zeros((1, nv)))[0]) for p in c.dynamics]
-        inside = all(float(g.to_float()(np.zeros((1, nv)))[0]) >= 0 for g in c.region)
+    z0 = np.zeros((1, nv))
+    at0 = [all(float(g.to_float()(z0)[0]) >= 0 for g in c.region) for c in prob.cells]
+    for c, inside in zip(prob.cells, at0):
+        f0 = [float(p.to_float()(z0)[0]) for p in c.dynamics]
         if inside and max(abs(v) for v in f0) > 1e-12 and c.model_error is None:
             raise ModelError(f"{prob.name}: the centre of X (z = 0) is not an equilibrium of "
                              f"{c.name} (f(0) = {f0}); shift the states so that it is")
@@ -96,10 +98,8 @@ def lyapunov(problem, order: int, *, solver="auto", settings=None,
         gs += [({"set": "region", "index": k}, g.to_float()) for k, g in enumerate(cell.region)]
         # the search field: on a non-polynomial cell that contains 0, the model's value at 0
         # removed (a search device only: nothing is claimed of it)
-        z0 = np.zeros((1, nv))
-        at0 = all(float(g.to_float()(z0)[0]) >= 0 for g in cell.region)
         fld = cell.dynamics_float
-        if cell.model_error is not None and at0:
+        if cell.model_error is not None and at0[j]:
             fld = [f - Poly.constant(float(f(z0)[0]), nv) for f in fld]
         ids.append(Identity(f"cell {j}", "cell", rows,
                             [image_lie(V, fld, None, -1.0), e_sq()], None,
@@ -131,16 +131,14 @@ def _inner_program(prob, Vp: Poly, c_in: float, order: int) -> GenericSOS:
     delta = Unknown("delta", np.zeros((1, nv), dtype=np.int64))
     outside = Vp - Poly.constant(float(c_in), nv)
     ids = []
+    d2 = 2 * order  # deg V <= 2 order + 1 - deg f (lyapunov()): grad V . f has degree <= 2 order
     for j, cell in enumerate(prob.cells):
-        d2 = max(2 * order, max(Vp.lie(field_at_vertex(cell, None), 0).degree, 0))
-        d2 += d2 % 2
         gs = [(None, None)] + [({"set": "X", "index": k}, g) for k, g in enumerate(X)]
         gs += [({"set": "region", "index": k}, g.to_float()) for k, g in enumerate(cell.region)]
         gs += [({"set": "outside_inner_level"}, outside)]
         for vx in vertices(cell.model_error):
             lie = Vp.lie(field_at_vertex(cell, vx), 0)  # V has no tau: dV/dtau = 0
-            name = f"cell {j}" if vx is None else f"cell {j} w{vertex_label(vx)}"
-            meta = {"cell": j} if vx is None else {"cell": j, "vertex": vx}
+            name, meta = cell_identity_label(j, vx)
             ids.append(Identity(name, "cell", monomials(nv, d2, active=sv),
                                 [image_identity(delta, -1.0)], -lie,
                                 multipliers_for(gs, d2 // 2, nv, sv), meta))

@@ -42,12 +42,13 @@ from ..certificate import problem_block as _base_block
 from ..errors import ModelError, OrderError, SolverError
 from ..format import PEAK_KIND, encode_number
 from ..model import NormalizedProblem, Problem
-from ..nonpoly import vertex_label, vertices
+from ..nonpoly import vertices
 from ..poly import ExactPoly, Poly, monomials, tau_window
 from ..relaxation.generic import (
     GenericSOS,
     Identity,
     Unknown,
+    cell_identity_label,
     field_at_vertex,
     image_fix,
     image_identity,
@@ -173,8 +174,7 @@ def relaxation(prob: NormalizedProblem, order: int, p: Poly) -> GenericSOS:
     for j, cell in enumerate(prob.cells):
         gs = on_X + [({"set": "region", "index": k}, g.to_float()) for k, g in enumerate(cell.region)]
         for vx in vertices(cell.model_error):  # one per vertex of W for a non-polynomial cell
-            name = f"cell {j}" if vx is None else f"cell {j} w{vertex_label(vx)}"
-            meta = {"cell": j} if vx is None else {"cell": j, "vertex": vx}
+            name, meta = cell_identity_label(j, vx)
             ids.append(Identity(name, "cell", rows, [image_lie(v, field_at_vertex(cell, vx), 0, -1.0)],
                                 None, multipliers_for(gs, order, nv, None), meta))
     ids.append(Identity("peak", "peak", rows, [image_identity(v)], Poly(p.exps, -p.coefs),

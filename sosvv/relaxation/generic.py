@@ -196,6 +196,16 @@ def field_at_vertex(cell, vertex) -> list[Poly]:
             for f, sg, e in zip(fld, vertex, cell.model_error)]
 
 
+def cell_identity_label(j: int, vertex) -> tuple[str, dict]:
+    """Name and meta of cell j's identity at the vertex ``vertex`` of W (None: the plain
+    cell identity): ``cell j`` / ``cell j w+-``, ``{"cell": j[, "vertex": vertex]}``."""
+    from ..nonpoly import vertex_label
+
+    if vertex is None:
+        return f"cell {j}", {"cell": j}
+    return f"cell {j} w{vertex_label(vertex)}", {"cell": j, "vertex": vertex}
+
+
 class GenericSOS:
     """Assemble identities over unknowns into a :class:`ConicProgram`.
 

@@ -1004,7 +1004,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="solve in this process, one order after another (default: every order is "
                          "a task on --executor, solved in a forked child, so the MB column is that "
                          "solve's own peak and an out-of-memory solve loses one row)")
-    from .f16.cases import Variant
+    from .f16.variant import Variant
 
     Variant.add_arguments(rp)  # --sideslip, --eint-bound, --anchored: generated from the variant
     rp.add_argument("--verdict", action="store_true",

@@ -60,3 +60,17 @@ def test_committed_data_names_and_manifest_sources_agree_with_the_variant():
             assert v.source(int(case), controller) == e["source"]  # canonical already
             doc = json.loads((ROOT / "certificates" / e["output"]).read_text())
             assert doc["problem"]["name"] == v.name(int(case), controller)
+
+
+def test_the_cli_parser_does_not_load_the_plant():
+    """``build_parser`` runs on every ``sosvv`` start: the variant flags come from
+    sosvv.f16.variant, which loads neither the F-16 plant nor scipy.optimize (they cost
+    about 0.4 s and 18 MB before every command); the lazy sosvv.f16 names still resolve."""
+    import subprocess
+    import sys
+
+    code = ("import sys, sosvv.cli as c; c.build_parser(); "
+            "print(sorted(m for m in ('sosvv.f16.cases', 'sosvv.f16.plant', 'scipy.optimize') "
+            "if m in sys.modules)); import sosvv.f16 as f; print(f.build_case.__module__)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split("\n")[:2] == ["[]", "sosvv.f16.cases"]

@@ -192,6 +192,15 @@ def recorded(problem: str, order: int) -> dict | None:
     """An unsplit order too slow or too big to run here, from an earlier run's results file
     (read, not copied): certified bound (None: not certified), gamma*, CPU s, peak MB."""
     res = HERE / "results"
+    if problem == "cubic4" and order == 5 and (res / "cubic4_d5_csdp.json").exists():
+        # `sosvv bound benchmarks/cubic4.toml --order 5 --solver csdp --verify`, the whole process
+        f = "cubic4_d5_csdp.json"
+        run = json.loads((res / f).read_text())
+        row = run["result"]["orders"][0]
+        return {"certified_bound": row["certified_bound"], "dual_bound": row["dual_bound"],
+                "cpu_seconds": run["process"]["user_s"] + run["process"]["sys_s"],
+                "peak_rss_mb": run["process"]["peak_rss_mb"], "source": f,
+                "note": f"CSDP, checker: {row['checker']} ({row['attempt']})"}
     if problem == "cubic4" and order == 5:
         f = "cubic4_d5_sdpa_1thread.json"
         sv = json.loads((res / f).read_text())["rows"][0]["solves"]["sdpa"]

@@ -165,8 +165,11 @@ def read_blocks(lines, structs) -> dict:
             continue
         mno, b, i, j = (int(p) for p in parts[:4])
         v = float(parts[4])
-        blocks = out.setdefault(mno, [np.zeros((abs(s), abs(s))) if s > 0 else np.zeros(abs(s))
-                                     for s in structs])
+        blocks = out.get(mno)
+        if blocks is None:  # allocated once per matrix (not once per line: setdefault's
+            # argument is evaluated every time, 0.9 M arrays for cubic4 d=4)
+            blocks = out[mno] = [np.zeros((abs(s), abs(s))) if s > 0 else np.zeros(abs(s))
+                                 for s in structs]
         B = blocks[b - 1]
         if structs[b - 1] > 0:
             B[i - 1, j - 1] = v

@@ -132,6 +132,7 @@ class OrderResult:
     certified_bound: float | None = None  # the checker's proved bound (Report.proved_bound)
     conclusions: list = field(default_factory=list)  # the checker's further Conclusions
     empty: bool = False  # the SOS program is unbounded: solver says no trajectory stays in X
+    diagnostics: list = field(default_factory=list)  # why this order may be weak (weak_order_notes)
     solved_order: int | None = None  # the order solved, when not this one (a lifted certificate)
 
     @property
@@ -283,6 +284,8 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
         cpu_seconds=cpu, peak_rss_mb=res.peak_rss_mb, sizes=sizes, relaxation=relax,
         result=res, moment_source=src,
     )
+    if res.status.has_iterate and np.isfinite(dual):
+        out.diagnostics = weak_order_notes(prob, relax, dual)
     from .certificate import residual_allowance
 
     targets, scale = [], 1.0
@@ -678,6 +681,76 @@ def _report(result: OrderResult, m: MarginResult, claim: float):
 
     doc = _document(result, m, command="(in memory)", claim=claim)
     return verify_bytes(_json.dumps(doc).encode(), levels=("A", "B"))
+
+
+def _grid(n: int, per_axis: int = 5, cap: int = 200_000) -> np.ndarray | None:
+    """A tensor grid of [-1, 1]^n with at most ``cap`` points (per_axis lowered to 2 if
+    needed); None when even 2^n points are too many."""
+    import itertools
+
+    k = per_axis
+    while k > 2 and k ** n > cap:
+        k -= 1
+    if k ** n > cap:
+        return None
+    g = np.linspace(-1.0, 1.0, k)
+    return np.array(list(itertools.product(g, repeat=n)))
+
+
+def _sampled_max(prob: NormalizedProblem, sets: list, tau: float) -> float | None:
+    """max of the terminal cost over the grid points of [-1, 1]^n in every set of ``sets``
+    (polynomials >= 0) at time ``tau``: a lower estimate of its max there, float; None when
+    no grid point is in them. A diagnostic only: never used in a claim."""
+    pts = _grid(prob.nstates)
+    if pts is None:
+        return None
+    P = np.hstack([np.full((len(pts), 1), tau), pts])
+    keep = np.ones(len(P), dtype=bool)
+    for c in sets:
+        keep &= c.to_float()(P) >= -1e-12
+    return float(np.max(prob.terminal_cost.to_float()(P[keep]))) if keep.any() else None
+
+
+def weak_order_notes(prob: NormalizedProblem, relax, dual: float) -> list[str]:
+    """Plain-language notes on why this order's bound may say little (``OrderResult.diagnostics``;
+    the solver's gamma* and sampled costs, never part of a claim):
+
+    * gamma* equals the largest terminal cost on X (sampled) while X0 does not reach it: the
+      trivial bound, i.e. no v of this order is non-increasing along the field on all of X
+      (every cell, also where no trajectory from X0 goes) with a lower gamma;
+    * deg v <= deg phi (uniform rule): v's top-degree part in the states cannot depend on time.
+      For deg v = 2 (v = V(z) + tau l.z + a tau^2 + b tau + c) with an equilibrium at z = 0, the
+      cell inequality at z = 0 gives a + b <= 0, so gamma >= max over X0 of phi(z) - l.z, which
+      is >= max_X0 phi when X0 = -X0 and phi is even: such an order can show that the cost
+      does not grow, not that it decays.
+
+    Problems with a running cost get neither note (the bound is not a terminal cost's)."""
+    if any(c.running_cost.to_float().coefs.any() for c in prob.cells):
+        return []
+    notes = []
+    x_max = _sampled_max(prob, prob.X, 1.0)
+    x0_max = _sampled_max(prob, prob.X0, 0.0)
+    tol = 1e-6 * max(1.0, abs(x_max or 0.0))
+    if (x_max is not None and x0_max is not None and abs(dual - x_max) <= tol
+            and x0_max < x_max - tol):
+        notes.append(
+            f"gamma* = {dual:.6g} is the largest terminal cost on X (sampled: {x_max:.6g}; on X0 "
+            f"{x0_max:.6g}): the trivial bound, which says only that trajectories stay in X. "
+            "Either a trajectory from X0 does reach that cost, or no value function of this "
+            "order proves less (the Liouville inequality holds on all of X, also where no "
+            "trajectory from X0 goes): a higher order or a smaller X tells which")
+    deg = relax.degrees if isinstance(relax, SOSRelaxation) else None  # a split's v may vary in time
+    phi_deg = prob.terminal_cost.to_float().degree
+    if (deg is not None and relax.v_degree == "uniform"
+            and phi_deg >= 1 and deg.value_function <= phi_deg):
+        nxt = min(2 * deg.order + 2, 2 * deg.order + 3 - deg.dynamics)
+        notes.append(
+            f"deg v = {deg.value_function} <= deg phi = {phi_deg} at order {deg.order} (deg f = "
+            f"{deg.dynamics}): the top-degree part of v cannot depend on time, so this order can "
+            "show at best that the cost does not grow, not that it decays (with X0 = -X0, an even "
+            f"cost and an equilibrium at 0, gamma >= the largest cost on X0); order {deg.order + 1} "
+            f"gives deg v = {nxt}")
+    return notes
 
 
 def _cost_scale(prob: NormalizedProblem) -> float:

@@ -233,6 +233,7 @@ def _bound_row(o) -> dict:
             "certified_bound": r.certified_bound, "certified_excess": r.certified_excess,
             "checker": r.certified, "backoff": r.backoff, "attempt": r.attempt,
             "verdict": o.checked, "notes": r.notes,
+            "diagnostics": list(getattr(r, "diagnostics", ())),
             "conclusions": [c.text for c in r.conclusions],
             "conclusion_codes": [c.code for c in r.conclusions]}
 
@@ -244,6 +245,8 @@ def _print_bound_row(o, robust: bool, verbose: bool = False) -> None:
     print(clitext.bound_row(r, _esc(cell), verbose), flush=True)
     for c in r.conclusions:
         print(f"{'':>5} => {_esc(c)} (proved by the checker)")
+    for n in getattr(r, "diagnostics", ()):
+        print(clitext.wrap(f"note: {_esc(n)}", 6))
     if robust and r.certified == "proved":
         print(f"{'':>5} => the bound holds for the non-polynomial system itself, with the "
               "model error eps stated above (the checker re-proved |F - p| <= eps)")

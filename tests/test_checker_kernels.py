@@ -221,3 +221,33 @@ def test_singular_psd_exact_but_not_rump():
     Q = [[Fraction(1), Fraction(1)], [Fraction(1), Fraction(1)]]
     assert psd.psd_exact_or_ball(Q).status == "psd"
     assert psd.rump_posdef([[1.0, 1.0], [1.0, 1.0]]).status == "unknown"
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(sym_matrices, st.integers(1, 7))
+def test_characteristic_polynomial_agrees_with_the_oracle_and_ldl(spec, den):
+    """The fast exact engine (signs of det(lambda I - Q)) decides exactly as the principal
+    minor oracle and LDL^T, on PSD, singular PSD and indefinite matrices with rational entries
+    (a congruence by diag(1/(den + i)) keeps the inertia and gives every row and column its
+    own denominator, so the lcm scaling is exercised)."""
+    pytest.importorskip("flint")
+    Q = _build(spec)
+    d = [Fraction(1, den + i) for i in range(len(Q))]
+    Q = [[d[i] * Q[i][j] * d[j] for j in range(len(Q))] for i in range(len(Q))]
+    expected = _principal_minors_psd(Q)
+    assert (psd.charpoly_exact(Q).status == "psd") == expected
+    assert (psd.ldl_exact(Q).status == "psd") == expected
+    assert (psd.psd_exact_or_ball(Q).status == "psd") == expected
+
+
+def test_characteristic_polynomial_on_a_scaled_boundary():
+    """A singular PSD block with non-dyadic entries, and the same block lowered by 1e-30 on
+    one diagonal entry (indefinite): the signs of the characteristic polynomial see both."""
+    pytest.importorskip("flint")
+    v = [Fraction(1, 3), Fraction(-2, 7), Fraction(5, 11), Fraction(1)]
+    Q = [[a * b for b in v] for a in v]  # rank one
+    assert psd.charpoly_exact(Q).status == "psd"
+    Q[2][2] -= Fraction(1, 10**30)
+    assert psd.charpoly_exact(Q).status == "not_psd"
+    v = psd.psd_exact_or_ball(Q)
+    assert v.status == "not_psd" and v.pivot is not None  # the rejection names its pivot

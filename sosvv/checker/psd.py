@@ -3,9 +3,11 @@
 Two independent engines, so that a bug in one is caught by the other:
 
 * **Level A** (:func:`psd_exact_or_ball`): for a symmetric matrix of exact
-  rationals, an exact LDL^T over the rationals (python-flint ``fmpq``, or
-  ``fractions.Fraction`` without flint) for small blocks, and a ball-arithmetic
-  LDL^T (python-flint ``arb``, 128 then 512 bits) for large ones.  A matrix is
+  rationals, for small blocks the signs of the exact characteristic polynomial
+  (python-flint ``fmpz_mat``), with an exact LDL^T over the rationals (``fmpq``,
+  or ``fractions.Fraction`` without flint) deciding every rejection (and every
+  block without flint), and for large ones a ball-arithmetic
+  LDL^T (python-flint ``arb``, 128 then 512 bits).  A matrix is
   PSD iff exact LDL^T with symmetric pivoting-free elimination meets no negative
   pivot and, at every zero pivot, a zero column.  The ball version proves
   positive *definiteness* when every pivot ball is > 0, and refutes PSD when a
@@ -93,6 +95,28 @@ def ldl_exact(Q: list[list[Fraction]], use_flint: bool | None = None) -> PsdVerd
     return PsdVerdict("psd", method)
 
 
+def charpoly_exact(Q: list[list[Fraction]]) -> PsdVerdict | None:
+    """Exact PSD decision from the characteristic polynomial (python-flint, in C): a real
+    symmetric A is PSD iff the coefficients c_k of det(lambda I - A) = sum c_k lambda^k
+    alternate in sign, (-1)^(n-k) c_k >= 0 for every k. (If all eigenvalues are >= 0 the
+    c_{n-j} = (-1)^j e_j(eigenvalues) do; conversely (-1)^n p(lambda) = sum |c_k| |lambda|^k
+    > 0 for lambda < 0, so no eigenvalue is negative.) A is scaled by the lcm D of its
+    denominators first (D > 0: the signs do not change). None without flint."""
+    if _flint is None:
+        return None
+    n = len(Q)
+    D = 1
+    for row in Q:
+        for x in row:
+            d = x.denominator
+            if D % d:
+                D = D * d // math.gcd(D, d)
+    M = _flint.fmpz_mat([[x.numerator * (D // x.denominator) for x in row] for row in Q])
+    c = M.charpoly().coeffs()  # c[k] is the coefficient of lambda^k, c[n] = 1
+    ok = all((c[k] >= 0) if (n - k) % 2 == 0 else (c[k] <= 0) for k in range(n + 1))
+    return PsdVerdict("psd" if ok else "not_psd", "exact characteristic polynomial (flint)")
+
+
 def ldl_ball(Q: list[list[Fraction]], prec: int) -> PsdVerdict:
     """Ball LDL^T in python-flint ``arb`` at ``prec`` bits (requires flint)."""
     arb, fq = _flint.arb, _flint.fmpq
@@ -139,15 +163,25 @@ def psd_exact_or_ball(Q: list[list[Fraction]]) -> PsdVerdict:
     if n == 0:
         return PsdVerdict("psd", "empty block")
     if _flint is None or n <= EXACT_MAX_SIZE:
-        return ldl_exact(Q)
+        # the characteristic polynomial decides in C (3-4x faster than the elimination in
+        # Python on the F-16 blocks); a rejection is decided again by the exact LDL^T, which
+        # names the failing pivot (the two must agree: both are exact)
+        return _exact(Q)
     v = None
     for prec in BALL_PRECISIONS:
         v = ldl_ball(Q, prec)
         if v.status != "unknown":
             return v
     if n <= EXACT_RESCUE_SIZE:
-        return ldl_exact(Q)
+        return _exact(Q)
     return v
+
+
+def _exact(Q: list[list[Fraction]]) -> PsdVerdict:
+    """The exact decision: the characteristic polynomial's signs in C when flint is there and
+    they prove PSD; otherwise (and for every rejection, which then names its pivot) LDL^T."""
+    v = charpoly_exact(Q)
+    return v if v is not None and v.status == "psd" else ldl_exact(Q)
 
 
 # --- Level B: Rump / ValidSDP ------------------------------------------------

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import traceback
@@ -24,6 +25,22 @@ from .atomic import check_output_dir, output_path
 from .errors import SosvvError, UnknownOptionError, UsageError
 from .progress import Heartbeat
 from .progress import wanted as progress_wanted
+
+
+def parse_margins(text: str) -> list[float]:
+    """``"0.3"`` -> [0.3]; ``"0.1,0.3,1"`` -> the back-offs tried in that order (the manifest's
+    ``margin`` list); each a finite number >= 0."""
+    out: list[float] = []
+    for part in str(text).split(","):
+        try:
+            v = float(part.strip())
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"bad back-off list {text!r} (use 0.3 or 0.1,0.3,1)") \
+                from None
+        if not (math.isfinite(v) and v >= 0):
+            raise argparse.ArgumentTypeError(f"back-off {part.strip()!r} must be a finite number >= 0")
+        out.append(v)
+    return out
 
 
 def parse_orders(text: str) -> list[int]:
@@ -834,8 +851,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "within degree 2d: a different, tighter program at the same order)")
     b.add_argument("--primal", choices=["same", "separate"], default="same",
                    help="moment bound from the same solve, or from a separately built moment program")
-    b.add_argument("--margin", type=float, help="relative back-off of gamma for the certificate re-solve, "
-                   "tried when the first solve's own Gram matrices are not proved (default: try 1e-7, "
+    b.add_argument("--margin", type=parse_margins, help="relative back-off(s) of gamma for the "
+                   "certificate re-solve, tried in the order given (e.g. 0.3 or 0.1,0.3,1, as the "
+                   "manifest's margin list) when the first solve's own Gram matrices are not proved "
+                   "(default: try 1e-7, "
                    "1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 3e-2, 0.1, 0.3, 1, 3 and keep the first the checker "
                    "proves; when gamma* is tiny beside the cost, absolute back-offs are tried as well; "
                    "a proved back-off more than 1e-6 above gamma* is then tightened, without a solve, "

@@ -409,3 +409,17 @@ def test_regenerate_check_json_and_refit_json():
     assert r.returncode == doc["exit_code"] == 0 and doc["largest"] <= 1e-9, r.stdout
     r = run("f16-refit", "--only", "f16-case1-lqr", "--quiet")
     assert r.returncode == 0 and r.stdout == ""
+
+
+def test_margin_takes_a_list_like_the_manifest():
+    from sosvv.cli import parse_margins
+
+    assert parse_margins("0.3") == [0.3] and parse_margins("0.1, 0.3,1") == [0.1, 0.3, 1.0]
+    r = run("bound", str(EX / "cubic1d.toml"), "--order", "2", "--margin", "1e-3,1e-2",
+            "--json", "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["orders"][0]["checker"] == "proved"
+    for bad, said in (("0.1,x", "bad back-off list"), ("-1", "finite number >= 0"),
+                      ("inf", "finite number >= 0")):
+        r = run("bound", str(EX / "cubic1d.toml"), "--margin", bad)
+        assert r.returncode == 2 and said in r.stderr and "Traceback" not in r.stderr

@@ -63,6 +63,9 @@ RUNS = [
     ("f16-case1-lqr", 3, {"time": 8}),
     ("cubic4", 2, "auto-sens:8"), ("f16-case2-lqr", 2, "auto:8"),
     ("f16-case1-lqr", 3, {"states": {"alpha": 2}}), ("f16-case2-lqr", 3, {"time": 4}),
+    # order 4 per piece (Gram 70 instead of order 5's 126): case 1 beats the unsplit order 5
+    ("f16-case1-lqr", 4, {"time": 2}), ("f16-case1-lqr", 4, {"time": 4}),
+    ("f16-case2-lqr", 4, {"time": 2}),
 ]
 
 

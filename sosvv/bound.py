@@ -683,31 +683,34 @@ def _report(result: OrderResult, m: MarginResult, claim: float):
     return verify_bytes(_json.dumps(doc).encode(), levels=("A", "B"))
 
 
-def _grid(n: int, per_axis: int = 5, cap: int = 200_000) -> np.ndarray | None:
-    """A tensor grid of [-1, 1]^n with at most ``cap`` points (per_axis lowered to 2 if
-    needed); None when even 2^n points are too many."""
+def _grid(box: list, per_axis: int = 5, cap: int = 200_000) -> np.ndarray | None:
+    """A tensor grid of the box [(lo, hi), ...] with at most ``cap`` points (per_axis lowered
+    to 2 if needed); None when even 2^n points are too many."""
     import itertools
 
-    k = per_axis
+    n, k = len(box), per_axis
     while k > 2 and k ** n > cap:
         k -= 1
     if k ** n > cap:
         return None
-    g = np.linspace(-1.0, 1.0, k)
-    return np.array(list(itertools.product(g, repeat=n)))
+    return np.array(list(itertools.product(*(np.linspace(lo, hi, k) for lo, hi in box))))
 
 
 def _sampled_max(prob: NormalizedProblem, sets: list, tau: float) -> float | None:
-    """max of the terminal cost over the grid points of [-1, 1]^n in every set of ``sets``
-    (polynomials >= 0) at time ``tau``: a lower estimate of its max there, float; None when
+    """max of the terminal cost over grid points in every set of ``sets`` (polynomials >= 0)
+    at time ``tau``, the grid on the sets' bounding box (their univariate inequalities, so a
+    small X0 is sampled as finely as X): a lower estimate of its max there, float; None when
     no grid point is in them. A diagnostic only: never used in a claim."""
-    pts = _grid(prob.nstates)
+    from .nonpoly import cell_box
+
+    b = cell_box(sets, prob.nvars)
+    pts = _grid([(float(b[i][0]), float(b[i][1])) for i in range(1, prob.nvars)])
     if pts is None:
         return None
     P = np.hstack([np.full((len(pts), 1), tau), pts])
     keep = np.ones(len(P), dtype=bool)
     for c in sets:
-        keep &= c.to_float()(P) >= -1e-12
+        keep &= c.to_float()(P) >= -1e-6  # the box ends (cell_box widens them by 1e-9)
     return float(np.max(prob.terminal_cost.to_float()(P[keep]))) if keep.any() else None
 
 

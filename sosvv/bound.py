@@ -51,6 +51,11 @@ FACE_TOL = 1e-8
 # the segment from the first solve's solution to the proved margin solution whose float
 # positivity picks the first weight checked, then a geometric bisection with the checker (at
 # most COMBINE_CHECKS checks).
+# The interior re-solve (bound(shrink=True)): delta = f x max(|gamma*|, TINY_GAMMA S) for f in
+# turn. On the F-16 plant's robust order 3 (gamma* 5.2164e-4, Clarabel) delta = 1e-8 gave gamma
+# 5.2289e-4 with every Gram eigenvalue >= 1.0e-8, proved, and its segment to the first solve
+# proved gamma* (1 + 2.4e-4); delta = 1e-6 gave gamma 5.915e-4 (13 % above).
+SHRINK_FRACTIONS = (1e-4, 1e-2)
 COMBINE_GRID = tuple(float(t) for t in np.geomspace(1e-7, 0.5, 28))
 COMBINE_CHECKS = 8
 COMBINE_RATIO = 1.5  # the bisection on the weight stops when the proved/rejected ratio is below
@@ -156,7 +161,7 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
           margin_settings: dict | None = None, margin=DEFAULT_BACKOFFS, margin_abs: float = 1e-9, floors=DEFAULT_FLOORS,
           primal: str = "same", v_degree: str = "uniform",
           certify: bool = True, combine: bool = True, probe_empty: bool = True,
-          verbose: bool = False, progress=None, split=None) -> OrderResult:
+          shrink: bool = True, verbose: bool = False, progress=None, split=None) -> OrderResult:
     """Bound ``sup phi(x(T)) + int h`` at relaxation order ``order``.
 
     Parameters
@@ -202,6 +207,15 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
         monomials, i.e. the higher-order blocks with zero rows) and return it if the checker
         proves it, with no solve at this order (attempt ``"order-2 certificate lifted to
         order d"``; the moment bound and gamma* are then the probe's).
+    shrink : when a margin re-solve (with ``certify``) is rejected and its common Gram margin
+        lambda is not positive, i.e. it found no interior point although gamma is above
+        gamma*, solve once for one the other way: gamma minimised with every Gram block
+        ``>= delta I`` (:meth:`sosvv.conic.ConicProgram.shrunk`; delta = SHRINK_FRACTIONS x
+        max(|gamma*|, 1e-6 S), the first the checker proves is kept, attempt ``"interior
+        point (Gram blocks >= delta I)"``); ``combine`` then certifies between it and the
+        first solve. The F-16 plant's robust order 3 (Clarabel) is proved this way at
+        gamma* (1 + 2.4e-4), where every margin re-solve stopped at lambda -2.8e-4 (a point
+        with lambda -5.6e-10 is feasible for it: the back-end failed, not the program).
     progress : optional callable(str) receiving one-line progress messages.
     split : a :class:`sosvv.split.Split` (pieces of [0, T] x X, one value function each,
         glued as docs/splitting.md says), or None (one value function).
@@ -321,6 +335,7 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
         if out.certified == "proved":
             targets = []
     msettings = settings if margin_settings is None else {**(settings or {}), **margin_settings}
+    shrink_tried = False
     for k, (mg, gfix) in enumerate(targets):
         floor = mg[1] if isinstance(mg, tuple) else None
         mg = None if isinstance(mg, tuple) else mg
@@ -348,6 +363,13 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
                       targets[k + 1][1] if k + 1 < len(targets) else gfix + max(gfix - dual, 0.0))
             if out.certified == "proved":
                 break
+            if lam <= 0 and shrink and not shrink_tried and first is not None:
+                # the margin re-solve found no interior point above gamma*: ask for one the
+                # other way (every Gram block >= delta I, gamma minimised), once
+                shrink_tried = True
+                if _shrink(out, relax, solver, msettings, verbose, say,
+                           max(abs(dual), TINY_GAMMA * scale)):
+                    break
         else:
             _keep(out, cand, mg, floor)
             if lam > 0:
@@ -513,6 +535,42 @@ def _try_face(out: OrderResult, m: MarginResult, backoff, floor, say, beat: floa
         _keep(out, red, backoff, floor, *verdict)
     elif verdict[0] == "proved":
         out.notes.append(f"{red.attempt} proved only at {verdict[1]:.9g}, above the next rung")
+
+
+def _shrink(out: OrderResult, relax, solver, settings, verbose, say, base: float) -> bool:
+    """The interior re-solve of :func:`bound` (``shrink``): for delta = f x ``base``, f in
+    SHRINK_FRACTIONS, minimise gamma with every Gram block >= delta I; check each solution
+    (moved onto the identities by :func:`project`); keep and return True at the first the
+    checker proves. A rejected one is noted, not kept."""
+    from .certificate import residual_allowance
+
+    dual = out.dual_bound
+    for f in SHRINK_FRACTIONS:
+        delta = f * base
+        what = f"interior point (Gram blocks >= {delta:.3g} I)"
+        say(f"order {out.order}: interior re-solve: gamma minimised with every Gram block "
+            f">= {delta:.3g} I")
+        sprog = relax.program.shrunk(delta)
+        sres = solve(sprog, solver, settings=settings, verbose=verbose)
+        out.cpu_seconds += sres.cpu_seconds
+        if not sres.status.has_iterate:
+            out.notes.append(f"{what}: the re-solve failed ({sres.status.value})")
+            continue
+        x = project(relax, sprog.unshrink(sres.x))
+        sol = relax.recover(x)
+        rel = (sol.gamma - dual) / abs(dual) if dual else None
+        cand = MarginResult(float(sol.gamma), float(min(gram_min_eigenvalues(sol), default=0.0)),
+                            sres.status, sol, x, residual_allowance(relax, x), sres.solve_seconds,
+                            attempt=what, backoff=rel)
+        verdict = _check_in_memory(out, cand)
+        say(f"order {out.order}: {what} (gamma {cand.gamma:.9g}, lambda "
+            f"{cand.min_eigenvalue:.3g}): checker: {verdict[0]}"
+            + ("" if verdict[1] is None else f" at {verdict[1]:.9g}"))
+        if verdict[0] == "proved":
+            _keep(out, cand, rel, None, *verdict)
+            return True
+        out.notes.append(f"{what} (gamma {cand.gamma:.6g}) rejected by the checker")
+    return False
 
 
 def _combined_grams(g0, g1, theta: float) -> list:

@@ -156,6 +156,25 @@ class ConicProgram:
         """Map a solution of :meth:`with_margin`'s program back: (x, lam)."""
         return MarginReduction.invert(x2, self.meta["margin"])
 
+    def psd_identity(self) -> np.ndarray:
+        """The vector x with every PSD block the identity matrix (svec) and zeros elsewhere."""
+        ident = np.zeros(self.cones.dim)
+        for o, n in zip(self.cones.psd_offsets(), self.cones.psd):
+            i, j = svec_indices(n)
+            ident[o : o + svec_len(n)] = (i == j).astype(float)
+        return ident
+
+    def shrunk(self, delta: float) -> "ConicProgram":
+        """:class:`ShrinkReduction` of this program: the same objective, every Gram block
+        ``Q_k = Q'_k + delta I`` with ``Q'_k`` PSD; ``meta['shrink']`` holds delta, which
+        :meth:`unshrink` reads."""
+        reduced = ShrinkReduction(delta).apply(self)
+        return reduced
+
+    def unshrink(self, x2: np.ndarray) -> np.ndarray:
+        """Map a solution of :meth:`shrunk`'s program back: ``Q_k = Q'_k + delta I``."""
+        return ShrinkReduction.invert(x2, self)
+
 
 @dataclass(frozen=True)
 class MarginInverse:
@@ -247,3 +266,33 @@ class MarginReduction:
             blk[i == j] -= lam
             blocks.append(blk)
         return np.concatenate([[lam], free, [self.lam_cap - lam], nonneg] + blocks)
+
+
+@dataclass(frozen=True)
+class ShrinkReduction:
+    """Shrink every PSD cone by ``delta``: ``min c'x s.t. A x = b, Q_k - delta I PSD``.
+
+    ``apply`` substitutes ``Q_k = Q'_k + delta I``: the program in x' (the same columns and
+    cones) is ``min c'x' s.t. A x' = b - delta A e, x' in K`` with e the vector of identity
+    blocks (:meth:`ConicProgram.psd_identity`); the objective changes only by the constant
+    ``delta c'e``, which ``invert`` restores with x = x' + delta e. Any solution of it is a
+    point of the original program whose every Gram block has smallest eigenvalue at least
+    delta, at the least objective (gamma) that allows: an interior point found by the same
+    kind of solve as the first one (the margin program, gamma fixed and the common
+    eigenvalue maximised, is another way to one, and not always as well posed for a
+    back-end: F-16 plant order 3, Clarabel, issue 15).
+    """
+
+    delta: float
+
+    def apply(self, prog: ConicProgram) -> ConicProgram:
+        """The shrunk program: ``b - delta A e`` in place of b, delta in its meta."""
+        e = prog.psd_identity()
+        meta = dict(prog.meta)
+        meta["shrink"] = float(self.delta)
+        return ConicProgram(prog.A, prog.b - self.delta * (prog.A @ e), prog.c, prog.cones, meta)
+
+    @staticmethod
+    def invert(x2: np.ndarray, prog: ConicProgram) -> np.ndarray:
+        """``x = x' + delta e`` (``prog`` is the shrunk program: its meta holds delta)."""
+        return np.asarray(x2, dtype=float) + prog.meta["shrink"] * prog.psd_identity()

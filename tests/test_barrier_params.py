@@ -136,16 +136,21 @@ def test_zero_cost_bound_is_proved_thanks_to_the_absolute_floor(monkeypatch):
     assert any("absolute back-offs" in n for n in r.notes)
     # without the absolute 1e-9 of every rung and without facial reduction (which proves
     # the first solve here, at ~6e-13), only the floors create slack
+    # (and without the interior re-solve, which also makes slack: below)
     monkeypatch.setattr(B, "FACE_TOL", 0.0)
-    r = bound(problem, 1, margin_abs=0.0, combine=False)
+    r = bound(problem, 1, margin_abs=0.0, combine=False, shrink=False)
     assert r.certified == "proved" and 0 < r.certified_bound < 1e-6, r.notes
     assert r.floor is not None and r.backoff is None  # the kept solution is a floor's
     assert r.attempt == f"floor {r.floor:g}"
-    without = bound(problem, 1, floors=(), margin_abs=0.0)
+    without = bound(problem, 1, floors=(), margin_abs=0.0, shrink=False)
     assert without.certified != "proved"  # the relative back-offs alone create no slack
+    # the interior re-solve (every Gram block >= delta I, delta = 1e-4 x 1e-6 S here) does
+    inner = bound(problem, 1, floors=(), margin_abs=0.0)
+    assert inner.certified == "proved" and 0 < inner.certified_bound < 1e-6, inner.notes
+    assert "interior point (Gram blocks >= " in inner.attempt
     # with the segment from the first solve to the floor's interior point (the default),
     # a point far below the floor is proved
-    seg = bound(problem, 1, margin_abs=0.0)
+    seg = bound(problem, 1, margin_abs=0.0, shrink=False)
     assert seg.certified == "proved" and 0 < seg.certified_bound < r.certified_bound * 1e-3
     assert seg.attempt.startswith("first solve + ") and seg.attempt.endswith(f"(floor {r.floor:g})")
 

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 import fakes
-from sosvv.bound import DEFAULT_BACKOFFS, bound, write_order_certificate
+from sosvv.bound import DEFAULT_BACKOFFS, SHRINK_FRACTIONS, bound, write_order_certificate
 from sosvv.checker import verify_file
 from sosvv.checker.cli import main as verify_main
 from sosvv.cli import main
@@ -172,12 +172,17 @@ def test_optimal_with_wrong_vectors_is_never_proved(fake_solvers, cubic, tmp_pat
 
     tiny = abs(r.dual_bound) <= TINY_GAMMA * _cost_scale(cubic.normalized)
     floors = len(DEFAULT_FLOORS) if tiny else 0
-    assert len(fake_solvers.calls) == 1 + len(_backoffs(liar)) + floors
+    # plus, once, the interior re-solves (every Gram block >= delta I; no fixed gamma) after
+    # the first rung whose margin lambda was not positive: the liars answer those too
+    shrink = sum(c["gamma_fixed"] is None for c in fake_solvers.calls[1:])
+    assert shrink in (0, len(SHRINK_FRACTIONS))
+    assert len(fake_solvers.calls) == 1 + len(_backoffs(liar)) + floors + shrink
     assert r.certified == "rejected" and r.certified_bound is None and not r.conclusions
     if liar == "test-lie-low-gamma":
         # the lie reached the certificate: every margin solve fixed gamma below max x(1)^2
         assert r.dual_bound < 0.2
-        assert all(c["gamma_fixed"] < 1 / 3 for c in fake_solvers.calls[1:])
+        assert all(c["gamma_fixed"] < 1 / 3 for c in fake_solvers.calls[1:]
+                   if c["gamma_fixed"] is not None)
     path = tmp_path / f"{liar}.json"
     write_order_certificate(r, path)
     rep = verify_file(str(path), levels=("A", "B"))

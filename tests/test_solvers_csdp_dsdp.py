@@ -242,6 +242,25 @@ def test_auto_mid_range_is_csdp_and_clarabel_without_it(monkeypatch, tmp_path):
     assert name == "clarabel" and "csdp is not installed: apt-get install coinor-csdp" in why
 
 
+def _many_blocks(k: int, n: int) -> ConicProgram:
+    # k separate n x n blocks, one trace row each: m = k
+    L = n * (n + 1) // 2
+    tr = svec(np.eye(n))
+    A = sps.kron(sps.eye(k), sps.csr_matrix(tr.reshape(1, -1))).tocsr()
+    c = np.zeros(k * L)
+    c[::L] = 1.0
+    return ConicProgram(A, np.ones(k), c, Cones(0, 0, (n,) * k))
+
+
+def test_auto_takes_clarabel_for_many_moments_in_small_blocks():
+    from sosvv.solvers.base import AUTO_DENSE_M, AUTO_SPARSE_GRAM
+
+    name, why = choose_solver(_many_blocks(AUTO_DENSE_M + 1, AUTO_SPARSE_GRAM))
+    assert name == "clarabel" and f"m > {AUTO_DENSE_M}" in why and "dense" in why
+    assert choose_solver(_many_blocks(AUTO_DENSE_M, AUTO_SPARSE_GRAM))[0] == "csdp"
+    assert choose_solver(_many_blocks(AUTO_DENSE_M + 1, AUTO_SPARSE_GRAM + 1))[0] == "csdp"
+
+
 def test_auto_without_csdp_falls_back_and_says_what_to_install(monkeypatch, tmp_path):
     monkeypatch.setenv("PATH", str(tmp_path))
     name, why = choose_solver(big_program())

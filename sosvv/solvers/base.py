@@ -175,6 +175,14 @@ AUTO_LARGE = ("csdp", "sdpa", "clarabel")
 # 5.1 s with Clarabel (proved 9e-7 above it after the back-off re-solves); vdp2 d=4 2.2 s
 # against 9.9 s. Without CSDP, Clarabel keeps the small range (SDPA is 1e-5 off there).
 AUTO_CLARABEL_GRAM = 15
+# Many moments and small blocks (the F-16 plant's robust order 3: m 15288 over 608 blocks of at
+# most 35, one per cell, model-error vertex and multiplier): CSDP's Schur complement is a dense
+# m x m matrix (8 m^2 bytes, m^3 / 3 flops an iteration: 1.9 GB and ~40 s there), and its solve
+# took 50 min and stopped almost_optimal, where Clarabel's sparse KKT system solved it in 383
+# CPU s (benchmarks/results/f16_plant_case1_d3_run.txt). Above AUTO_DENSE_M moments with no
+# block above AUTO_SPARSE_GRAM, auto takes Clarabel first.
+AUTO_DENSE_M = 8000
+AUTO_SPARSE_GRAM = 35
 
 
 def choose_solver(program: ConicProgram, settings: dict | None = None) -> tuple[str, str]:
@@ -193,6 +201,9 @@ def choose_solver(program: ConicProgram, settings: dict | None = None) -> tuple[
     small = G <= AUTO_SMALL_GRAM and m <= AUTO_SMALL_M
     if small and G <= AUTO_CLARABEL_GRAM:
         order = ("clarabel",) + AUTO_LARGE
+    elif m > AUTO_DENSE_M and G <= AUTO_SPARSE_GRAM:
+        order = ("clarabel",) + AUTO_LARGE  # many moments, small blocks: a sparse KKT
+        size += f" (m > {AUTO_DENSE_M}: CSDP's dense m x m Schur complement)"
     elif small:
         order = ("csdp", "clarabel", "sdpa")
     else:

@@ -52,9 +52,10 @@ FACE_TOL = 1e-8
 # positivity picks the first weight checked, then a geometric bisection with the checker (at
 # most COMBINE_CHECKS checks).
 # The interior re-solve (bound(shrink=True)): delta = f x max(|gamma*|, TINY_GAMMA S) for f in
-# turn. On the F-16 plant's robust order 3 (gamma* 5.2164e-4, Clarabel) delta = 1e-8 gave gamma
-# 5.2289e-4 with every Gram eigenvalue >= 1.0e-8, proved, and its segment to the first solve
-# proved gamma* (1 + 2.4e-4); delta = 1e-6 gave gamma 5.915e-4 (13 % above).
+# turn. On the F-16 plant's robust order 3 (first solve's gamma* 5.2164e-4, Clarabel) delta =
+# 5.22e-8 gave gamma 4.5475e-4 with every Gram eigenvalue >= 5.2e-8, proved (by hand: delta =
+# 1e-8 gave 5.2289e-4 and its segment to the first solve proved gamma* (1 + 2.4e-4); delta =
+# 1e-6 gave 5.915e-4: Clarabel's answers on that program differ by 15 %, all above 4.5475e-4).
 SHRINK_FRACTIONS = (1e-4, 1e-2)
 COMBINE_GRID = tuple(float(t) for t in np.geomspace(1e-7, 0.5, 28))
 COMBINE_CHECKS = 8
@@ -212,10 +213,13 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
         gamma*, solve once for one the other way: gamma minimised with every Gram block
         ``>= delta I`` (:meth:`sosvv.conic.ConicProgram.shrunk`; delta = SHRINK_FRACTIONS x
         max(|gamma*|, 1e-6 S), the first the checker proves is kept, attempt ``"interior
-        point (Gram blocks >= delta I)"``); ``combine`` then certifies between it and the
-        first solve. The F-16 plant's robust order 3 (Clarabel) is proved this way at
-        gamma* (1 + 2.4e-4), where every margin re-solve stopped at lambda -2.8e-4 (a point
-        with lambda -5.6e-10 is feasible for it: the back-end failed, not the program).
+        point (Gram blocks >= delta I)"``). Its proof ends the ladder when no later rung can
+        prove less; else the rungs below its bound are still tried, and it is kept if none
+        of them is proved; ``combine`` then certifies between the kept one and the first
+        solve. The F-16 plant's robust order 3 (Clarabel) is proved this way (J <= 4.5475e-4,
+        below the first solve's gamma* 5.2164e-4), where every margin re-solve stopped at
+        lambda -2.8e-4 (a point with lambda -5.6e-10 is feasible for it: the back-end
+        failed, not the program).
     progress : optional callable(str) receiving one-line progress messages.
     split : a :class:`sosvv.split.Split` (pieces of [0, T] x X, one value function each,
         glued as docs/splitting.md says), or None (one value function).
@@ -335,8 +339,10 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
         if out.certified == "proved":
             targets = []
     msettings = settings if margin_settings is None else {**(settings or {}), **margin_settings}
-    shrink_tried = False
+    shrink_tried, interior = False, None  # interior: (candidate, verdict...) of _shrink
     for k, (mg, gfix) in enumerate(targets):
+        if interior is not None and gfix >= interior[1][3]:
+            break  # no rung from here on can prove less than the interior point did
         floor = mg[1] if isinstance(mg, tuple) else None
         mg = None if isinstance(mg, tuple) else mg
         say(f"order {order}: margin re-solve with gamma fixed at {gfix:.6g}"
@@ -365,15 +371,22 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
                 break
             if lam <= 0 and shrink and not shrink_tried and first is not None:
                 # the margin re-solve found no interior point above gamma*: ask for one the
-                # other way (every Gram block >= delta I, gamma minimised), once
+                # other way (every Gram block >= delta I, gamma minimised), once. Its proof
+                # ends the ladder when no later rung can beat it; else the rungs below its
+                # bound are still tried, and it is kept if none of them is proved
                 shrink_tried = True
-                if _shrink(out, relax, solver, msettings, verbose, say,
-                           max(abs(dual), TINY_GAMMA * scale)):
+                interior = _shrink(out, relax, solver, msettings, verbose, say,
+                                   max(abs(dual), TINY_GAMMA * scale))
+                nxt = targets[k + 1][1] if k + 1 < len(targets) else math.inf
+                if interior is not None and interior[1][3] <= nxt:
+                    _keep(out, interior[0], *interior[1])
                     break
         else:
             _keep(out, cand, mg, floor)
             if lam > 0:
                 break
+    if interior is not None and out.certified != "proved":
+        _keep(out, interior[0], *interior[1])  # no lower rung was proved: the interior point
     if (combine and certify and first is not None and out.certified == "proved"
             and out.margin is not first):
         _combine(out, relax, first, say)
@@ -537,11 +550,12 @@ def _try_face(out: OrderResult, m: MarginResult, backoff, floor, say, beat: floa
         out.notes.append(f"{red.attempt} proved only at {verdict[1]:.9g}, above the next rung")
 
 
-def _shrink(out: OrderResult, relax, solver, settings, verbose, say, base: float) -> bool:
+def _shrink(out: OrderResult, relax, solver, settings, verbose, say, base: float):
     """The interior re-solve of :func:`bound` (``shrink``): for delta = f x ``base``, f in
     SHRINK_FRACTIONS, minimise gamma with every Gram block >= delta I; check each solution
-    (moved onto the identities by :func:`project`); keep and return True at the first the
-    checker proves. A rejected one is noted, not kept."""
+    (moved onto the identities by :func:`project`); return the first the checker proves as
+    ``(candidate, (backoff, floor, category, proved bound, conclusions, claim))``, the
+    arguments of :func:`_keep` (None if none is). A rejected one is noted, not kept."""
     from .certificate import residual_allowance
 
     dual = out.dual_bound
@@ -567,10 +581,13 @@ def _shrink(out: OrderResult, relax, solver, settings, verbose, say, base: float
             f"{cand.min_eigenvalue:.3g}): checker: {verdict[0]}"
             + ("" if verdict[1] is None else f" at {verdict[1]:.9g}"))
         if verdict[0] == "proved":
-            _keep(out, cand, rel, None, *verdict)
-            return True
+            if verdict[1] < dual:
+                out.notes.append(
+                    f"{what} is proved at {verdict[1]:.6g}, below gamma* {dual:.6g}: the first "
+                    "solve stopped above the SOS program's optimum (certified/gamma* - 1 < 0)")
+            return cand, (rel, None, *verdict)
         out.notes.append(f"{what} (gamma {cand.gamma:.6g}) rejected by the checker")
-    return False
+    return None
 
 
 def _combined_grams(g0, g1, theta: float) -> list:

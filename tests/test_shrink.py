@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sosvv.bound import SHRINK_FRACTIONS, bound, write_order_certificate
+from sosvv.bound import DEFAULT_BACKOFFS, SHRINK_FRACTIONS, bound, write_order_certificate
 from sosvv.checker import verify_file
 from sosvv.conic import ShrinkReduction, svec_indices
 from sosvv.problemfile import load_problem
@@ -91,8 +91,10 @@ def bad_margin(monkeypatch):
 def test_a_failed_margin_solve_is_rescued_by_the_interior_re_solve(bad_margin, cubic, tmp_path):
     r = bound(cubic, 3, solver="test-bad-margin")
     # main solve (its own Gram matrices rejected: on the boundary), one margin rung whose
-    # lambda is negative, then one interior re-solve, whose proof ends the ladder
-    assert bad_margin == ["main", "margin", "shrink"]
+    # lambda is negative, then one interior re-solve; the rungs below its proved bound are
+    # still tried (all fail here), none at or above it
+    assert bad_margin[:3] == ["main", "margin", "shrink"]
+    assert set(bad_margin[3:]) <= {"margin"} and len(bad_margin) < 3 + len(DEFAULT_BACKOFFS)
     assert r.certified == "proved", r.notes
     assert "interior point (Gram blocks >= " in r.attempt
     delta = SHRINK_FRACTIONS[0] * abs(r.dual_bound)

@@ -104,7 +104,7 @@ def verdicts(case, orders, plant, model, threshold=THRESHOLD) -> dict:
             v = f"no proof for the plant at this order (checker: {p['category']})"
         else:
             v = "no plant certificate at this order (not run or not finished)"
-        if m is not None and m <= threshold:
+        if m is not None and m <= threshold and not v.startswith("validated"):
             v += "; validated for the polynomial model only"
         out[d] = v
     return out

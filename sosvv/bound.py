@@ -213,10 +213,10 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
         gamma*, solve once for one the other way: gamma minimised with every Gram block
         ``>= delta I`` (:meth:`sosvv.conic.ConicProgram.shrunk`; delta = SHRINK_FRACTIONS x
         max(|gamma*|, 1e-6 S), the first the checker proves is kept, attempt ``"interior
-        point (Gram blocks >= delta I)"``). Its proof ends the ladder when no later rung can
-        prove less; else the rungs below its bound are still tried, and it is kept if none
-        of them is proved; ``combine`` then certifies between the kept one and the first
-        solve. The F-16 plant's robust order 3 (Clarabel) is proved this way (J <= 4.5475e-4,
+        point (Gram blocks >= delta I)"``). A proof within ``COMBINE_ABOVE`` of gamma* (or
+        below it) ends the ladder; otherwise the ladder goes on, ``combine`` certifies
+        between the first solve and the proved rung, and the interior point (with its own
+        segment) is kept where it proves less. The F-16 plant's robust order 3 (Clarabel) is proved this way (J <= 4.5475e-4,
         below the first solve's gamma* 5.2164e-4), where every margin re-solve stopped at
         lambda -2.8e-4 (a point with lambda -5.6e-10 is feasible for it: the back-end
         failed, not the program).
@@ -339,10 +339,8 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
         if out.certified == "proved":
             targets = []
     msettings = settings if margin_settings is None else {**(settings or {}), **margin_settings}
-    shrink_tried, interior = False, None  # interior: (candidate, verdict...) of _shrink
+    shrink_tried, interior = False, None  # interior: (candidate, _keep's arguments) of _shrink
     for k, (mg, gfix) in enumerate(targets):
-        if interior is not None and gfix >= interior[1][3]:
-            break  # no rung from here on can prove less than the interior point did
         floor = mg[1] if isinstance(mg, tuple) else None
         mg = None if isinstance(mg, tuple) else mg
         say(f"order {order}: margin re-solve with gamma fixed at {gfix:.6g}"
@@ -371,25 +369,29 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
                 break
             if lam <= 0 and shrink and not shrink_tried and first is not None:
                 # the margin re-solve found no interior point above gamma*: ask for one the
-                # other way (every Gram block >= delta I, gamma minimised), once. Its proof
-                # ends the ladder when no later rung can beat it; else the rungs below its
-                # bound are still tried, and it is kept if none of them is proved
+                # other way (every Gram block >= delta I, gamma minimised), once. A proof at
+                # gamma* (1 + COMBINE_ABOVE) or below ends the ladder; otherwise the ladder
+                # goes on as before (a higher rung's segment to the first solve can prove
+                # less: F-16 case-2 LQR order 5, interior point 3.2e-6, floor 1e-4's segment
+                # 1.65e-7) and the lower of the two results is kept
                 shrink_tried = True
                 interior = _shrink(out, relax, solver, msettings, verbose, say,
                                    max(abs(dual), TINY_GAMMA * scale))
-                nxt = targets[k + 1][1] if k + 1 < len(targets) else math.inf
-                if interior is not None and interior[1][3] <= nxt:
+                if interior is not None and interior[1][3] <= dual + COMBINE_ABOVE * abs(dual):
                     _keep(out, interior[0], *interior[1])
                     break
         else:
             _keep(out, cand, mg, floor)
             if lam > 0:
                 break
-    if interior is not None and out.certified != "proved":
-        _keep(out, interior[0], *interior[1])  # no lower rung was proved: the interior point
     if (combine and certify and first is not None and out.certified == "proved"
             and out.margin is not first):
         _combine(out, relax, first, say)
+    if interior is not None and out.margin is not interior[0] and (
+            out.certified != "proved" or interior[1][3] < out.certified_bound):
+        _keep(out, interior[0], *interior[1])  # it proves less than the ladder did
+        if combine and first is not None:
+            _combine(out, relax, first, say)
     if out.margin is None and res.status.has_iterate:  # no attempt made: the first solve's
         first = first or _first_solve(relax, res)
         if certify and first_verdict is None:

@@ -65,7 +65,7 @@ def test_a_shrunk_solve_is_an_interior_point_above_gamma_star(cubic):
 @pytest.fixture
 def bad_margin(monkeypatch):
     """``test-bad-margin``: Clarabel, except that a margin program's answer is returned with
-    its margin lambda lowered by 1e-2 (every Gram block 1e-2 I below what Clarabel found):
+    its margin lambda lowered by 10 (every Gram block 10 I below what Clarabel found):
     "optimal" with no interior point, as Clarabel stopped on the F-16 plant. Logs the kind of
     every call."""
     base._register_all()
@@ -78,7 +78,7 @@ def bad_margin(monkeypatch):
         res = clarabel.run(program, settings, verbose)
         if kind == "margin" and res.x is not None:
             x = np.array(res.x)
-            x[0] -= 1e-2  # lambda: the unmargined blocks are Q' + (lambda - 1e-2) I
+            x[0] -= 10.0  # lambda: the unmargined blocks are Q' + (lambda - 10) I
             res = replace(res, x=x)
         return res
 
@@ -91,10 +91,9 @@ def bad_margin(monkeypatch):
 def test_a_failed_margin_solve_is_rescued_by_the_interior_re_solve(bad_margin, cubic, tmp_path):
     r = bound(cubic, 3, solver="test-bad-margin")
     # main solve (its own Gram matrices rejected: on the boundary), one margin rung whose
-    # lambda is negative, then one interior re-solve; the rungs below its proved bound are
-    # still tried (all fail here), none at or above it
-    assert bad_margin[:3] == ["main", "margin", "shrink"]
-    assert set(bad_margin[3:]) <= {"margin"} and len(bad_margin) < 3 + len(DEFAULT_BACKOFFS)
+    # lambda is negative, then one interior re-solve; it is proved above gamma* (1 + 1e-6),
+    # so the ladder goes on (every rung fails here) and the interior point is kept
+    assert bad_margin == ["main", "margin", "shrink"] + ["margin"] * (len(DEFAULT_BACKOFFS) - 1)
     assert r.certified == "proved", r.notes
     assert "interior point (Gram blocks >= " in r.attempt
     delta = SHRINK_FRACTIONS[0] * abs(r.dual_bound)

@@ -216,10 +216,10 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
         point (Gram blocks >= delta I)"``). A proof within ``COMBINE_ABOVE`` of gamma* (or
         below it) ends the ladder; otherwise the ladder goes on, ``combine`` certifies
         between the first solve and the proved rung, and the interior point (with its own
-        segment) is kept where it proves less. The F-16 plant's robust order 3 (Clarabel) is proved this way (J <= 4.5475e-4,
-        below the first solve's gamma* 5.2164e-4), where every margin re-solve stopped at
-        lambda -2.8e-4 (a point with lambda -5.6e-10 is feasible for it: the back-end
-        failed, not the program).
+        segment) is kept where it proves less. The F-16 plant's robust order 3 (Clarabel)
+        is proved this way (J <= 4.5475e-4, below the first solve's gamma* 5.2164e-4),
+        where every margin re-solve stopped at lambda -2.8e-4 (a point with lambda
+        -5.6e-10 is feasible for it: the back-end failed, not the program).
     progress : optional callable(str) receiving one-line progress messages.
     split : a :class:`sosvv.split.Split` (pieces of [0, T] x X, one value function each,
         glued as docs/splitting.md says), or None (one value function).
@@ -472,8 +472,6 @@ def lift_solution(relax: SOSRelaxation, sol: SOSSolution) -> tuple[SOSSolution, 
 def _lift_empty(low: "OrderResult", relax, order: int, build: float, sizes: dict, say):
     """The probe's proof of emptiness lifted into ``relax`` (order ``order``), if the checker
     proves it there; else None (and bound() solves the order as usual)."""
-    from .certificate import residual_allowance
-
     if not (low.empty and low.certified == "proved" and low.margin is not None):
         return None
     lifted = lift_solution(relax, low.margin.solution)
@@ -481,9 +479,7 @@ def _lift_empty(low: "OrderResult", relax, order: int, build: float, sizes: dict
         return None
     sol, x = lifted
     what = f"order-{low.order} certificate lifted to order {order}"
-    cand = MarginResult(float(sol.gamma), float(min(gram_min_eigenvalues(sol), default=0.0)),
-                        low.margin.status, sol, x, residual_allowance(relax, x), 0.0,
-                        attempt=what)
+    cand = _candidate(relax, x, low.margin.status, what, sol=sol)
     out = OrderResult(
         problem=low.problem, order=order, dual_bound=low.dual_bound,
         moment_bound=low.moment_bound, status=low.status, build_seconds=build + low.build_seconds,
@@ -558,8 +554,6 @@ def _shrink(out: OrderResult, relax, solver, settings, verbose, say, base: float
     (moved onto the identities by :func:`project`); return the first the checker proves as
     ``(candidate, (backoff, floor, category, proved bound, conclusions, claim))``, the
     arguments of :func:`_keep` (None if none is). A rejected one is noted, not kept."""
-    from .certificate import residual_allowance
-
     dual = out.dual_bound
     for f in SHRINK_FRACTIONS:
         delta = f * base
@@ -573,15 +567,9 @@ def _shrink(out: OrderResult, relax, solver, settings, verbose, say, base: float
             out.notes.append(f"{what}: the re-solve failed ({sres.status.value})")
             continue
         x = project(relax, sprog.unshrink(sres.x))
-        sol = relax.recover(x)
-        rel = (sol.gamma - dual) / abs(dual) if dual else None
-        cand = MarginResult(float(sol.gamma), float(min(gram_min_eigenvalues(sol), default=0.0)),
-                            sres.status, sol, x, residual_allowance(relax, x), sres.solve_seconds,
-                            attempt=what, backoff=rel)
-        verdict = _check_in_memory(out, cand)
-        say(f"order {out.order}: {what} (gamma {cand.gamma:.9g}, lambda "
-            f"{cand.min_eigenvalue:.3g}): checker: {verdict[0]}"
-            + ("" if verdict[1] is None else f" at {verdict[1]:.9g}"))
+        rel = (x[relax.GAMMA] - dual) / abs(dual) if dual else None
+        cand = _candidate(relax, x, sres.status, what, seconds=sres.solve_seconds, backoff=rel)
+        verdict = _check_and_say(out, cand, say)
         if verdict[0] == "proved":
             if verdict[1] < dual:
                 out.notes.append(
@@ -626,8 +614,6 @@ def _combine(out: OrderResult, relax, first: MarginResult, say) -> None:
     interior point at a larger gamma), bisecting on the weight, and keep the lowest the checker
     proves below the rung's bound. Every point of the segment satisfies the identities (both
     ends do, up to rounding: they are affine), so no solve is needed; the checker decides."""
-    from .certificate import residual_allowance
-
     proved = out.margin
     if proved.x is None or first.x is None or not (proved.solution.gamma > first.solution.gamma):
         return
@@ -648,15 +634,10 @@ def _combine(out: OrderResult, relax, first: MarginResult, say) -> None:
         if not lo < th < hi:
             break
         x = (1.0 - th) * first.x + th * proved.x
-        sol = relax.recover(x)
-        rel = (sol.gamma - dual) / abs(dual) if dual else None
-        cand = MarginResult(float(sol.gamma), float(min(gram_min_eigenvalues(sol), default=0.0)),
-                            proved.status, sol, x, residual_allowance(relax, x), 0.0,
-                            attempt=f"first solve + {th:.3g} x ({proved.attempt})", backoff=rel)
-        verdict = _check_in_memory(out, cand)
-        say(f"order {out.order}: {cand.attempt} (gamma {cand.gamma:.9g}, lambda "
-            f"{cand.min_eigenvalue:.3g}): checker: {verdict[0]}"
-            + ("" if verdict[1] is None else f" at {verdict[1]:.9g}"))
+        rel = (x[relax.GAMMA] - dual) / abs(dual) if dual else None
+        cand = _candidate(relax, x, proved.status,
+                          f"first solve + {th:.3g} x ({proved.attempt})", backoff=rel)
+        verdict = _check_and_say(out, cand, say)
         if verdict[0] == "proved":
             hi = th
             if verdict[1] < out.certified_bound:
@@ -698,15 +679,31 @@ def project(relax: SOSRelaxation, x: np.ndarray) -> np.ndarray:
     return y if np.isfinite(after) and after < before else x
 
 
-def _first_solve(relax: SOSRelaxation, res: SolverResult) -> MarginResult:
-    """The first solve's own solution as a certificate candidate (attempt "first-solve")."""
+def _candidate(relax, x: np.ndarray, status: Status, attempt: str, *, seconds: float = 0.0,
+               backoff=None, sol: SOSSolution | None = None) -> MarginResult:
+    """The certificate candidate of the point ``x`` of ``relax``'s program (``sol`` its
+    recovered solution, if already at hand): its gamma, smallest Gram eigenvalue and float
+    residual allowance."""
     from .certificate import residual_allowance
 
-    x = project(relax, res.x)
-    sol = relax.recover(x)
+    sol = relax.recover(x) if sol is None else sol
     return MarginResult(float(sol.gamma), float(min(gram_min_eigenvalues(sol), default=0.0)),
-                        res.status, sol, x, residual_allowance(relax, x), 0.0,
-                        attempt="first-solve")
+                        status, sol, x, residual_allowance(relax, x), seconds, attempt=attempt,
+                        backoff=backoff)
+
+
+def _check_and_say(out: OrderResult, cand: MarginResult, say):
+    """:func:`_check_in_memory` of ``cand``, with its one progress line."""
+    verdict = _check_in_memory(out, cand)
+    say(f"order {out.order}: {cand.attempt} (gamma {cand.gamma:.9g}, lambda "
+        f"{cand.min_eigenvalue:.3g}): checker: {verdict[0]}"
+        + ("" if verdict[1] is None else f" at {verdict[1]:.9g}"))
+    return verdict
+
+
+def _first_solve(relax: SOSRelaxation, res: SolverResult) -> MarginResult:
+    """The first solve's own solution as a certificate candidate (attempt "first-solve")."""
+    return _candidate(relax, project(relax, res.x), res.status, "first-solve")
 
 
 def _keep(out: OrderResult, m: MarginResult, backoff, floor, verdict=None, proved=None,

@@ -168,8 +168,7 @@ class ConicProgram:
         """:class:`ShrinkReduction` of this program: the same objective, every Gram block
         ``Q_k = Q'_k + delta I`` with ``Q'_k`` PSD; ``meta['shrink']`` holds delta, which
         :meth:`unshrink` reads."""
-        reduced = ShrinkReduction(delta).apply(self)
-        return reduced
+        return ShrinkReduction(delta).apply(self)
 
     def unshrink(self, x2: np.ndarray) -> np.ndarray:
         """Map a solution of :meth:`shrunk`'s program back: ``Q_k = Q'_k + delta I``."""
@@ -209,16 +208,12 @@ class MarginReduction:
     def apply(self, prog: ConicProgram) -> tuple[ConicProgram, MarginInverse]:
         """The reduced program and the data to invert its solutions (see the class)."""
         A = prog.A.tocsc()
-        m, N = A.shape
+        m = A.shape[0]
         f = prog.cones.free
         keep_free = [i for i in range(f) if i != self.gamma_index]
         b = prog.b - A[:, self.gamma_index].toarray().ravel() * self.gamma
         # column of lam: A_psd @ svec(I) summed over blocks
-        ident = np.zeros(N)
-        for o, n in zip(prog.cones.psd_offsets(), prog.cones.psd):
-            i, j = svec_indices(n)
-            ident[o : o + svec_len(n)] = (i == j).astype(float)
-        lam_col = sps.csc_matrix(A @ ident).reshape(m, 1)
+        lam_col = sps.csc_matrix(A @ prog.psd_identity()).reshape(m, 1)
         rest = A[:, f:]
         top = sps.hstack([lam_col, A[:, keep_free], sps.csc_matrix((m, 1)), rest]).tocsr()
         cap = sps.csr_matrix(([1.0, 1.0], ([0, 0], [0, len(keep_free) + 1])), shape=(1, top.shape[1]))

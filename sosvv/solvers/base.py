@@ -178,8 +178,8 @@ AUTO_CLARABEL_GRAM = 15
 # Many moments and small blocks (the F-16 plant's robust order 3: m 15288 over 608 blocks of at
 # most 35, one per cell, model-error vertex and multiplier): CSDP's Schur complement is a dense
 # m x m matrix (8 m^2 bytes, m^3 / 3 flops an iteration: 1.9 GB and ~40 s there), and its solve
-# took 50 min and stopped almost_optimal, where Clarabel's sparse KKT system solved it in 383
-# CPU s (benchmarks/results/f16_plant_case1_d3_run.txt). Above AUTO_DENSE_M moments with no
+# took 50 min and stopped almost_optimal (benchmarks/results/f16_plant_case1_d3_run.txt), where
+# Clarabel's sparse KKT system solved it in 365 s (f16_plant_case1_d3_interior_run.txt). Above AUTO_DENSE_M moments with no
 # block above AUTO_SPARSE_GRAM, auto takes Clarabel first.
 AUTO_DENSE_M = 8000
 AUTO_SPARSE_GRAM = 35

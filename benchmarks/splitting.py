@@ -189,6 +189,11 @@ def table(rows: list[dict]) -> str:
 
 
 GOAL_ORDER = 5  # issue 13: the unsplit order-5 certified bound in <= 1/10 of its time and memory
+# the accuracy of the order-5 reference itself: cubic4's order-5 CSDP bound 0.0532785656 is
+# 1.5e-7 relative above GloptiPoly + SeDuMi's order-4 bound 0.0532785573 (an order-5 optimum
+# can only be lower), so a split within this of the reference reaches it to the reference's own
+# accuracy; reported beside the strict test, never instead of it
+NEAR_REL = 1e-7
 
 
 def recorded(problem: str, order: int) -> dict | None:
@@ -228,13 +233,16 @@ def recorded(problem: str, order: int) -> dict | None:
 
 GOAL_COLUMNS = ["problem", "unsplit reference", "certified", "CPU s", "peak MB", "best split",
                 "split certified", "split CPU s", "split MB", "CPU ratio", "MB ratio",
-                "reaches it in <= 1/10 CPU and MB"]
+                "reaches it in <= 1/10 CPU and MB", "to within 1e-7 relative"]
 GOAL_TEXT = ("Reference: the unsplit order 5 run here, else an earlier run's figures (file named); "
              "when order 5 has no certified bound, the tightest certified unsplit order up to 5, "
              "and the row below it compares the splits with order 5's gamma* (a solver number). "
              "Peak MB includes about 100 MB that any run pays after its imports (Python, NumPy, "
              "SciPy, sosvv; `base_rss_mb` in the JSON for the rows that record it), so a "
-             "1/10 memory ratio is out of reach for any reference below about 1 GB.")
+             "1/10 memory ratio is out of reach for any reference below about 1 GB. The last column "
+             "asks the same to within 1e-7 relative of the reference: the reference's own "
+             "accuracy (cubic4's order-5 bound is 1.5e-7 above the peer's order-4 bound, and an "
+             "order-5 optimum can only be lower); the strict column is the goal.")
 
 
 def goal_rows(rows: list[dict]) -> list[dict]:
@@ -291,10 +299,24 @@ def goal_rows(rows: list[dict]) -> list[dict]:
                        f"{c['peak_rss_mb'] / ref['peak_rss_mb']:.2f} of its MB), 1/10 no")
         else:
             verdict = "no (no split reaches the bound)"
+        near = [r for r in splits
+                if r["certified_bound"] <= ref["certified_bound"] + NEAR_REL * abs(ref["certified_bound"])]
+        fast = [r for r in near if r["cpu_seconds"] <= ref["cpu_seconds"] / 10]
+        if near:
+            c = min(fast or near, key=lambda r: (r["peak_rss_mb"], r["cpu_seconds"]))
+            close = (f"order {c['order']} x {c['pieces']} pieces: "
+                     f"{c['certified_bound'] / ref['certified_bound'] - 1:+.1e}, "
+                     f"{c['cpu_seconds'] / ref['cpu_seconds']:.2f} of its CPU, "
+                     f"{c['peak_rss_mb'] / ref['peak_rss_mb']:.2f} of its MB: "
+                     + ("1/10 CPU yes" if fast else "1/10 CPU no")
+                     + (", 1/10 MB yes" if c["peak_rss_mb"] <= ref["peak_rss_mb"] / 10
+                        else ", 1/10 MB no"))
+        else:
+            close = "no split within 1e-7"
         row = {"problem": prob, "unsplit reference": f"order {ref['order']} ({ref['source']})",
                "certified": _f(ref["certified_bound"], "{:.8g}"),
                "CPU s": f"{ref['cpu_seconds']:.1f}", "peak MB": f"{ref['peak_rss_mb']:.0f}",
-               "reaches it in <= 1/10 CPU and MB": verdict}
+               "reaches it in <= 1/10 CPU and MB": verdict, "to within 1e-7 relative": close}
         if best:
             auto = (" (auto, sensitivity)" if best["split"].startswith("auto-sens") else " (auto)"
                     ) if isinstance(best["split"], str) else ""

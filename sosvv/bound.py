@@ -81,6 +81,9 @@ DEFAULT_FLOORS = (1e-8, 1e-6, 1e-4)
 # about 0.3 GB at 70).
 AUTO_FALLBACK_GRAM = 70
 TINY_GAMMA = 1e-6
+# first-solve statuses that say the solver did not converge: a proof of their iterate stands,
+# but the interior re-solve is tried too (bound(shrink=True))
+STOPPED_SHORT = frozenset({Status.NUMERICAL_ERROR, Status.ITERATION_LIMIT, Status.TIME_LIMIT})
 
 # Emptiness is the same claim at every order: when no trajectory from X0 stays in X, the
 # order-d moment relaxation is infeasible for every d above the first order that says so (a
@@ -220,6 +223,11 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
         is proved this way (J <= 4.5475e-4, below the first solve's gamma* 5.2164e-4),
         where every margin re-solve stopped at lambda -2.8e-4 (a point with lambda
         -5.6e-10 is feasible for it: the back-end failed, not the program).
+        Also when the first solve *stopped short* (``numerical_error``, ``iteration_limit``
+        or ``time_limit``) and its own last iterate is proved: that proof stands, but a solve
+        that did not converge can be far above the optimum (F-16 case-1 MRAC order 5: CSDP
+        stuck at 6.6e-7, 13 x the converged gamma* 5.0e-8), so the interior re-solve is tried
+        once and kept when it proves less (``STOPPED_SHORT``).
     progress : optional callable(str) receiving one-line progress messages.
     split : a :class:`sosvv.split.Split` (pieces of [0, T] x X, one value function each,
         glued as docs/splitting.md says), or None (one value function).
@@ -338,7 +346,10 @@ def bound(problem, order: int, *, solver: str = "auto", settings: dict | None = 
         _try_face(out, first, None, None, say, targets[0][1])
         if out.certified == "proved":
             targets = []
-    msettings = settings if margin_settings is None else {**(settings or {}), **margin_settings}
+            if shrink and res.status in STOPPED_SHORT:
+                _stopped_short(out, relax, solver, _resolve_settings(settings, margin_settings),
+                               verbose, say, max(abs(dual), TINY_GAMMA * scale))
+    msettings = _resolve_settings(settings, margin_settings)
     shrink_tried, interior = False, None  # interior: (candidate, _keep's arguments) of _shrink
     for k, (mg, gfix) in enumerate(targets):
         floor = mg[1] if isinstance(mg, tuple) else None
@@ -578,6 +589,29 @@ def _shrink(out: OrderResult, relax, solver, settings, verbose, say, base: float
             return cand, (rel, None, *verdict)
         out.notes.append(f"{what} (gamma {cand.gamma:.6g}) rejected by the checker")
     return None
+
+
+def _resolve_settings(settings, margin_settings):
+    """The settings of the re-solves: ``settings`` with ``margin_settings`` over them."""
+    return settings if margin_settings is None else {**(settings or {}), **margin_settings}
+
+
+def _stopped_short(out: OrderResult, relax, solver, settings, verbose, say, base: float) -> None:
+    """The first solve stopped short of convergence and its own iterate is proved (``out``):
+    try the interior re-solve once and keep it when the checker proves less."""
+    stuck = out.certified_bound
+    say(f"order {out.order}: the first solve stopped short ({out.status.value}); its own "
+        f"iterate is proved at {stuck:.9g}, maybe far above the optimum")
+    interior = _shrink(out, relax, solver, settings, verbose, say, base)
+    if interior is not None and interior[1][3] < stuck:
+        _keep(out, interior[0], *interior[1])
+        out.notes.append(f"the first solve stopped short ({out.status.value}) and its own "
+                         f"iterate was proved at {stuck:.6g}; the interior re-solve proves "
+                         f"{out.certified_bound:.6g}")
+    elif interior is not None:
+        out.notes.append(f"the first solve stopped short ({out.status.value}); its own iterate "
+                         f"(proved at {stuck:.6g}) is kept: the interior re-solve proved only "
+                         f"{interior[1][3]:.6g}")
 
 
 def _combined_grams(g0, g1, theta: float) -> list:

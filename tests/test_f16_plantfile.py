@@ -15,7 +15,7 @@ from sosvv.bound import _document, bound
 from sosvv.checker import verify_bytes
 from sosvv.f16 import plantfile
 from sosvv.f16.cases import scenario
-from sosvv.f16.controllers import ALPHA_SYM, E_SYM, Q_SYM, closed_loop
+from sosvv.f16.controllers import ALPHA_SYM, E_SYM, Q_SYM, W_SYM, closed_loop
 from sosvv.model import Box, Cell, Problem
 from sosvv.nonpoly import SAT
 from sosvv.problemfile import load_problem
@@ -41,7 +41,7 @@ def _cells_of(path):
 
     data = tomllib.loads(path.read_text())
     loc = {"sat": SAT, "sin": sp.sin, "cos": sp.cos, "e_int": E_SYM, "alpha": ALPHA_SYM,
-           "q": Q_SYM}
+           "q": Q_SYM, "W": W_SYM}
     return data, [([sp.sympify(g, locals=loc) for g in c["region"]],
                    [sp.sympify(f, locals=loc) for f in c["dynamics"]]) for c in data["cells"]]
 
@@ -53,15 +53,19 @@ def test_plant_rows_are_the_plants_own_evaluation(name):
     case, controller, _ = plantfile.PLANT_VARIANTS[name]
     data, cells = _cells_of(plantfile.plant_path(name))
     field = closed_loop(controller, scenario(case)).numpy_field()
-    box = np.array([data["X"]["box"][s] for s in ("e_int", "alpha", "q")], dtype=float)
+    names = [s["name"] for s in data["states"]]
+    assert names == ["e_int", "alpha", "q"] + (["W"] if controller == "mrac" else [])
+    syms = (E_SYM, ALPHA_SYM, Q_SYM, W_SYM)[:len(names)]
+    box = np.array([data["X"]["box"][s] for s in names], dtype=float)
     rng = np.random.default_rng(15)
     clip = {"sat": lambda u, lo, hi: np.clip(u, lo, hi)}
     worst = 0.0
     for region, rows in cells:
-        fn = sp.lambdify((E_SYM, ALPHA_SYM, Q_SYM), rows, modules=[clip, "numpy"])
+        assert len(rows) == len(names)
+        fn = sp.lambdify(syms, rows, modules=[clip, "numpy"])
         lo = float(sp.solve(region[0], ALPHA_SYM)[0])
         hi = float(sp.solve(region[1], ALPHA_SYM)[0])
-        P = rng.uniform(box[:, 0], box[:, 1], size=(200, 3)).T
+        P = rng.uniform(box[:, 0], box[:, 1], size=(200, len(names))).T
         P[1] = rng.uniform(lo, hi, size=200)
         mine = np.array([np.broadcast_to(v, (200,)) for v in fn(*P)], dtype=float)
         ref = field(0.0, P)
@@ -70,7 +74,7 @@ def test_plant_rows_are_the_plants_own_evaluation(name):
     # and a changed constant would show: the plant at another thrust differs by far more
     other = closed_loop(controller, scenario(case),
                         plantfile.DEFAULT_OPTIONS.replace(thrust=8001.0)).numpy_field()
-    P = rng.uniform(box[:, 0], box[:, 1], size=(50, 3)).T
+    P = rng.uniform(box[:, 0], box[:, 1], size=(50, len(names))).T
     assert np.max(np.abs(other(0.0, P) - field(0.0, P))) > 1e-6
 
 

@@ -68,13 +68,7 @@ def bad_margin(monkeypatch):
     its margin lambda lowered by 10 (every Gram block 10 I below what Clarabel found):
     "optimal" with no interior point, as Clarabel stopped on the F-16 plant. Logs the kind of
     every call."""
-    base._register_all()
-    clarabel = base.SOLVERS["clarabel"]
-    calls = []
-
-    def run(program, settings, verbose):
-        kind = "margin" if "margin" in program.meta else "shrink" if "shrink" in program.meta else "main"
-        calls.append(kind)
+    def answer(clarabel, kind, program, settings, verbose):
         res = clarabel.run(program, settings, verbose)
         if kind == "margin" and res.x is not None:
             x = np.array(res.x)
@@ -82,8 +76,23 @@ def bad_margin(monkeypatch):
             res = replace(res, x=x)
         return res
 
-    monkeypatch.setitem(base.SOLVERS, "test-bad-margin",
-                        Backend(name="test-bad-margin", module="clarabel", install_hint="(test)",
+    return _clarabel_but(monkeypatch, "test-bad-margin", answer)
+
+
+def _clarabel_but(monkeypatch, name, answer):
+    """Register the test back-end ``name``: ``answer(clarabel, kind, program, settings,
+    verbose)`` with kind "main", "margin" or "shrink"; returns the list of kinds called."""
+    base._register_all()
+    clarabel = base.SOLVERS["clarabel"]
+    calls = []
+
+    def run(program, settings, verbose):
+        kind = "margin" if "margin" in program.meta else "shrink" if "shrink" in program.meta else "main"
+        calls.append(kind)
+        return answer(clarabel, kind, program, settings, verbose)
+
+    monkeypatch.setitem(base.SOLVERS, name,
+                        Backend(name=name, module="clarabel", install_hint="(test)",
                                 run=run, settings=clarabel.settings, description="test"))
     return calls
 
@@ -110,3 +119,42 @@ def test_without_shrink_the_failed_margin_solves_prove_nothing(bad_margin, cubic
     r = bound(cubic, 3, solver="test-bad-margin", shrink=False, margin=(1e-7, 1e-6))
     assert "shrink" not in bad_margin and bad_margin.count("margin") == 2
     assert r.certified != "proved"
+
+
+@pytest.fixture
+def stuck_first(monkeypatch):
+    """``test-stuck-first``: Clarabel, except that the first solve answers ``numerical_error``
+    with an interior point at gamma = 0.9 (Clarabel's solution of the margin program there):
+    a last iterate that the checker proves, far above the optimum 1/3, as CSDP's stuck first
+    solve of the F-16 case-1 MRAC order 5 was (13 x gamma*). Logs the kind of every call."""
+    def answer(clarabel, kind, program, settings, verbose):
+        if kind != "main":
+            return clarabel.run(program, settings, verbose)
+        mprog = program.with_margin(SOSRelaxation.GAMMA, 0.9)
+        res = clarabel.run(mprog, settings, verbose)
+        x, _ = mprog.unmargin(res.x)
+        return replace(res, status=base.Status.NUMERICAL_ERROR, x=x,
+                       primal_objective=float(program.c @ x), y=np.zeros(program.A.shape[0]),
+                       dual_objective=0.0)
+
+    return _clarabel_but(monkeypatch, "test-stuck-first", answer)
+
+
+def test_a_proved_first_solve_that_stopped_short_gets_the_interior_re_solve(stuck_first, cubic,
+                                                                            tmp_path):
+    r = bound(cubic, 3, solver="test-stuck-first")
+    assert stuck_first == ["main", "shrink"]
+    assert r.status is base.Status.NUMERICAL_ERROR and r.dual_bound == pytest.approx(0.9)
+    assert r.certified == "proved" and "interior point (Gram blocks >= " in r.attempt
+    # was 0.9 (the stuck iterate's); now within 1 % of the truth (delta = 1e-4 x 0.9 costs)
+    assert TRUTH <= r.certified_bound <= TRUTH * (1 + 1e-2)
+    assert any("stopped short" in n and "0.9" in n for n in r.notes), r.notes
+    path = write_order_certificate(r, tmp_path / "stuck.json")
+    assert verify_file(str(path), levels=("A", "B")).category == "proved"
+
+
+def test_without_shrink_the_stuck_first_solve_is_what_is_proved(stuck_first, cubic):
+    r = bound(cubic, 3, solver="test-stuck-first", shrink=False)
+    assert stuck_first == ["main"]
+    assert r.certified == "proved" and r.attempt == "first-solve"
+    assert r.certified_bound == pytest.approx(0.9, rel=1e-6)

@@ -14,7 +14,11 @@ The lever that makes eps small is the spatial split: the alpha range of X is cut
 ``pieces`` intervals (and, in case 2, at the disturbance's edges), one cell each, so every
 cell gets its own fit and its own eps; the checker proves that the cells cover X.
 
-Only the LQR loops of cases 1 and 2 are written here (:data:`PLANT_VARIANTS`).
+The LQR and MRAC loops of cases 1 and 2 are written here (:data:`PLANT_VARIANTS`). In the
+MRAC loops the elevator command holds ``-W alpha``, so the saturated expression is quadratic
+(its cells have curved regions) and the plant's rows on the linear cell are polynomials of
+degree up to 6 in (alpha, W) times sin/cos of alpha: a cubic model's eps is far larger than in
+the LQR loops (``benchmarks/results/f16_plant.md`` reports it).
 """
 
 from __future__ import annotations
@@ -27,7 +31,7 @@ import sympy as sp
 from sosvv.errors import ModelError
 from sosvv.nonpoly import SAT
 from sosvv.f16.cases import _boxes, case_name, scenario
-from sosvv.f16.controllers import ALPHA_SYM, E_SYM, Q_SYM, T_SYM, closed_loop
+from sosvv.f16.controllers import ALPHA_SYM, E_SYM, Q_SYM, T_SYM, W_SYM, closed_loop
 from sosvv.f16.plant import DEFAULT_OPTIONS, DEG, F16Options, SympyBackend
 from sosvv.f16.data import DATA_DIR
 
@@ -35,6 +39,8 @@ PLANT_VARIANTS = {
     # name -> (case, controller, alpha pieces)
     "f16-case1-lqr-plant": (1, "lqr", 6),
     "f16-case2-lqr-plant": (2, "lqr", 6),
+    "f16-case1-mrac-plant": (1, "mrac", 6),
+    "f16-case2-mrac-plant": (2, "mrac", 6),
 }
 
 
@@ -45,10 +51,12 @@ def _exact(expr):
 
 def plant_rows(case: int, controller: str = "lqr", options: F16Options = DEFAULT_OPTIONS,
                *, disturbance: bool = False) -> list:
-    """(e_int', alpha', q') of the closed loop on the full plant, sympy, exact rationals;
-    the elevator saturation is ``sat`` (``options.elevator_limit``; None: no ``sat``)."""
-    if controller != "lqr":
-        raise ModelError("plant problem files exist for the LQR loops only")
+    """(e_int', alpha', q'[, W']) of the closed loop on the full plant, sympy, exact
+    rationals; the elevator saturation is ``sat`` (``options.elevator_limit``; None: no
+    ``sat``). ``controller`` "lqr" or "mrac" (W' the adaptive law, a polynomial)."""
+    if controller not in ("lqr", "mrac"):
+        raise ModelError(f"controller={controller!r}: plant problem files exist for 'lqr' "
+                         "and 'mrac'")
     cl = closed_loop(controller, scenario(case), options)
     lim = options.elevator_limit
     if lim is None:
@@ -57,7 +65,8 @@ def plant_rows(case: int, controller: str = "lqr", options: F16Options = DEFAULT
         L = sp.Rational(float(lim))
         clip = (lambda v: SAT(_exact(sp.sympify(v)), -L, L))
     d = options.disturbance_amplitude if disturbance else 0
-    rows = cl.field(T_SYM, (E_SYM, ALPHA_SYM, Q_SYM), 0, d, (0, 0, 0),
+    W = W_SYM if controller == "mrac" else 0
+    rows = cl.field(T_SYM, (E_SYM, ALPHA_SYM, Q_SYM), W, d, (0, 0, 0),
                     backend=SympyBackend, clip=clip)
     return [_exact(sp.sympify(r)) for r in rows]
 
@@ -98,12 +107,15 @@ def plant_problem_text(case: int, controller: str = "lqr", *,
            f'name = "{name}"',
            "[time]", 'symbol = "t"', f"horizon = {_num(30.0 if case == 3 else 10.0)}",
            'unit = "s"']
-    for s, u in zip(("e_int", "alpha", "q"), ("rad s", "rad", "rad/s")):
+    names, units = ["e_int", "alpha", "q"], ["rad s", "rad", "rad/s"]
+    if controller == "mrac":
+        names, units = names + ["W"], units + ["1"]
+    for s, u in zip(names, units):
         out += ["[[states]]", f'name = "{s}"', f'unit = "{u}"']
 
     def box(B):
         return "{ " + ", ".join(f"{s} = [{_num(a)}, {_num(b)}]"
-                                for s, (a, b) in zip(("e_int", "alpha", "q"), B)) + " }"
+                                for s, (a, b) in zip(names, B)) + " }"
 
     r = scenario(case).command
     out += ["[X]", f"box = {box(X)}", "[X0]", f"box = {box(X0)}", "[cost]",

@@ -1,4 +1,4 @@
-"""F-16 LQR loops on the full Morelli plant: robust bounds that hold for the plant, beside the
+"""F-16 loops (LQR and MRAC) on the full Morelli plant: robust bounds that hold for the plant, beside the
 polynomial-model bounds, the paper's values and the Monte-Carlo of the full model.
 
     # 1. the robust solves (the slow part: the per-cell models and their eps take minutes)
@@ -181,7 +181,7 @@ def main():
 
 
 def markdown(doc) -> str:
-    lines = ["# F-16 LQR loops on the full Morelli plant", "",
+    lines = ["# F-16 loops on the full Morelli plant", "",
              f"`{doc['command']}` (threshold J <= {doc['threshold']:g} rad^2). Plant bounds are "
              "proved by the independent checker, which also re-proves every model-error "
              "enclosure |F - p| <= eps itself; they hold for the plant. The polynomial-fit "

@@ -151,6 +151,8 @@ def cmd_bound(args) -> int:
               + ("" if v_degree == "uniform" else f"; v-degree {v_degree}"))
         for line in _model_error_lines(problem):
             print(line)
+        for line in _blas_lines(solver):
+            print(line)
         if args.certificate_dir and not args.verbose:
             print(f"certificates: {_esc(args.certificate_dir)}")
         print(clitext.bound_header(args.verbose))
@@ -326,6 +328,22 @@ def _bound_auto(args, problem, orders, solver, settings, backoffs, prog) -> int:
         print(json.dumps({"problem": problem.name, "solver": solver,
                           "rule": args.split_rule or "sensitivity", "auto_split": out}, indent=1))
     return worst
+
+
+def _blas_lines(solver: str) -> list:
+    """A note per solver binary that ``solver`` may run (auto: CSDP) and that is linked to the
+    reference BLAS (:func:`sosvv.solvers.base.reference_blas_hint`)."""
+    from .solvers.base import SOLVERS, _register_all, reference_blas_hint
+
+    _register_all()
+    names = ["csdp"] if solver == "auto" else [solver]
+    out = []
+    for nm in names:
+        b = SOLVERS.get(nm)
+        hint = reference_blas_hint(b.binary) if b is not None and b.binary else None
+        if hint:
+            out.append(f"note: {_esc(hint)}")
+    return out
 
 
 def _nominal_row(args, problem, d, solver, settings, backoffs, prog,

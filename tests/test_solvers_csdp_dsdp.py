@@ -433,3 +433,30 @@ def test_empty_rows_are_dropped_and_their_moments_returned_as_zero(solver):
     bad = solve(_with_empty_rows(P, 1.0), solver)
     assert bad.status.value == "primal_infeasible" and bad.x is None
     assert "0 = 1.0" in bad.raw_status
+
+
+def test_a_solver_binary_on_the_reference_blas_is_named_with_the_package(monkeypatch):
+    """Debian's csdp/dsdp resolve libblas.so.3 to the reference BLAS unless OpenBLAS is
+    installed (cubic4 d=3: 13.5 CPU s against 4.1 s): auto's reason says so, with the package."""
+    from types import SimpleNamespace
+
+    from sosvv.solvers import base
+
+    ldd = {"ref": "\tlibblas.so.3 => /usr/lib/x86_64-linux-gnu/blas/libblas.so.3 (0x7f)\n",
+           "open": "\tlibblas.so.3 => /usr/lib/x86_64-linux-gnu/openblas-pthread/libblas.so.3 "
+                   "(0x7f)\n",
+           "none": "\tlibc.so.6 => /lib/x86_64-linux-gnu/libc.so.6 (0x7f)\n"}
+    which = {"ldd": "/usr/bin/ldd", "csdp": "/usr/bin/csdp"}
+    monkeypatch.setattr(base.shutil, "which", lambda n: which.get(n))
+    for key, expect in (("ref", True), ("open", False), ("none", False)):
+        monkeypatch.setattr(base.subprocess, "run",
+                            lambda *a, _k=key, **kw: SimpleNamespace(stdout=ldd[_k]))
+        base.reference_blas_hint.cache_clear()
+        hint = base.reference_blas_hint("csdp")
+        assert (hint is not None) == expect, (key, hint)
+        if expect:
+            assert "reference BLAS" in hint and "apt-get install libopenblas0-pthread" in hint
+    which.pop("ldd")  # no ldd: nothing can be told, nothing is said
+    base.reference_blas_hint.cache_clear()
+    assert base.reference_blas_hint("csdp") is None
+    base.reference_blas_hint.cache_clear()

@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import functools
 import importlib
+import os
 import resource
 import shutil
+import subprocess
 import time
 from dataclasses import dataclass, field, fields
 from typing import Callable
@@ -213,9 +216,47 @@ def choose_solver(program: ConicProgram, settings: dict | None = None) -> tuple[
         note = f"; csdp is not installed: {SOLVERS['csdp'].install_hint}"
     for name in order:
         if usable(name):
-            return name, size + ("" if name == "csdp" else note)
+            slow = reference_blas_hint(SOLVERS[name].binary) if SOLVERS[name].binary else None
+            return name, size + ("" if name == "csdp" else note) + ("" if slow is None else
+                                                                     f"; {slow}")
     raise SolverNotInstalledError(
         f"no installed solver accepts the settings {sorted(keys)}; installed: {available_solvers()}")
+
+
+# Debian's coinor-csdp and dsdp link libblas.so.3 / liblapack.so.3, which resolve to the
+# reference (netlib) BLAS unless an optimised one is installed: measured on a 2-core AMD EPYC,
+# cubic4 d=3's CSDP solve took 13.5 CPU s on the reference BLAS and 4.1 s after
+# ``apt-get install libopenblas0-pthread`` (the same binary; the alternative is switched).
+OPTIMISED_BLAS = ("openblas", "mkl", "blis", "atlas", "accelerate")
+BLAS_HINT = "apt-get install libopenblas0-pthread"
+
+
+def linked_blas(ldd_output: str) -> str | None:
+    """The library ``libblas.so.3`` resolves to in ``ldd``'s output (None if not linked)."""
+    for line in ldd_output.splitlines():
+        if "libblas.so" in line and "=>" in line:
+            path = line.split("=>", 1)[1].split("(")[0].strip()
+            return os.path.realpath(path) if path and path != "not found" else None
+    return None
+
+
+@functools.lru_cache(maxsize=None)
+def reference_blas_hint(binary: str) -> str | None:
+    """One line when the solver binary ``binary`` runs on an unoptimised BLAS (the
+    reference one: 3-10x slower), naming the package to install; None otherwise, or when
+    that cannot be told (no binary, no ``ldd``)."""
+    exe = shutil.which(binary)
+    if exe is None or shutil.which("ldd") is None:
+        return None
+    try:
+        out = subprocess.run(["ldd", exe], capture_output=True, text=True, timeout=10).stdout
+    except (OSError, subprocess.SubprocessError):
+        return None
+    lib = linked_blas(out)
+    if lib is None or any(k in lib.lower() for k in OPTIMISED_BLAS):
+        return None
+    return (f"{binary} runs on the reference BLAS ({lib}), 3-10x slower than OpenBLAS: "
+            f"{BLAS_HINT}")
 
 
 def _register_all() -> None:

@@ -83,15 +83,22 @@ def test_unknown_solver_or_setting_is_a_usage_error_before_any_work(capsys):
             assert "unknown" in err and "order 2" not in err
 
 
-def test_a_closed_pipe_is_not_an_internal_error():
+def test_a_closed_pipe_is_not_an_internal_error(tmp_path):
     """`sosvv verify DIR | head -1`: the reader leaves early; sosvv stops quietly with exit 1
-    (not 0: it did not finish, so no proof can be assumed; not 3: it is not a bug)."""
+    (not 0: it did not finish, so no proof can be assumed; not 3: it is not a bug). A folder
+    of 80 copies of a small certificate: its report is larger than the pipe, so a write
+    after the reader has left fails (the whole committed folder took 89 s here)."""
+    import shutil
     import subprocess
     import sys
+    from pathlib import Path
 
+    valid = Path(__file__).resolve().parents[1] / "certificates" / "valid"
+    for k in range(80):  # ~900 bytes of report each: more than a pipe holds (64 KB)
+        shutil.copy(valid / "handmade-decay.json", tmp_path / f"c{k:02d}.json")
     cmd = (f"{sys.executable} -c 'import sys; from sosvv.cli import main; sys.exit(main())' "
-           "verify certificates/valid | head -c 1 >/dev/null; echo ${PIPESTATUS[0]}")
+           f"verify {tmp_path} | head -c 1 >/dev/null; echo ${{PIPESTATUS[0]}}")
     r = subprocess.run(["bash", "-c", cmd], capture_output=True, text=True,
-                       cwd=str(__import__("pathlib").Path(__file__).resolve().parents[1]))
-    assert r.stdout.strip() in ("0", "1"), (r.stdout, r.stderr)
+                       cwd=str(Path(__file__).resolve().parents[1]))
+    assert r.stdout.strip() == "1", (r.stdout, r.stderr)  # the report could not be written
     assert "internal error" not in r.stderr, r.stderr

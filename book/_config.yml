@@ -16,9 +16,12 @@ execute:
   # from certificates/valid/ and verify them.
   execute_notebooks: cache
   raise_on_error: true
-  # per cell, in seconds: the longest cells take under a minute on a
-  # 2-core machine at load 5-7; room for a more loaded one
-  timeout: 600
+  # per cell, in seconds: a guard against a hung kernel, not a speed test. The
+  # longest cell (reproducing's `sosvv regenerate --check`, which re-solves the
+  # small entries) takes a few minutes on a quiet 2-core machine and ran past
+  # 600 s with three CI runs side by side (Dec 18 2026); BOOK_TIMEOUT (build.sh)
+  # bounds the whole build
+  timeout: 1500
   allow_errors: false
   stderr_output: show
 
